@@ -1,0 +1,5 @@
+import sys
+
+from gesturebench.cli import main
+
+sys.exit(main())

@@ -1,0 +1,399 @@
+"""The four plugin interfaces (Encoder, Head, Dataset, Protocol) and the records they exchange.
+
+Everything here is plain Python and numpy: importing this module must never import torch, so
+that listing plugins stays cheap. Frames are always 0-based and segment ends are exclusive.
+"""
+
+from __future__ import annotations
+
+import abc
+import hashlib
+import json
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+
+if TYPE_CHECKING:  # pragma: no cover - typing only
+    import torch
+
+#: Per-frame label value for frames that no transcription line covers (lead-in, tail, gaps).
+UNLABELED: int = -1
+
+LabelText = Literal["description", "index"]
+
+
+# --------------------------------------------------------------------------------------------
+# Records
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Video:
+    """One video of a dataset, as the loader found it on disk."""
+
+    id: str  #: unique within the dataset, e.g. ``Suturing_B001``
+    task: str  #: e.g. ``Suturing``
+    user: str  #: e.g. ``B``
+    trial: str  #: e.g. ``001``
+    path: Path  #: the video file that frames are decoded from
+    fps: float
+    n_frames: int  #: frames that really decode (the label arrays have exactly this length)
+
+
+@dataclass(frozen=True)
+class Gesture:
+    """One label of a vocabulary: ``G3`` with its description and its index-only text."""
+
+    id: str  #: e.g. ``G3``
+    description: str  #: e.g. ``pushing needle through tissue``
+    index_text: str  #: e.g. ``Gesture 3`` (the paper's "ind" ablation)
+
+    def text(self, mode: LabelText) -> str:
+        return self.description if mode == "description" else self.index_text
+
+
+@dataclass(frozen=True)
+class Vocabulary:
+    """The label space of a task. Label value ``i`` in a label array means ``gestures[i]``.
+
+    ``lead_in`` and ``tail`` are the texts used for unlabeled frames before the first and after
+    the last gesture (JIGSAWS); they are ``None`` where a dataset has none.
+    """
+
+    gestures: tuple[Gesture, ...]
+    lead_in: str | None = None
+    tail: str | None = None
+
+    @property
+    def ids(self) -> tuple[str, ...]:
+        return tuple(g.id for g in self.gestures)
+
+    def __len__(self) -> int:
+        return len(self.gestures)
+
+    def index(self, gesture_id: str) -> int:
+        """Label value of ``gesture_id``; ``KeyError`` naming the known ids otherwise."""
+        for i, g in enumerate(self.gestures):
+            if g.id == gesture_id:
+                return i
+        raise KeyError(f"unknown gesture {gesture_id!r}; known: {', '.join(self.ids)}")
+
+    def subset(self, gesture_ids: Sequence[str]) -> Vocabulary:
+        keep = set(gesture_ids)
+        return Vocabulary(tuple(g for g in self.gestures if g.id in keep), self.lead_in, self.tail)
+
+
+@dataclass(frozen=True)
+class Segment:
+    """A run of one label: frames ``[start, end)``."""
+
+    start: int
+    end: int
+    label: str  #: gesture id, e.g. ``G3``
+
+    def __len__(self) -> int:
+        return self.end - self.start
+
+
+@dataclass(frozen=True)
+class Fold:
+    """One cross-validation fold: which videos train and which test.
+
+    ``split_hash`` is a stable sha256 of the task and the sorted video ids of both sides, so a
+    result can prove which split it saw.
+    """
+
+    name: str  #: e.g. ``B`` for leave-one-user-out with user B tested
+    task: str
+    train: tuple[str, ...]
+    test: tuple[str, ...]
+    scheme: str = "louo"
+
+    @property
+    def split_hash(self) -> str:
+        return split_hash(self.task, self.train, self.test)
+
+    def to_json(self) -> dict[str, Any]:
+        return {"name": self.name, "task": self.task, "scheme": self.scheme,
+                "train": list(self.train), "test": list(self.test),
+                "split_hash": self.split_hash}
+
+
+def split_hash(task: str, train: Sequence[str], test: Sequence[str]) -> str:
+    """sha256 of a split, independent of the order the ids were listed in."""
+    payload = json.dumps({"task": task, "train": sorted(train), "test": sorted(test)},
+                         sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(payload.encode()).hexdigest()
+
+
+def labels_to_segments(labels: np.ndarray, vocabulary: Vocabulary) -> list[Segment]:
+    """Run-length encode a label array; unlabeled runs are left out."""
+    labels = np.asarray(labels)
+    if labels.size == 0:
+        return []
+    change = np.flatnonzero(np.diff(labels)) + 1
+    starts = np.concatenate([[0], change])
+    ends = np.concatenate([change, [labels.size]])
+    return [Segment(int(s), int(e), vocabulary.gestures[int(labels[s])].id)
+            for s, e in zip(starts, ends, strict=True) if labels[s] != UNLABELED]
+
+
+# --------------------------------------------------------------------------------------------
+# Dataset
+# --------------------------------------------------------------------------------------------
+
+
+class Dataset(abc.ABC):
+    """A labelled video collection on disk, with its vocabularies and folds.
+
+    A dataset plugin must never load a whole video into memory: frames are decoded on demand
+    through :mod:`gesturebench.data.video`.
+    """
+
+    #: dataset name as registered (``jigsaws``, ``rarp45``, ...)
+    name: str = ""
+    #: True for generated data; results carry it so reports can mark synthetic numbers.
+    synthetic: bool = False
+
+    @property
+    @abc.abstractmethod
+    def tasks(self) -> tuple[str, ...]:
+        """The tasks this instance serves (after any ``tasks:`` filter), in a stable order."""
+
+    @abc.abstractmethod
+    def videos(self) -> list[Video]:
+        """All usable videos, sorted by id. Videos that cannot be used are skipped and
+        reported through :attr:`warnings`, never silently."""
+
+    @abc.abstractmethod
+    def labels(self, video: Video) -> np.ndarray:
+        """Per-frame int64 label values of length ``video.n_frames``: an index into
+        ``vocabulary(video.task)``, or :data:`UNLABELED`."""
+
+    @abc.abstractmethod
+    def vocabulary(self, task: str) -> Vocabulary:
+        """The full label space of ``task``, whatever subset an encoder was tuned on."""
+
+    @abc.abstractmethod
+    def folds(self, task: str, scheme: str | None = None) -> list[Fold]:
+        """The folds of ``task`` under ``scheme`` (``None``: the dataset's standard scheme).
+        A fold with an empty test or train side is never returned."""
+
+    @property
+    def warnings(self) -> list[str]:
+        """Human-readable notes about skipped videos, clamped frames and the like."""
+        return list(getattr(self, "_warnings", []))
+
+    def video(self, video_id: str) -> Video:
+        for v in self.videos():
+            if v.id == video_id:
+                return v
+        raise KeyError(f"{self.name}: no video {video_id!r}")
+
+    def segments(self, video: Video) -> list[Segment]:
+        return labels_to_segments(self.labels(video), self.vocabulary(video.task))
+
+    def config(self) -> dict[str, Any]:
+        """What identifies this dataset instance in cache keys (never its root path alone)."""
+        return {"name": self.name}
+
+
+# --------------------------------------------------------------------------------------------
+# Encoder
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class EncoderSpec:
+    """What an encoder declares about its input and output, so the core can feed it.
+
+    ``frames_per_clip == 1`` means an image encoder: :meth:`Encoder.encode` takes ``(N, 3, H, W)``.
+    Otherwise a clip encoder: ``(N, 3, T, H, W)`` with ``T = frames_per_clip`` frames taken
+    ``clip_stride`` apart and centred on the frame being described.
+    """
+
+    name: str
+    feature_dim: int
+    input_size: int  #: square side after resizing the shorter side and centre-cropping
+    mean: tuple[float, float, float]
+    std: tuple[float, float, float]
+    weights: str  #: ``random``, a tag such as ``openai``, or a file path
+    frames_per_clip: int = 1
+    clip_stride: int = 1
+    tuning: str = "none"  #: ``none``, ``bridge-prompt`` or ``supervised``
+    channels_last: bool = False  #: a CNN that runs faster in channels_last memory format
+
+    def to_json(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class Clip:
+    """A window of frames sampled for tuning, with the label of each sampled frame."""
+
+    video_id: str
+    frames: tuple[int, ...]  #: 0-based frame indices, in order (may skip excluded frames)
+    labels: tuple[int, ...]  #: label value per sampled frame (may be :data:`UNLABELED`)
+    stride: int
+
+
+@dataclass
+class TuningData:
+    """Everything a tuning stage may see: the tuning videos only, never a fold's test users.
+
+    ``clips`` are already restricted to the gesture subset; ``read_clip`` decodes one clip to a
+    ``(T, H, W, 3)`` uint8 RGB array at ``size`` (shorter side resized, centre crop).
+    """
+
+    dataset: str
+    task: str
+    vocabulary: Vocabulary  #: the labels the text may name (the tuning subset)
+    full_vocabulary: Vocabulary  #: the task's whole label space (label values index into it)
+    clips: list[Clip]
+    label_text: LabelText
+    video_ids: tuple[str, ...]
+    split_hash: str  #: hash of the tuning videos (train) against the fold's held-out videos
+    read_clip: Any = field(repr=False, default=None)  #: Callable[[Clip, int], np.ndarray]
+    seed: int = 0
+    meta: dict[str, Any] = field(default_factory=dict)
+
+
+class Encoder(abc.ABC):
+    """A frame (or clip) feature extractor, optionally with a tuning phase.
+
+    The core decodes, resizes, centre-crops and normalises frames with :attr:`spec`, then calls
+    :meth:`encode` on batches. Plugins import torch and build models in ``__init__``, never at
+    plugin-list time.
+    """
+
+    spec: EncoderSpec
+
+    @abc.abstractmethod
+    def encode(self, batch: torch.Tensor) -> torch.Tensor:
+        """Map a normalised float batch to ``(N, spec.feature_dim)`` features.
+
+        Must be deterministic in eval mode and independent of how frames are batched.
+        """
+
+    @abc.abstractmethod
+    def config(self) -> dict[str, Any]:
+        """Every option that changes the features, as JSON-able values (it keys the cache)."""
+
+    @property
+    def module(self) -> torch.nn.Module:
+        """The torch module that :meth:`encode` runs (moved to devices, switched to eval)."""
+        raise NotImplementedError
+
+    def weights_sha256(self) -> str:
+        """sha256 of the weights file, or a stable description for random/tagged weights."""
+        return hashlib.sha256(self.spec.weights.encode()).hexdigest()
+
+    # ---- tuning (only for ``spec.tuning != "none"``) -------------------------------------
+
+    def tune(self, data: TuningData, workdir: Path, *, device: str = "cpu",
+             progress: Any = None) -> dict[str, Any]:
+        """Train on ``data``, checkpointing into ``workdir`` each epoch so that a killed run
+        resumes there. Returns training statistics (losses, steps). Afterwards the encoder
+        encodes with the tuned weights."""
+        raise NotImplementedError(f"{self.spec.name} has no tuning phase")
+
+    def save_tuned(self, path: Path) -> None:
+        """Write the tuned weights that :meth:`encode` uses to ``path``."""
+        raise NotImplementedError
+
+    def load_tuned(self, path: Path) -> None:
+        """Load weights written by :meth:`save_tuned`."""
+        raise NotImplementedError
+
+
+# --------------------------------------------------------------------------------------------
+# Head
+# --------------------------------------------------------------------------------------------
+
+
+class Head(abc.ABC):
+    """A temporal model trained on frozen per-frame features of one fold.
+
+    Built-in heads are also ``torch.nn.Module`` subclasses. Training uses a fixed number of
+    epochs: a head must never select a model on the test videos.
+    """
+
+    @abc.abstractmethod
+    def fit(self, features: Sequence[np.ndarray], labels: Sequence[np.ndarray], *,
+            seed: int = 0, device: str = "cpu", progress: Any = None) -> dict[str, Any]:
+        """Train on ``(T_i, D)`` features with ``(T_i,)`` labels in ``0..num_classes-1``.
+        Deterministic on the CPU for a given seed. Returns training statistics."""
+
+    @abc.abstractmethod
+    def predict(self, features: Sequence[np.ndarray], *, device: str = "cpu") -> list[np.ndarray]:
+        """One ``(T_i,)`` int64 prediction per input, exactly as long as its features."""
+
+    @abc.abstractmethod
+    def save(self, path: Path) -> None:
+        """Write the trained state to ``path``."""
+
+    @abc.abstractmethod
+    def load(self, path: Path) -> None:
+        """Restore a state written by :meth:`save`."""
+
+    def config(self) -> dict[str, Any]:
+        """Hyper-parameters that key the fit stage."""
+        return dict(getattr(self, "_config", {}))
+
+
+# --------------------------------------------------------------------------------------------
+# Protocol
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class TuningPlan:
+    """What the encoder is tuned on for one fold."""
+
+    task: str
+    video_ids: tuple[str, ...]
+    gestures: tuple[str, ...] | None  #: ``None``: every gesture of the task
+    label_text: LabelText = "description"
+    held_out: tuple[str, ...] = ()  #: the fold's test videos; recorded to prove no leakage
+
+    @property
+    def split_hash(self) -> str:
+        return split_hash(self.task, self.video_ids, self.held_out)
+
+
+@dataclass(frozen=True)
+class FoldPlan:
+    """One fold of one protocol: tuning data (``None`` = untuned) and head train/test videos."""
+
+    name: str  #: e.g. ``Suturing/B``
+    task: str  #: the task the head is trained and tested on
+    fold: Fold
+    tuning: TuningPlan | None
+    unseen: tuple[str, ...] = ()  #: gestures of the task absent from tuning (zero-shot)
+    axes: Mapping[str, Any] = field(default_factory=dict)
+
+
+class Protocol(abc.ABC):
+    """Says, per fold, what the encoder is tuned on and what the head is trained and tested on."""
+
+    #: axis names this protocol accepts in a suite's ``grid`` / options
+    axes: tuple[str, ...] = ()
+
+    @abc.abstractmethod
+    def plan(self, dataset: Dataset, *, tasks: Sequence[str], folds: Sequence[str] | None,
+             tunes: bool, options: Mapping[str, Any]) -> list[FoldPlan]:
+        """Expand into fold plans. ``tunes`` is whether the encoder has a tuning phase;
+        ``options`` holds the axis values of one grid cell. Test videos of a fold must never
+        appear in its tuning plan."""
+
+    def config(self) -> dict[str, Any]:
+        return {"name": getattr(self, "name", type(self).__name__)}
+
+
+def iter_batches(items: Sequence[Any], size: int) -> Iterator[Sequence[Any]]:
+    """Consecutive slices of ``items`` of at most ``size`` elements."""
+    for i in range(0, len(items), size):
+        yield items[i:i + size]

@@ -1,0 +1,1 @@
+"""Built-in gesturebench plugin (being written)."""
