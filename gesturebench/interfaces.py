@@ -157,6 +157,9 @@ class Dataset(abc.ABC):
     name: str = ""
     #: True for generated data; results carry it so reports can mark synthetic numbers.
     synthetic: bool = False
+    #: What the head does with :data:`UNLABELED` frames: ``drop`` them (the paper) or treat
+    #: them as one extra ``class`` appended after the vocabulary.
+    unlabeled: str = "drop"
 
     @property
     @abc.abstractmethod
@@ -270,6 +273,13 @@ class Encoder(abc.ABC):
     """
 
     spec: EncoderSpec
+
+    @classmethod
+    def tuning_mode(cls, options: Mapping[str, Any]) -> str | None:
+        """The tuning phase (``none``, ``bridge-prompt``, ``supervised``) that ``options``
+        select, answered without building the model so that a plan needs no weights.
+        ``None`` means unknown: the runner then builds the encoder and reads ``spec.tuning``."""
+        return None
 
     @abc.abstractmethod
     def encode(self, batch: torch.Tensor) -> torch.Tensor:

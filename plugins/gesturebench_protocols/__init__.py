@@ -1,1 +1,17 @@
-"""Built-in gesturebench plugin (being written)."""
+"""Built-in protocols: within-task, zero-shot and cross-task (paper Tables 1–5, 7)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from gesturebench.hookspecs import hookimpl
+
+
+@hookimpl
+def gesturebench_register_protocols(register: Any) -> None:
+    register("within-task", "gesturebench_protocols.protocols:WithinTask",
+             summary="tune and evaluate on the same task, LOUO folds (or the fixed split)")
+    register("zero-shot", "gesturebench_protocols.protocols:ZeroShot",
+             summary="tune on a gesture subset; the head sees every gesture")
+    register("cross-task", "gesturebench_protocols.protocols:CrossTask",
+             summary="tune on task A, train and test the head on task B, same fold users")

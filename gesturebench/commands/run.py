@@ -1,0 +1,64 @@
+"""``gesturebench run SUITE``: plan, execute, write one result.json per cell."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+
+from rich.console import Console
+
+from gesturebench.cache import Cache
+from gesturebench.errors import GestureBenchError
+from gesturebench.runner import plan_suite, print_plan, run_plan
+
+
+def _kv(text: str) -> tuple[str, object]:
+    key, sep, value = text.partition("=")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    try:
+        return key, json.loads(value)
+    except ValueError:
+        return key, value
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("run", help="run a suite (plan → tune → extract → fit → score)")
+    p.add_argument("suite", help="suite YAML file, e.g. suites/demo.yaml")
+    p.add_argument("--out", type=Path, help="run directory (default: runs/<suite name>)")
+    p.add_argument("--dry-run", action="store_true", help="print the plan and exit")
+    p.add_argument("--only", metavar="PATTERN", help="run only cells matching this glob")
+    p.add_argument("--executor", help="local or slurm (default: the suite's, else local)")
+    p.add_argument("--executor-option", action="append", type=_kv, default=[], metavar="K=V",
+                   help="executor option, e.g. partition=gpu, gpus=2, time=240, mem=64")
+    p.add_argument("--device", choices=("auto", "cpu", "cuda"), default=None,
+                   help="where models run (default: the suite's, else auto)")
+    p.add_argument("--cache", type=Path, help="cache directory (default: $GESTUREBENCH_CACHE "
+                   "or ~/.cache/gesturebench)")
+    p.add_argument("--json", action="store_true", help="with --dry-run: print the plan as JSON")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    suite, plan = plan_suite(args.suite, dry_run=args.dry_run, only=args.only)
+    if args.only and not plan.cells:
+        raise GestureBenchError(f"--only {args.only!r} matches no cell")
+    cache = Cache(args.cache)
+    device = args.device or suite.config.device
+    console = Console()
+    if args.dry_run:
+        if args.json:
+            from gesturebench.stages.plan import describe
+
+            print(json.dumps(describe(plan, cache, device), indent=2))
+        else:
+            print_plan(plan, cache, device, console)
+        return 0
+    run_dir = args.out or Path("runs") / suite.config.name
+    progress = not args.no_progress and not os.environ.get("GESTUREBENCH_NO_PROGRESS")
+    return run_plan(plan, run_dir=run_dir, cache=cache, device=device,
+                    executor=args.executor, executor_options=dict(args.executor_option),
+                    console=console, progress=progress)

@@ -1,0 +1,228 @@
+"""What each stage kind does. A stage reads its inputs from the cache and writes one entry.
+
+Workers are created from plain data (paths and strings) so an executor can ship them to
+another process or a Slurm job; the datasets and plugin objects are opened lazily there.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from gesturebench import create_dataset, create_encoder, create_head, metrics
+from gesturebench.cache import Cache, content_key
+from gesturebench.errors import GestureBenchError
+from gesturebench.interfaces import UNLABELED, Dataset, TuningPlan, Vocabulary
+from gesturebench.stages.plan import CACHE_KIND, Stage
+
+
+def resolve_device(device: str) -> str:
+    if device != "auto":
+        if device == "cuda":
+            import torch
+
+            if not torch.cuda.is_available():
+                raise GestureBenchError("--device cuda: no CUDA device is available")
+        return device
+    import torch
+
+    return "cuda" if torch.cuda.is_available() else "cpu"
+
+
+def head_labels(labels: np.ndarray, policy: str, n_classes: int) -> np.ndarray:
+    """Unlabeled frames become one extra class under ``class``; ``drop`` is handled by masks."""
+    if policy == "class":
+        return np.where(labels == UNLABELED, n_classes, labels)
+    return labels
+
+
+@dataclass
+class StageWorker:
+    """Runs stages by kind; picklable (paths and strings only) for out-of-process executors."""
+
+    cache_root: str
+    device: str = "cpu"
+    show_progress: bool = True
+    _datasets: dict[str, Dataset] = field(default_factory=dict, repr=False)
+    progress: Any = field(default=None, repr=False)
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {"cache_root": self.cache_root, "device": self.device,
+                "show_progress": False, "_datasets": {}, "progress": None}
+
+    @property
+    def cache(self) -> Cache:
+        return Cache(self.cache_root)
+
+    def dataset(self, cfg: dict[str, Any]) -> Dataset:
+        key = content_key(cfg)
+        if key not in self._datasets:
+            options = {k: v for k, v in cfg.items() if k not in ("name", "root", "tasks")}
+            if cfg.get("tasks") is not None:
+                options["tasks"] = cfg["tasks"]
+            self._datasets[key] = create_dataset(cfg["name"], root=cfg["root"], **options)
+        return self._datasets[key]
+
+    def __call__(self, stage: Stage) -> None:
+        cache = self.cache
+        if cache.get(CACHE_KIND[stage.kind], stage.id) is not None:
+            return
+        getattr(self, f"_{stage.kind}")(stage, cache)
+
+    # ---- stages ------------------------------------------------------------------------
+
+    def _encoder(self, payload: dict[str, Any]) -> Any:
+        entry = dict(payload["encoder"])
+        name = entry.pop("name")
+        entry.pop("label", None)
+        return create_encoder(name, **entry)
+
+    def _tune(self, stage: Stage, cache: Cache) -> None:
+        from gesturebench.data.clips import make_tuning_data
+
+        p = stage.payload
+        t0 = time.perf_counter()
+        dataset = self.dataset(p["dataset"])
+        plan = TuningPlan(task=p["task"], video_ids=tuple(p["video_ids"]),
+                          gestures=tuple(p["gestures"]) if p["gestures"] else None,
+                          label_text=p["label_text"], held_out=tuple(p["held_out"]))
+        leaked = set(plan.video_ids) & set(plan.held_out)
+        if leaked:
+            raise GestureBenchError(f"tuning set contains held-out videos: {sorted(leaked)}")
+        encoder = self._encoder(p)
+        data = make_tuning_data(dataset, plan, size=encoder.spec.input_size, seed=p["seed"])
+        workdir = cache.root / "work" / "tune" / stage.id
+        stats = encoder.tune(data, workdir, device=self.device, progress=self.progress) or {}
+        users = sorted({dataset.video(v).user for v in plan.video_ids})
+        meta = {"stats": stats, "split_hash": plan.split_hash, "video_ids": list(plan.video_ids),
+                "held_out": list(plan.held_out), "users": users, "gestures": p["gestures"],
+                "label_text": p["label_text"], "n_clips": len(data.clips),
+                "seconds": time.perf_counter() - t0}
+        with cache.writer("tuned", stage.id, meta) as d:
+            encoder.save_tuned(d / "weights.pt")
+
+    def _extract(self, stage: Stage, cache: Cache) -> None:
+        from gesturebench.stages.extract import extract_video
+
+        p = stage.payload
+        t0 = time.perf_counter()
+        dataset = self.dataset(p["dataset"])
+        todo = [v for v in p["videos"] if not cache.exists("features", p["features"][v])]
+        encoder = None
+        if todo:
+            encoder = self._encoder(p)
+            if p["tune"]:
+                entry = cache.get("tuned", p["tune"])
+                if entry is None:
+                    raise GestureBenchError(f"tuned weights {p['tune'][:12]} are missing")
+                encoder.load_tuned(entry / "weights.pt")
+        ex = p["extract"]
+        for vid in todo:
+            video = dataset.video(vid)
+            array = extract_video(encoder, video, stride=ex["stride"], batch_size=ex["batch_size"],
+                                  device=self.device, precision=ex["precision"],
+                                  progress=self.progress)
+            cache.put_array("features", p["features"][vid], array,
+                            {"video": vid, "encoder_key": p["encoder_key"],
+                             "stride": ex["stride"], "shape": list(array.shape)})
+        with cache.writer("extracted", stage.id, {"videos": p["features"], "computed": len(todo),
+                                                   "seconds": time.perf_counter() - t0}):
+            pass
+
+    def _load(self, cache: Cache, dataset: Dataset, keys: dict[str, str], stride: int,
+              n_classes: int) -> tuple[list[np.ndarray], list[np.ndarray], list[str]]:
+        feats, labels, ids = [], [], []
+        for vid, key in keys.items():
+            array = cache.get_array("features", key)
+            if array is None:
+                raise GestureBenchError(f"features of {vid} ({key[:12]}) are missing or damaged")
+            y = dataset.labels(dataset.video(vid))[::stride]
+            if len(y) != len(array):
+                raise GestureBenchError(f"{vid}: {len(array)} features for {len(y)} labels")
+            y = head_labels(y, dataset.unlabeled, n_classes)
+            keep = y != UNLABELED
+            if not keep.any():
+                continue
+            feats.append(np.asarray(array[keep], dtype=np.float32))
+            labels.append(y[keep].astype(np.int64))
+            ids.append(vid)
+        return feats, labels, ids
+
+    def _head(self, payload: dict[str, Any], in_dim: int, n_classes: int) -> Any:
+        cfg = dict(payload["head"])
+        return create_head(cfg.pop("name"), in_dim=in_dim, num_classes=n_classes, **cfg)
+
+    @staticmethod
+    def _n_classes(dataset: Dataset, task: str) -> tuple[Vocabulary, int]:
+        vocab = dataset.vocabulary(task)
+        return vocab, len(vocab) + (1 if dataset.unlabeled == "class" else 0)
+
+    def _fit(self, stage: Stage, cache: Cache) -> None:
+        p = stage.payload
+        t0 = time.perf_counter()
+        dataset = self.dataset(p["dataset"])
+        _, n_classes = self._n_classes(dataset, p["task"])
+        feats, labels, ids = self._load(cache, dataset, p["features"], p["stride"],
+                                        len(dataset.vocabulary(p["task"])))
+        if not feats:
+            raise GestureBenchError(f"{stage.label}: no labelled training frames")
+        head = self._head(p, feats[0].shape[1], n_classes)
+        stats = head.fit(feats, labels, seed=p["seed"], device=self.device,
+                         progress=self.progress) or {}
+        meta = {"stats": stats, "train": ids, "in_dim": int(feats[0].shape[1]),
+                "num_classes": n_classes, "seconds": time.perf_counter() - t0}
+        with cache.writer("heads", stage.id, meta) as d:
+            head.save(d / "head.pt")
+
+    def _score(self, stage: Stage, cache: Cache) -> None:
+        p = stage.payload
+        t0 = time.perf_counter()
+        dataset = self.dataset(p["dataset"])
+        vocab, n_classes = self._n_classes(dataset, p["task"])
+        fit_entry = cache.get("heads", p["fit"])
+        if fit_entry is None:
+            raise GestureBenchError(f"head {p['fit'][:12]} is missing")
+        fit_meta = json.loads((fit_entry / "manifest.json").read_text())["meta"]
+        feats, labels, ids = self._load(cache, dataset, p["features"], p["stride"], len(vocab))
+        if not feats:
+            raise GestureBenchError(f"{stage.label}: no labelled test frames")
+        head = self._head(p, fit_meta["in_dim"], n_classes)
+        head.load(fit_entry / "head.pt")
+        preds = head.predict(feats, device=self.device)
+        names = list(vocab.ids) + (["unlabeled"] if n_classes > len(vocab) else [])
+        doc = {"pooled": metrics.score(preds, labels, pooling="pooled"),
+               "per_video": metrics.score(preds, labels, pooling="per_video"),
+               "per_gesture_f1@10": {names[c]: v for c, v in
+                                     metrics.per_class_f1(preds, labels, k=0.10).items()},
+               "videos": ids, "seconds": time.perf_counter() - t0}
+        with cache.writer("scores", stage.id, doc) as d:
+            np.savez_compressed(d / "predictions.npz",
+                                **{vid: pr.astype(np.int16) for vid, pr in zip(ids, preds,
+                                                                               strict=True)})
+            (d / "metrics.json").write_text(json.dumps(doc, indent=2))
+
+
+def stage_seconds(cache: Cache, stage_kind: str, key: str | None) -> float:
+    if not key or not cache.exists(CACHE_KIND[stage_kind], key):
+        return 0.0
+    return float(cache.meta(CACHE_KIND[stage_kind], key).get("seconds", 0.0))
+
+
+def read_score(cache: Cache, key: str) -> dict[str, Any] | None:
+    entry = cache.get("scores", key)
+    if entry is None:
+        return None
+    return json.loads((entry / "metrics.json").read_text())
+
+
+def tuned_meta(cache: Cache, key: str | None) -> dict[str, Any] | None:
+    if not key or not cache.exists("tuned", key):
+        return None
+    return cache.meta("tuned", key)
+
+
+__all__ = ["StageWorker", "read_score", "resolve_device", "stage_seconds", "tuned_meta"]
