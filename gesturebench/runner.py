@@ -175,7 +175,8 @@ def run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str = "auto",
                 "cells": [{"name": c.name, "status": statuses[c.name],
                            "result": str(result_path(run_dir, c.doc).relative_to(run_dir))}
                           for c in plan.cells],
-                "failed_stages": failed_stages}
+                "failed_stages": failed_stages,
+                "executed_stages": list(worker.executed) if name == "local" else None}
     atomic_write_json(run_dir / MANIFEST, manifest)
     _print_summary(plan, cache, statuses, console)
     n_bad = sum(1 for s in statuses.values() if s != "ok")

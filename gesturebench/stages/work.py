@@ -49,10 +49,11 @@ class StageWorker:
     show_progress: bool = True
     _datasets: dict[str, Dataset] = field(default_factory=dict, repr=False)
     progress: Any = field(default=None, repr=False)
+    executed: list[str] = field(default_factory=list, repr=False)  #: stages computed here
 
     def __getstate__(self) -> dict[str, Any]:
         return {"cache_root": self.cache_root, "device": self.device,
-                "show_progress": False, "_datasets": {}, "progress": None}
+                "show_progress": False, "_datasets": {}, "progress": None, "executed": []}
 
     @property
     def cache(self) -> Cache:
@@ -67,11 +68,14 @@ class StageWorker:
             self._datasets[key] = create_dataset(cfg["name"], root=cfg["root"], **options)
         return self._datasets[key]
 
-    def __call__(self, stage: Stage) -> None:
+    def __call__(self, stage: Stage) -> bool:
+        """Run ``stage`` unless its entry is cached; True when it was computed."""
         cache = self.cache
         if cache.get(CACHE_KIND[stage.kind], stage.id) is not None:
-            return
+            return False
         getattr(self, f"_{stage.kind}")(stage, cache)
+        self.executed.append(stage.id)
+        return True
 
     # ---- stages ------------------------------------------------------------------------
 

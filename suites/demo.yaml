@@ -1,0 +1,53 @@
+# The paper's structure, small: every protocol and axis of suites/paper.yaml on generated
+# JIGSAWS-layout data, tiny random-weight encoders, two LOUO folds and a few epochs, so that it
+# runs end to end on 2 CPU cores in minutes. Its numbers are marked synthetic: they exercise
+# every code path; they do not reproduce the paper.
+#
+#   gesturebench run suites/demo.yaml && gesturebench report runs/demo
+name: demo
+description: every code path of the paper suite, on synthetic data (numbers are synthetic)
+dataset: {name: synthetic, root: auto, seed: 0, tasks: [Knot_Tying, Suturing]}
+folds: [B, C]
+seeds: [0]
+head: {name: mstcn++, epochs: 15, num_f_maps: 32}
+extract: {stride: 2, batch_size: 64}
+device: auto
+
+experiments:
+  - name: table1-jigsaws-encoders
+    table: "1"
+    protocol: within-task
+    encoders:
+      - {name: resnet3d, weights: random, preset: tiny, tuning: supervised, epochs: 1,
+         temporal: repeat, label: 3DResNet}
+      - {name: i3d-r50, weights: random, preset: tiny, tuning: supervised, epochs: 1,
+         temporal: single, label: I3D}
+      - {name: clip-vit-b16, weights: random, preset: tiny, label: CLIP-ViT}
+      - {name: clip-rn50, weights: random, preset: tiny, label: CLIP-ResNet50}
+      - {name: bridge-prompt-rn50, weights: random, preset: tiny, epochs: 2, batch_size: 8,
+         label: BP-ResNet50}
+      - {name: bridge-prompt-vit-b16, weights: random, preset: tiny, epochs: 2, batch_size: 8,
+         label: BP-ViT}
+
+  - name: table3-no-gestures
+    table: "3"
+    protocol: zero-shot
+    encoders: [{name: clip-vit-b16, weights: random, preset: tiny, label: CLIP-ViT}]
+    grid: {gestures: [none]}
+  - name: table3-gesture-subsets
+    table: "3"
+    protocol: zero-shot
+    encoders: [{name: bridge-prompt-vit-b16, weights: random, preset: tiny, epochs: 2,
+                batch_size: 8, label: BP-ViT}]
+    grid: {gestures: [G1-G5, G1-G10], label_text: [description, index]}
+  - name: table3-all-gestures
+    table: "3"
+    protocol: zero-shot
+    encoders: [{name: bridge-prompt-vit-b16, weights: random, preset: tiny, epochs: 2,
+                batch_size: 8, label: BP-ViT}]
+    grid: {gestures: [all]}
+  - name: table3-cross-task
+    table: "3"
+    protocol: cross-task
+    encoders: [{name: bridge-prompt-vit-b16, weights: random, preset: tiny, epochs: 2,
+                batch_size: 8, label: BP-ViT}]

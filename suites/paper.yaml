@@ -1,0 +1,96 @@
+# Every experiment of Rao et al., "Zero-shot Prompt-based Video Encoder for Surgical Gesture
+# Recognition", with the paper's hyper-parameters. Tables are numbered as in the compiled paper.
+#
+#   export JIGSAWS_ROOT=/data/JIGSAWS RARP45_ROOT=/data/RARP-45
+#   gesturebench run suites/paper.yaml --dry-run     # the plan; works without data or weights
+#   gesturebench run suites/paper.yaml --executor slurm --executor-option partition=gpu
+#
+# Deviations from the paper's code are named options (DESIGN.md): each fold tunes its encoder
+# on that fold's training users only (`tuning_users: paper` reproduces the code's leak), and
+# the supervised I3D / 3D-ResNet baselines are fine-tuned per fold, on training users only.
+name: paper
+description: Rao et al. — every table, real data and real weights
+dataset: {name: jigsaws, root: "${JIGSAWS_ROOT}", tasks: [Knot_Tying, Suturing], capture: 1,
+          unlabeled: drop}
+folds: all                        # LOUO: users B–I for JIGSAWS; the fixed split for RARP-45
+seeds: [0]
+head: {name: mstcn++, epochs: 100, lr: 0.0005, batch_size: 1}
+extract: {stride: 1, batch_size: 256, precision: auto}
+device: auto
+
+experiments:
+  # Table 1: JIGSAWS Knot Tying and Suturing, within-task, per encoder.
+  - name: table1-jigsaws-encoders
+    table: "1"
+    protocol: within-task
+    encoders:
+      - {name: resnet3d, weights: kinetics400, tuning: supervised, temporal: repeat, label: 3DResNet}
+      - {name: i3d-r50, weights: kinetics400, tuning: supervised, temporal: single, label: I3D}
+      - {name: clip-vit-b16, weights: openai, feature: pre_proj, label: CLIP-ViT}
+      - {name: clip-rn50, weights: openai, label: CLIP-ResNet50}
+      - {name: bridge-prompt-rn50, weights: openai, epochs: 50, batch_size: 12, label: BP-ResNet50}
+      - {name: bridge-prompt-vit-b16, weights: openai, feature: pre_proj, epochs: 50,
+         batch_size: 12, label: BP-ViT}
+
+  # Table 2: RARP-45, fixed split (the official test folder), per encoder.
+  - name: table2-rarp45-encoders
+    table: "2"
+    protocol: within-task
+    dataset: {name: rarp45, root: "${RARP45_ROOT}", unlabeled: drop}
+    encoders:
+      - {name: resnet3d, weights: kinetics400, tuning: supervised, temporal: repeat, label: 3DResNet}
+      - {name: i3d-r50, weights: kinetics400, tuning: supervised, temporal: single, label: I3D}
+      - {name: clip-vit-b16, weights: openai, feature: pre_proj, label: CLIP-ViT}
+      - {name: clip-rn50, weights: openai, label: CLIP-ResNet50}
+      - {name: bridge-prompt-vit-b16, weights: openai, feature: pre_proj, epochs: 50,
+         batch_size: 12, label: BP-ViT}
+
+  # Table 3 (above the double line) and Table 5: JIGSAWS zero-shot. "No gestures" is untuned
+  # CLIP; the subsets tune on G1–G5 or G1–G10 only, with descriptions or "Gesture k" indices.
+  # "No gestures" is the untuned image tower: the same extraction as Table 1's CLIP-ViT.
+  - name: table3-no-gestures
+    table: "3"
+    protocol: zero-shot
+    encoders: [{name: clip-vit-b16, weights: openai, feature: pre_proj, label: CLIP-ViT}]
+    grid: {gestures: [none]}
+  - name: table3-gesture-subsets
+    table: "3"
+    protocol: zero-shot
+    encoders: [{name: bridge-prompt-vit-b16, weights: openai, feature: pre_proj, epochs: 50,
+                batch_size: 12, label: BP-ViT}]
+    grid: {gestures: [G1-G5, G1-G10], label_text: [description, index]}
+  - name: table3-all-gestures
+    table: "3"
+    protocol: zero-shot
+    encoders: [{name: bridge-prompt-vit-b16, weights: openai, feature: pre_proj, epochs: 50,
+                batch_size: 12, label: BP-ViT}]
+    grid: {gestures: [all]}
+  # Table 3 (below the double line): tuned on Knot Tying, head on Suturing, and vice versa.
+  - name: table3-cross-task
+    table: "3"
+    protocol: cross-task
+    encoders: [{name: bridge-prompt-vit-b16, weights: openai, feature: pre_proj, epochs: 50,
+                batch_size: 12, label: BP-ViT}]
+
+  # Table 4 and Table 7: RARP-45 zero-shot (G1–G3, G1–G6; descriptions and indices), plus the
+  # untuned and all-gesture rows that Table 7 lists.
+  - name: table4-rarp45-zero-shot
+    table: "4"
+    protocol: zero-shot
+    dataset: {name: rarp45, root: "${RARP45_ROOT}", unlabeled: drop}
+    encoders: [{name: bridge-prompt-vit-b16, weights: openai, feature: pre_proj, epochs: 50,
+                batch_size: 12, label: BP-ViT}]
+    grid: {gestures: [G1-G3, G1-G6], label_text: [description, index]}
+  - name: table4-rarp45-reference
+    table: "4"
+    protocol: zero-shot
+    dataset: {name: rarp45, root: "${RARP45_ROOT}", unlabeled: drop}
+    encoders: [{name: bridge-prompt-vit-b16, weights: openai, feature: pre_proj, epochs: 50,
+                batch_size: 12, label: BP-ViT}]
+    grid: {gestures: [all]}
+  - name: table4-rarp45-no-gestures
+    table: "4"
+    protocol: zero-shot
+    dataset: {name: rarp45, root: "${RARP45_ROOT}", unlabeled: drop}
+    encoders: [{name: clip-vit-b16, weights: openai, feature: pre_proj, label: CLIP-ViT}]
+    grid: {gestures: [none]}

@@ -1,0 +1,139 @@
+"""Suite loading: schema, file:line errors, env vars, grids, and `gesturebench validate`."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from gesturebench.cli import main
+from gesturebench.suite import SuiteError, grid_points, load_suite, parse_gestures
+
+ROOT = Path(__file__).resolve().parents[1]
+
+GOOD = """\
+name: t
+dataset: {name: synthetic, root: auto}
+folds: [B]
+experiments:
+  - name: enc
+    protocol: within-task
+    encoders: [clip-vit-b16, {name: clip-rn50, weights: random}]
+  - name: zs
+    protocol: zero-shot
+    encoders: [bridge-prompt-vit-b16]
+    grid: {gestures: [none, G1-G5], label_text: [description, index]}
+"""
+
+
+def write(tmp_path: Path, text: str) -> Path:
+    p = tmp_path / "suite.yaml"
+    p.write_text(textwrap.dedent(text))
+    return p
+
+
+def test_good_suite_loads_and_expands(tmp_path):
+    suite = load_suite(write(tmp_path, GOOD))
+    assert [e.name for e in suite.config.experiments] == ["enc", "zs"]
+    points = grid_points(suite.config.experiments[1])
+    assert len(points) == 4
+    assert {"gestures": "G1-G5", "label_text": "index"} in points
+
+
+def test_misspelt_encoder_names_file_line_and_suggests(tmp_path):
+    p = write(tmp_path, GOOD.replace("[clip-vit-b16,", "[clip-vit-b61,"))
+    with pytest.raises(SuiteError) as err:
+        load_suite(p)
+    msg = str(err.value)
+    assert msg.startswith(f"{p}:7: experiments[0].encoders[0]: unknown encoder 'clip-vit-b61'")
+    assert "did you mean 'clip-vit-b16'?" in msg
+    assert "\n" not in msg
+
+
+def test_validate_cli_one_line_exit_2_no_traceback(tmp_path):
+    p = write(tmp_path, GOOD.replace("[clip-vit-b16,", "[clip-vit-b61,"))
+    proc = subprocess.run([sys.executable, "-m", "gesturebench", "validate", str(p)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, proc.stderr
+    assert f"{p}:7:" in lines[0] and "did you mean 'clip-vit-b16'" in lines[0]
+    assert "Traceback" not in proc.stderr + proc.stdout
+
+
+def test_validate_ok_exits_0(tmp_path, capsys):
+    assert main(["validate", str(write(tmp_path, GOOD))]) == 0
+    assert "ok" in capsys.readouterr().out
+
+
+def test_unknown_key_is_an_error_with_its_line(tmp_path):
+    p = write(tmp_path, GOOD.replace("folds: [B]", "folds: [B]\nsedes: [0]"))
+    with pytest.raises(SuiteError, match=r"suite.yaml:4: sedes: unknown key 'sedes'"):
+        load_suite(p)
+
+
+def test_unknown_key_inside_an_experiment(tmp_path):
+    p = write(tmp_path, GOOD.replace("    protocol: zero-shot", "    protocl: x\n    protocol: zero-shot"))
+    with pytest.raises(SuiteError, match=r":9: experiments\[1\].protocl: unknown key"):
+        load_suite(p)
+
+
+def test_unknown_protocol_axis(tmp_path):
+    p = write(tmp_path, GOOD.replace("label_text: [description, index]", "label_txt: [index]"))
+    with pytest.raises(SuiteError, match=r":11: experiments\[1\].grid.label_txt: .*label_text"):
+        load_suite(p)
+
+
+def test_bad_gesture_range(tmp_path):
+    p = write(tmp_path, GOOD.replace("G1-G5", "G5-G1"))
+    with pytest.raises(SuiteError, match=r"grid.gestures\[1\]: empty gesture range"):
+        load_suite(p)
+
+
+def test_missing_required_key(tmp_path):
+    p = write(tmp_path, "name: t\nexperiments: []\n")
+    with pytest.raises(SuiteError, match=r"missing required key 'dataset'"):
+        load_suite(p)
+
+
+def test_invalid_yaml_names_the_line(tmp_path):
+    p = write(tmp_path, "name: t\ndataset: {name: x\n")
+    with pytest.raises(SuiteError, match=r"suite.yaml:\d+: invalid YAML"):
+        load_suite(p)
+
+
+def test_duplicate_key(tmp_path):
+    p = write(tmp_path, GOOD.replace("folds: [B]", "folds: [B]\nfolds: [C]"))
+    with pytest.raises(SuiteError, match=r":4: folds: duplicate key"):
+        load_suite(p)
+
+
+def test_env_vars(tmp_path, monkeypatch):
+    text = GOOD.replace("{name: synthetic, root: auto}", '{name: jigsaws, root: "${GB_TEST_ROOT}"}')
+    p = write(tmp_path, text)
+    monkeypatch.delenv("GB_TEST_ROOT", raising=False)
+    with pytest.raises(SuiteError, match=r":2: dataset.root: environment variable GB_TEST_ROOT"):
+        load_suite(p)
+    lenient = load_suite(p, strict_env=False)
+    assert lenient.unresolved_env == [("GB_TEST_ROOT", 2)]
+    monkeypatch.setenv("GB_TEST_ROOT", "/data/J")
+    assert load_suite(p).config.dataset.root == "/data/J"
+
+
+def test_parse_gestures():
+    assert parse_gestures("none") is None and parse_gestures(None) is None
+    assert parse_gestures("all") == "all"
+    assert parse_gestures("G1-G3") == ("G1", "G2", "G3")
+    assert parse_gestures(["G2", "G1-G2"]) == ("G2", "G1")
+    with pytest.raises(ValueError):
+        parse_gestures(["gesture three"])
+
+
+@pytest.mark.parametrize("name", ["paper.yaml", "demo.yaml"])
+def test_shipped_suites_validate(name, monkeypatch):
+    monkeypatch.delenv("JIGSAWS_ROOT", raising=False)
+    monkeypatch.delenv("RARP45_ROOT", raising=False)
+    assert main(["validate", str(ROOT / "suites" / name)]) == 0
