@@ -143,7 +143,10 @@ def tuning_mode(entry: EncoderConfig) -> str:
     if mode is None:
         from gesturebench import create_encoder
 
-        mode = create_encoder(entry.name, **entry.options).spec.tuning
+        try:
+            mode = create_encoder(entry.name, **entry.options).spec.tuning
+        except Exception:  # the extract stage will fail with this error, as a failed cell
+            mode = "none"
     return mode
 
 

@@ -1,0 +1,79 @@
+"""Data-free stand-ins of JIGSAWS and RARP-45 for planning (``run --dry-run`` without data).
+
+They list the standard structure (tasks, users B–I with five trials each, the task grammars,
+RARP-45's 26/10 official split) so that protocols can expand folds and count stages. Their
+videos point nowhere: a catalogue can be planned, never run.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gesturebench.errors import DataError
+from gesturebench.interfaces import Dataset, Fold, Video, Vocabulary
+from gesturebench_jigsaws.base import as_name_list
+from gesturebench_jigsaws.gestures import jigsaws_vocabulary, rarp45_vocabulary
+
+#: gestures that occur in each JIGSAWS task's transcriptions
+TASK_GRAMMARS = {
+    "Suturing": ("G1", "G2", "G3", "G4", "G5", "G6", "G8", "G9", "G10", "G11"),
+    "Knot_Tying": ("G1", "G11", "G12", "G13", "G14", "G15"),
+    "Needle_Passing": ("G1", "G2", "G3", "G4", "G5", "G6", "G8", "G11"),
+}
+USERS = "BCDEFGHI"
+TRIALS = 5
+
+
+class _Catalogue(Dataset):
+    catalogue = True
+
+    def __init__(self, name: str, videos: list[Video], folds: dict[str, list[Fold]],
+                 vocabularies: dict[str, Vocabulary], unlabeled: str) -> None:
+        self.name = name
+        self._videos = sorted(videos, key=lambda v: v.id)
+        self._folds = folds
+        self._vocabularies = vocabularies
+        self.unlabeled = unlabeled
+
+    @property
+    def tasks(self) -> tuple[str, ...]:
+        return tuple(self._folds)
+
+    def videos(self) -> list[Video]:
+        return list(self._videos)
+
+    def labels(self, video: Video) -> np.ndarray:
+        raise DataError(f"{self.name}: planned from the catalogue; no data to read")
+
+    def vocabulary(self, task: str) -> Vocabulary:
+        return self._vocabularies[task]
+
+    def folds(self, task: str, scheme: str | None = None) -> list[Fold]:
+        return list(self._folds[task])
+
+    def config(self) -> dict[str, Any]:
+        return {"name": self.name, "catalogue": True}
+
+
+def jigsaws_catalogue(tasks: Any = None, unlabeled: str = "drop", **_: Any) -> Dataset:
+    wanted = as_name_list(tasks) or list(TASK_GRAMMARS)
+    videos, folds, vocabs = [], {}, {}
+    for task in wanted:
+        vids = [Video(f"{task}_{u}{t:03d}", task, u, f"{t:03d}", Path("/catalogue"), 30.0, 0)
+                for u in USERS for t in range(1, TRIALS + 1)]
+        videos += vids
+        folds[task] = [Fold(u, task, tuple(v.id for v in vids if v.user != u),
+                            tuple(v.id for v in vids if v.user == u)) for u in USERS]
+        vocabs[task] = jigsaws_vocabulary(TASK_GRAMMARS[task])
+    return _Catalogue("jigsaws", videos, folds, vocabs, unlabeled)
+
+
+def rarp45_catalogue(unlabeled: str = "drop", **_: Any) -> Dataset:
+    train = [f"train_{i:02d}" for i in range(1, 27)]
+    test = [f"test_{i:02d}" for i in range(1, 11)]
+    videos = [Video(v, "RARP", v, "1", Path("/catalogue"), 60.0, 0) for v in train + test]
+    folds = {"RARP": [Fold("official", "RARP", tuple(train), tuple(test), scheme="official")]}
+    return _Catalogue("rarp45", videos, folds, {"RARP": rarp45_vocabulary()}, unlabeled)
