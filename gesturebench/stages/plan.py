@@ -10,6 +10,7 @@ ids are derived from names only; such a plan can be counted but not executed.
 from __future__ import annotations
 
 import fnmatch
+import typing
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -139,6 +140,12 @@ def tuning_mode(entry: EncoderConfig) -> str:
     """Ask the encoder class; build the encoder only if the class cannot tell."""
     factory = registry("encoders").get(entry.name).resolve()
     ask = getattr(factory, "tuning_mode", None)
+    if ask is None and not isinstance(factory, type):  # a function: ask the class it returns
+        try:
+            returned = typing.get_type_hints(factory).get("return")
+        except Exception:
+            returned = None
+        ask = getattr(returned, "tuning_mode", None)
     mode = ask(entry.options) if callable(ask) else None
     if mode is None:
         from gesturebench import create_encoder

@@ -14,8 +14,9 @@ import numpy as np
 
 from gesturebench.errors import DataError
 from gesturebench.interfaces import Dataset, Fold, Video, Vocabulary
-from gesturebench_jigsaws.base import as_name_list
-from gesturebench_jigsaws.gestures import jigsaws_vocabulary, rarp45_vocabulary
+
+from .base import as_name_list
+from .gestures import jigsaws_vocabulary, rarp45_vocabulary
 
 #: gestures that occur in each JIGSAWS task's transcriptions
 TASK_GRAMMARS = {
