@@ -61,6 +61,8 @@ class HeadConfig(_Open):
 
 class EncoderConfig(_Open):
     label: str | None = None  #: display name in reports (e.g. ``BP-ViT``)
+    #: tune under ``torchrun --nproc_per_node N`` (multi-GPU DDP, as the paper's two GPUs)
+    torchrun: int | None = Field(None, ge=1)
 
     @property
     def options(self) -> dict[str, Any]:

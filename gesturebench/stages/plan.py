@@ -130,6 +130,8 @@ def encoder_identity(entry: EncoderConfig) -> dict[str, Any]:
     options = entry.options
     ident: dict[str, Any] = {"name": entry.name, "options": options, "plugin": plugin,
                              "plugin_version": host().versions().get(plugin)}
+    if entry.torchrun and entry.torchrun > 1:
+        ident["torchrun"] = entry.torchrun
     weights = options.get("weights")
     if isinstance(weights, str) and Path(weights).expanduser().is_file():
         ident["weights_sha256"] = file_sha256(Path(weights).expanduser())

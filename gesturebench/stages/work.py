@@ -7,6 +7,7 @@ another process or a Slurm job; the datasets and plugin objects are opened lazil
 from __future__ import annotations
 
 import json
+import os
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -82,13 +83,22 @@ class StageWorker:
     def _encoder(self, payload: dict[str, Any]) -> Any:
         entry = dict(payload["encoder"])
         name = entry.pop("name")
-        entry.pop("label", None)
+        for key in ("label", "torchrun"):
+            entry.pop(key, None)
         return create_encoder(name, **entry)
 
     def _tune(self, stage: Stage, cache: Cache) -> None:
         from gesturebench.data.clips import make_tuning_data
 
         p = stage.payload
+        nproc = p["encoder"].get("torchrun") or 1
+        if nproc > 1 and "WORLD_SIZE" not in os.environ:
+            from gesturebench.stages.ddp import launch
+
+            launch(stage, self.cache_root, self.device, nproc)
+            if cache.get("tuned", stage.id) is None:
+                raise GestureBenchError(f"{stage.label}: torchrun finished without weights")
+            return
         t0 = time.perf_counter()
         dataset = self.dataset(p["dataset"])
         plan = TuningPlan(task=p["task"], video_ids=tuple(p["video_ids"]),
@@ -106,6 +116,8 @@ class StageWorker:
                 "held_out": list(plan.held_out), "users": users, "gestures": p["gestures"],
                 "label_text": p["label_text"], "n_clips": len(data.clips),
                 "seconds": time.perf_counter() - t0}
+        if int(os.environ.get("RANK", "0")) != 0:
+            return  # under torchrun only rank 0 writes
         with cache.writer("tuned", stage.id, meta) as d:
             encoder.save_tuned(d / "weights.pt")
 
