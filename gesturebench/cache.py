@@ -24,6 +24,8 @@ from typing import Any
 import numpy as np
 
 CACHE_ENV = "GESTUREBENCH_CACHE"
+_UMASK = os.umask(0)
+os.umask(_UMASK)
 MANIFEST = "manifest.json"
 
 
@@ -72,6 +74,7 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
+        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the usual permissions
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
