@@ -1,0 +1,64 @@
+"""The content-addressed store: keys, atomic entries, checksums, failure leaves nothing."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gesturebench.cache import Cache, atomic_write_json, canonical_json, content_key
+
+
+def test_keys_are_content_hashes_independent_of_order():
+    assert content_key({"a": 1, "b": [1, 2]}) == content_key({"b": [1, 2], "a": 1})
+    assert content_key({"a": 1}) != content_key({"a": 2})
+    assert canonical_json({"p": Path("/x"), "t": (1, 2)}) == '{"p":"/x","t":[1,2]}'
+    with pytest.raises(TypeError):
+        content_key({"f": object()})
+
+
+def test_array_round_trip_and_counters(tmp_path):
+    cache = Cache(tmp_path)
+    key = content_key("x")
+    assert cache.get_array("features", key) is None
+    cache.put_array("features", key, np.arange(6, dtype=np.float16).reshape(3, 2), {"v": 1})
+    out = cache.get_array("features", key)
+    assert out.dtype == np.float16 and out.shape == (3, 2)
+    assert cache.meta("features", key) == {"v": 1}
+    assert cache.stats["features.miss"] == 1 and cache.stats["features.hit"] == 1
+    assert cache.stats["features.write"] == 1
+
+
+def test_damaged_entry_is_detected_and_removed(tmp_path):
+    cache = Cache(tmp_path)
+    key = content_key("y")
+    path = cache.put_array("features", key, np.ones((4, 4), np.float32))
+    raw = bytearray(path.read_bytes())
+    raw[-1] ^= 0xFF
+    path.write_bytes(bytes(raw))
+    assert cache.get_array("features", key) is None
+    assert cache.stats["features.corrupt"] == 1
+    assert not cache.exists("features", key)
+
+
+def test_failed_writer_leaves_nothing(tmp_path):
+    cache = Cache(tmp_path)
+    key = content_key("z")
+    with pytest.raises(RuntimeError), cache.writer("heads", key) as d:
+        (d / "half.pt").write_bytes(b"partial")
+        raise RuntimeError("killed")
+    assert not cache.exists("heads", key)
+    assert not cache.path("heads", key).exists()
+    assert not any((tmp_path / "tmp").iterdir())
+
+
+def test_atomic_write_has_normal_permissions(tmp_path):
+    target = tmp_path / "sub" / "doc.json"
+    atomic_write_json(target, {"a": 1})
+    assert target.read_text().strip() == '{\n  "a": 1\n}'
+    umask = os.umask(0)
+    os.umask(umask)
+    assert target.stat().st_mode & 0o777 == 0o666 & ~umask
+    assert [p.name for p in target.parent.iterdir()] == ["doc.json"]
