@@ -1,0 +1,338 @@
+"""Head training time: gesturebench's MS-TCN++ fit against a naive, reference-style loop.
+
+The naive loop is written in the style of the MS-TCN / MS-TCN++ reference code: batch size 1,
+each step reloads the video's ``(D, T)`` float32 ``.npy`` features and its ground-truth text
+file from disk, maps label names through a dict, builds fresh zero tensors and a mask, moves
+them to the device, syncs on ``loss.item()`` and a training accuracy every step, and saves a
+model + optimiser checkpoint every epoch. It uses the same model, loss, initialisation, shuffle
+order and dropout stream as ``head.fit``, so the two must end with bit-identical weights and the
+same metrics; only the data path differs. Optional variants (bf16 autocast, batches with masks)
+change the arithmetic and are reported with their own metrics.
+
+    .venv/bin/python bench/head.py                      # 30 videos x ~2000 frames x 768-D
+    .venv/bin/python bench/head.py --epochs 1 --videos 6 --frames 500   # a quick look
+
+Figures go to ``bench/figures/head.md`` (with the machine description).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from rich.console import Console
+from rich.table import Table
+
+import gesturebench
+from gesturebench.cache import atomic_write_text
+from gesturebench.metrics import score
+
+FIGURES = Path(__file__).parent / "figures" / "head.md"
+
+
+# --------------------------------------------------------------------------------------------
+# Data: JIGSAWS-like sizes, piecewise-constant gestures, class signal in noisy features
+# --------------------------------------------------------------------------------------------
+
+
+def make_fold(n_videos: int, frames: int, dim: int, classes: int, seed: int
+              ) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    rng = np.random.default_rng(seed)
+    means = rng.normal(size=(classes, dim)).astype(np.float32) * 0.5
+    feats, labels = [], []
+    for _ in range(n_videos):
+        n = int(rng.integers(int(frames * 0.75), int(frames * 1.25)))
+        y: list[int] = []
+        while len(y) < n:
+            c = int(rng.integers(classes))
+            if not y or c != y[-1]:
+                y += [c] * int(rng.integers(30, 300))
+        y_arr = np.asarray(y[:n], dtype=np.int64)
+        noise = rng.normal(size=(n, dim)).astype(np.float32)
+        feats.append((means[y_arr] + noise).astype(np.float16))  # as the extract stage stores
+        labels.append(y_arr)
+    return feats, labels
+
+
+def write_reference_layout(root: Path, feats: list[np.ndarray], labels: list[np.ndarray]
+                           ) -> list[str]:
+    """``features/<vid>.npy`` as (D, T) float32 and ``groundTruth/<vid>.txt`` name per line."""
+    (root / "features").mkdir(parents=True)
+    (root / "groundTruth").mkdir()
+    ids = []
+    for i, (f, y) in enumerate(zip(feats, labels, strict=True)):
+        vid = f"video_{i:03d}"
+        np.save(root / "features" / f"{vid}.npy", np.ascontiguousarray(f.T, dtype=np.float32))
+        (root / "groundTruth" / f"{vid}.txt").write_text("".join(f"G{c + 1}\n" for c in y))
+        ids.append(vid)
+    return ids
+
+
+# --------------------------------------------------------------------------------------------
+# The naive loop (reference style)
+# --------------------------------------------------------------------------------------------
+
+
+def naive_fit(head: Any, root: Path, ids: list[str], seed: int, device: str
+              ) -> dict[str, float]:
+    cfg = head.config()
+    dev = torch.device(device)
+    actions = {f"G{c + 1}": c for c in range(cfg["num_classes"])}
+    rate = cfg["sample_rate"]
+    io_seconds = 0.0
+    started = time.perf_counter()
+    cuda = [dev.index or 0] if dev.type == "cuda" else []
+    with torch.random.fork_rng(devices=cuda):
+        torch.manual_seed(seed)
+        head.reset_parameters()
+        head.to(dev)
+        head.train()
+        optimizer = torch.optim.Adam(head.parameters(), lr=cfg["lr"],
+                                     weight_decay=cfg["weight_decay"])
+        order_rng = torch.Generator().manual_seed(seed)
+        for epoch in range(cfg["epochs"]):
+            order = torch.randperm(len(ids), generator=order_rng).tolist()
+            epoch_loss = correct = total = 0.0
+            for i in order:
+                t0 = time.perf_counter()
+                vid = ids[i]
+                features = np.load(root / "features" / f"{vid}.npy")
+                content = (root / "groundTruth" / f"{vid}.txt").read_text().split("\n")[:-1]
+                classes = np.array([actions[name] for name in content])
+                features, classes = features[:, ::rate], classes[::rate]
+                n = classes.shape[0]
+                batch_input = torch.zeros(1, features.shape[0], n, dtype=torch.float)
+                batch_target = torch.full((1, n), -100, dtype=torch.long)
+                mask = torch.zeros(1, cfg["num_classes"], n, dtype=torch.float)
+                batch_input[0] = torch.from_numpy(features)
+                batch_target[0] = torch.from_numpy(classes)
+                mask[0, :, :n] = 1
+                batch_input, batch_target = batch_input.to(dev), batch_target.to(dev)
+                mask = mask.to(dev)
+                io_seconds += time.perf_counter() - t0
+                optimizer.zero_grad()
+                predictions = head(batch_input)
+                loss = head.loss(predictions, batch_target, mask[:, :1])
+                epoch_loss += loss.item()
+                loss.backward()
+                optimizer.step()
+                predicted = predictions[-1].detach().argmax(dim=1)
+                correct += ((predicted == batch_target).float() * mask[:, 0]).sum().item()
+                total += mask[:, 0].sum().item()
+            t0 = time.perf_counter()
+            torch.save(head.state_dict(), root / f"epoch-{epoch + 1}.model")
+            torch.save(optimizer.state_dict(), root / f"epoch-{epoch + 1}.opt")
+            io_seconds += time.perf_counter() - t0
+    head.eval()
+    return {"seconds": time.perf_counter() - started, "io_seconds": io_seconds}
+
+
+@torch.inference_mode()
+def naive_predict(head: Any, root: Path, ids: list[str], device: str) -> list[np.ndarray]:
+    head.eval()
+    head.to(device)
+    out = []
+    for vid in ids:
+        features = torch.from_numpy(np.load(root / "features" / f"{vid}.npy"))[None]
+        out.append(head(features.to(device))[-1, 0].argmax(dim=0).cpu().numpy())
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Runs
+# --------------------------------------------------------------------------------------------
+
+
+def warm_up(new_head: Any, train: tuple[list[np.ndarray], list[np.ndarray]], device: str,
+            bf16: bool) -> None:
+    """One untimed forward/backward per training length (and precision), so that the oneDNN
+    primitives every run needs are built before any run is timed, not by whichever runs
+    first."""
+    for precision in ("fp32", "bf16") if bf16 else ("fp32",):
+        head = new_head(precision=precision).to(device)
+        for f, y in zip(*train, strict=True):
+            x = torch.from_numpy(np.ascontiguousarray(f.T, dtype=np.float32))[None].to(device)
+            head.loss(head.run(x, None), torch.from_numpy(y)[None].to(device), None).backward()
+
+
+def timed(fn: Any) -> dict[str, float]:
+    """Wall and process-CPU seconds of ``fn()``, plus the data-path seconds it reports."""
+    wall, cpu = time.perf_counter(), time.process_time()
+    result = fn() or {}
+    return {"seconds": time.perf_counter() - wall, "cpu_seconds": time.process_time() - cpu,
+            "io_seconds": float(result.get("io_seconds", 0.0))}
+
+
+def machine() -> str:
+    cpu = platform.processor() or "unknown CPU"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    gpu = (f", GPU {torch.cuda.get_device_name(0)}" if torch.cuda.is_available() else "")
+    return (f"{cpu}, {os.cpu_count()} logical cores, torch {torch.__version__} "
+            f"({torch.get_num_threads()} threads){gpu}, Python {platform.python_version()}")
+
+
+def rounded(metrics: dict[str, float]) -> dict[str, float]:
+    return {k: round(v, 2) for k, v in metrics.items()}
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--videos", type=int, default=30, help="videos in the fold")
+    parser.add_argument("--test-videos", type=int, default=5)
+    parser.add_argument("--frames", type=int, default=2000, help="mean frames per video")
+    parser.add_argument("--dim", type=int, default=768)
+    parser.add_argument("--classes", type=int, default=10)
+    parser.add_argument("--epochs", type=int, default=3)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
+    parser.add_argument("--variants", default="bf16,batch4",
+                        help="extra rows: bf16 (autocast), batch4 (batch size 4 with masks); "
+                             "empty for none")
+    parser.add_argument("--repeats", type=int, default=2,
+                        help="alternating runs of naive and gesturebench fp32 (fastest kept)")
+    parser.add_argument("--threads", type=int, default=None,
+                        help="torch intra-op threads (default: torch's choice); on a shared "
+                             "machine 1 avoids OpenMP spin-wait collapse under oversubscription")
+    parser.add_argument("--out", type=Path, default=FIGURES)
+    args = parser.parse_args(argv)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    console = Console()
+
+    feats, labels = make_fold(args.videos, args.frames, args.dim, args.classes, args.seed)
+    n_train = args.videos - args.test_videos
+    train = (feats[:n_train], labels[:n_train])
+    test = (feats[n_train:], labels[n_train:])
+    options = {"epochs": args.epochs}
+
+    def new_head(**extra: Any) -> Any:
+        return gesturebench.create_head("mstcn++", in_dim=args.dim, num_classes=args.classes,
+                                        **options, **extra)
+
+    warm_up(new_head, train, args.device, "bf16" in args.variants)
+    load_before = os.getloadavg()
+    rows: list[dict[str, Any]] = []
+    with tempfile.TemporaryDirectory(prefix="gesturebench-head-bench-") as tmp:
+        root = Path(tmp)
+        ids = write_reference_layout(root, feats, labels)
+        naive_runs, ours_runs = [], []
+        # naive and ours alternate, each `repeats` times; the fastest run of each is reported
+        # (the machine is shared: the minimum is the least disturbed measurement).
+        for repeat in range(args.repeats):
+            console.print(f"[{repeat + 1}/{args.repeats}] naive loop: {n_train} videos x "
+                          f"{args.epochs} epochs, batch 1 ...")
+            naive = new_head()
+            timing = timed(lambda h=naive: naive_fit(h, root, ids[:n_train], args.seed,
+                                                     args.device))
+            naive_runs.append((timing, naive))
+            console.print(f"[{repeat + 1}/{args.repeats}] gesturebench fit, batch 1, fp32 ...")
+            head = new_head()
+            ours_runs.append((timed(lambda h=head: h.fit(*train, seed=args.seed,
+                                                         device=args.device)), head))
+        timing, naive = min(naive_runs, key=lambda r: r[0]["seconds"])
+        preds = [p[: len(y)] for p, y in zip(naive_predict(naive, root, ids[n_train:],
+                                                           args.device), test[1], strict=True)]
+        naive_state = {k: v.detach().cpu().clone() for k, v in naive.state_dict().items()}
+        rows.append({"variant": "naive (reference style), batch 1, fp32", **timing,
+                     "metrics": score(preds, test[1]), "same_weights": "—",
+                     "runs": [r[0]["seconds"] for r in naive_runs]})
+
+    def add_row(label: str, timing: dict[str, float], head: Any) -> None:
+        preds = head.predict(test[0], device=args.device)
+        state = head.state_dict()
+        same = all(torch.equal(state[k].cpu(), naive_state[k]) for k in naive_state)
+        rows.append({"variant": label, **timing, "io_seconds": 0.0,
+                     "metrics": score(preds, test[1]), "same_weights": "yes" if same else "no",
+                     "runs": [timing["seconds"]]})
+
+    timing, head = min(ours_runs, key=lambda r: r[0]["seconds"])
+    add_row("gesturebench fit, batch 1, fp32", timing, head)
+    rows[-1]["runs"] = [r[0]["seconds"] for r in ours_runs]
+    extra = {v.strip() for v in args.variants.split(",") if v.strip()}
+    variants: list[tuple[str, dict[str, Any]]] = []
+    if "bf16" in extra:
+        variants.append(("gesturebench fit, batch 1, bf16 autocast", {"precision": "bf16"}))
+    if "batch4" in extra:
+        variants.append(("gesturebench fit, batch 4 + masks, fp32", {"batch_size": 4}))
+    for label, extra_options in variants:
+        console.print(f"{label} ...")
+        head = new_head(**extra_options)
+        add_row(label, timed(lambda h=head: h.fit(*train, seed=args.seed,
+                                                  device=args.device)), head)
+    load_after = os.getloadavg()
+
+    base, base_cpu = rows[0]["seconds"], rows[0]["cpu_seconds"]
+    header = ["variant", "fit wall s (runs)", "s/epoch", "CPU s", "data path s",
+              "speed-up wall", "speed-up CPU", "Acc", "Edit", "F1@10 / 25 / 50",
+              "weights = naive"]
+    table = Table(title="MS-TCN++ fit, one fold")
+    for col in header:
+        table.add_column(col)
+    lines = ["| " + " | ".join(header) + " |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|---|"]
+    for row in rows:
+        m = rounded(row["metrics"])
+        runs = ", ".join(f"{r:.1f}" for r in row["runs"])
+        cells = [row["variant"], f"{row['seconds']:.1f} ({runs})",
+                 f"{row['seconds'] / args.epochs:.1f}", f"{row['cpu_seconds']:.1f}",
+                 f"{row['io_seconds']:.2f}", f"{base / row['seconds']:.2f}x",
+                 f"{base_cpu / row['cpu_seconds']:.2f}x", f"{m['acc']:.1f}", f"{m['edit']:.1f}",
+                 f"{m['f1@10']:.1f} / {m['f1@25']:.1f} / {m['f1@50']:.1f}",
+                 row["same_weights"]]
+        table.add_row(*cells)
+        lines.append("| " + " | ".join(cells) + " |")
+    console.print(table)
+
+    total_frames = sum(len(y) for y in train[1])
+    naive_io = rows[0]["io_seconds"]
+    same_ratio = base / rows[1]["seconds"]
+    doc = "\n".join([
+        "# MS-TCN++ head: training time against a naive reference-style loop",
+        "",
+        f"Written by `bench/head.py {' '.join(argv if argv is not None else sys.argv[1:])}` "
+        f"on {time.strftime('%Y-%m-%d %H:%M')}.",
+        "",
+        f"- Machine: {machine()}; device `{args.device}`.",
+        f"- Load average (1 min) before/after: {load_before[0]:.1f} / {load_after[0]:.1f} "
+        "(the machine is shared, so absolute times are noisy).",
+        f"- Fold: {n_train} training videos ({total_frames} frames, mean "
+        f"{total_frames // n_train} per video) and {args.test_videos} test videos, "
+        f"{args.dim}-D features, {args.classes} classes; MS-TCN++ defaults (11 PG layers, "
+        f"3 x 10 refinement layers, 64 maps, dropout 0.5, Adam 5e-4), {args.epochs} epochs, "
+        f"seed {args.seed}. Synthetic piecewise-constant labels with class signal in noisy "
+        "features.",
+        "- Metrics: pooled (MS-TCN) over the test videos.",
+        "- *data path*: seconds the naive loop spends loading `.npy` / label files, building "
+        "tensors and saving per-epoch checkpoints; gesturebench converts each video once.",
+        f"- naive and gesturebench fp32 ran alternately {args.repeats} times each (wall times "
+        "of every run in brackets; the fastest is used); the other variants ran once. "
+        "*CPU s* is process CPU time, less sensitive to other users of the machine.",
+        "",
+        *lines,
+        "",
+        f"- The naive loop's data path took {naive_io:.1f} s of its {base:.1f} s "
+        f"({100 * naive_io / base:.0f}%): the most that holding features in memory can save "
+        f"at batch size 1 on this device. Same-arithmetic speed-up: {same_ratio:.2f}x wall; "
+        f"the >= 5x target is {'met' if same_ratio >= 5 else 'not met'} here.",
+        "",
+    ])
+    atomic_write_text(args.out, doc)
+    console.print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,130 @@
+"""``gesturebench report RUN_DIR``: the run's tables (paper layouts or generic) and plots.
+
+Output goes to stdout (a rich table by default) or, with ``--out``, to a file (every table in
+one file; the format follows the extension) or to a directory (one file per table, e.g.
+``table3.tex``). Files are written atomically.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+from rich.console import Console
+
+from gesturebench.cache import atomic_write_text
+from gesturebench.errors import GestureBenchError
+from gesturebench.report import (
+    EXTENSIONS,
+    FORMATS,
+    Result,
+    Table,
+    build_tables,
+    compare,
+    load_results,
+    render,
+    select_tables,
+)
+
+_BY_EXTENSION = {ext: fmt for fmt, ext in EXTENSIONS.items()} | {".latex": "latex",
+                                                                  ".markdown": "markdown"}
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("report", help="tables and plots from a run's result files",
+                       description="The run's tables (the paper's layouts, or one generic table "
+                                   "per experiment) as LaTeX, Markdown, CSV or a terminal table, "
+                                   "and PNG plots. Reads only RUN_DIR/results/**/result.json.")
+    p.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="a run directory (holds results/)")
+    p.add_argument("--format", choices=FORMATS, default=None,
+                   help="output format (default: from --out's extension; terminal on stdout)")
+    p.add_argument("--out", metavar="FILE|DIR",  # a str: Path() would drop a trailing "/"
+                   help="write to FILE (all tables) or to an existing DIR or one ending in / "
+                        "(one file per table)")
+    p.add_argument("--plots", type=Path, metavar="DIR", help="write PNG plots into DIR")
+    p.add_argument("--standalone", action="store_true",
+                   help="LaTeX: a complete document instead of a fragment to \\input")
+    p.add_argument("--pooling", choices=("pooled", "per_video"), default="pooled",
+                   help="metrics pooled over a fold's test videos or averaged per video")
+    p.add_argument("--compare", type=Path, metavar="OTHER_RUN",
+                   help="put OTHER_RUN beside RUN_DIR, with Δ = OTHER − RUN_DIR")
+    p.add_argument("--table", action="append", metavar="ID",
+                   help="only this table: a paper number (3), an id (table3) or an experiment "
+                        "name; repeatable")
+    p.add_argument("--decimals", type=int, default=2, help="decimals shown (default 2)")
+    p.set_defaults(func=run)
+
+
+def _is_dir_target(out: str) -> bool:
+    return Path(out).is_dir() or out.endswith((os.sep, "/"))
+
+
+def _format(args: argparse.Namespace) -> str:
+    if args.format:
+        return args.format
+    if args.out is not None and not _is_dir_target(args.out):
+        fmt = _BY_EXTENSION.get(Path(args.out).suffix.lower())
+        if fmt is None:
+            raise GestureBenchError(f"--out {args.out}: cannot tell the format from the "
+                                    f"extension; add --format ({', '.join(FORMATS)})")
+        return fmt
+    return "latex" if args.out is not None else "terminal"
+
+
+def _run_labels(a: Path, b: Path) -> tuple[str, str]:
+    la, lb = a.resolve().name, b.resolve().name
+    return (la, lb) if la != lb else ("A", "B")
+
+
+def _load(run_dir: Path, err: Console) -> list[Result]:
+    results = load_results(run_dir)
+    failed = [r for r in results if not r.ok]
+    if failed:
+        err.print(f"warning: {run_dir}: {len(failed)} failed cell(s) are left out (first: "
+                  f"{failed[0].path}: {failed[0].error or failed[0].status})", markup=False)
+    return results
+
+
+def run(args: argparse.Namespace) -> int:
+    fmt = _format(args)
+    if args.standalone and fmt != "latex":
+        raise GestureBenchError("--standalone applies to --format latex only")
+    if not 0 <= args.decimals <= 6:
+        raise GestureBenchError(f"--decimals {args.decimals}: use 0 to 6")
+    err = Console(stderr=True, highlight=False, soft_wrap=True)
+    tables = select_tables(build_tables(_load(args.run_dir, err), args.pooling, args.decimals),
+                           args.table)
+    other: list[Table] | None = None
+    labels = ("A", "B")
+    shown = tables
+    if args.compare is not None:
+        other = select_tables(build_tables(_load(args.compare, err), args.pooling,
+                                           args.decimals), None)
+        if args.table:
+            ids = {t.id for t in tables}
+            other = [t for t in other if t.id in ids]
+        labels = _run_labels(args.run_dir, args.compare)
+        shown = compare(tables, other, *labels)
+    if args.out is None:
+        if fmt == "terminal":
+            from gesturebench.report import terminal
+
+            terminal.show(shown)
+        else:
+            sys.stdout.write(render(shown, fmt, standalone=args.standalone))
+    elif _is_dir_target(args.out):
+        for table in shown:
+            path = Path(args.out) / f"{table.id}{EXTENSIONS[fmt]}"
+            atomic_write_text(path, render([table], fmt, standalone=args.standalone))
+        err.print(f"wrote {len(shown)} table(s) to {args.out}", markup=False)
+    else:
+        atomic_write_text(Path(args.out), render(shown, fmt, standalone=args.standalone))
+        err.print(f"wrote {len(shown)} table(s) to {args.out}", markup=False)
+    if args.plots is not None:
+        from gesturebench.report.plots import write_plots
+
+        written = write_plots(tables, args.plots, other=other, run_labels=labels)
+        err.print(f"wrote {len(written)} plot(s) to {args.plots}", markup=False)
+    return 0

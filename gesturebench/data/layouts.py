@@ -1,0 +1,144 @@
+"""Where JIGSAWS and RARP-45 keep their files: every path pattern, in one place.
+
+JIGSAWS (the release as distributed, one folder per task)::
+
+    <root>/<Task>/video/<Task>_<U><NNN>_capture1.avi      left camera (used by default)
+    <root>/<Task>/video/<Task>_<U><NNN>_capture2.avi      right camera
+    <root>/<Task>/transcriptions/<Task>_<U><NNN>.txt      "start end Gk", 1-based, inclusive
+
+``<Task>`` is Suturing, Knot_Tying or Needle_Passing, ``<U>`` the user letter (B–I) and
+``<NNN>`` the trial (001–005; its last digit is the super-trial used by LOSO).
+
+RARP-45 (public release, two archives)::
+
+    <root>/RARP-45_train/train/<video>/DVC/EndoscopeImageMemory_0_sync.avi
+    <root>/RARP-45_train/train/<video>/DVC/EndoscopeImageMemory_0_sync.segments.txt
+    <root>/RARP-45_test/test/<video>/DVC/...                (same shape)
+
+``<video>`` is a folder such as ``Log_<id>_<date>``. This layout is **inferred** (from the
+path depth in the paper's code and another public repository), not confirmed against the
+archives, so the search is deliberately tolerant: every ``*_sync.avi`` found at any depth below
+``RARP-45_train`` / ``RARP-45_test`` is a video, its segments file is the same name with
+``.segments.txt`` in place of ``.avi``, and its id is the first folder below the split folder
+(an inner ``train``/``test`` folder is skipped if present). ``root`` may also be one of the
+``RARP-45_*`` folders itself. Change the constants below, and nothing else, if the real
+archives differ.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+from gesturebench.errors import DataError
+
+# ---- JIGSAWS ---------------------------------------------------------------------------------
+
+JIGSAWS_TASKS: tuple[str, ...] = ("Suturing", "Knot_Tying", "Needle_Passing")
+JIGSAWS_VIDEO_DIR = "video"
+JIGSAWS_TRANSCRIPTION_DIR = "transcriptions"
+#: ``Suturing_B001_capture1.avi`` → task, user, trial, capture
+JIGSAWS_VIDEO_NAME = re.compile(
+    r"^(?P<task>[A-Za-z_]+?)_(?P<user>[A-Z])(?P<trial>\d{3})_capture(?P<capture>\d)\.avi$")
+
+
+def jigsaws_video_path(root: Path, task: str, user: str, trial: str, capture: int) -> Path:
+    return Path(root) / task / JIGSAWS_VIDEO_DIR / f"{task}_{user}{trial}_capture{capture}.avi"
+
+
+def jigsaws_transcription_path(root: Path, task: str, user: str, trial: str) -> Path:
+    return Path(root) / task / JIGSAWS_TRANSCRIPTION_DIR / f"{task}_{user}{trial}.txt"
+
+
+def jigsaws_video_id(task: str, user: str, trial: str) -> str:
+    """``Suturing_B001``: the transcription's stem, the same for both cameras."""
+    return f"{task}_{user}{trial}"
+
+
+@dataclass(frozen=True)
+class JigsawsFile:
+    task: str
+    user: str
+    trial: str
+    video: Path
+    transcription: Path
+
+    @property
+    def id(self) -> str:
+        return jigsaws_video_id(self.task, self.user, self.trial)
+
+
+def jigsaws_tasks_present(root: Path) -> tuple[str, ...]:
+    """The known tasks that have a video folder under ``root``, in the canonical order."""
+    return tuple(t for t in JIGSAWS_TASKS if (Path(root) / t / JIGSAWS_VIDEO_DIR).is_dir())
+
+
+def find_jigsaws_videos(root: Path, task: str, capture: int) -> list[JigsawsFile]:
+    """Every ``capture`` video of ``task``, sorted by id, with its (maybe missing) transcription."""
+    folder = Path(root) / task / JIGSAWS_VIDEO_DIR
+    found = []
+    for path in sorted(folder.glob(f"{task}_*_capture{capture}.avi")):
+        m = JIGSAWS_VIDEO_NAME.match(path.name)
+        if m is None or m["task"] != task:
+            continue
+        found.append(JigsawsFile(task, m["user"], m["trial"], path,
+                                 jigsaws_transcription_path(root, task, m["user"], m["trial"])))
+    return found
+
+
+def find_jigsaws_transcriptions(root: Path, task: str) -> list[Path]:
+    return sorted((Path(root) / task / JIGSAWS_TRANSCRIPTION_DIR).glob(f"{task}_*.txt"))
+
+
+# ---- RARP-45 ---------------------------------------------------------------------------------
+
+RARP45_SPLITS: tuple[str, ...] = ("train", "test")
+RARP45_SPLIT_DIR = "RARP-45_{split}"  #: the archive folder of each split
+RARP45_VIDEO_GLOB = "*_sync.avi"  #: searched at any depth below the split folder
+RARP45_SEGMENTS_SUFFIX = ".segments.txt"  #: replaces ``.avi`` in the video's name
+
+
+@dataclass(frozen=True)
+class Rarp45File:
+    split: str  #: ``train`` or ``test``: the official folder it was found in
+    id: str
+    video: Path
+    segments: Path
+
+
+def rarp45_split_dirs(root: Path) -> dict[str, Path]:
+    """``{"train": .../RARP-45_train, "test": ...}`` for the splits present under ``root``;
+    ``root`` may itself be a split folder."""
+    root = Path(root)
+    dirs = {}
+    for split in RARP45_SPLITS:
+        name = RARP45_SPLIT_DIR.format(split=split)
+        if root.name == name:
+            dirs[split] = root
+        elif (root / name).is_dir():
+            dirs[split] = root / name
+    return dirs
+
+
+def rarp45_segments_path(video: Path) -> Path:
+    return video.with_name(video.name[: -len(".avi")] + RARP45_SEGMENTS_SUFFIX)
+
+
+def find_rarp45_videos(root: Path) -> list[Rarp45File]:
+    """Every RARP-45 video below ``root``, sorted by split then id. Raises if two videos would
+    get the same id."""
+    found: list[Rarp45File] = []
+    seen: dict[str, Path] = {}
+    for split, split_dir in rarp45_split_dirs(root).items():
+        for video in sorted(split_dir.rglob(RARP45_VIDEO_GLOB)):
+            parts = video.relative_to(split_dir).parts
+            if len(parts) > 1 and parts[0] in RARP45_SPLITS:
+                parts = parts[1:]
+            video_id = parts[0] if len(parts) > 1 else video.stem
+            if video_id in seen:
+                raise DataError(f"{video}: RARP-45 video id {video_id!r} is also used by "
+                                f"{seen[video_id]}")
+            seen[video_id] = video
+            found.append(Rarp45File(split, video_id, video, rarp45_segments_path(video)))
+    return found

@@ -1,0 +1,365 @@
+"""Streamed video decoding with OpenCV: frames on demand, in flat memory.
+
+Every reader walks the file once from the start, calling ``grab()`` for every frame and
+``retrieve()`` only for the frames it wants. Seeking (``CAP_PROP_POS_FRAMES``) is never used:
+on MJPG/XVID/H.264 AVIs it lands on key frames, silently returning the wrong frame, so a
+sequential grab loop is the only way to get exact, reproducible frame indices. Nothing here
+holds more than a bounded number of frames, however long the video.
+
+Frames come out as ``(H, W, 3)`` uint8 **RGB** (OpenCV decodes BGR; it is converted once, after
+resizing, where it is cheapest).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import queue
+import threading
+from collections.abc import Iterable, Iterator, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, TypeVar
+
+import cv2
+import numpy as np
+
+from gesturebench.errors import DataError
+
+__all__ = ["VideoDecodeError", "VideoInfo", "cached_frame_count", "count_frames", "iter_frame_batches", "iter_frames",
+           "prefetch", "probe", "read_frames", "resize_crop", "video_fingerprint"]
+
+T = TypeVar("T")
+
+_FINGERPRINT_CHUNK = 1 << 20  # 1 MiB
+
+
+class VideoDecodeError(DataError):
+    """A video that will not open, or that ends (or breaks) before a wanted frame."""
+
+    def __init__(self, path: Path | str, reason: str, last_good: int | None = None) -> None:
+        self.path = Path(path)
+        self.last_good = last_good
+        good = ("no frame decoded" if last_good is None
+                else f"last good frame {last_good}")
+        super().__init__(f"{self.path}: {reason} ({good})")
+
+
+@dataclass(frozen=True)
+class VideoInfo:
+    """What the container header says; ``n_frames`` may differ from what really decodes."""
+
+    fps: float
+    n_frames: int
+    width: int
+    height: int
+
+
+def video_fingerprint(path: Path | str) -> str:
+    """A cheap content hash of a video: sha256 over its size and its first, middle and last MiB.
+
+    Why not the whole file: real surgical videos are gigabytes, and fingerprints are taken every
+    time a dataset is opened (they key the frame-count and feature caches). Any re-encode,
+    truncation or replacement changes the size or one of the sampled blocks, so the key moves;
+    a file edited only in an unsampled middle region without changing its size would not, which
+    does not happen to video files in practice. Files up to 3 MiB are hashed whole.
+    """
+    path = Path(path)
+    size = path.stat().st_size
+    h = hashlib.sha256(f"gesturebench-video-v1:{size}:".encode())
+    with open(path, "rb") as f:
+        if size <= 3 * _FINGERPRINT_CHUNK:
+            h.update(f.read())
+        else:
+            for offset in (0, (size - _FINGERPRINT_CHUNK) // 2, size - _FINGERPRINT_CHUNK):
+                f.seek(offset)
+                h.update(f.read(_FINGERPRINT_CHUNK))
+    return h.hexdigest()
+
+
+@contextlib.contextmanager
+def _open(path: Path | str) -> Iterator[cv2.VideoCapture]:
+    path = Path(path)
+    if not path.is_file():
+        raise VideoDecodeError(path, "video file not found")
+    cap = cv2.VideoCapture(str(path), cv2.CAP_FFMPEG)
+    try:
+        if not cap.isOpened():
+            raise VideoDecodeError(path, "cannot open video (unsupported or corrupt container)")
+        yield cap
+    finally:
+        cap.release()
+
+
+def probe(path: Path | str) -> VideoInfo:
+    """fps, frame count and size from the container header (cheap; no frame is decoded)."""
+    with _open(path) as cap:
+        return VideoInfo(
+            fps=float(cap.get(cv2.CAP_PROP_FPS) or 0.0),
+            n_frames=max(0, int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0)),
+            width=int(cap.get(cv2.CAP_PROP_FRAME_WIDTH) or 0),
+            height=int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT) or 0),
+        )
+
+
+def count_frames(path: Path | str) -> int:
+    """The number of frames that really decode (a full ``grab()`` pass; cache the result)."""
+    n = 0
+    with _open(path) as cap:
+        while cap.grab():
+            n += 1
+    return n
+
+
+def resize_crop(frame: np.ndarray, size: int) -> np.ndarray:
+    """Resize the shorter side to ``size`` and centre-crop to ``size × size`` (uint8).
+
+    ``INTER_AREA`` when shrinking (no aliasing), ``INTER_CUBIC`` when growing. The channel
+    order is kept (frames from this module are RGB).
+    """
+    if size <= 0:
+        raise ValueError(f"size must be positive, got {size}")
+    h, w = frame.shape[:2]
+    short = min(h, w)
+    if short != size:
+        scale = size / short
+        new_w = max(size, round(w * scale))
+        new_h = max(size, round(h * scale))
+        interp = cv2.INTER_AREA if scale < 1 else cv2.INTER_CUBIC
+        frame = cv2.resize(frame, (new_w, new_h), interpolation=interp)
+        h, w = new_h, new_w
+    top = (h - size) // 2
+    left = (w - size) // 2
+    out = frame[top:top + size, left:left + size]
+    return np.ascontiguousarray(out, dtype=np.uint8)
+
+
+def _to_rgb(bgr: np.ndarray, size: int | None) -> np.ndarray:
+    if bgr.ndim == 2:
+        bgr = cv2.cvtColor(bgr, cv2.COLOR_GRAY2BGR)
+    if size is not None:
+        bgr = resize_crop(bgr, size)
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def _check_sorted(indices: Sequence[int]) -> None:
+    for a, b in zip(indices, indices[1:]):  # noqa: B905 - lengths differ by design
+        if b < a:
+            raise ValueError("iter_frames: indices must be sorted (use read_frames for any order)")
+    if len(indices) and indices[0] < 0:
+        raise ValueError(f"iter_frames: negative frame index {indices[0]}")
+
+
+def _iter_raw(path: Path | str, indices: Sequence[int] | None,
+              stride: int) -> Iterator[tuple[int, np.ndarray]]:
+    """(index, BGR frame) in decode order; the shared grab/retrieve loop."""
+    if stride < 1:
+        raise ValueError(f"stride must be >= 1, got {stride}")
+    if indices is not None:
+        indices = [int(i) for i in indices]
+        _check_sorted(indices)
+        if not indices:
+            return
+    with _open(path) as cap:
+        frame_no = -1  # index of the frame the last successful grab() stands on
+        if indices is None:
+            while cap.grab():
+                frame_no += 1
+                if frame_no % stride:
+                    continue
+                ok, frame = cap.retrieve()
+                if not ok or frame is None:
+                    raise VideoDecodeError(path, f"frame {frame_no} does not decode",
+                                           frame_no - 1 if frame_no else None)
+                yield frame_no, frame
+            return
+        frame: np.ndarray | None = None
+        k = 0
+        while k < len(indices):
+            want = indices[k]
+            while frame_no < want:
+                if not cap.grab():
+                    raise VideoDecodeError(
+                        path, f"video ends before frame {want}",
+                        frame_no if frame_no >= 0 else None)
+                frame_no += 1
+                frame = None
+            if frame is None:
+                ok, frame = cap.retrieve()
+                if not ok or frame is None:
+                    raise VideoDecodeError(path, f"frame {want} does not decode",
+                                           want - 1 if want else None)
+            yield want, frame  # once per occurrence of a duplicated index
+            k += 1
+
+
+def iter_frames(path: Path | str, *, indices: Sequence[int] | None = None, stride: int = 1,
+                size: int | None = None) -> Iterator[tuple[int, np.ndarray]]:
+    """Yield ``(frame_index, (H, W, 3) uint8 RGB)`` in increasing frame order.
+
+    ``indices`` (sorted; duplicates yield the frame once per occurrence) or else every
+    ``stride``-th frame from 0 to the end. ``size`` resizes and centre-crops each frame with
+    :func:`resize_crop`. Raises :class:`VideoDecodeError` if the file will not open, or ends
+    or breaks before a wanted index. Memory does not depend on the video's length.
+    """
+    for i, bgr in _iter_raw(path, indices, stride):
+        yield i, _to_rgb(bgr, size)
+
+
+def read_frames(path: Path | str, indices: Sequence[int], size: int) -> np.ndarray:
+    """Decode ``indices`` (any order, duplicates allowed) to ``(len(indices), size, size, 3)``
+    uint8 RGB, in the order given. For short clips: the result is held in memory."""
+    idx = np.asarray(indices, dtype=np.int64).reshape(-1)
+    out = np.empty((idx.size, size, size, 3), dtype=np.uint8)
+    if idx.size == 0:
+        return out
+    order = np.argsort(idx, kind="stable")
+    for slot, (_, frame) in zip(order, iter_frames(path, indices=idx[order].tolist(), size=size),
+                                strict=True):
+        out[slot] = frame
+    return out
+
+
+_DONE = object()
+
+
+class _Raised:
+    def __init__(self, exc: BaseException) -> None:
+        self.exc = exc
+
+
+def prefetch(iterable: Iterable[T], depth: int = 64) -> Iterator[T]:
+    """Run ``iterable`` in a background thread, ``depth`` items ahead of the consumer.
+
+    OpenCV releases the GIL while decoding and resizing, so this overlaps decoding with the
+    consumer's compute. An exception in the producer is re-raised in the consumer; if the
+    consumer stops early (``break``, ``close()``, garbage collection) the producer is told to
+    stop, its iterator is closed, and the thread is joined.
+    """
+    if depth < 1:
+        raise ValueError(f"prefetch depth must be >= 1, got {depth}")
+    q: queue.Queue[Any] = queue.Queue(maxsize=depth)
+    stop = threading.Event()
+
+    def put(item: Any) -> bool:
+        while not stop.is_set():
+            try:
+                q.put(item, timeout=0.05)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def produce() -> None:
+        it = iter(iterable)
+        try:
+            for item in it:
+                if not put(item):
+                    break
+            else:
+                put(_DONE)
+        except BaseException as exc:  # noqa: BLE001 - handed to the consumer
+            put(_Raised(exc))
+        finally:
+            close = getattr(it, "close", None)
+            if close is not None:
+                with contextlib.suppress(Exception):
+                    close()
+
+    thread = threading.Thread(target=produce, name="gesturebench-prefetch", daemon=True)
+    thread.start()
+    try:
+        while True:
+            item = q.get()
+            if item is _DONE:
+                return
+            if isinstance(item, _Raised):
+                raise item.exc
+            yield item
+    finally:
+        stop.set()
+        with contextlib.suppress(queue.Empty):
+            while True:
+                q.get_nowait()
+        thread.join()
+
+
+def iter_frame_batches(path: Path | str, *, indices: Sequence[int] | None = None,
+                       stride: int = 1, size: int, batch_size: int, workers: int = 1,
+                       depth: int = 4) -> Iterator[tuple[list[int], np.ndarray]]:
+    """Yield ``(frame_indices, (B, size, size, 3) uint8 RGB)`` batches (the last may be short).
+
+    Decoding runs in a background thread, ahead of the consumer by at most ``depth`` batches.
+    With ``workers > 1`` the resize/colour conversion of each batch runs on a pool of
+    ``workers`` threads while the decoder thread carries on with the next batch (decoding
+    itself is sequential: it must be, to avoid seeking). OpenCV releases the GIL in both.
+    """
+    if batch_size < 1:
+        raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+    if workers <= 1:
+        def batches() -> Iterator[tuple[list[int], np.ndarray]]:
+            buf = np.empty((batch_size, size, size, 3), dtype=np.uint8)
+            ids: list[int] = []
+            for i, frame in iter_frames(path, indices=indices, stride=stride, size=size):
+                buf[len(ids)] = frame
+                ids.append(i)
+                if len(ids) == batch_size:
+                    yield ids, buf.copy()
+                    ids = []
+            if ids:
+                yield ids, buf[:len(ids)].copy()
+
+        yield from prefetch(batches(), depth=depth)
+        return
+
+    def convert(raw: list[np.ndarray]) -> np.ndarray:
+        out = np.empty((len(raw), size, size, 3), dtype=np.uint8)
+        for j, bgr in enumerate(raw):
+            out[j] = _to_rgb(bgr, size)
+        return out
+
+    with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="gesturebench-resize") as pool:
+        def futures() -> Iterator[tuple[list[int], Future[np.ndarray]]]:
+            ids: list[int] = []
+            raw: list[np.ndarray] = []
+            for i, bgr in _iter_raw(path, indices, stride):
+                ids.append(i)
+                raw.append(bgr)
+                if len(ids) == batch_size:
+                    yield ids, pool.submit(convert, raw)
+                    ids, raw = [], []
+            if ids:
+                yield ids, pool.submit(convert, raw)
+
+        # depth bounds the decoded-but-not-consumed batches; the pool has at most
+        # depth + workers batches of raw frames in flight.
+        for ids, fut in prefetch(futures(), depth=max(1, depth)):
+            yield ids, fut.result()
+
+
+#: bump when the way frames are counted changes (it is part of the cache key)
+FRAME_COUNTER_VERSION = "cv2-grab-v1"
+
+
+def cached_frame_count(path: Path | str, cache: Any = None) -> int:
+    """:func:`count_frames`, memoised in the cache (kind ``frame-counts``) by the video's
+    :func:`video_fingerprint`, so re-opening a dataset does not decode every video again.
+    ``cache`` is a :class:`gesturebench.cache.Cache` (``None``: the default cache)."""
+    import json
+
+    from gesturebench.cache import Cache, content_key
+
+    cache = cache if cache is not None else Cache()
+    key = content_key({"fingerprint": video_fingerprint(path), "counter": FRAME_COUNTER_VERSION,
+                       "cv2": cv2.__version__})
+    entry = cache.get("frame-counts", key)
+    if entry is not None:
+        try:
+            return int(json.loads((entry / "count.json").read_text())["n_frames"])
+        except (OSError, ValueError, KeyError):
+            cache.discard("frame-counts", key)
+    n = count_frames(path)
+    with cache.writer("frame-counts", key, meta={"video": Path(path).name}) as d:
+        (d / "count.json").write_text(json.dumps({"n_frames": n}))
+    return n

@@ -1,0 +1,176 @@
+"""Read ``RUN_DIR/results/**/result.json`` into :class:`Result` records.
+
+The report never runs a model: these files (schema_version 1, written by the runner) are its only
+input. Only the fields the report needs are validated; anything else in a file is ignored, so the
+runner may add fields without breaking old reports.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from gesturebench.errors import GestureBenchError
+
+SCHEMA_VERSION = 1
+RESULT_FILE = "result.json"
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="ignore")
+
+
+class _CellModel(_Strict):
+    experiment: str
+    table: str | None = None
+    protocol: str
+    encoder: str
+    encoder_label: str | None = None
+    head: str
+    dataset: str
+    task: str
+    fold: str
+    seed: int
+    axes: dict[str, Any] = {}
+    condition: str
+
+    @field_validator("table", "fold", mode="before")
+    @classmethod
+    def _number_to_str(cls, value: Any) -> Any:  # ``table: 3`` and ``fold: 1`` are fine too
+        return str(value) if isinstance(value, int) and not isinstance(value, bool) else value
+
+
+class _MetricsModel(_Strict):
+    pooled: dict[str, float | None]
+    per_video: dict[str, float | None] = {}
+    per_gesture: dict[str, float | None] = Field(default={}, alias="per_gesture_f1@10")
+
+
+class _GesturesModel(_Strict):
+    seen: list[str] | None = None
+    unseen: list[str] = []
+    all_seen: bool = False
+
+
+class _ResultModel(_Strict):
+    schema_version: int
+    status: str = "ok"
+    error: str | None = None
+    cell: _CellModel
+    cell_key: str = ""
+    metrics: _MetricsModel | None = None  #: ``None`` for a failed cell
+    gestures: _GesturesModel = _GesturesModel()
+    synthetic: bool = False
+    n_test_videos: int | None = None
+
+
+@dataclass(frozen=True)
+class Result:
+    """One result file: one (experiment, condition, encoder, task, fold, seed)."""
+
+    path: Path
+    experiment: str
+    table: str | None
+    protocol: str
+    encoder: str
+    encoder_label: str | None
+    head: str
+    dataset: str
+    task: str
+    fold: str
+    seed: int
+    axes: Mapping[str, Any]
+    condition: str
+    cell_key: str
+    pooled: Mapping[str, float | None]
+    per_video: Mapping[str, float | None]
+    per_gesture: Mapping[str, float | None]  #: F1@10 per class, pooled counts
+    seen: tuple[str, ...] | None  #: gestures the encoder was tuned on (None: not stated)
+    unseen: tuple[str, ...]
+    all_seen: bool
+    synthetic: bool
+    n_test_videos: int | None = None
+    status: str = "ok"  #: ``failed`` cells have no metrics; tables show them as missing
+    error: str | None = None
+    raw: Mapping[str, Any] = field(default_factory=dict, repr=False, compare=False)
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    def metrics(self, pooling: str) -> Mapping[str, float | None]:
+        """The summary metrics under ``pooling`` (``pooled`` or ``per_video``)."""
+        return self.pooled if pooling == "pooled" else self.per_video
+
+
+def parse_result(data: Any, path: Path) -> Result:
+    """Validate one decoded result document; errors name ``path`` on one line."""
+    if not isinstance(data, dict):
+        raise GestureBenchError(f"{path}: malformed result: expected a JSON object")
+    version = data.get("schema_version")
+    if version != SCHEMA_VERSION:
+        raise GestureBenchError(f"{path}: unsupported result schema_version {version!r} "
+                                f"(this report reads version {SCHEMA_VERSION})")
+    try:
+        model = _ResultModel.model_validate(data)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        where = ".".join(str(p) for p in first["loc"]) or "(top level)"
+        raise GestureBenchError(f"{path}: malformed result: {where}: {first['msg']}") from None
+    if model.status == "ok" and model.metrics is None:
+        raise GestureBenchError(f"{path}: malformed result: metrics: missing for a cell with "
+                                "status ok")
+    cell = model.cell
+    metrics = model.metrics or _MetricsModel(pooled={})
+    return Result(
+        path=path, experiment=cell.experiment, table=cell.table, protocol=cell.protocol,
+        encoder=cell.encoder, encoder_label=cell.encoder_label, head=cell.head,
+        dataset=cell.dataset, task=cell.task, fold=cell.fold, seed=cell.seed, axes=cell.axes,
+        condition=cell.condition, cell_key=model.cell_key, pooled=metrics.pooled,
+        per_video=metrics.per_video, per_gesture=metrics.per_gesture,
+        seen=tuple(model.gestures.seen) if model.gestures.seen is not None else None,
+        unseen=tuple(model.gestures.unseen), all_seen=model.gestures.all_seen,
+        synthetic=model.synthetic, n_test_videos=model.n_test_videos, status=model.status,
+        error=model.error, raw=data,
+    )
+
+
+def load_result(path: Path) -> Result:
+    """Read and validate one ``result.json``."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise GestureBenchError(f"{path}: cannot read result: {exc.strerror}") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise GestureBenchError(f"{path}:{exc.lineno}: malformed result JSON: {exc.msg}") from None
+    return parse_result(data, Path(path))
+
+
+def result_files(run_dir: Path) -> list[Path]:
+    """Every ``result.json`` under ``RUN_DIR/results``, in a stable order."""
+    return sorted((Path(run_dir) / "results").rglob(RESULT_FILE))
+
+
+def load_results(run_dir: Path | str) -> list[Result]:
+    """All results of a run, failed cells included (``Result.ok`` is false; they carry no
+    metrics). A run without any successful result is a user error (one line)."""
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise GestureBenchError(f"{run_dir}: no such run directory")
+    files = result_files(run_dir)
+    if not files:
+        raise GestureBenchError(f"{run_dir}: no results (expected {run_dir / 'results'}"
+                                f"/**/{RESULT_FILE}; has the run finished any cell?)")
+    results = [load_result(f) for f in files]
+    if not any(r.ok for r in results):
+        first = results[0]
+        raise GestureBenchError(f"{run_dir}: all {len(results)} cells failed (first: "
+                                f"{first.path}: {first.error or first.status})")
+    return results

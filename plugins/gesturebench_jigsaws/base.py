@@ -1,0 +1,162 @@
+"""What the built-in datasets share: option checks, one lazy load, labels held in memory.
+
+A dataset's label arrays are small (one int64 per frame), so they are built once, when first
+needed, and kept; frames are never loaded, only decoded on demand by the consumers.
+"""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gesturebench.cache import Cache
+from gesturebench.data.video import cached_frame_count
+from gesturebench.errors import GestureBenchError
+from gesturebench.interfaces import Dataset, Video
+
+UNLABELED_POLICIES = ("drop", "class")
+
+
+def reject_unknown_options(dataset: str, unknown: Mapping[str, Any], known: Iterable[str]) -> None:
+    """A misspelt option must not be silently ignored: raise naming it (and a close match)."""
+    if not unknown:
+        return
+    known = sorted(known)
+    name = sorted(unknown)[0]
+    close = difflib.get_close_matches(name, known, n=1, cutoff=0.5)
+    hint = f" (did you mean {close[0]!r}?)" if close else ""
+    raise GestureBenchError(f"{dataset}: unknown option {name!r}{hint}; known: {', '.join(known)}")
+
+
+def check_unlabeled(dataset: str, value: str) -> str:
+    if value not in UNLABELED_POLICIES:
+        raise GestureBenchError(f"{dataset}: unlabeled must be one of "
+                                f"{', '.join(UNLABELED_POLICIES)}, got {value!r}")
+    return value
+
+
+def check_int(dataset: str, option: str, value: Any, minimum: int = 0) -> int:
+    """An integer option (``5`` or ``"5"``, never ``True`` or ``2.5``) of at least ``minimum``."""
+    number: int | None = None
+    if isinstance(value, int) and not isinstance(value, bool):
+        number = value
+    elif isinstance(value, str) and value.strip().lstrip("-").isdigit():
+        number = int(value)
+    if number is None:
+        raise GestureBenchError(f"{dataset}: {option} must be an integer, got {value!r}")
+    if number < minimum:
+        raise GestureBenchError(f"{dataset}: {option} must be >= {minimum}, got {number}")
+    return number
+
+
+def as_name_list(value: Any) -> list[str] | None:
+    """``None``, ``"A,B"``, ``"A"`` or a sequence of names → list (``None`` stays ``None``)."""
+    if value is None:
+        return None
+    if isinstance(value, str):
+        return [v.strip() for v in value.split(",") if v.strip()]
+    return [str(v) for v in value]
+
+
+class LoadedDataset(Dataset):
+    """A dataset that reads its root once (on first use) into videos, labels and warnings."""
+
+    default_strides: tuple[int, ...] = (4, 8, 16)
+
+    def __init__(self, root: Path, cache_root: Path | str | None) -> None:
+        self.root = Path(root).expanduser()
+        self._cache = Cache(cache_root) if cache_root is not None else None
+        self._warnings: list[str] = []
+        self._videos: dict[str, Video] | None = None
+        self._labels: dict[str, np.ndarray] = {}
+
+    # ---- subclasses -----------------------------------------------------------------------
+
+    def _load(self, progress: bool) -> None:  # fills _videos, _labels, _warnings
+        raise NotImplementedError
+
+    # ---- shared ---------------------------------------------------------------------------
+
+    @property
+    def cache(self) -> Cache:
+        if self._cache is None:
+            self._cache = Cache()
+        return self._cache
+
+    def load(self, *, progress: bool = False) -> LoadedDataset:
+        """Read the root now (frame counts are cached); ``progress`` shows a progress bar."""
+        if self._videos is None:
+            self._load(progress)
+        return self
+
+    def videos(self) -> list[Video]:
+        self.load()
+        assert self._videos is not None
+        return [self._videos[k] for k in sorted(self._videos)]
+
+    def video(self, video_id: str) -> Video:
+        self.load()
+        assert self._videos is not None
+        try:
+            return self._videos[video_id]
+        except KeyError:
+            raise KeyError(f"{self.name}: no video {video_id!r}") from None
+
+    def labels(self, video: Video) -> np.ndarray:
+        self.load()
+        return self._labels[video.id].copy()
+
+    @property
+    def warnings(self) -> list[str]:
+        self.load()
+        return list(self._warnings)
+
+    def _count_frames(self, path: Path) -> int:
+        return cached_frame_count(path, self.cache)
+
+    def _check_task(self, task: str) -> None:
+        if task not in self.tasks:
+            raise GestureBenchError(f"{self.name}: no task {task!r} here; tasks: "
+                                    f"{', '.join(self.tasks) or '(none)'}")
+
+
+def progress_bar(enabled: bool, description: str, total: int) -> Any:
+    """A rich progress bar, or a no-op stand-in when disabled (tests, --json)."""
+    if not enabled:
+        return _NoProgress()
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeRemainingColumn,
+    )
+
+    bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                   TimeRemainingColumn(), transient=True)
+    bar.start()
+    bar.add_task(description, total=total)
+    return _RichProgress(bar)
+
+
+class _NoProgress:
+    def advance(self) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+class _RichProgress:
+    def __init__(self, bar: Any) -> None:
+        self.bar = bar
+
+    def advance(self) -> None:
+        self.bar.advance(self.bar.task_ids[0])
+
+    def close(self) -> None:
+        self.bar.stop()

@@ -1,0 +1,204 @@
+"""The JIGSAWS dataset, read from the release layout (see :mod:`gesturebench.data.layouts`).
+
+Transcriptions are 1-based and inclusive on disk; they are converted once, here, to 0-based
+half-open segments. A video's length is the number of frames that really decode (counted once
+and cached by the video's fingerprint), and transcriptions are held to it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+from gesturebench.data import layouts
+from gesturebench.data.transcripts import (
+    LabelledSegment,
+    fit_to_frames,
+    gesture_number,
+    parse_jigsaws_transcription,
+    segments_to_labels,
+)
+from gesturebench.data.video import VideoDecodeError, probe
+from gesturebench.errors import DataError, GestureBenchError
+from gesturebench.interfaces import Fold, Video, Vocabulary
+
+from .base import (
+    LoadedDataset,
+    as_name_list,
+    check_int,
+    check_unlabeled,
+    progress_bar,
+    reject_unknown_options,
+)
+from .catalogue import jigsaws_catalogue
+from .gestures import JIGSAWS_DESCRIPTIONS, jigsaws_vocabulary
+
+JIGSAWS_FPS = 30.0
+SCHEMES = ("louo", "loso")
+
+
+class JigsawsDataset(LoadedDataset):
+    """JIGSAWS videos of one camera with per-frame gesture labels and LOUO/LOSO folds.
+
+    ``tasks``: which tasks (default: those present under ``root``). ``capture``: 1 (left, the
+    paper's) or 2. ``unlabeled``: ``drop`` (the paper: frames no gesture covers are removed
+    before the head) or ``class`` (kept as one extra class). ``tolerance``: how many frames a
+    transcription may run past the decodable end before it is an error rather than clamped.
+    ``cache_root``: where frame counts are cached (default: the gesturebench cache).
+    """
+
+    name = "jigsaws"
+    default_strides = (4, 8, 16)
+    #: a data-free stand-in with the standard folds, for planning without the data
+    catalogue = staticmethod(jigsaws_catalogue)
+    OPTIONS = ("root", "tasks", "capture", "unlabeled", "tolerance", "cache_root")
+
+    def __init__(self, root: Path | str, tasks: Any = None, capture: int = 1,
+                 unlabeled: str = "drop", tolerance: int = 5,
+                 cache_root: Path | str | None = None, **unknown: Any) -> None:
+        reject_unknown_options(self.name, unknown, self.OPTIONS)
+        super().__init__(Path(root), cache_root)
+        if not self.root.is_dir():
+            raise DataError(f"{self.name}: root {self.root} is not a directory")
+        self.capture = check_int(self.name, "capture", capture, minimum=1)
+        if self.capture not in (1, 2):
+            raise GestureBenchError(f"{self.name}: capture must be 1 or 2, got {capture!r}")
+        self.unlabeled = check_unlabeled(self.name, unlabeled)
+        self.tolerance = check_int(self.name, "tolerance", tolerance, minimum=0)
+        present = layouts.jigsaws_tasks_present(self.root)
+        wanted = as_name_list(tasks)
+        if wanted is None:
+            if not present:
+                raise DataError(f"{self.name}: no task folder (<Task>/video for "
+                                f"{', '.join(layouts.JIGSAWS_TASKS)}) under {self.root}")
+            wanted = list(present)
+        for task in wanted:
+            if task not in layouts.JIGSAWS_TASKS:
+                raise GestureBenchError(f"{self.name}: unknown task {task!r}; known: "
+                                        f"{', '.join(layouts.JIGSAWS_TASKS)}")
+            if task not in present:
+                raise DataError(f"{self.name}: task {task} requested but "
+                                f"{self.root / task / layouts.JIGSAWS_VIDEO_DIR} does not exist")
+        self._requested = tuple(t for t in layouts.JIGSAWS_TASKS if t in wanted)
+        self._tasks: tuple[str, ...] = self._requested
+        self._vocabularies: dict[str, Vocabulary] = {}
+        self._transcripts: dict[str, Path] = {}
+
+    # ---- loading --------------------------------------------------------------------------
+
+    def _load(self, progress: bool) -> None:
+        found = {task: layouts.find_jigsaws_videos(self.root, task, self.capture)
+                 for task in self._requested}
+        bar = progress_bar(progress, f"{self.name}: counting frames",
+                           sum(len(v) for v in found.values()))
+        videos: dict[str, Video] = {}
+        segments: dict[str, list[LabelledSegment]] = {}
+        warnings: list[str] = []
+        try:
+            for task in self._requested:
+                with_video = {f.transcription for f in found[task]}
+                for t in layouts.find_jigsaws_transcriptions(self.root, task):
+                    if t not in with_video:
+                        warnings.append(f"{t}: transcription without a capture{self.capture} "
+                                        "video; skipped")
+                for f in found[task]:
+                    bar.advance()
+                    if not f.transcription.is_file():
+                        warnings.append(f"{f.video}: no transcription ({f.transcription.name}); "
+                                        "video skipped")
+                        continue
+                    segs = parse_jigsaws_transcription(f.transcription, JIGSAWS_DESCRIPTIONS)
+                    video = self._read_video(f, warnings)
+                    segments[f.id] = fit_to_frames(segs, video.n_frames, self.tolerance, warnings)
+                    videos[f.id] = video
+                    self._transcripts[f.id] = f.transcription
+        finally:
+            bar.close()
+        self._tasks = tuple(t for t in self._requested if any(v.task == t for v in videos.values()))
+        for task in self._requested:
+            if task not in self._tasks:
+                warnings.append(f"{self.root / task}: no usable {task} video; task left out")
+        if not videos:
+            raise DataError(f"{self.name}: no usable video under {self.root}")
+        for task in self._tasks:
+            used = {s.label for vid, segs in segments.items() if videos[vid].task == task
+                    for s in segs}
+            self._vocabularies[task] = jigsaws_vocabulary(sorted(used, key=gesture_number))
+        for vid, video in videos.items():
+            vocab = self._vocabularies[video.task]
+            index = {g: vocab.index(g) for g in vocab.ids}
+            self._labels[vid] = segments_to_labels(segments[vid], video.n_frames, index)
+        self._warnings = warnings
+        self._videos = videos
+
+    def _read_video(self, f: layouts.JigsawsFile, warnings: list[str]) -> Video:
+        info = probe(f.video)
+        n_frames = self._count_frames(f.video)
+        if n_frames == 0:
+            raise VideoDecodeError(f.video, "no frame decodes")
+        fps = info.fps
+        if not fps > 0:
+            warnings.append(f"{f.video}: container gives no frame rate; assuming {JIGSAWS_FPS:g}")
+            fps = JIGSAWS_FPS
+        return Video(f.id, f.task, f.user, f.trial, f.video, fps, n_frames)
+
+    # ---- Dataset API ----------------------------------------------------------------------
+
+    @property
+    def tasks(self) -> tuple[str, ...]:
+        return self._tasks
+
+    def vocabulary(self, task: str) -> Vocabulary:
+        """The gestures that occur in ``task``'s transcriptions, by number (Suturing: 10)."""
+        self.load()
+        self._check_task(task)
+        return self._vocabularies[task]
+
+    def full_vocabulary(self) -> Vocabulary:
+        """All 15 JIGSAWS gestures (the paper code's MS-TCN++ label space)."""
+        return jigsaws_vocabulary()
+
+    def transcription_path(self, video: Video) -> Path:
+        self.load()
+        return self._transcripts[video.id]
+
+    def folds(self, task: str, scheme: str | None = None) -> list[Fold]:
+        """``louo`` (default): one fold per user of ``task``, named by the user letter.
+        ``loso``: one fold per super-trial, the trial's last digit ("1".."5")."""
+        scheme = scheme or "louo"
+        if scheme not in SCHEMES:
+            raise GestureBenchError(f"{self.name}: unknown fold scheme {scheme!r}; known: "
+                                    f"{', '.join(SCHEMES)}")
+        self.load()
+        self._check_task(task)
+        groups: dict[str, list[str]] = defaultdict(list)
+        for v in self.videos():
+            if v.task == task:
+                groups[v.user if scheme == "louo" else v.trial[-1]].append(v.id)
+        everything = sorted(i for ids in groups.values() for i in ids)
+        folds = []
+        for name in sorted(groups):
+            test = tuple(sorted(groups[name]))
+            train = tuple(i for i in everything if i not in set(test))
+            if train:
+                folds.append(Fold(name, task, train, test, scheme=scheme))
+            else:  # a task with one user/super-trial has nothing to train on
+                note = (f"{self.name}: {task} has only {scheme} group {name!r}; "
+                        "no fold (it would have no training video)")
+                if note not in self._warnings:
+                    self._warnings.append(note)
+        return folds
+
+    def config(self) -> dict[str, Any]:
+        """Name, options and a hash of the transcriptions in use (never the root path)."""
+        self.load()
+        h = hashlib.sha256()
+        for vid in sorted(self._transcripts):
+            h.update(f"{vid}\0{self._videos[vid].n_frames}\0".encode())  # type: ignore[index]
+            h.update(self._transcripts[vid].read_bytes())
+            h.update(b"\0")
+        return {"name": self.name, "tasks": list(self.tasks), "capture": self.capture,
+                "unlabeled": self.unlabeled, "tolerance": self.tolerance,
+                "transcripts": h.hexdigest()}

@@ -1,0 +1,97 @@
+"""Masked temporal building blocks of MS-TCN and MS-TCN++ (notes/mstcn_metrics.md §1).
+
+Tensors are ``(B, channels, T)``. ``mask`` is ``(B, 1, T)`` with 1 on real frames and 0 on
+padding, or ``None`` when every frame is real (batch size 1). Every activation is multiplied by
+the mask before it reaches a kernel-3 convolution, so padded frames are exactly zero there, as
+the zero padding of a single video is: a padded batch computes what its videos compute one by
+one. (ms-tcn masks after each residual layer; masking after the 1×1 input convolution too
+closes the one leak it leaves, the bias at padded frames.)
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+
+def masked(x: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+    return x if mask is None else x * mask
+
+
+class DualDilatedLayer(nn.Module):
+    """MS-TCN++ prediction-generation layer: two dilated kernel-3 convs, fused by a 1×1."""
+
+    def __init__(self, channels: int, dilation_a: int, dilation_b: int, dropout: float) -> None:
+        super().__init__()
+        self.conv_a = nn.Conv1d(channels, channels, 3, padding=dilation_a, dilation=dilation_a)
+        self.conv_b = nn.Conv1d(channels, channels, 3, padding=dilation_b, dilation=dilation_b)
+        self.fuse = nn.Conv1d(2 * channels, channels, 1)
+        self.dropout = nn.Dropout(dropout)
+
+    def forward(self, x: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+        out = self.fuse(torch.cat([self.conv_a(x), self.conv_b(x)], dim=1))
+        return masked(x + self.dropout(F.relu(out)), mask)
+
+
+class DilatedResidualLayer(nn.Module):
+    """MS-TCN layer: dilated kernel-3 conv, ReLU, 1×1 conv, dropout, residual."""
+
+    def __init__(self, channels: int, dilation: int, dropout: float) -> None:
+        super().__init__()
+        self.conv_dilated = nn.Conv1d(channels, channels, 3, padding=dilation, dilation=dilation)
+        self.conv_1x1 = nn.Conv1d(channels, channels, 1)
+        self.dropout = nn.Dropout(dropout)
+
+    def forward(self, x: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+        out = self.dropout(self.conv_1x1(F.relu(self.conv_dilated(x))))
+        return masked(x + out, mask)
+
+
+class PredictionGeneration(nn.Module):
+    """MS-TCN++ first stage: 1×1 in, layer ``i`` with dilations ``2**(L-1-i)`` and ``2**i``,
+    1×1 out to class logits."""
+
+    def __init__(self, in_dim: int, num_f_maps: int, num_classes: int, num_layers: int,
+                 dropout: float) -> None:
+        super().__init__()
+        self.conv_in = nn.Conv1d(in_dim, num_f_maps, 1)
+        self.layers = nn.ModuleList(
+            DualDilatedLayer(num_f_maps, 2 ** (num_layers - 1 - i), 2 ** i, dropout)
+            for i in range(num_layers))
+        self.conv_out = nn.Conv1d(num_f_maps, num_classes, 1)
+
+    def forward(self, x: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+        f = masked(self.conv_in(x), mask)
+        for layer in self.layers:
+            f = layer(f, mask)
+        return masked(self.conv_out(f), mask)
+
+
+class SingleStage(nn.Module):
+    """A stack of dilated residual layers (dilation ``2**i``) between two 1×1 convs: an MS-TCN
+    stage, and an MS-TCN++ refinement stage."""
+
+    def __init__(self, in_dim: int, num_f_maps: int, num_classes: int, num_layers: int,
+                 dropout: float) -> None:
+        super().__init__()
+        self.conv_in = nn.Conv1d(in_dim, num_f_maps, 1)
+        self.layers = nn.ModuleList(DilatedResidualLayer(num_f_maps, 2 ** i, dropout)
+                                    for i in range(num_layers))
+        self.conv_out = nn.Conv1d(num_f_maps, num_classes, 1)
+
+    def forward(self, x: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+        f = masked(self.conv_in(x), mask)
+        for layer in self.layers:
+            f = layer(f, mask)
+        return masked(self.conv_out(f), mask)
+
+
+def refine(stages: nn.ModuleList, logits: torch.Tensor, mask: torch.Tensor | None
+           ) -> list[torch.Tensor]:
+    """Run refinement ``stages``, each on the masked class softmax of the stage before."""
+    outputs = [logits]
+    for stage in stages:
+        logits = stage(masked(F.softmax(logits, dim=1), mask), mask)
+        outputs.append(logits)
+    return outputs
