@@ -160,7 +160,11 @@ def run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str = "auto",
                 write_result(run_dir, doc)
                 statuses[cell.name] = doc["status"]
 
-        failed = ex.run(stages, worker, on_done=on_done)
+        def labelled(stage: Any) -> bool:  # in-process only: show which stage runs now
+            bar.update(overall, description=f"[{stage.kind}] {stage.label}")
+            return worker(stage)
+
+        failed = ex.run(stages, labelled if name == "local" else worker, on_done=on_done)
     failed_stages.update(failed)
     for cell in plan.cells:  # cells whose score stage never ran (upstream failure)
         if cell.name not in statuses:
@@ -188,7 +192,7 @@ def run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str = "auto",
 def _print_summary(plan: Plan, cache: Cache, statuses: dict[str, str], console: Console) -> None:
     table = Table(title="results (pooled, %)")
     for col in ("cell", "acc", "edit", "F1@10", "F1@25", "F1@50"):
-        table.add_column(col, justify="left" if col == "cell" else "right")
+        table.add_column(col, justify="left" if col == "cell" else "right", overflow="fold")
     for cell in plan.cells:
         scores = read_score(cache, cell.score) if statuses.get(cell.name) == "ok" else None
         if scores is None:
