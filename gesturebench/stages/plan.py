@@ -232,9 +232,12 @@ def build_plan(suite: Suite, *, allow_catalogue: bool = False) -> Plan:
                 tunes = mode != "none"
                 ident = encoder_identity(entry)
                 base_key = content_key({"encoder": ident})
+                options = dict(point)
+                if "tuning_users" in entry.options:  # an encoder may ask for the paper's leak
+                    options.setdefault("tuning_users", entry.options["tuning_users"])
                 try:
                     fold_plans = protocol.plan(dataset, tasks=tasks, folds=folds, tunes=tunes,
-                                               options=point)
+                                               options=options)
                 except GestureBenchError as exc:
                     raise suite.error(("experiments", ei), str(exc)) from None
                 if not fold_plans:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -120,6 +121,7 @@ class StageWorker:
             return  # under torchrun only rank 0 writes
         with cache.writer("tuned", stage.id, meta) as d:
             encoder.save_tuned(d / "weights.pt")
+        shutil.rmtree(workdir, ignore_errors=True)  # resume checkpoints are no longer needed
 
     def _extract(self, stage: Stage, cache: Cache) -> None:
         from gesturebench.stages.extract import extract_video

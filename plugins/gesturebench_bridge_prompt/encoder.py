@@ -1,0 +1,178 @@
+"""The ``bridge-prompt-vit-b16`` and ``bridge-prompt-rn50`` encoders.
+
+A CLIP model that :meth:`BridgePromptEncoder.tune` prompt-tunes on a fold's tuning clips (both
+towers and a fusion module train); afterwards only the image tower is kept and it encodes
+frames one at a time exactly like the CLIP encoders (``feature: pre_proj|proj``). Before tuning
+(or without it) it encodes with the base CLIP weights.
+
+``config()`` lists every option (see :mod:`.options`); it describes the encoder, not its
+tuning run, so it is the same before and after :meth:`tune`. What changes is
+:meth:`weights_sha256`: after tuning (or :meth:`load_tuned`) it is the sha256 of the tuned
+image tower's tensors.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from gesturebench.cache import atomic_write_bytes
+from gesturebench.errors import GestureBenchError
+from gesturebench.interfaces import Encoder, EncoderSpec, TuningData
+from gesturebench_clip.models import (
+    Arch,
+    build_clip,
+    clip_preprocess_spec,
+    clip_weights,
+    feature_dim,
+    image_features,
+    is_vit,
+)
+
+from .options import BridgePromptOptions
+
+TUNED_FORMAT = "gesturebench-bridge-prompt-image-tower/1"
+
+
+def state_sha256(state: dict[str, torch.Tensor]) -> str:
+    """sha256 over a state dict's names, dtypes, shapes and bytes (order-independent)."""
+    h = hashlib.sha256()
+    for name in sorted(state):
+        t = state[name].detach().cpu().contiguous()
+        h.update(f"{name}|{t.dtype}|{tuple(t.shape)}|".encode())
+        h.update(t.reshape(-1).view(torch.uint8).numpy().tobytes())
+    return h.hexdigest()
+
+
+class BridgePromptEncoder(Encoder):
+    """CLIP prompt-tuned with Bridge-Prompt, used as a frame encoder."""
+
+    def __init__(self, arch: Arch, name: str, **options: Any) -> None:
+        opts = BridgePromptOptions.from_kwargs(**options)
+        self.arch = arch
+        self.model = build_clip(arch, str(opts.weights), preset=opts.preset,
+                                cache_dir=opts.cache_dir, quick_gelu=opts.quick_gelu,
+                                seed=int(opts.seed))
+        self._freeze()
+        size, mean, std = clip_preprocess_spec(self.model)
+        self.options = opts.resolve(embed_dim=int(self.model.embed_dim),
+                                    text_width=int(self.model.transformer.width),
+                                    input_size=size)
+        # RN50 has one image feature whatever is asked for: keep the cache key honest.
+        self.feature = opts.feature if is_vit(self.model) else "attnpool"
+        self.spec = EncoderSpec(
+            name=name, feature_dim=feature_dim(self.model, arch, opts.feature),  # type: ignore[arg-type]
+            input_size=size, mean=mean, std=std, weights=str(opts.weights),
+            frames_per_clip=1, clip_stride=1, tuning="bridge-prompt",
+            channels_last=not is_vit(self.model))
+        self._tuned_sha: str | None = None
+        self.last_stats: dict[str, Any] | None = None
+
+    def _freeze(self) -> None:
+        for p in self.model.parameters():
+            p.requires_grad_(False)
+
+    # ---- encoding --------------------------------------------------------------------------
+
+    @property
+    def module(self) -> torch.nn.Module:
+        """The image tower (the text tower and fusion module are tuning-only)."""
+        return self.model.visual
+
+    def encode(self, batch: torch.Tensor) -> torch.Tensor:
+        """``(N, 3, H, W)`` normalised frames -> ``(N, feature_dim)``."""
+        feature = "proj" if self.feature == "proj" else "pre_proj"
+        return image_features(self.model, batch, feature)  # type: ignore[arg-type]
+
+    def config(self) -> dict[str, Any]:
+        resolved = clip_weights(self.model)
+        cfg = self.options.to_json()
+        cfg.update({
+            "arch": self.arch,
+            "weights": resolved.value if resolved.kind != "path" else "file",
+            "base_weights_sha256": resolved.sha256(),
+            "feature": self.feature,
+            "quick_gelu": bool(getattr(self.model, "gesturebench_quick_gelu", True)),
+        })
+        cfg.pop("cache_dir", None)  # where files are looked up changes nothing
+        cfg.pop("workers", None)  # speed only
+        return cfg
+
+    def weights_sha256(self) -> str:
+        """Tuned image tower's tensors once tuned or loaded; else the base weights'."""
+        return self._tuned_sha or clip_weights(self.model).sha256()
+
+    # ---- tuning ----------------------------------------------------------------------------
+
+    def tune(self, data: TuningData, workdir: Path, *, device: str = "cpu",
+             progress: Any = None, stop_after_epoch: int | None = None) -> dict[str, Any]:
+        """Prompt-tune on ``data``, resuming from ``workdir``'s checkpoint if there is one.
+
+        ``stop_after_epoch`` returns after that many epochs in total (for time-limited jobs
+        and tests); calling again resumes. Returns the statistics of
+        :meth:`BridgePromptTrainer.stats` plus ``tuning_users``.
+        """
+        import open_clip
+
+        from .train import BridgePromptTrainer
+
+        size, mean, std = clip_preprocess_spec(self.model)
+        try:
+            trainer = BridgePromptTrainer(
+                self.model, open_clip.get_tokenizer(self.arch), data, self.options,
+                input_size=size, mean=mean, std=std, device=device)
+            stats = trainer.fit(Path(workdir), progress=progress,
+                                stop_after_epoch=stop_after_epoch)
+        finally:
+            self._freeze()
+            self.model.eval()
+        del trainer  # fusion module, optimiser state: tuning-only
+        self._tuned_sha = state_sha256(self.model.visual.state_dict())
+        stats["tuning_users"] = self.options.tuning_users
+        stats["weights_sha256"] = self._tuned_sha
+        self.last_stats = stats
+        return stats
+
+    def save_tuned(self, path: Path) -> None:
+        """Write the image tower only (text tower and fusion are dropped), atomically."""
+        visual = {k: v.detach().cpu() for k, v in self.model.visual.state_dict().items()}
+        payload = {"format": TUNED_FORMAT, "arch": self.arch, "preset": self.options.preset,
+                   "visual": visual, "sha256": state_sha256(visual)}
+        buf = io.BytesIO()
+        torch.save(payload, buf)
+        atomic_write_bytes(Path(path), buf.getbuffer())  # type: ignore[arg-type]
+
+    def load_tuned(self, path: Path) -> None:
+        path = Path(path)
+        try:
+            payload = torch.load(path, map_location="cpu", weights_only=True)
+        except Exception as exc:
+            raise GestureBenchError(f"{path}: cannot read tuned weights ({exc})") from None
+        if not isinstance(payload, dict) or payload.get("format") != TUNED_FORMAT:
+            raise GestureBenchError(f"{path}: not a Bridge-Prompt image tower file")
+        if payload["arch"] != self.arch or payload["preset"] != self.options.preset:
+            raise GestureBenchError(
+                f"{path}: tuned weights are for {payload['arch']} preset={payload['preset']}, "
+                f"this encoder is {self.arch} preset={self.options.preset}")
+        result = self.model.visual.load_state_dict(payload["visual"], strict=False)
+        if result.missing_keys or result.unexpected_keys:
+            raise GestureBenchError(f"{path}: image tower does not fit {self.arch} "
+                                    f"({len(result.missing_keys)} missing, "
+                                    f"{len(result.unexpected_keys)} unexpected keys)")
+        self._freeze()
+        self.model.eval()
+        self._tuned_sha = state_sha256(self.model.visual.state_dict())
+
+
+def bridge_prompt_vit_b16(**options: Any) -> BridgePromptEncoder:
+    """Factory for ``bridge-prompt-vit-b16``."""
+    return BridgePromptEncoder("ViT-B-16", "bridge-prompt-vit-b16", **options)
+
+
+def bridge_prompt_rn50(**options: Any) -> BridgePromptEncoder:
+    """Factory for ``bridge-prompt-rn50``."""
+    return BridgePromptEncoder("RN50", "bridge-prompt-rn50", **options)
