@@ -23,23 +23,22 @@ from rich.table import Table
 
 from gesturebench import __version__, create_executor
 from gesturebench.cache import Cache, atomic_write_json, content_key
+from gesturebench.device import resolve_device
 from gesturebench.plugins import host
 from gesturebench.results import MANIFEST, environment_versions, result_path, write_result
 from gesturebench.stages.plan import CACHE_KIND, Cell, Plan, build_plan, describe
-from gesturebench.stages.work import (
-    StageWorker,
-    read_score,
-    resolve_device,
-    stage_seconds,
-    tuned_meta,
-)
+from gesturebench.stages.work import StageWorker, read_score, stage_seconds, tuned_meta
 from gesturebench.suite import Suite, load_suite
 
 
-def plan_suite(path: str | Path, *, dry_run: bool = False, only: str | None = None
-               ) -> tuple[Suite, Plan]:
+def plan_suite(path: str | Path, *, dry_run: bool = False, only: str | None = None,
+               device: str | None = None) -> tuple[Suite, Plan]:
+    """Load and plan a suite; ``device`` (default: the suite's) decides the precision that
+    ``precision: auto`` means, which is part of every feature key."""
     suite = load_suite(path, strict_env=not dry_run)
-    return suite, build_plan(suite, allow_catalogue=dry_run).select(only)
+    resolved = "cpu" if dry_run and device is None else resolve_device(device or
+                                                                        suite.config.device)
+    return suite, build_plan(suite, allow_catalogue=dry_run, device=resolved).select(only)
 
 
 def print_plan(plan: Plan, cache: Cache, device: str, console: Console) -> dict[str, Any]:
@@ -120,6 +119,8 @@ def run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str = "auto",
     """Execute the plan; write results and the manifest. 0 = all cells ok, 1 = some failed."""
     console = console or Console()
     device = resolve_device(device)
+    if device != plan.device:
+        raise ValueError(f"plan was made for {plan.device}, not {device}")
     cfg = plan.suite.config
     name = executor or cfg.executor.name
     options = dict(cfg.executor.options if executor is None else {})

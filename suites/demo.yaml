@@ -9,7 +9,7 @@ description: every code path of the paper suite, on synthetic data (numbers are 
 dataset: {name: synthetic, root: auto, seed: 0, tasks: [Knot_Tying, Suturing]}
 folds: [B, C]
 seeds: [0]
-head: {name: mstcn++, epochs: 15, num_f_maps: 32}
+head: {name: mstcn++, epochs: 10, num_f_maps: 16, num_layers_pg: 6, num_layers_r: 6, num_r: 2}
 extract: {stride: 2, batch_size: 64}
 device: auto
 

@@ -59,7 +59,7 @@ def env(tmp_path_factory):
 @pytest.fixture(scope="module")
 def finished(env):
     root, suite_path = env
-    _, plan = plan_suite(suite_path)
+    _, plan = plan_suite(suite_path, device="cpu")
     run_dir = root / "run"
     assert run_plan(plan, run_dir=run_dir, cache=Cache(), device="cpu", progress=False) == 0
     return root, suite_path, run_dir, plan
@@ -129,7 +129,7 @@ def test_label_text_axis_gives_distinct_tuned_encoders(finished):
 
 def test_rerun_recomputes_nothing(finished):
     _, suite_path, run_dir, _ = finished
-    _, plan = plan_suite(suite_path)
+    _, plan = plan_suite(suite_path, device="cpu")
     assert run_plan(plan, run_dir=run_dir, cache=Cache(), device="cpu", progress=False) == 0
     manifest = json.loads((run_dir / "manifest.json").read_text())
     assert manifest["executed_stages"] == []
@@ -137,7 +137,7 @@ def test_rerun_recomputes_nothing(finished):
 
 def test_only_selects_cells_and_their_stages(finished):
     _, suite_path, _, plan = finished
-    _, sub = plan_suite(suite_path, only="within/*")
+    _, sub = plan_suite(suite_path, only="within/*", device="cpu")
     assert {c.name for c in sub.cells} == {c.name for c in plan.cells
                                           if c.name.startswith("within/")}
     assert set(sub.stages) < set(plan.stages)
@@ -151,7 +151,7 @@ def test_failing_cell_is_recorded_and_others_go_on(finished, tmp_path):
         "{name: clip-vit-b16, weights: random, preset: tiny}",
         "{name: clip-vit-b16, weights: random, preset: tiny}, "
         "{name: clip-rn50, weights: random, preset: no-such-preset}"))
-    _, plan = plan_suite(bad, only="within/*")
+    _, plan = plan_suite(bad, only="within/*", device="cpu")
     code = run_plan(plan, run_dir=tmp_path / "run", cache=Cache(), device="cpu", progress=False)
     assert code == 1
     docs = load_results(tmp_path / "run", include_failed=True)
@@ -163,7 +163,7 @@ def test_failing_cell_is_recorded_and_others_go_on(finished, tmp_path):
 def test_slurm_executor_with_submitit_debug(finished, tmp_path):
     _, suite_path, _, _ = finished
     pytest.importorskip("submitit")
-    _, plan = plan_suite(suite_path, only="within/*")
+    _, plan = plan_suite(suite_path, only="within/*", device="cpu")
     code = run_plan(plan, run_dir=tmp_path / "run", cache=Cache(tmp_path / "cache"),
                     device="cpu", executor="slurm",
                     executor_options={"cluster": "debug", "folder": str(tmp_path / "logs")},

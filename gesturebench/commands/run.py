@@ -43,11 +43,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    suite, plan = plan_suite(args.suite, dry_run=args.dry_run, only=args.only)
+    suite, plan = plan_suite(args.suite, dry_run=args.dry_run, only=args.only,
+                             device=args.device)
     if args.only and not plan.cells:
         raise GestureBenchError(f"--only {args.only!r} matches no cell")
     cache = Cache(args.cache)
-    device = args.device or suite.config.device
+    device = plan.device
     console = Console()
     if args.dry_run:
         if args.json:

@@ -18,6 +18,7 @@ from typing import Any, Literal
 
 from gesturebench import __version__
 from gesturebench.cache import Cache, content_key, file_sha256
+from gesturebench.device import resolve_precision
 from gesturebench.errors import GestureBenchError
 from gesturebench.interfaces import Dataset, FoldPlan
 from gesturebench.plugins import host, registry
@@ -70,6 +71,7 @@ class Plan:
     cells: list[Cell] = field(default_factory=list)
     data_available: bool = True
     notes: list[str] = field(default_factory=list)
+    device: str = "cpu"
 
     def add(self, stage: Stage) -> str:
         self.stages.setdefault(stage.id, stage)
@@ -96,7 +98,7 @@ class Plan:
                 needed.add(sid)
                 todo.extend(self.stages[sid].deps)
         sub = Plan(self.suite, {k: v for k, v in self.stages.items() if k in needed}, cells,
-                   self.data_available, self.notes)
+                   self.data_available, self.notes, self.device)
         return sub
 
 
@@ -181,11 +183,11 @@ def open_dataset(cfg: DatasetConfig, *, allow_catalogue: bool) -> tuple[Dataset,
     return reg.create(cfg.name, root=cfg.root, **options), True
 
 
-def build_plan(suite: Suite, *, allow_catalogue: bool = False) -> Plan:
+def build_plan(suite: Suite, *, allow_catalogue: bool = False, device: str = "cpu") -> Plan:
     """Expand every experiment × grid point × encoder × seed into cells and shared stages."""
     from gesturebench.data.video import video_fingerprint
 
-    plan = Plan(suite)
+    plan = Plan(suite, device=device)
     cfg = suite.config
     datasets: dict[str, tuple[Dataset, bool]] = {}
     fingerprints: dict[str, str] = {}
@@ -246,7 +248,8 @@ def build_plan(suite: Suite, *, allow_catalogue: bool = False) -> Plan:
                     for fp in fold_plans:
                         _add_cell(plan, exp.name, exp.table, exp.protocol, entry, display, mode,
                                   ident, base_key, head, extract, dcfg, dataset, available, fp,
-                                  seed, axes, fingerprint)
+                                  seed, axes, fingerprint, resolve_precision(device,
+                                                                             extract.precision))
     return plan
 
 
@@ -254,7 +257,7 @@ def _add_cell(plan: Plan, experiment: str, table: str | None, protocol: str,
               entry: EncoderConfig, display: str, mode: str, ident: dict[str, Any],
               base_key: str, head: HeadConfig, extract: ExtractConfig, dcfg: DatasetConfig,
               dataset: Dataset, available: bool, fp: FoldPlan, seed: int, axes: dict[str, Any],
-              fingerprint: Any) -> None:
+              fingerprint: Any, precision: str) -> None:
     dataset_id = dataset.config()
     dataset_cfg = dcfg.model_dump()
     tune_id = None
@@ -278,14 +281,16 @@ def _add_cell(plan: Plan, experiment: str, table: str | None, protocol: str,
         encoder_key = content_key({"encoder": ident, "tuned": tune_id})
     videos = sorted(set(fp.fold.train) | set(fp.fold.test))
     features = {v: content_key({"encoder": encoder_key, "video": fingerprint(dataset, available, v),
-                                "stride": extract.stride, "v": STAGE_VERSIONS["extract"]})
+                                "stride": extract.stride, "precision": precision,
+                                "v": STAGE_VERSIONS["extract"]})
                 for v in videos}
     extract_id = content_key({"kind": "extract", "features": features})
     plan.add(Stage(extract_id, "extract", (tune_id,) if tune_id else (),
                    f"extract {display} on {fp.task} ({len(videos)} videos)"
                    + (f" for {fp.name}" if tune_id else ""),
                    {"encoder": entry.model_dump(), "encoder_key": encoder_key, "tune": tune_id,
-                    "dataset": dataset_cfg, "videos": videos, "features": features, "extract": extract.model_dump()}))
+                    "dataset": dataset_cfg, "videos": videos, "features": features,
+                    "extract": {**extract.model_dump(), "precision": precision}}))
     unlabeled = getattr(dataset, "unlabeled", "drop")
     fit_id = content_key({"kind": "fit", "v": STAGE_VERSIONS["fit"], "head": head.model_dump(),
                           "dataset": dataset_id, "task": fp.task,

@@ -22,19 +22,6 @@ from gesturebench.interfaces import UNLABELED, Dataset, TuningPlan, Vocabulary
 from gesturebench.stages.plan import CACHE_KIND, Stage
 
 
-def resolve_device(device: str) -> str:
-    if device != "auto":
-        if device == "cuda":
-            import torch
-
-            if not torch.cuda.is_available():
-                raise GestureBenchError("--device cuda: no CUDA device is available")
-        return device
-    import torch
-
-    return "cuda" if torch.cuda.is_available() else "cpu"
-
-
 def head_labels(labels: np.ndarray, policy: str, n_classes: int) -> np.ndarray:
     """Unlabeled frames become one extra class under ``class``; ``drop`` is handled by masks."""
     if policy == "class":
@@ -243,4 +230,4 @@ def tuned_meta(cache: Cache, key: str | None) -> dict[str, Any] | None:
     return cache.meta("tuned", key)
 
 
-__all__ = ["StageWorker", "read_score", "resolve_device", "stage_seconds", "tuned_meta"]
+__all__ = ["StageWorker", "read_score", "stage_seconds", "tuned_meta"]

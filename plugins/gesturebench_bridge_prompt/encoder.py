@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import hashlib
 import io
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -50,6 +51,10 @@ def state_sha256(state: dict[str, torch.Tensor]) -> str:
 
 class BridgePromptEncoder(Encoder):
     """CLIP prompt-tuned with Bridge-Prompt, used as a frame encoder."""
+
+    @classmethod
+    def tuning_mode(cls, options: Mapping[str, Any]) -> str:
+        return "bridge-prompt"
 
     def __init__(self, arch: Arch, name: str, **options: Any) -> None:
         opts = BridgePromptOptions.from_kwargs(**options)

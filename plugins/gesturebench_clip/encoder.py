@@ -1,0 +1,119 @@
+"""The ``clip-vit-b16`` and ``clip-rn50`` encoders: frozen CLIP image towers, one frame at a time.
+
+This is the paper's feature extraction: every frame is encoded on its own (no temporal
+context). Options (all keyword, all in :meth:`ClipEncoder.config` if they change features):
+
+- ``weights``: ``openai`` (default), another open_clip tag, a file path, or ``random``.
+- ``feature``: ``pre_proj`` (default; ViT-B/16 768-D CLS token after ``ln_post``, the paper's)
+  or ``proj`` (512-D joint-space embedding). RN50 always gives its 1024-D attention-pool output.
+- ``preset``: ``tiny`` for tests and the demo (random weights, 64 px).
+- ``quick_gelu``: ``None`` infers (True for OpenAI weights, from a tag *or* a path).
+- ``cache_dir``: where tagged weights are looked for and downloaded to.
+- ``batch_size``: frames per forward pass (speed only; not part of the config).
+- ``seed``: seed of random initialisation.
+"""
+
+from __future__ import annotations
+
+import inspect
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any
+
+from gesturebench.errors import GestureBenchError
+from gesturebench.interfaces import Encoder, EncoderSpec
+from gesturebench_clip.models import (
+    FEATURES,
+    Arch,
+    build_clip,
+    clip_preprocess_spec,
+    clip_weights,
+    feature_dim,
+    image_features,
+    is_vit,
+)
+
+if TYPE_CHECKING:  # pragma: no cover
+    import torch
+
+
+class ClipEncoder(Encoder):
+    """A CLIP image tower as a frame encoder (``spec.frames_per_clip == 1``)."""
+
+    @classmethod
+    def tuning_mode(cls, options: Mapping[str, Any]) -> str:
+        return "none"  # plain CLIP is used as pretrained
+
+    def __init__(self, arch: Arch, name: str, *, weights: str = "openai",
+                 feature: str = "pre_proj", preset: str | None = None,
+                 cache_dir: str | None = None, quick_gelu: bool | None = None,
+                 batch_size: int = 64, seed: int = 0) -> None:
+        if feature not in FEATURES:
+            raise GestureBenchError(f"{name}: unknown feature {feature!r}; use "
+                                    f"{' or '.join(FEATURES)}")
+        self.arch = arch
+        self.model = build_clip(arch, str(weights), preset=preset, cache_dir=cache_dir,
+                                quick_gelu=quick_gelu, seed=int(seed))
+        for p in self.model.parameters():
+            p.requires_grad_(False)
+        # RN50 has one image feature whatever is asked for: keep the cache key honest.
+        self.feature = feature if is_vit(self.model) else "attnpool"
+        self.preset = preset
+        self.seed = int(seed)
+        self.batch_size = int(batch_size)
+        size, mean, std = clip_preprocess_spec(self.model)
+        self.spec = EncoderSpec(
+            name=name,
+            feature_dim=feature_dim(self.model, arch, feature),
+            input_size=size, mean=mean, std=std,
+            weights=str(weights),
+            frames_per_clip=1, clip_stride=1, tuning="none",
+            channels_last=not is_vit(self.model),
+        )
+
+    @property
+    def module(self) -> torch.nn.Module:
+        """The image tower (the text tower is not needed to encode frames)."""
+        return self.model.visual
+
+    def encode(self, batch: torch.Tensor) -> torch.Tensor:
+        """``(N, 3, H, W)`` normalised frames → ``(N, feature_dim)``."""
+        feature = "proj" if self.feature == "proj" else "pre_proj"
+        return image_features(self.model, batch, feature)  # type: ignore[arg-type]
+
+    def config(self) -> dict[str, Any]:
+        resolved = clip_weights(self.model)
+        cfg: dict[str, Any] = {
+            "arch": self.arch,
+            "weights": resolved.value if resolved.kind != "path" else "file",
+            "feature": self.feature,
+            "preset": self.preset,
+            "quick_gelu": bool(getattr(self.model, "gesturebench_quick_gelu", True)),
+        }
+        if resolved.kind == "random":
+            cfg["seed"] = self.seed
+        return cfg
+
+    def weights_sha256(self) -> str:
+        """sha256 of the loaded file; of ``random:<seed>`` for random init."""
+        return clip_weights(self.model).sha256()
+
+
+def check_options(name: str, cls: type, options: dict[str, Any], skip: int = 2) -> None:
+    """Unknown options are a one-line user error listing the known ones."""
+    params = list(inspect.signature(cls.__init__).parameters)[skip + 1:]
+    unknown = sorted(set(options) - set(params))
+    if unknown:
+        raise GestureBenchError(f"{name}: unknown option(s) {', '.join(unknown)}; "
+                                f"known: {', '.join(params)}")
+
+
+def clip_vit_b16(**options: Any) -> ClipEncoder:
+    """Factory for ``clip-vit-b16``."""
+    check_options("clip-vit-b16", ClipEncoder, options)
+    return ClipEncoder("ViT-B-16", "clip-vit-b16", **options)
+
+
+def clip_rn50(**options: Any) -> ClipEncoder:
+    """Factory for ``clip-rn50``."""
+    check_options("clip-rn50", ClipEncoder, options)
+    return ClipEncoder("RN50", "clip-rn50", **options)
