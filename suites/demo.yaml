@@ -19,15 +19,15 @@ experiments:
     protocol: within-task
     encoders:
       - {name: resnet3d, weights: random, preset: tiny, tuning: supervised, epochs: 1,
-         temporal: repeat, label: 3DResNet}
+         lr: 0.01, temporal: repeat, label: 3DResNet}
       - {name: i3d-r50, weights: random, preset: tiny, tuning: supervised, epochs: 1,
-         temporal: single, label: I3D}
+         lr: 0.01, temporal: single, label: I3D}
       - {name: clip-vit-b16, weights: random, preset: tiny, label: CLIP-ViT}
       - {name: clip-rn50, weights: random, preset: tiny, label: CLIP-ResNet50}
       - {name: bridge-prompt-rn50, weights: random, preset: tiny, epochs: 2, batch_size: 8,
-         label: BP-ResNet50}
+         lr: 1.0e-4, fusion_lr: 1.0e-3, warmup_epochs: 0, label: BP-ResNet50}
       - {name: bridge-prompt-vit-b16, weights: random, preset: tiny, epochs: 2, batch_size: 8,
-         label: BP-ViT}
+         lr: 1.0e-4, fusion_lr: 1.0e-3, warmup_epochs: 0, label: BP-ViT}
 
   - name: table3-no-gestures
     table: "3"
@@ -38,16 +38,16 @@ experiments:
     table: "3"
     protocol: zero-shot
     encoders: [{name: bridge-prompt-vit-b16, weights: random, preset: tiny, epochs: 2,
-                batch_size: 8, label: BP-ViT}]
+                batch_size: 8, lr: 1.0e-4, fusion_lr: 1.0e-3, warmup_epochs: 0, label: BP-ViT}]
     grid: {gestures: [G1-G5, G1-G10], label_text: [description, index]}
   - name: table3-all-gestures
     table: "3"
     protocol: zero-shot
     encoders: [{name: bridge-prompt-vit-b16, weights: random, preset: tiny, epochs: 2,
-                batch_size: 8, label: BP-ViT}]
+                batch_size: 8, lr: 1.0e-4, fusion_lr: 1.0e-3, warmup_epochs: 0, label: BP-ViT}]
     grid: {gestures: [all]}
   - name: table3-cross-task
     table: "3"
     protocol: cross-task
     encoders: [{name: bridge-prompt-vit-b16, weights: random, preset: tiny, epochs: 2,
-                batch_size: 8, label: BP-ViT}]
+                batch_size: 8, lr: 1.0e-4, fusion_lr: 1.0e-3, warmup_epochs: 0, label: BP-ViT}]

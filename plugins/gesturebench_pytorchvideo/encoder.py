@@ -119,6 +119,11 @@ class VideoResNetEncoder(Encoder):
             batch = batch.unsqueeze(2).expand(-1, -1, self.frames_per_clip, -1, -1)
         if self.spec.channels_last:
             batch = batch.contiguous(memory_format=torch.channels_last_3d)
+        if self.temporal == "single" and torch.is_autocast_enabled(batch.device.type):
+            # bf16 autocast gives non-finite features on the T=1 path (seen on CPU with the
+            # full i3d_r50); one frame per clip is cheap, so this mode always runs in fp32.
+            with torch.autocast(batch.device.type, enabled=False):
+                return video_features(self.net, batch.float())
         return video_features(self.net, batch)
 
     def config(self) -> dict[str, Any]:
