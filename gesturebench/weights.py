@@ -18,10 +18,10 @@ import hashlib
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 from gesturebench.cache import file_sha256
-from gesturebench.errors import WeightsNotFoundError
+from gesturebench.errors import GestureBenchError, WeightsNotFoundError
 
 WEIGHTS_ENV = "GESTUREBENCH_WEIGHTS"
 OFFLINE_ENVS = ("GESTUREBENCH_OFFLINE", "HF_HUB_OFFLINE")
@@ -143,3 +143,27 @@ class ResolvedWeights:
         if self.path is not None:
             return weights_file_sha256(self.path)
         return hashlib.sha256(f"tag:{self.value}".encode()).hexdigest()
+
+
+def error_line(exc: BaseException) -> str:
+    """An exception as one short line, for messages that name a weights file."""
+    return _one_line(str(exc)) or type(exc).__name__
+
+
+def load_state_strictly(module: Any, state: dict[str, Any], *, path: Path, what: str) -> None:
+    """Load ``state`` into ``module``; any missing, unexpected or misshapen key is a one-line
+    error naming the file, never a silently half-loaded model."""
+    try:
+        result = module.load_state_dict(state, strict=False)
+    except RuntimeError as exc:  # shape mismatches raise even when not strict
+        detail = next((ln.strip() for ln in str(exc).splitlines() if "size mismatch" in ln),
+                      error_line(exc))
+        raise GestureBenchError(f"{path}: weights do not fit {what}: {detail}") from None
+    missing, unexpected = list(result.missing_keys), list(result.unexpected_keys)
+    if missing or unexpected:
+        parts = []
+        if missing:
+            parts.append(f"{len(missing)} missing keys (e.g. {missing[0]})")
+        if unexpected:
+            parts.append(f"{len(unexpected)} unexpected keys (e.g. {unexpected[0]})")
+        raise GestureBenchError(f"{path}: weights do not fit {what}: {'; '.join(parts)}")

@@ -3,6 +3,10 @@
 # runs end to end on 2 CPU cores in minutes. Its numbers are marked synthetic: they exercise
 # every code path; they do not reproduce the paper.
 #
+# The tiny towers tune with larger learning rates than the paper's (5e-6 would not move them in
+# two epochs) and no warm-up. The RARP-45 tables (2, 4, 7) need the RARP-45 layout, which the
+# generator does not write; the protocols and axes they use are all exercised here.
+#
 #   gesturebench run suites/demo.yaml && gesturebench report runs/demo
 name: demo
 description: every code path of the paper suite, on synthetic data (numbers are synthetic)

@@ -29,7 +29,9 @@ from gesturebench.errors import GestureBenchError, WeightsNotFoundError
 from gesturebench.weights import (
     ResolvedWeights,
     download,
+    error_line,
     is_offline,
+    load_state_strictly,
     missing_weights,
     require_file,
     weights_dir,
@@ -223,7 +225,7 @@ def load_clip_state(model: torch.nn.Module, path: Path, *, arch: str = "CLIP") -
         try:  # the original OpenAI release files are TorchScript archives
             sd = torch.jit.load(str(path), map_location="cpu").state_dict()
         except Exception:
-            raise GestureBenchError(f"{path}: cannot read weights ({_line(first)})") from None
+            raise GestureBenchError(f"{path}: cannot read weights ({error_line(first)})") from None
     if not isinstance(sd, dict) and callable(getattr(sd, "state_dict", None)):
         sd = sd.state_dict()  # torch.load may hand back a TorchScript module
     for key in _WRAPPER_KEYS:
@@ -237,25 +239,7 @@ def load_clip_state(model: torch.nn.Module, path: Path, *, arch: str = "CLIP") -
     if "positional_embedding" in sd and not hasattr(model, "positional_embedding"):
         sd = convert_to_custom_text_state_dict(sd)
     resize_pos_embed(sd, model)
-    try:
-        result = model.load_state_dict(sd, strict=False)
-    except RuntimeError as exc:  # shape mismatches raise even when not strict
-        detail = next((ln.strip() for ln in str(exc).splitlines() if "size mismatch" in ln),
-                      _line(exc))
-        raise GestureBenchError(f"{path}: weights do not fit CLIP {arch}: {detail}") from None
-    missing, unexpected = list(result.missing_keys), list(result.unexpected_keys)
-    if missing or unexpected:
-        parts = []
-        if missing:
-            parts.append(f"{len(missing)} missing keys (e.g. {missing[0]})")
-        if unexpected:
-            parts.append(f"{len(unexpected)} unexpected keys (e.g. {unexpected[0]})")
-        raise GestureBenchError(f"{path}: weights do not fit CLIP {arch}: {'; '.join(parts)}")
-
-
-def _line(exc: BaseException) -> str:
-    text = " ".join(str(exc).split()) or type(exc).__name__
-    return text if len(text) <= 160 else text[:157] + "..."
+    load_state_strictly(model, sd, path=path, what=f"CLIP {arch}")
 
 
 def clip_weights(model: torch.nn.Module) -> ResolvedWeights:

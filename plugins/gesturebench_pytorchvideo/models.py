@@ -20,6 +20,8 @@ from gesturebench.errors import GestureBenchError
 from gesturebench.weights import (
     ResolvedWeights,
     download,
+    error_line,
+    load_state_strictly,
     require_file,
     weights_kind,
 )
@@ -123,7 +125,7 @@ def read_model_state(path: Path) -> dict[str, Any]:
     try:
         ckpt = torch.load(str(path), map_location="cpu", weights_only=True)
     except Exception as exc:
-        raise GestureBenchError(f"{path}: cannot read weights ({_line(exc)})") from None
+        raise GestureBenchError(f"{path}: cannot read weights ({error_line(exc)})") from None
     if isinstance(ckpt, dict):
         for key in ("model_state", "state_dict", "model_state_dict"):
             if isinstance(ckpt.get(key), dict):
@@ -137,25 +139,7 @@ def read_model_state(path: Path) -> dict[str, Any]:
 def load_video_state(net: torch.nn.Module, path: Path, *, arch: str = "model") -> None:
     """Load ``path`` into ``net`` strictly; one-line errors naming the file."""
     state = read_model_state(path)
-    try:
-        result = net.load_state_dict(state, strict=False)
-    except RuntimeError as exc:  # shape mismatches raise even when not strict
-        detail = next((ln.strip() for ln in str(exc).splitlines() if "size mismatch" in ln),
-                      _line(exc))
-        raise GestureBenchError(f"{path}: weights do not fit {arch}: {detail}") from None
-    missing, unexpected = list(result.missing_keys), list(result.unexpected_keys)
-    if missing or unexpected:
-        parts = []
-        if missing:
-            parts.append(f"{len(missing)} missing keys (e.g. {missing[0]})")
-        if unexpected:
-            parts.append(f"{len(unexpected)} unexpected keys (e.g. {unexpected[0]})")
-        raise GestureBenchError(f"{path}: weights do not fit {arch}: {'; '.join(parts)}")
-
-
-def _line(exc: BaseException) -> str:
-    text = " ".join(str(exc).split()) or type(exc).__name__
-    return text if len(text) <= 160 else text[:157] + "..."
+    load_state_strictly(net, state, path=path, what=arch)
 
 
 def embedding_dim(net: torch.nn.Module) -> int:
