@@ -207,3 +207,38 @@ def test_sigkill_and_resume(env, tmp_path):
         assert after[entry] == mtime
     executed = set(manifest["executed_stages"])
     assert executed and not executed & {Path(e).name for e in before}
+
+
+def test_paper_dry_run_needs_no_data_or_weights(monkeypatch, capsys):
+    from gesturebench.cli import main
+
+    monkeypatch.delenv("JIGSAWS_ROOT", raising=False)
+    monkeypatch.delenv("RARP45_ROOT", raising=False)
+    suite = Path(__file__).resolve().parents[1] / "suites" / "paper.yaml"
+    assert main(["run", str(suite), "--dry-run", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["data_available"] is False
+    assert info["stages"]["tune"] > 0 and info["gpu_jobs"] > 0
+    cells = info["cells"]
+    assert any(c.startswith("table1-jigsaws-encoders/BP-ViT/Suturing/") for c in cells)
+    assert any(c.startswith("table2-rarp45-encoders/I3D/RARP/official") for c in cells)
+    assert any("table3-gesture-subsets/BP-ViT/gestures=G1-G10/label_text=index" in c
+               for c in cells)
+    assert any(c.startswith("table3-cross-task/") for c in cells)
+    assert any("table4-rarp45-zero-shot/BP-ViT/gestures=G1-G3" in c for c in cells)
+    # 8 LOUO folds per JIGSAWS task
+    assert sum(c.startswith("table1-jigsaws-encoders/CLIP-ViT/Suturing/") for c in cells) == 8
+
+
+@pytest.mark.slow
+def test_torchrun_tune_stage(env, tmp_path):
+    """A cell's ``torchrun: 2`` tunes under torchrun (2 CPU processes, gloo); rank 0 writes."""
+    suite = tmp_path / "ddp.yaml"
+    suite.write_text(SUITE.replace("name: tiny", "name: ddp").replace(
+        "epochs: 1, batch_size: 4}", "epochs: 1, batch_size: 4, torchrun: 2}"))
+    _, plan = plan_suite(suite, only="cross/*Suturing*", device="cpu")
+    cache = Cache(tmp_path / "cache")
+    assert run_plan(plan, run_dir=tmp_path / "run", cache=cache, device="cpu",
+                    progress=False) == 0
+    (doc,) = load_results(tmp_path / "run")
+    assert doc["tuning"]["stats"]
