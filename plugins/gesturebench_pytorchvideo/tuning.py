@@ -188,7 +188,7 @@ def supervised_tune(net: Any, features: Any, feature_dim: int, data: TuningData,
             opt.step()
             sched.step()
             steps += 1
-            epoch_loss += float(loss) * len(chosen)
+            epoch_loss += loss.item() * len(chosen)
             n += len(chosen)
             if task is not None:
                 progress.advance(task)
