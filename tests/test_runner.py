@@ -235,8 +235,8 @@ def test_torchrun_tune_stage(env, tmp_path):
     """A cell's ``torchrun: 2`` tunes under torchrun (2 CPU processes, gloo); rank 0 writes."""
     suite = tmp_path / "ddp.yaml"
     suite.write_text(SUITE.replace("name: tiny", "name: ddp").replace(
-        "epochs: 1, batch_size: 4}", "epochs: 1, batch_size: 4, torchrun: 2}"))
-    _, plan = plan_suite(suite, only="cross/*Suturing*", device="cpu")
+        "epochs: 1, batch_size: 4}", "epochs: 1, batch_size: 2, torchrun: 2}"))
+    _, plan = plan_suite(suite, only="cross/*/Suturing/*", device="cpu")
     cache = Cache(tmp_path / "cache")
     assert run_plan(plan, run_dir=tmp_path / "run", cache=cache, device="cpu",
                     progress=False) == 0
