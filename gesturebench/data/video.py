@@ -34,6 +34,11 @@ T = TypeVar("T")
 
 _FINGERPRINT_CHUNK = 1 << 20  # 1 MiB
 
+# Decoding runs in one background thread beside the model's own threads; OpenCV's thread pool
+# would oversubscribe the cores (each resize fanning out to every core) and slow the model more
+# than it speeds the decode.
+cv2.setNumThreads(1)
+
 
 class VideoDecodeError(DataError):
     """A video that will not open, or that ends (or breaks) before a wanted frame."""
