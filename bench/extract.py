@@ -27,7 +27,6 @@ import argparse
 import datetime
 import json
 import os
-import platform
 import statistics
 import subprocess
 import sys
@@ -35,6 +34,8 @@ import tempfile
 import threading
 import time
 from pathlib import Path
+
+from _machine import cpu_model  # noqa: E402  (bench/ is on sys.path)
 
 ENCODERS = ("clip-vit-b16", "clip-rn50", "i3d-r50", "resnet3d")
 WIDTH, HEIGHT, FPS = 640, 480, 30.0
@@ -62,14 +63,7 @@ def write_video(path: Path, n_frames: int, width: int = WIDTH, height: int = HEI
 
 
 def machine() -> str:
-    cpu = platform.processor() or "cpu"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    cpu = cpu_model()
     import torch
 
     from gesturebench.device import cpu_has_bf16

@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from _machine import cpu_model  # noqa: E402  (bench/ is on sys.path)
 from rich.console import Console
 from rich.table import Table
 
@@ -172,14 +173,7 @@ def timed(fn: Any) -> dict[str, float]:
 
 
 def machine() -> str:
-    cpu = platform.processor() or "unknown CPU"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    cpu = cpu_model()
     gpu = (f", GPU {torch.cuda.get_device_name(0)}" if torch.cuda.is_available() else "")
     return (f"{cpu}, {os.cpu_count()} logical cores, torch {torch.__version__} "
             f"({torch.get_num_threads()} threads){gpu}, Python {platform.python_version()}")

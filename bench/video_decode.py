@@ -24,6 +24,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from _machine import cpu_model  # noqa: E402  (bench/ is on sys.path)
+
 MODES = {
     "full-res": "iter_frames, every frame, full resolution",
     "224px": "iter_frames, every frame, resize+crop to 224",
@@ -118,14 +120,7 @@ def machine() -> str:
     import cv2
     import numpy as np
 
-    cpu = platform.processor() or "?"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    cpu = cpu_model()
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     return (f"{cpu}, {cores} usable cores, Linux {platform.release()}, Python "
             f"{platform.python_version()}, OpenCV {cv2.__version__}, numpy {np.__version__}")
