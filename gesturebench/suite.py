@@ -64,10 +64,6 @@ class EncoderConfig(_Open):
     #: tune under ``torchrun --nproc_per_node N`` (multi-GPU DDP, as the paper's two GPUs)
     torchrun: int | None = Field(None, ge=1)
 
-    @property
-    def options(self) -> dict[str, Any]:
-        return {k: v for k, v in (self.model_extra or {}).items()}
-
 
 class ExtractConfig(_Strict):
     stride: int = Field(1, ge=1)

@@ -88,8 +88,7 @@ class Plan:
         """The sub-plan of cells whose name matches ``pattern`` and their upstream stages."""
         if not pattern:
             return self
-        cells = [c for c in self.cells if fnmatch.fnmatch(c.name, pattern)
-                 or fnmatch.fnmatch(c.name, f"*{pattern}*")]
+        cells = [c for c in self.cells if fnmatch.fnmatch(c.name, f"*{pattern}*")]
         needed: set[str] = set()
         todo = [c.score for c in cells]
         while todo:
@@ -97,9 +96,8 @@ class Plan:
             if sid not in needed:
                 needed.add(sid)
                 todo.extend(self.stages[sid].deps)
-        sub = Plan(self.suite, {k: v for k, v in self.stages.items() if k in needed}, cells,
-                   self.data_available, self.notes, self.device)
-        return sub
+        return Plan(self.suite, {k: v for k, v in self.stages.items() if k in needed}, cells,
+                    self.data_available, self.notes, self.device)
 
 
 # --------------------------------------------------------------------------------------------

@@ -35,14 +35,13 @@ class StageWorker:
 
     cache_root: str
     device: str = "cpu"
-    show_progress: bool = True
     _datasets: dict[str, Dataset] = field(default_factory=dict, repr=False)
     progress: Any = field(default=None, repr=False)
     executed: list[str] = field(default_factory=list, repr=False)  #: stages computed here
 
     def __getstate__(self) -> dict[str, Any]:
         return {"cache_root": self.cache_root, "device": self.device,
-                "show_progress": False, "_datasets": {}, "progress": None, "executed": []}
+                "_datasets": {}, "progress": None, "executed": []}
 
     @property
     def cache(self) -> Cache:
