@@ -4,10 +4,13 @@ The naive loop is written in the style of the MS-TCN / MS-TCN++ reference code: 
 each step reloads the video's ``(D, T)`` float32 ``.npy`` features and its ground-truth text
 file from disk, maps label names through a dict, builds fresh zero tensors and a mask, moves
 them to the device, syncs on ``loss.item()`` and a training accuracy every step, and saves a
-model + optimiser checkpoint every epoch. It uses the same model, loss, initialisation, shuffle
-order and dropout stream as ``head.fit``, so the two must end with bit-identical weights and the
-same metrics; only the data path differs. Optional variants (bf16 autocast, batches with masks)
-change the arithmetic and are reported with their own metrics.
+model + optimiser checkpoint every epoch. Its model computes through ``nn.Conv1d`` and
+``nn.Dropout`` (``kernels: reference``), as the reference code does, with the same loss,
+initialisation and shuffle order as ``head.fit``. gesturebench's default fit holds the fold in
+memory and computes through the fused kernels (``kernels.py``), whose dropout stream and float
+rounding differ, so its weights differ and its metrics are compared instead. Optional rows:
+``reference`` (gesturebench's fit with the reference kernels: the data path alone), ``bf16``
+(autocast) and ``batch4`` (batches of four with masks).
 
     .venv/bin/python bench/head.py                      # 30 videos x ~2000 frames x 768-D
     .venv/bin/python bench/head.py --epochs 1 --videos 6 --frames 500   # a quick look
@@ -158,10 +161,13 @@ def warm_up(new_head: Any, train: tuple[list[np.ndarray], list[np.ndarray]], dev
     primitives every run needs are built before any run is timed, not by whichever runs
     first."""
     for precision in ("fp32", "bf16") if bf16 else ("fp32",):
-        head = new_head(precision=precision).to(device)
-        for f, y in zip(*train, strict=True):
-            x = torch.from_numpy(np.ascontiguousarray(f.T, dtype=np.float32))[None].to(device)
-            head.loss(head.run(x, None), torch.from_numpy(y)[None].to(device), None).backward()
+        for kernels in ("fused", "reference"):
+            head = new_head(precision=precision, kernels=kernels).to(device)
+            for f, y in zip(*train, strict=True):
+                x = torch.from_numpy(np.ascontiguousarray(f.T, dtype=np.float32))[None]
+                loss = head.loss(head.run(x.to(device), None),
+                                 torch.from_numpy(y)[None].to(device), None)
+                loss.backward()
 
 
 def timed(fn: Any) -> dict[str, float]:
@@ -193,9 +199,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--epochs", type=int, default=3)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
-    parser.add_argument("--variants", default="bf16,batch4",
-                        help="extra rows: bf16 (autocast), batch4 (batch size 4 with masks); "
-                             "empty for none")
+    parser.add_argument("--variants", default="reference,bf16",
+                        help="extra rows: reference (reference kernels), bf16 (autocast), "
+                             "batch4 (batch size 4 with masks); empty for none")
     parser.add_argument("--repeats", type=int, default=2,
                         help="alternating runs of naive and gesturebench fp32 (fastest kept)")
     parser.add_argument("--threads", type=int, default=None,
@@ -229,11 +235,11 @@ def main(argv: list[str] | None = None) -> None:
         for repeat in range(args.repeats):
             console.print(f"[{repeat + 1}/{args.repeats}] naive loop: {n_train} videos x "
                           f"{args.epochs} epochs, batch 1 ...")
-            naive = new_head()
+            naive = new_head(kernels="reference")
             timing = timed(lambda h=naive: naive_fit(h, root, ids[:n_train], args.seed,
                                                      args.device))
             naive_runs.append((timing, naive))
-            console.print(f"[{repeat + 1}/{args.repeats}] gesturebench fit, batch 1, fp32 ...")
+            console.print(f"[{repeat + 1}/{args.repeats}] gesturebench fit (defaults) ...")
             head = new_head()
             ours_runs.append((timed(lambda h=head: h.fit(*train, seed=args.seed,
                                                          device=args.device)), head))
@@ -254,12 +260,15 @@ def main(argv: list[str] | None = None) -> None:
                      "runs": [timing["seconds"]]})
 
     timing, head = min(ours_runs, key=lambda r: r[0]["seconds"])
-    add_row("gesturebench fit, batch 1, fp32", timing, head)
+    add_row("gesturebench fit (defaults: fused kernels, batch 1, fp32)", timing, head)
     rows[-1]["runs"] = [r[0]["seconds"] for r in ours_runs]
     extra = {v.strip() for v in args.variants.split(",") if v.strip()}
     variants: list[tuple[str, dict[str, Any]]] = []
+    if "reference" in extra:
+        variants.append(("gesturebench fit, reference kernels, fp32", {"kernels": "reference"}))
     if "bf16" in extra:
-        variants.append(("gesturebench fit, batch 1, bf16 autocast", {"precision": "bf16"}))
+        variants.append(("gesturebench fit, fused kernels, bf16 autocast",
+                         {"precision": "bf16"}))
     if "batch4" in extra:
         variants.append(("gesturebench fit, batch 4 + masks, fp32", {"batch_size": 4}))
     for label, extra_options in variants:
@@ -293,7 +302,7 @@ def main(argv: list[str] | None = None) -> None:
 
     total_frames = sum(len(y) for y in train[1])
     naive_io = rows[0]["io_seconds"]
-    same_ratio = base / rows[1]["seconds"]
+    default_ratio = base / rows[1]["seconds"]
     doc = "\n".join([
         "# MS-TCN++ head: training time against a naive reference-style loop",
         "",
@@ -312,7 +321,7 @@ def main(argv: list[str] | None = None) -> None:
         "- Metrics: pooled (MS-TCN) over the test videos.",
         "- *data path*: seconds the naive loop spends loading `.npy` / label files, building "
         "tensors and saving per-epoch checkpoints; gesturebench converts each video once.",
-        f"- naive and gesturebench fp32 ran alternately {args.repeats} times each (wall times "
+        f"- naive and gesturebench's default fit ran alternately {args.repeats} times each (wall times "
         "of every run in brackets; the fastest is used); the other variants ran once. "
         "*CPU s* is process CPU time, less sensitive to other users of the machine.",
         "",
@@ -320,8 +329,8 @@ def main(argv: list[str] | None = None) -> None:
         "",
         f"- The naive loop's data path took {naive_io:.1f} s of its {base:.1f} s "
         f"({100 * naive_io / base:.0f}%): the most that holding features in memory can save "
-        f"at batch size 1 on this device. Same-arithmetic speed-up: {same_ratio:.2f}x wall; "
-        f"the >= 5x target is {'met' if same_ratio >= 5 else 'not met'} here.",
+        f"at batch size 1 on this device. Speed-up of the default fit: {default_ratio:.2f}x "
+        f"wall; the >= 5x target is {'met' if default_ratio >= 5 else 'not met'} here.",
         "",
     ])
     atomic_write_text(args.out, doc)

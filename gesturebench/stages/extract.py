@@ -43,7 +43,7 @@ if TYPE_CHECKING:  # pragma: no cover
     import torch
 
 #: Bump when a change here changes the features an encoder produces.
-EXTRACTOR_VERSION = 1
+EXTRACTOR_VERSION = 2  # 2: resize_crop crops before it shrinks
 FEATURES_KIND = "features"
 DECODE_BATCH = 16  #: frames per decode batch for clip encoders
 

@@ -27,6 +27,7 @@ from gesturebench.errors import DataError, GestureBenchError
 from gesturebench.interfaces import Head, iter_batches
 from gesturebench.plugins import unknown_message
 
+from .kernels import KERNELS
 from .loss import segmentation_loss
 
 #: Options every head understands, with their defaults (notes §2).
@@ -39,8 +40,12 @@ TRAINING_DEFAULTS: dict[str, Any] = {
     "lambda_smooth": 0.15,
     "clamp": 16.0,
     "precision": "fp32",  # or "bf16": autocast the forward pass (not the paper's setting)
+    # how the temporal layers compute: "fused" (kernels.py) or "reference" (nn.Conv1d)
+    "kernels": "fused",
 }
 PRECISIONS = ("fp32", "bf16")
+#: options that take one of a few names
+CHOICES: dict[str, tuple[str, ...]] = {"precision": PRECISIONS, "kernels": KERNELS}
 #: Options that must be positive integers.
 POSITIVE_INTS = frozenset({"epochs", "batch_size", "sample_rate", "num_layers_pg",
                            "num_layers_r", "num_layers", "num_stages", "num_f_maps"})
@@ -124,8 +129,8 @@ class TemporalHead(nn.Module, Head):
             self.reset_parameters()
             self.to(dev)
             self.train()
-            optimiser = torch.optim.Adam(self.parameters(), lr=cfg["lr"],
-                                         weight_decay=cfg["weight_decay"])
+            optimiser = make_adam(self.parameters(), lr=cfg["lr"],
+                                  weight_decay=cfg["weight_decay"])
             order_rng = torch.Generator().manual_seed(seed)
             task = (progress.add_task(f"fit {self.name}", total=cfg["epochs"])
                     if progress is not None else None)
@@ -254,6 +259,12 @@ class TemporalHead(nn.Module, Head):
         return f"{self.name}: in_dim={self.in_dim}, num_classes={self.num_classes}"
 
 
+def make_adam(params: Any, *, lr: float, weight_decay: float) -> torch.optim.Adam:
+    """Adam with its fused kernel: one pass over all parameters instead of a Python loop over
+    some 400 tensors, which cost 4% of a CPU step. Same update rule, float rounding aside."""
+    return torch.optim.Adam(params, lr=lr, weight_decay=weight_decay, fused=True)
+
+
 def collate(videos: Sequence[tuple[torch.Tensor, torch.Tensor]]
             ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
     """Pad a batch to its longest video: ``(B, D, T)`` features, ``(B, T)`` targets (−100 on
@@ -287,10 +298,10 @@ def _positive_int(head: str, key: str, value: Any) -> int:
 def _check_option(head: str, key: str, value: Any, default: Any) -> Any:
     if key in POSITIVE_INTS:
         return _positive_int(head, key, value)
-    if key == "precision":
-        if value not in PRECISIONS:
-            raise GestureBenchError(f"{head}: precision must be one of "
-                                    f"{', '.join(PRECISIONS)}, got {value!r}")
+    if key in CHOICES:
+        if value not in CHOICES[key]:
+            raise GestureBenchError(f"{head}: {key} must be one of "
+                                    f"{', '.join(CHOICES[key])}, got {value!r}")
         return value
     if isinstance(default, float):
         if isinstance(value, bool) or not isinstance(value, (int, float)) or value < 0:

@@ -6,13 +6,21 @@ the mask before it reaches a kernel-3 convolution, so padded frames are exactly 
 the zero padding of a single video is: a padded batch computes what its videos compute one by
 one. (ms-tcn masks after each residual layer; masking after the 1×1 input convolution too
 closes the one leak it leaves, the bias at padded frames.)
+
+Each layer computes either through ``nn.Conv1d`` / ``nn.Dropout`` (``fused=False``, the plain
+PyTorch formulation of the reference code) or through :mod:`.kernels` (``fused=True``, the
+default): the same parameters and the same maths, several times faster on the CPU.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import torch
 import torch.nn.functional as F
 from torch import nn
+
+from . import kernels
 
 
 def masked(x: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
@@ -22,14 +30,20 @@ def masked(x: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
 class DualDilatedLayer(nn.Module):
     """MS-TCN++ prediction-generation layer: two dilated kernel-3 convs, fused by a 1×1."""
 
-    def __init__(self, channels: int, dilation_a: int, dilation_b: int, dropout: float) -> None:
+    def __init__(self, channels: int, dilation_a: int, dilation_b: int, dropout: float,
+                 fused: bool = True) -> None:
         super().__init__()
+        self.fused = fused
         self.conv_a = nn.Conv1d(channels, channels, 3, padding=dilation_a, dilation=dilation_a)
         self.conv_b = nn.Conv1d(channels, channels, 3, padding=dilation_b, dilation=dilation_b)
         self.fuse = nn.Conv1d(2 * channels, channels, 1)
         self.dropout = nn.Dropout(dropout)
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+        if self.fused:
+            out = kernels.fused_dual_conv(x, self.conv_a, self.conv_b, self.fuse)
+            return masked(x + kernels.dropout(F.relu(out), self.dropout.p, self.training),
+                          mask)
         out = self.fuse(torch.cat([self.conv_a(x), self.conv_b(x)], dim=1))
         return masked(x + self.dropout(F.relu(out)), mask)
 
@@ -37,13 +51,20 @@ class DualDilatedLayer(nn.Module):
 class DilatedResidualLayer(nn.Module):
     """MS-TCN layer: dilated kernel-3 conv, ReLU, 1×1 conv, dropout, residual."""
 
-    def __init__(self, channels: int, dilation: int, dropout: float) -> None:
+    def __init__(self, channels: int, dilation: int, dropout: float, fused: bool = True) -> None:
         super().__init__()
+        self.fused = fused
         self.conv_dilated = nn.Conv1d(channels, channels, 3, padding=dilation, dilation=dilation)
         self.conv_1x1 = nn.Conv1d(channels, channels, 1)
         self.dropout = nn.Dropout(dropout)
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+        if self.fused:
+            conv = self.conv_dilated
+            hidden = F.relu(kernels.dilated_conv(x, conv.weight, conv.bias, conv.dilation[0]))
+            out = kernels.dropout(kernels.pointwise(hidden, self.conv_1x1), self.dropout.p,
+                                  self.training)
+            return masked(x + out, mask)
         out = self.dropout(self.conv_1x1(F.relu(self.conv_dilated(x))))
         return masked(x + out, mask)
 
@@ -53,19 +74,17 @@ class PredictionGeneration(nn.Module):
     1×1 out to class logits."""
 
     def __init__(self, in_dim: int, num_f_maps: int, num_classes: int, num_layers: int,
-                 dropout: float) -> None:
+                 dropout: float, fused: bool = True) -> None:
         super().__init__()
+        self.fused = fused
         self.conv_in = nn.Conv1d(in_dim, num_f_maps, 1)
         self.layers = nn.ModuleList(
-            DualDilatedLayer(num_f_maps, 2 ** (num_layers - 1 - i), 2 ** i, dropout)
+            DualDilatedLayer(num_f_maps, 2 ** (num_layers - 1 - i), 2 ** i, dropout, fused)
             for i in range(num_layers))
         self.conv_out = nn.Conv1d(num_f_maps, num_classes, 1)
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
-        f = masked(self.conv_in(x), mask)
-        for layer in self.layers:
-            f = layer(f, mask)
-        return masked(self.conv_out(f), mask)
+        return run_stage(self, x, mask)
 
 
 class SingleStage(nn.Module):
@@ -73,18 +92,27 @@ class SingleStage(nn.Module):
     stage, and an MS-TCN++ refinement stage."""
 
     def __init__(self, in_dim: int, num_f_maps: int, num_classes: int, num_layers: int,
-                 dropout: float) -> None:
+                 dropout: float, fused: bool = True) -> None:
         super().__init__()
+        self.fused = fused
         self.conv_in = nn.Conv1d(in_dim, num_f_maps, 1)
-        self.layers = nn.ModuleList(DilatedResidualLayer(num_f_maps, 2 ** i, dropout)
+        self.layers = nn.ModuleList(DilatedResidualLayer(num_f_maps, 2 ** i, dropout, fused)
                                     for i in range(num_layers))
         self.conv_out = nn.Conv1d(num_f_maps, num_classes, 1)
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
-        f = masked(self.conv_in(x), mask)
-        for layer in self.layers:
-            f = layer(f, mask)
-        return masked(self.conv_out(f), mask)
+        return run_stage(self, x, mask)
+
+
+def run_stage(stage: PredictionGeneration | SingleStage, x: torch.Tensor,
+              mask: torch.Tensor | None) -> torch.Tensor:
+    """1×1 in, the stage's layers, 1×1 out to class logits, masked between."""
+    conv: Callable[[torch.Tensor, nn.Conv1d], torch.Tensor] = (
+        kernels.pointwise if stage.fused else (lambda t, c: c(t)))
+    f = masked(conv(x, stage.conv_in), mask)
+    for layer in stage.layers:
+        f = layer(f, mask)
+    return masked(conv(f, stage.conv_out), mask)
 
 
 def refine(stages: nn.ModuleList, logits: torch.Tensor, mask: torch.Tensor | None

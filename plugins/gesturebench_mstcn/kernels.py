@@ -1,0 +1,195 @@
+"""Fused kernels for the MS-TCN layers: one GEMM per dilated convolution, cheap dropout masks.
+
+Why: at batch size 1 a training step is compute-bound on the CPU, and ``nn.Conv1d`` spends
+most of it outside the arithmetic: the dilated path goes through im2col-style copies, 1×1
+convolutions take the slow unfused conv path, and ``bernoulli_`` draws one float per dropout
+element. Here a kernel-3 convolution with dilation ``d`` is one matrix product of the stacked
+taps with the input, ``z = [W_0; W_1; W_2] @ x``, followed by shifted adds,
+``y[t] = z_1[t] + z_0[t - d] + z_2[t + d] + b``, with a hand-written backward that does the
+same in reverse (two more GEMMs, no autograd bookkeeping for the shifts). The GEMMs run in the
+autocast dtype when autocast is on (bf16 on CPUs with AMX), the shifted sums in float32.
+
+The maths is that of ``nn.Conv1d`` with zero padding ``d``; only the float rounding differs
+(tests compare the two). The parameters stay in their ``nn.Conv1d`` modules, so checkpoints
+are the same whichever kernels trained them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import torch
+
+#: kernel implementations a head can be asked for
+KERNELS = ("fused", "reference")
+
+
+def compute_dtype(x: torch.Tensor) -> torch.dtype:
+    """The dtype matrix products use: the autocast dtype when autocast is on, else ``x``'s."""
+    device = x.device.type
+    if torch.is_autocast_enabled(device):
+        return torch.get_autocast_dtype(device)
+    return x.dtype
+
+
+class TapConv(torch.autograd.Function):
+    """``y[b, :, t] = bias + Σ_j (W_j @ x[b])[:, t + shifts[j]]`` with zero outside ``[0, T)``.
+
+    ``weight`` is the taps stacked as ``(J·C_out, C_in)``; tap ``j`` reads the input shifted by
+    ``shifts[j]`` frames. A kernel-3 conv of dilation ``d`` has shifts ``(-d, 0, d)``.
+    """
+
+    @staticmethod
+    def forward(ctx: Any, x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor,
+                shifts: tuple[int, ...], dtype: torch.dtype) -> torch.Tensor:
+        frames = x.shape[-1]
+        c_out = bias.shape[0]
+        active = [j for j, s in enumerate(shifts) if abs(s) < frames]
+        w = weight.view(len(shifts), c_out, -1)[active].reshape(len(active) * c_out, -1)
+        xc, wc = x.to(dtype), w.to(dtype)
+        z = _matmul(wc, xc)  # (B, J'·C_out, T)
+        mid = active.index(shifts.index(0)) if 0 in shifts else None
+        acc = bias.to(torch.promote_types(x.dtype, torch.float32))[:, None]  # sums in >= fp32
+        if mid is None:
+            y = acc.expand(x.shape[0], c_out, frames).clone()
+        else:  # the unshifted tap plus the bias starts the sum
+            y = torch.add(z[:, mid * c_out:(mid + 1) * c_out], acc)
+        for k, j in enumerate(active):
+            if k != mid:
+                _add_shifted(y, z[:, k * c_out:(k + 1) * c_out], shifts[j])
+        ctx.save_for_backward(xc, wc)
+        ctx.layout = (tuple(active), tuple(shifts), c_out, x.dtype, weight.dtype)
+        return y.to(x.dtype)
+
+    @staticmethod
+    def backward(ctx: Any, grad: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
+        xc, wc = ctx.saved_tensors
+        active, shifts, c_out, x_dtype, w_dtype = ctx.layout
+        batch, frames = grad.shape[0], grad.shape[-1]
+        # dz_j[u] = dy[u - s_j]: the adjoint of the shifted add, zero where no y read z_j
+        gz = grad.new_empty((batch, len(active) * c_out, frames), dtype=xc.dtype)
+        for k, j in enumerate(active):
+            _set_shifted(gz[:, k * c_out:(k + 1) * c_out], grad, shifts[j])
+        grad_x = grad_w = grad_b = None
+        if ctx.needs_input_grad[0]:
+            grad_x = _matmul(wc.t(), gz).to(x_dtype)
+        if ctx.needs_input_grad[1]:
+            g_active = _matmul_nt(gz, xc).to(w_dtype)
+            grad_w = g_active.new_zeros((len(shifts), c_out, g_active.shape[-1]))
+            grad_w[list(active)] = g_active.view(len(active), c_out, -1)
+            grad_w = grad_w.view(len(shifts) * c_out, -1)
+        if ctx.needs_input_grad[2]:
+            grad_b = grad.sum(dim=(0, 2)).to(w_dtype)
+        return grad_x, grad_w, grad_b, None, None
+
+
+def _matmul(w: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+    """``w @ x[b]`` for every ``b``; a plain GEMM for one video (faster than a batched one)."""
+    return (w @ x[0])[None] if x.shape[0] == 1 else torch.matmul(w, x)
+
+
+def _matmul_nt(g: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+    """``Σ_b g[b] @ x[b]ᵀ``: the weight gradient, summed over the batch."""
+    if g.shape[0] == 1:
+        return g[0] @ x[0].t()
+    return torch.matmul(g, x.transpose(1, 2)).sum(dim=0)
+
+
+def _add_shifted(y: torch.Tensor, z: torch.Tensor, shift: int) -> None:
+    """``y[..., t] += z[..., t + shift]`` where ``t + shift`` is in range."""
+    frames = y.shape[-1]
+    if shift == 0:
+        y += z
+    elif shift > 0:
+        y[..., : frames - shift] += z[..., shift:]
+    else:
+        y[..., -shift:] += z[..., : frames + shift]
+
+
+def _set_shifted(out: torch.Tensor, g: torch.Tensor, shift: int) -> None:
+    """``out[..., u] = g[..., u - shift]``, zero where ``u - shift`` is out of range."""
+    frames = g.shape[-1]
+    if shift == 0:
+        out.copy_(g)
+    elif shift > 0:
+        out[..., shift:].copy_(g[..., : frames - shift])
+        out[..., :shift].zero_()
+    else:
+        out[..., : frames + shift].copy_(g[..., -shift:])
+        out[..., frames + shift:].zero_()
+
+
+def conv_taps(weight: torch.Tensor, dilation: int) -> tuple[torch.Tensor, tuple[int, ...]]:
+    """An ``nn.Conv1d`` kernel-3 weight ``(C_out, C_in, 3)`` as stacked taps and shifts."""
+    c_out, c_in, _ = weight.shape
+    return weight.permute(2, 0, 1).reshape(3 * c_out, c_in), (-dilation, 0, dilation)
+
+
+def dilated_conv(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor,
+                 dilation: int) -> torch.Tensor:
+    """``nn.Conv1d(C, C, 3, padding=dilation, dilation=dilation)`` through :class:`TapConv`."""
+    taps, shifts = conv_taps(weight, dilation)
+    return TapConv.apply(x, taps, bias, shifts, compute_dtype(x))
+
+
+def fused_dual_conv(x: torch.Tensor, conv_a: torch.nn.Conv1d, conv_b: torch.nn.Conv1d,
+                    fuse: torch.nn.Conv1d) -> torch.Tensor:
+    """``fuse(cat(conv_a(x), conv_b(x)))`` as one :class:`TapConv`.
+
+    Nothing non-linear sits between the two dilated convs and the 1×1 fusion, so the layer is
+    one convolution with five taps (``-a, -b, 0, b, a``; three when ``a == b``): the fused
+    weights ``F_a W_a`` and ``F_b W_b`` are computed from the parameters (tiny 64×64 products,
+    differentiated by autograd), and the big product runs once instead of three times.
+    """
+    c = conv_a.out_channels
+    f = fuse.weight[:, :, 0]
+    f_a, f_b = f[:, :c], f[:, c:]
+    # taps[k] = F · W[:, :, k]: (3, C_out, C_in) for each branch
+    taps_a = torch.einsum("oc,cik->koi", f_a, conv_a.weight)
+    taps_b = torch.einsum("oc,cik->koi", f_b, conv_b.weight)
+    bias = f_a @ conv_a.bias + f_b @ conv_b.bias + fuse.bias
+    da, db = conv_a.dilation[0], conv_b.dilation[0]
+    if da == db:
+        weights: Sequence[torch.Tensor] = [taps_a[0] + taps_b[0], taps_a[1] + taps_b[1],
+                                           taps_a[2] + taps_b[2]]
+        shifts: tuple[int, ...] = (-da, 0, da)
+    else:
+        weights = [taps_a[1] + taps_b[1], taps_a[0], taps_a[2], taps_b[0], taps_b[2]]
+        shifts = (0, -da, da, -db, db)
+    return TapConv.apply(x, torch.cat(weights), bias, shifts, compute_dtype(x))
+
+
+def pointwise(x: torch.Tensor, conv: torch.nn.Conv1d) -> torch.Tensor:
+    """A 1×1 ``nn.Conv1d`` as a matrix product (the conv path is slower for 1×1)."""
+    return torch.matmul(conv.weight[:, :, 0], x) + conv.bias[:, None]
+
+
+def dropout(x: torch.Tensor, p: float, training: bool) -> torch.Tensor:
+    """Inverted dropout whose keep mask costs one random bit per element at ``p = 0.5``.
+
+    ``bernoulli_`` draws a float per element, the single most expensive op of a CPU step.
+    A random byte holds eight fair coin flips, so ``p = 0.5`` unpacks bytes into bits: an exact
+    Bernoulli(0.5) mask. Other rates compare uniform floats against ``p``.
+    """
+    if not training or p == 0:
+        return x
+    if p == 0.5:
+        n = x.numel()
+        bits = torch.randint(0, 256, ((n + 7) // 8,), dtype=torch.uint8, device=x.device)
+        keep = _bit_table(x.device, x.dtype).index_select(0, bits.long())
+        return x * keep.view(-1)[:n].view(x.shape)
+    keep = torch.rand(x.shape, device=x.device) >= p
+    return x * (keep.to(x.dtype) * (1.0 / (1.0 - p)))
+
+
+_BIT_TABLES: dict[tuple[torch.device, torch.dtype], torch.Tensor] = {}
+
+
+def _bit_table(device: torch.device, dtype: torch.dtype) -> torch.Tensor:
+    """Row ``b`` holds byte ``b``'s eight bits times 2 (the keep scale at ``p = 0.5``)."""
+    key = (device, dtype)
+    if key not in _BIT_TABLES:
+        bits = (torch.arange(256)[:, None] >> torch.arange(8)) & 1
+        _BIT_TABLES[key] = (bits * 2).to(device=device, dtype=dtype)
+    return _BIT_TABLES[key]

@@ -1,0 +1,122 @@
+"""The fused MS-TCN kernels compute what nn.Conv1d / nn.Dropout compute."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+import gesturebench
+from gesturebench.errors import GestureBenchError
+from gesturebench_mstcn import kernels
+from gesturebench_mstcn.base import collate
+
+
+def pair(name: str, **options):
+    """A head with fused kernels and one with reference kernels, holding the same weights."""
+    fused = gesturebench.create_head(name, in_dim=6, num_classes=4, dropout=0.0, **options)
+    reference = gesturebench.create_head(name, in_dim=6, num_classes=4, dropout=0.0,
+                                         kernels="reference", **options)
+    reference.load_state_dict(fused.state_dict())
+    return fused.double(), reference.double()
+
+
+@pytest.mark.parametrize("shifts", [(-1, 0, 1), (0, -2, 2, -8, 8), (-4, 0, 4), (-9, 0, 9),
+                                    (0, -3, 3, -20, 20)])
+@pytest.mark.parametrize("batch", [1, 2])
+def test_tap_conv_gradients_are_exact(shifts, batch):
+    """gradcheck against finite differences, with shifts shorter and longer than the video."""
+    torch.manual_seed(0)
+    x = torch.randn(batch, 3, 9, dtype=torch.float64, requires_grad=True)
+    w = torch.randn(len(shifts) * 2, 3, dtype=torch.float64, requires_grad=True)
+    b = torch.randn(2, dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(
+        lambda x, w, b: kernels.TapConv.apply(x, w, b, shifts, torch.float64), (x, w, b))
+
+
+@pytest.mark.parametrize("dilation", [1, 2, 8, 16])
+def test_dilated_conv_equals_conv1d(dilation):
+    torch.manual_seed(0)
+    conv = torch.nn.Conv1d(5, 5, 3, padding=dilation, dilation=dilation).double()
+    x = torch.randn(2, 5, 11, dtype=torch.float64)
+    got = kernels.dilated_conv(x, conv.weight, conv.bias, dilation)
+    torch.testing.assert_close(got, conv(x))
+
+
+@pytest.mark.parametrize("name", ["mstcn++", "mstcn"])
+@pytest.mark.parametrize("lengths", [[40], [1], [7], [40, 13, 3]])
+def test_fused_head_equals_reference_head(name, lengths):
+    """Outputs, loss and every parameter gradient agree, on a padded batch too, and on
+    videos shorter than the largest dilations (1024 for MS-TCN++'s first layer)."""
+    fused, reference = pair(name, num_layers_pg=11) if name == "mstcn++" else pair(name)
+    torch.manual_seed(1)
+    videos = [(torch.randn(6, n, dtype=torch.float64), torch.randint(0, 4, (n,)))
+              for n in lengths]
+    x, y, mask = collate(videos)
+    results = []
+    for head in (fused, reference):
+        head.train()
+        head.zero_grad()
+        out = head(x, mask)
+        loss = head.loss(out, y, mask)
+        loss.backward()
+        results.append((out.detach(), loss.detach(),
+                        {k: p.grad.clone() for k, p in head.named_parameters()}))
+    (out_f, loss_f, grad_f), (out_r, loss_r, grad_r) = results
+    torch.testing.assert_close(out_f, out_r)
+    torch.testing.assert_close(loss_f, loss_r)
+    assert grad_f.keys() == grad_r.keys()
+    for key in grad_r:
+        torch.testing.assert_close(grad_f[key], grad_r[key], msg=key)
+
+
+def test_checkpoints_do_not_depend_on_the_kernels(tmp_path):
+    fused = gesturebench.create_head("mstcn++", in_dim=6, num_classes=4)
+    fused.save(tmp_path / "head.pt")
+    reference = gesturebench.create_head("mstcn++", in_dim=6, num_classes=4,
+                                         kernels="reference")
+    reference.load(tmp_path / "head.pt")
+    x = torch.randn(1, 6, 30)
+    torch.testing.assert_close(reference.eval()(x), fused.eval()(x))
+
+
+def test_bf16_autocast_follows_fp32():
+    head = gesturebench.create_head("mstcn++", in_dim=32, num_classes=5).eval()
+    x = torch.randn(1, 32, 300)
+    with torch.no_grad():
+        fp32 = head(x)
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            bf16 = head(x)
+    assert bf16.dtype == torch.float32
+    cosine = torch.nn.functional.cosine_similarity(bf16.flatten(), fp32.flatten(), dim=0)
+    assert cosine > 0.99
+
+
+@pytest.mark.parametrize("p", [0.5, 0.3])
+def test_dropout_keeps_each_element_with_probability_one_minus_p(p):
+    x = torch.ones(64, 1000)
+    torch.manual_seed(0)
+    out = kernels.dropout(x, p, training=True)
+    scale = 1 / (1 - p)
+    values = out.unique()
+    assert len(values) == 2 and values[0] == 0
+    assert values[1].item() == pytest.approx(scale)
+    kept = (out > 0).double()
+    n = kept.numel()
+    # within 5 standard deviations of the binomial mean
+    assert abs(kept.sum().item() - n * (1 - p)) < 5 * (n * p * (1 - p)) ** 0.5
+    # neighbouring elements (bits of one byte at p = 0.5) are uncorrelated
+    a, b = kept.flatten()[:-1], kept.flatten()[1:]
+    assert abs(torch.corrcoef(torch.stack([a, b]))[0, 1].item()) < 5 / n ** 0.5
+    torch.manual_seed(0)
+    assert torch.equal(kernels.dropout(x, p, training=True), out)
+
+
+def test_dropout_is_the_identity_when_evaluating():
+    x = torch.randn(3, 7)
+    assert kernels.dropout(x, 0.5, training=False) is x
+    assert kernels.dropout(x, 0.0, training=True) is x
+
+
+def test_kernels_option_is_checked():
+    with pytest.raises(GestureBenchError, match="kernels must be one of"):
+        gesturebench.create_head("mstcn++", in_dim=6, num_classes=4, kernels="cuda")
