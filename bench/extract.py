@@ -178,6 +178,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="model seconds per repeat (half model-only, half end-to-end)")
     ap.add_argument("--repeats", type=int, default=3,
                     help="end-to-end runs per encoder; the median ratio is reported")
+    ap.add_argument("--min-batches", type=int, default=8,
+                    help="end-to-end runs cover at least this many batches, so that filling "
+                         "the decode pipeline (one batch decoded before the model starts) "
+                         "weighs as little as in a real video of 30+ batches")
     ap.add_argument("--device", default="auto")
     ap.add_argument("--precision", default="auto", choices=("auto", "fp32", "bf16"))
     ap.add_argument("--rss-frames", default="300,3000",
@@ -203,8 +207,8 @@ def main(argv: list[str] | None = None) -> int:
         enc = create_encoder(name, weights="random")
         bs = int(enc.batch_size)
         first, batches = model_only(enc, device, precision, args.window / 4)
-        # frames for ~window/2 s of model time, whole batches, at least 4 batches
-        n = max(4 * bs, int(round(first * args.window / 2 / bs)) * bs)
+        # frames for ~window/2 s of model time, whole batches, at least --min-batches
+        n = max(args.min_batches * bs, int(round(first * args.window / 2 / bs)) * bs)
         video = tmp / f"{name}.avi"
         span = (enc.spec.frames_per_clip // 2 + 1) * enc.spec.clip_stride
         write_video(video, n + span)
@@ -246,14 +250,14 @@ def main(argv: list[str] | None = None) -> int:
                   f"(baseline {r['base'] / 2**20:.0f} MiB)", flush=True)
     total = time.perf_counter() - started
     write_report(args.out, rows, rss_rows, device=device, precision=precision, load=load,
-                 end_load=os.getloadavg(), total=total, window=args.window)
+                 end_load=os.getloadavg(), total=total, window=args.window, min_batches=args.min_batches)
     print(f"wrote {args.out} ({total:.0f} s)")
     return 0
 
 
 def write_report(out: Path, rows: list[dict], rss_rows: list[dict], *, device: str,
                  precision: str, load: tuple, end_load: tuple, total: float,
-                 window: float) -> None:
+                 window: float, min_batches: int) -> None:
     import torch
 
     threads = torch.get_num_threads()
@@ -270,7 +274,8 @@ def write_report(out: Path, rows: list[dict], rss_rows: list[dict], *, device: s
            else "quiet."),
         f"- Full-size architectures, random weights, the encoder's default batch size, "
         f"~{window:.0f} s of model time per repeat, model-only and end-to-end alternating "
-        f"(median of the per-run ratios), at least 4 batches end to end; video 640x480 30 fps MJPG "
+        f"(median of the per-run ratios), at least {min_batches} batches end to end; video "
+        f"640x480 30 fps MJPG "
         f"(synthetic), whole batches only. Clip encoders: an 8-frame clip 8 frames apart "
         f"centred on every frame (stride 1). Total bench time {total:.0f} s.",
         "- model-only: `encode` on a pre-normalised tensor (clips/s for clip encoders — one "

@@ -10,7 +10,8 @@ initialisation and shuffle order as ``head.fit``. gesturebench's default fit hol
 memory and computes through the fused kernels (``kernels.py``), whose dropout stream and float
 rounding differ, so its weights differ and its metrics are compared instead. Optional rows:
 ``reference`` (gesturebench's fit with the reference kernels: the data path alone), ``bf16``
-(autocast) and ``batch4`` (batches of four with masks).
+(autocast), ``seed`` (the default fit with the next seed: how far metrics move when only the
+random stream changes) and ``batch4`` (batches of four with masks).
 
     .venv/bin/python bench/head.py                      # 30 videos x ~2000 frames x 768-D
     .venv/bin/python bench/head.py --epochs 1 --videos 6 --frames 500   # a quick look
@@ -199,9 +200,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--epochs", type=int, default=3)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
-    parser.add_argument("--variants", default="reference,bf16",
+    parser.add_argument("--variants", default="reference,bf16,seed",
                         help="extra rows: reference (reference kernels), bf16 (autocast), "
-                             "batch4 (batch size 4 with masks); empty for none")
+                             "seed (defaults with the next seed), batch4 (batch size 4 with "
+                             "masks); empty for none")
     parser.add_argument("--repeats", type=int, default=2,
                         help="alternating runs of naive and gesturebench fp32 (fastest kept)")
     parser.add_argument("--threads", type=int, default=None,
@@ -271,11 +273,15 @@ def main(argv: list[str] | None = None) -> None:
                          {"precision": "bf16"}))
     if "batch4" in extra:
         variants.append(("gesturebench fit, batch 4 + masks, fp32", {"batch_size": 4}))
+    if "seed" in extra:
+        variants.append((f"gesturebench fit (defaults), seed {args.seed + 1}: the spread a "
+                         "change of seed alone gives", {"seed": args.seed + 1}))
     for label, extra_options in variants:
         console.print(f"{label} ...")
+        seed = extra_options.pop("seed", args.seed)
         head = new_head(**extra_options)
-        add_row(label, timed(lambda h=head: h.fit(*train, seed=args.seed,
-                                                  device=args.device)), head)
+        add_row(label, timed(lambda h=head, s=seed: h.fit(*train, seed=s,
+                                                          device=args.device)), head)
     load_after = os.getloadavg()
 
     base, base_cpu = rows[0]["seconds"], rows[0]["cpu_seconds"]
