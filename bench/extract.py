@@ -250,7 +250,8 @@ def main(argv: list[str] | None = None) -> int:
                   f"(baseline {r['base'] / 2**20:.0f} MiB)", flush=True)
     total = time.perf_counter() - started
     write_report(args.out, rows, rss_rows, device=device, precision=precision, load=load,
-                 end_load=os.getloadavg(), total=total, window=args.window, min_batches=args.min_batches)
+                 end_load=os.getloadavg(), total=total, window=args.window,
+                 min_batches=args.min_batches)
     print(f"wrote {args.out} ({total:.0f} s)")
     return 0
 
