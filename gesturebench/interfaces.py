@@ -353,6 +353,14 @@ class Head(abc.ABC):
         """Hyper-parameters that key the fit stage."""
         return dict(getattr(self, "_config", {}))
 
+    @classmethod
+    def check_options(cls, options: dict[str, Any]) -> None:
+        """Raise :class:`~gesturebench.errors.GestureBenchError` if one of a suite's head
+        ``options`` is unknown or has a bad value. ``validate`` and the planner call it one
+        option at a time before any work, so a typo fails at its file:line, not after hours
+        of extraction. The default accepts everything."""
+        return None
+
 
 # --------------------------------------------------------------------------------------------
 # Protocol

@@ -287,9 +287,21 @@ def check_plugin_names(suite: Suite) -> None:
         if name not in reg:
             raise suite.error(at, unknown_message(kind[:-1], name, reg.names()))
 
+    def check_head(head: HeadConfig, at: Path_) -> None:
+        check("heads", head.name, at + ("name",))
+        factory = registry("heads").get(head.name).resolve()
+        check_options = getattr(factory, "check_options", None)
+        if check_options is None:
+            return
+        for key, value in head.options.items():
+            try:
+                check_options({key: value})
+            except GestureBenchError as exc:
+                raise suite.error(at + (key,), str(exc)) from None
+
     cfg = suite.config
     check("datasets", cfg.dataset.name, ("dataset", "name"))
-    check("heads", cfg.head.name, ("head", "name"))
+    check_head(cfg.head, ("head",))
     check("executors", cfg.executor.name, ("executor", "name"))
     for i, exp in suite.experiments():
         check("protocols", exp.protocol, ("experiments", i, "protocol"))
@@ -298,7 +310,7 @@ def check_plugin_names(suite: Suite) -> None:
             at: Path_ = ("experiments", i, "encoders", j)
             check("encoders", name, at if isinstance(enc, str) else at + ("name",))
         if exp.head:
-            check("heads", exp.head.name, ("experiments", i, "head", "name"))
+            check_head(exp.head, ("experiments", i, "head"))
         if exp.dataset:
             check("datasets", exp.dataset.name, ("experiments", i, "dataset", "name"))
         protocol = registry("protocols").create(exp.protocol)

@@ -87,6 +87,24 @@ def test_unknown_protocol_axis(tmp_path):
         load_suite(p)
 
 
+def test_misspelt_head_option_names_its_line(tmp_path):
+    p = write(tmp_path, GOOD.replace("folds: [B]", "folds: [B]\nhead: {name: mstcn++, epohcs: 5}"))
+    with pytest.raises(SuiteError) as err:
+        load_suite(p)
+    msg = str(err.value)
+    assert msg.startswith(f"{p}:4: head.epohcs: unknown mstcn++ option 'epohcs'")
+    assert "did you mean 'epochs'?" in msg
+
+
+def test_bad_head_option_value_inside_an_experiment(tmp_path):
+    p = write(tmp_path, GOOD.replace("    protocol: zero-shot",
+                                     "    protocol: zero-shot\n    head: {name: mstcn++, "
+                                     "kernels: cuda}"))
+    with pytest.raises(SuiteError, match=r":10: experiments\[1\].head.kernels: mstcn\+\+: "
+                                         r"kernels must be one of fused, reference"):
+        load_suite(p)
+
+
 def test_bad_gesture_range(tmp_path):
     p = write(tmp_path, GOOD.replace("G1-G5", "G5-G1"))
     with pytest.raises(SuiteError, match=r"grid.gestures\[1\]: empty gesture range"):

@@ -36,7 +36,9 @@ from gesturebench.suite import (
 StageKind = Literal["tune", "extract", "fit", "score"]
 KINDS: tuple[StageKind, ...] = ("tune", "extract", "fit", "score")
 #: bump when a stage's computation changes in a way that changes its output
-STAGE_VERSIONS = {"tune": 1, "extract": 1, "fit": 1, "score": 1}
+#: Bump a stage's version when a code change changes what it produces (it keys the cache).
+#: extract 2: resize_crop crops before it shrinks; fit 2: the fused MS-TCN kernels.
+STAGE_VERSIONS = {"tune": 1, "extract": 2, "fit": 2, "score": 1}
 CACHE_KIND = {"tune": "tuned", "extract": "extracted", "fit": "heads", "score": "scores"}
 DEFAULT_LABELS = {"clip-vit-b16": "CLIP-ViT", "clip-rn50": "CLIP-ResNet50",
                   "bridge-prompt-vit-b16": "BP-ViT", "bridge-prompt-rn50": "BP-ResNet50",
