@@ -1,9 +1,9 @@
 """Fused kernels for the MS-TCN layers: one GEMM per dilated convolution, cheap dropout masks.
 
-Why: at batch size 1 a training step is compute-bound on the CPU, and ``nn.Conv1d`` spends
-most of it outside the arithmetic: the dilated path goes through im2col-style copies, 1×1
-convolutions take the slow unfused conv path, and ``bernoulli_`` draws one float per dropout
-element. Here a kernel-3 convolution with dilation ``d`` is one matrix product of the stacked
+Why: at batch size 1 a training step is compute-bound on the CPU, and much of it is spent
+outside the arithmetic: ``nn.Conv1d`` runs each dilated convolution and each 1×1 as its own
+convolution primitive, the dual-dilated layer computes three products where one suffices, and
+``bernoulli_`` draws one float per dropout element (a fifth of a reference step). Here a kernel-3 convolution with dilation ``d`` is one matrix product of the stacked
 taps with the input, ``z = [W_0; W_1; W_2] @ x``, followed by shifted adds,
 ``y[t] = z_1[t] + z_0[t - d] + z_2[t + d] + b``, with a hand-written backward that does the
 same in reverse (two more GEMMs, no autograd bookkeeping for the shifts). The GEMMs run in the
