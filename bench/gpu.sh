@@ -1,0 +1,19 @@
+#!/usr/bin/env bash
+# Everything a GPU machine should run, in one go: the smoke test, then each benchmark on CUDA
+# in bf16. Figures go to bench/figures/*-cuda.md; the CPU figures stay as they are. Copy the
+# numbers, with the card's name, into BENCHMARKS.md. Meant to fit one 10-minute device call.
+#
+#     bash bench/gpu.sh            # PYTHON=... to choose the interpreter
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PY=${PYTHON:-python}
+FIG=bench/figures
+export PYTHONPATH=bench${PYTHONPATH:+:$PYTHONPATH}
+
+"$PY" bench/gpu_smoke.py
+"$PY" bench/head.py --device cuda --out "$FIG/head-cuda.md"
+# a short window: a GPU model outruns single-stream decoding, so end-to-end runs are long
+"$PY" bench/extract.py --device cuda --precision bf16 --repeats 3 --window 2 \
+    --out "$FIG/extract-cuda.md"
+"$PY" bench/bridge_prompt.py --device cuda --vision full --amp bf16 --out "$FIG/bridge_prompt-cuda.md"
+echo "figures: $FIG/*-cuda.md"
