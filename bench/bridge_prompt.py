@@ -29,7 +29,6 @@ import argparse
 import copy
 import json
 import os
-import platform
 import subprocess
 import sys
 import threading
@@ -39,6 +38,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from _machine import cpu_model  # noqa: E402  (bench/ is on sys.path)
 from torch import nn
 
 from gesturebench.data.clips import sample_clips
@@ -265,21 +265,11 @@ def memory_table(args: argparse.Namespace) -> list[dict[str, Any]]:
     return rows
 
 
-def cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
 def write_markdown(path: Path, args: argparse.Namespace, timing: dict[str, Any],
                    memory: list[dict[str, Any]]) -> None:
     ref, ours = timing["reference"], timing["ours"]
     device = (torch.cuda.get_device_name() if args.device.startswith("cuda")
-              else f"{cpu_name()} ({os.cpu_count()} cores, {torch.get_num_threads()} torch "
+              else f"{cpu_model()} ({os.cpu_count()} cores, {torch.get_num_threads()} torch "
                    f"thread(s), load average {os.getloadavg()[0]:.1f} at the end)")
     lines = [
         "# Bridge-Prompt tuning step: deduplicated text vs per-clip prompts",

@@ -276,8 +276,7 @@ def write_report(out: Path, rows: list[dict], rss_rows: list[dict], *, device: s
         f"- Full-size architectures, random weights, the encoder's default batch size, "
         f"~{window:.0f} s of model time per repeat, model-only and end-to-end alternating "
         f"(median of the per-run ratios), at least {min_batches} batches end to end; video "
-        f"640x480 30 fps MJPG "
-        f"(synthetic), whole batches only. Clip encoders: an 8-frame clip 8 frames apart "
+        f"640x480 30 fps MJPG (synthetic), whole batches only. Clip encoders: an 8-frame clip 8 frames apart "
         f"centred on every frame (stride 1). Total bench time {total:.0f} s.",
         "- model-only: `encode` on a pre-normalised tensor (clips/s for clip encoders — one "
         "clip per frame feature). end-to-end: `extract_video` (decode in a background thread, "

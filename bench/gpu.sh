@@ -8,7 +8,6 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-python}
 FIG=bench/figures
-export PYTHONPATH=bench${PYTHONPATH:+:$PYTHONPATH}
 
 "$PY" bench/gpu_smoke.py
 "$PY" bench/head.py --device cuda --out "$FIG/head-cuda.md"

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from extract import write_video  # noqa: E402  (bench/ is on sys.path)
 
 import gesturebench
 from gesturebench.interfaces import Video
@@ -82,9 +83,6 @@ def main() -> int:
               f"{'yes' if torch.cuda.is_bf16_supported() else 'no'}; torch "
               f"{torch.__version__}", flush=True)
     with tempfile.TemporaryDirectory(prefix="gb-gpu-smoke-") as tmp:
-        sys.path.insert(0, str(Path(__file__).parent))
-        from extract import write_video
-
         path = write_video(Path(tmp) / "smoke.avi", 40, 320, 240)
         encoders(Video("smoke", "smoke", "X", "001", path, 30.0, 40))
     heads()

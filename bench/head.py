@@ -327,8 +327,9 @@ def main(argv: list[str] | None = None) -> None:
         "- Metrics: pooled (MS-TCN) over the test videos.",
         "- *data path*: seconds the naive loop spends loading `.npy` / label files, building "
         "tensors and saving per-epoch checkpoints; gesturebench converts each video once.",
-        f"- naive and gesturebench's default fit ran alternately {args.repeats} times each (wall times "
-        "of every run in brackets; the fastest is used); the other variants ran once. "
+        f"- naive and gesturebench's default fit ran alternately {args.repeats} times each "
+        "(wall times of every run in brackets; the fastest is used); the other variants ran "
+        "once. "
         "*CPU s* is process CPU time, less sensitive to other users of the machine.",
         "",
         *lines,

@@ -38,7 +38,7 @@ def test_dilated_conv_equals_conv1d(dilation):
     torch.manual_seed(0)
     conv = torch.nn.Conv1d(5, 5, 3, padding=dilation, dilation=dilation).double()
     x = torch.randn(2, 5, 11, dtype=torch.float64)
-    got = kernels.dilated_conv(x, conv.weight, conv.bias, dilation)
+    got = kernels.dilated_conv(x, conv)
     torch.testing.assert_close(got, conv(x))
 
 

@@ -35,7 +35,6 @@ from gesturebench.suite import (
 
 StageKind = Literal["tune", "extract", "fit", "score"]
 KINDS: tuple[StageKind, ...] = ("tune", "extract", "fit", "score")
-#: bump when a stage's computation changes in a way that changes its output
 #: Bump a stage's version when a code change changes what it produces (it keys the cache).
 #: extract 2: resize_crop crops before it shrinks; fit 2: the fused MS-TCN kernels.
 STAGE_VERSIONS = {"tune": 1, "extract": 2, "fit": 2, "score": 1}

@@ -3,8 +3,9 @@
 Why: at batch size 1 a training step is compute-bound on the CPU, and much of it is spent
 outside the arithmetic: ``nn.Conv1d`` runs each dilated convolution and each 1×1 as its own
 convolution primitive, the dual-dilated layer computes three products where one suffices, and
-``bernoulli_`` draws one float per dropout element (a fifth of a reference step). Here a kernel-3 convolution with dilation ``d`` is one matrix product of the stacked
-taps with the input, ``z = [W_0; W_1; W_2] @ x``, followed by shifted adds,
+``bernoulli_`` draws one float per dropout element (a fifth of a reference step). Here a
+kernel-3 convolution with dilation ``d`` is one matrix product of the stacked taps with the
+input, ``z = [W_0; W_1; W_2] @ x``, followed by shifted adds,
 ``y[t] = z_1[t] + z_0[t - d] + z_2[t + d] + b``, with a hand-written backward that does the
 same in reverse (two more GEMMs, no autograd bookkeeping for the shifts). The GEMMs run in the
 autocast dtype when autocast is on (bf16 on CPUs with AMX), the shifted sums in float32.
@@ -37,7 +38,8 @@ class TapConv(torch.autograd.Function):
     """``y[b, :, t] = bias + Σ_j (W_j @ x[b])[:, t + shifts[j]]`` with zero outside ``[0, T)``.
 
     ``weight`` is the taps stacked as ``(J·C_out, C_in)``; tap ``j`` reads the input shifted by
-    ``shifts[j]`` frames. A kernel-3 conv of dilation ``d`` has shifts ``(-d, 0, d)``.
+    ``shifts[j]`` frames, and one tap is unshifted (it starts the sum). A kernel-3 conv of
+    dilation ``d`` has shifts ``(-d, 0, d)``.
     """
 
     @staticmethod
@@ -49,12 +51,9 @@ class TapConv(torch.autograd.Function):
         w = weight.view(len(shifts), c_out, -1)[active].reshape(len(active) * c_out, -1)
         xc, wc = x.to(dtype), w.to(dtype)
         z = _matmul(wc, xc)  # (B, J'·C_out, T)
-        mid = active.index(shifts.index(0)) if 0 in shifts else None
+        mid = active.index(shifts.index(0))
         acc = bias.to(torch.promote_types(x.dtype, torch.float32))[:, None]  # sums in >= fp32
-        if mid is None:
-            y = acc.expand(x.shape[0], c_out, frames).clone()
-        else:  # the unshifted tap plus the bias starts the sum
-            y = torch.add(z[:, mid * c_out:(mid + 1) * c_out], acc)
+        y = torch.add(z[:, mid * c_out:(mid + 1) * c_out], acc)
         for k, j in enumerate(active):
             if k != mid:
                 _add_shifted(y, z[:, k * c_out:(k + 1) * c_out], shifts[j])
@@ -126,11 +125,10 @@ def conv_taps(weight: torch.Tensor, dilation: int) -> tuple[torch.Tensor, tuple[
     return weight.permute(2, 0, 1).reshape(3 * c_out, c_in), (-dilation, 0, dilation)
 
 
-def dilated_conv(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor,
-                 dilation: int) -> torch.Tensor:
-    """``nn.Conv1d(C, C, 3, padding=dilation, dilation=dilation)`` through :class:`TapConv`."""
-    taps, shifts = conv_taps(weight, dilation)
-    return TapConv.apply(x, taps, bias, shifts, compute_dtype(x))
+def dilated_conv(x: torch.Tensor, conv: torch.nn.Conv1d) -> torch.Tensor:
+    """``conv`` (kernel 3, padding = dilation) through :class:`TapConv`."""
+    taps, shifts = conv_taps(conv.weight, conv.dilation[0])
+    return TapConv.apply(x, taps, conv.bias, shifts, compute_dtype(x))
 
 
 def fused_dual_conv(x: torch.Tensor, conv_a: torch.nn.Conv1d, conv_b: torch.nn.Conv1d,

@@ -9,7 +9,7 @@ closes the one leak it leaves, the bias at padded frames.)
 
 Each layer computes either through ``nn.Conv1d`` / ``nn.Dropout`` (``fused=False``, the plain
 PyTorch formulation of the reference code) or through :mod:`.kernels` (``fused=True``, the
-default): the same parameters and the same maths, several times faster on the CPU.
+default): the same parameters and the same maths, a fit about 1.8× faster on a CPU.
 """
 
 from __future__ import annotations
@@ -60,8 +60,7 @@ class DilatedResidualLayer(nn.Module):
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
         if self.fused:
-            conv = self.conv_dilated
-            hidden = F.relu(kernels.dilated_conv(x, conv.weight, conv.bias, conv.dilation[0]))
+            hidden = F.relu(kernels.dilated_conv(x, self.conv_dilated))
             out = kernels.dropout(kernels.pointwise(hidden, self.conv_1x1), self.dropout.p,
                                   self.training)
             return masked(x + out, mask)
