@@ -4,10 +4,24 @@ Every hook is a *registrar*: it receives a ``register`` callable and calls it on
 provides. Factories are called lazily, when a user asks for that name, so a plugin module must
 import nothing heavy (torch models, open_clip, pytorchvideo) at import time.
 
-``register(name, factory, summary="")``: ``name`` is the public, kebab-case name; ``factory``
-is a callable returning the object (its keyword arguments are the user's options), or a
-``"module:attr"`` string resolved on first use; ``summary`` is one line for
-``gesturebench plugins``.
+``register(name, factory, summary="", *, options=None, label=None, family=None,
+tuning="none", capabilities=(), catalogue=None)``:
+
+- ``name``: the public, kebab-case name, global per kind.
+- ``factory``: a callable returning the object (its keyword arguments are the user's options),
+  or a ``"module:attr"`` string resolved on first use.
+- ``summary``: one line for ``gesturebench plugins``.
+- ``options``: a pydantic model (or ``"module:attr"``) of every option the factory accepts; the
+  core checks a suite's options against it, with file:line and "did you mean", before any work.
+  Keep it in a module that does not import torch.
+- ``label``: the display label in reports; ``family``: a group of related entries.
+- ``tuning`` (encoders): ``"none"`` or the name of the tuning phase, or a callable
+  ``(options) -> mode`` (or ``"module:attr"``) when the options decide it.
+- ``capabilities``: strings naming optional features the object has (for example ``"text"``
+  for an encoder with ``embed_texts``, ``"in-process"`` for an executor that runs stages in
+  the calling process).
+- ``catalogue`` (datasets): a factory of the dataset's catalogue (folds and vocabularies
+  without the data), so that ``--dry-run`` plans without data.
 """
 
 from __future__ import annotations
@@ -69,3 +83,17 @@ def gesturebench_register_executors(register: Any) -> None:
     skip the dependents of a failed stage, call ``on_done(stage, error_or_None)`` as each one
     ends, and return the ids of the stages that failed or were skipped, mapped to their error.
     """
+
+
+@hookspec
+def gesturebench_register_tables(register: Any) -> None:
+    """Register report table layouts.
+
+    Each factory returns a layout that ``gesturebench report`` uses for the experiments whose
+    ``table:`` names it (for example the paper's tables); experiments without one get the
+    generic per-experiment table.
+    """
+
+
+#: Every hook name, for typo detection in plugins.
+HOOKS: list[str] = sorted(name for name in dir() if name.startswith("gesturebench_register_"))

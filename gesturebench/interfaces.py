@@ -1,4 +1,4 @@
-"""The four plugin interfaces (Encoder, Head, Dataset, Protocol) and the records they exchange.
+"""The plugin interfaces (Encoder, Head, Dataset, Protocol, Executor) and the records they exchange.
 
 Everything here is plain Python and numpy: importing this module must never import torch, so
 that listing plugins stays cheap. Frames are always 0-based and segment ends are exclusive.
@@ -409,6 +409,29 @@ class Protocol(abc.ABC):
 
     def config(self) -> dict[str, Any]:
         return {"name": getattr(self, "name", type(self).__name__)}
+
+
+# --------------------------------------------------------------------------------------------
+# Executor
+# --------------------------------------------------------------------------------------------
+
+
+class Executor(abc.ABC):
+    """Runs a plan's stages in dependency order, here or elsewhere (a cluster).
+
+    An executor registered with the capability ``"in-process"`` calls ``work`` in the calling
+    process, so the runner can show per-stage progress; others get a picklable ``work``.
+    """
+
+    @abc.abstractmethod
+    def run(self, stages: Sequence[Any], work: Any,
+            on_done: Any = None) -> dict[str, str]:
+        """Call ``work(stage)`` for every stage after the stages in its ``deps``; a failed
+        stage fails only its dependents. Call ``on_done(stage, error_or_None)`` as each ends.
+        Return the failed or skipped stages' ids mapped to one-line errors."""
+
+    def config(self) -> dict[str, Any]:
+        return {}
 
 
 def iter_batches(items: Sequence[Any], size: int) -> Iterator[Sequence[Any]]:

@@ -14,8 +14,11 @@ __version__ = "0.1.0"
 
 @hookimpl
 def gesturebench_register_encoders(register: Any) -> None:
+    options = "gesturebench_clip.options:ClipOptions"
     register("clip-vit-b16", "gesturebench_clip.encoder:clip_vit_b16",
+             options=options, label="CLIP-ViT", family="clip",
              summary="CLIP ViT-B/16 frame features (open_clip; 768-D pre-projection CLS by "
                      "default, as the paper)")
     register("clip-rn50", "gesturebench_clip.encoder:clip_rn50",
+             options=options, label="CLIP-ResNet50", family="clip",
              summary="CLIP RN50 frame features (open_clip; 1024-D attention-pool output)")

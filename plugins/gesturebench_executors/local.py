@@ -7,9 +7,10 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from gesturebench.errors import GestureBenchError
+from gesturebench.interfaces import Executor
 
 
-class LocalExecutor:
+class LocalExecutor(Executor):
     def __init__(self, **options: Any) -> None:
         if options:
             raise GestureBenchError(f"executor 'local' takes no options, got {sorted(options)}")

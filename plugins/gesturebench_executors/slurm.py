@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from gesturebench.errors import GestureBenchError
+from gesturebench.interfaces import Executor
 
 
 def _levels(stages: Sequence[Any]) -> list[list[Any]]:
@@ -25,7 +26,7 @@ def _levels(stages: Sequence[Any]) -> list[list[Any]]:
     return out
 
 
-class SlurmExecutor:
+class SlurmExecutor(Executor):
     def __init__(self, folder: str = "slurm-logs", cluster: str | None = None,
                  partition: str | None = None, gpus: int = 1, cpus: int = 8,
                  time: int = 240, mem: int = 64, array_parallelism: int = 64,

@@ -16,8 +16,13 @@ __version__ = "0.1.0"
 @hookimpl
 def gesturebench_register_datasets(register: Any) -> None:
     register("jigsaws", "gesturebench_jigsaws.jigsaws:JigsawsDataset",
+             options="gesturebench_jigsaws.options:JigsawsOptions", label="JIGSAWS",
+             catalogue="gesturebench_jigsaws.catalogue:jigsaws_catalogue",
              summary="JIGSAWS (Suturing, Knot_Tying, Needle_Passing), release layout, LOUO/LOSO")
     register("rarp45", "gesturebench_jigsaws.rarp45:Rarp45Dataset",
+             options="gesturebench_jigsaws.options:Rarp45Options", label="RARP-45",
+             catalogue="gesturebench_jigsaws.catalogue:rarp45_catalogue",
              summary="RARP-45 radical prostatectomy, 60 fps, official train/test split")
     register("synthetic", "gesturebench_jigsaws.synthetic:SyntheticDataset",
+             options="gesturebench_jigsaws.options:SyntheticOptions", label="synthetic",
              summary="generated JIGSAWS-layout data (root: auto generates it once into the cache)")

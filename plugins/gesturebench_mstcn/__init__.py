@@ -13,9 +13,12 @@ from gesturebench.hookspecs import hookimpl
 
 @hookimpl
 def gesturebench_register_heads(register: Any) -> None:
-    register("mstcn++", "gesturebench_mstcn.heads:MSTCNPlusPlusHead",
+    register("mstcn++", "gesturebench_mstcn.heads:MSTCNPlusPlusHead", label="MS-TCN++",
+             options="gesturebench_mstcn.options:MSTCNPlusPlusOptions", family="mstcn",
              summary="MS-TCN++: dual-dilated prediction stage + 3 refinement stages (the paper)")
-    register("mstcn", "gesturebench_mstcn.heads:MSTCNHead",
+    register("mstcn", "gesturebench_mstcn.heads:MSTCNHead", label="MS-TCN",
+             options="gesturebench_mstcn.options:MSTCNOptions", family="mstcn",
              summary="MS-TCN: 4 stages of 10 dilated residual layers")
-    register("linear", "gesturebench_mstcn.heads:LinearHead",
+    register("linear", "gesturebench_mstcn.heads:LinearHead", label="Linear",
+             options="gesturebench_mstcn.options:LinearOptions", family="mstcn",
              summary="per-frame linear probe (no temporal context)")

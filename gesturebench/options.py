@@ -1,0 +1,54 @@
+"""Plugin options: the base model plugins declare theirs with, and the one check of them.
+
+A plugin registers a pydantic model of the options its factory accepts. The core validates a
+suite's options against it before any work (``validate`` and ``run`` alike), so a typo fails at
+its own file:line with "did you mean", and never hours later inside a stage. Models live in
+plugin modules that import no torch, so validation stays cheap.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, ValidationError
+
+from gesturebench.plugins import did_you_mean
+
+
+class PluginOptions(BaseModel):
+    """Base of every plugin's options model: unknown keys are errors, values are checked."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, protected_namespaces=())
+
+
+def option_problems(model: type[BaseModel] | None, options: dict[str, Any],
+                    what: str) -> list[tuple[tuple[str | int, ...], str]]:
+    """``[(path inside options, message)]`` for every bad option; empty when all are good.
+
+    Unknown keys come first, each with the closest known option, because a misspelt key
+    usually also causes the "missing" or "bad value" errors that follow it.
+    """
+    if model is None:
+        return []
+    known = sorted(model.model_fields)
+    unknown = [k for k in options if k not in model.model_fields]
+    problems: list[tuple[tuple[str | int, ...], str]] = [
+        ((k,), f"unknown {what} option {k!r}{did_you_mean(k, known)}; known: "
+               f"{', '.join(known) or '(none)'}") for k in unknown]
+    try:
+        model.model_validate({k: v for k, v in options.items() if k not in unknown})
+    except ValidationError as exc:
+        for err in exc.errors():
+            loc = tuple(err["loc"])
+            msg = err["msg"].removeprefix("Value error, ")
+            problems.append((loc, f"{what} option {'.'.join(map(str, loc)) or '(options)'}: "
+                                  f"{msg}"))
+    return problems
+
+
+def resolved_options(model: type[BaseModel] | None, options: dict[str, Any]) -> dict[str, Any]:
+    """Every option with its default filled in, as JSON (what a cache key must see, so that
+    a changed default re-keys the stages it affects)."""
+    if model is None:
+        return dict(options)
+    return model.model_validate(options).model_dump(mode="json")

@@ -1,0 +1,44 @@
+"""The options of the built-in datasets, declared for validation (no OpenCV, no torch here)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from gesturebench.options import PluginOptions
+
+Names = list[str] | str | None
+
+
+class _Common(PluginOptions):
+    root: str | None = Field(None, description="the dataset's folder (auto: generated)")
+    unlabeled: Literal["drop", "class"] = Field(
+        "drop", description="frames no label covers: dropped (the paper) or one extra class")
+    tolerance: int = Field(5, ge=0, description="frames a label file may overrun its video")
+    cache_root: str | None = Field(None, description="where parsed label files are cached")
+
+
+class JigsawsOptions(_Common):
+    tasks: Names = Field(None, description="Suturing, Knot_Tying, Needle_Passing (all present)")
+    capture: Literal[1, 2] = Field(1, description="camera: 1 (left) or 2 (right)")
+
+
+class Rarp45Options(_Common):
+    test_videos: Names = Field(None, description="an explicit test split (default: RARP-45_test)")
+
+
+class SyntheticOptions(_Common):
+    root: str | None = Field("auto", description="auto: generate once into the cache")
+    tasks: Names = Field(None, description="tasks to generate")
+    seed: int = Field(0, description="seed of the generator")
+    users: int = Field(8, ge=1, description="users (B, C, ...)")
+    trials: int = Field(3, ge=1, description="trials per user and task")
+    min_seconds: float = Field(20.0, gt=0, description="shortest video")
+    max_seconds: float = Field(40.0, gt=0, description="longest video")
+    fps: float = Field(10.0, gt=0, description="frames per second")
+    width: int = Field(160, ge=16, description="frame width")
+    height: int = Field(120, ge=16, description="frame height")
+    codec: str = Field("MJPG", description="FOURCC of the written videos")
+    capture: Literal[1, 2] = Field(1, description="camera the loader reads")
+    progress: bool = Field(False, description="show generation progress")
