@@ -9,9 +9,11 @@ unset variable is an error when the value is needed, and only a note for ``valid
 
 from __future__ import annotations
 
+import difflib
 import itertools
 import os
 import re
+import typing
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,6 +23,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from gesturebench.errors import GestureBenchError
+from gesturebench.plugins import did_you_mean
 
 _ENV = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_]*)(?::-([^}]*))?\}")
 _RANGE = re.compile(r"^G(\d+)\s*-\s*G?(\d+)$")
@@ -250,76 +253,194 @@ def load_suite(path: str | Path, *, strict_env: bool = True, check_plugins: bool
     return suite
 
 
+_MODELS: dict[str, type[BaseModel]] = {}
+
+
+def _model_at(loc: Path_) -> type[BaseModel] | None:
+    """The schema model that the mapping at ``loc`` is validated against."""
+    model: type[BaseModel] | None = SuiteConfig
+    for part in loc:
+        if model is None or isinstance(part, int):
+            continue
+        info = model.model_fields.get(str(part))
+        if info is None:
+            return None
+        model = _inner_model(info.annotation)
+    return model
+
+
+def _inner_model(annotation: Any) -> type[BaseModel] | None:
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    for arg in typing.get_args(annotation):
+        found = _inner_model(arg)
+        if found is not None:
+            return found
+    return None
+
+
+def _line(lines: dict[Path_, int], loc: Path_) -> int:
+    return next((lines[loc[:n]] for n in range(len(loc), -1, -1) if loc[:n] in lines), 1)
+
+
 def _validation_error(exc: ValidationError, path: Path, lines: dict[Path_, int]) -> SuiteError:
-    err = exc.errors()[0]
-    loc: Path_ = tuple(p for p in err["loc"] if not (isinstance(p, str) and (
-        p in ("str", "list[str]", "EncoderConfig", "literal['all']")
-        or p.startswith(("function-", "literal[")))))
-    if err["type"] == "extra_forbidden":
-        msg = f"unknown key {loc[-1]!r}"
-    elif err["type"] == "missing":
-        msg = f"missing required key {loc[-1]!r}"
-    else:
-        msg = err["msg"].removeprefix("Value error, ")
-    where = next((lines[loc[:n]] for n in range(len(loc), -1, -1) if loc[:n] in lines), 1)
-    return SuiteError(f"{path}:{where}: {_fmt(loc)}: {msg}")
+    """Every schema problem, one line each; unknown keys first (a misspelt key is usually
+    also the cause of the "missing" error that follows it)."""
+    unknown, other = [], []
+    meant: set[Path_] = set()  # keys an unknown key was probably meant to be
+    errors = sorted(exc.errors(), key=lambda e: e["type"] != "extra_forbidden")
+    for err in errors:
+        loc: Path_ = tuple(p for p in err["loc"] if not (isinstance(p, str) and (
+            p in ("str", "list[str]", "EncoderConfig", "literal['all']")
+            or p.startswith(("function-", "literal[")))))
+        if err["type"] == "extra_forbidden":
+            model = _model_at(loc[:-1])
+            known = sorted(model.model_fields) if model is not None else []
+            meant.update(loc[:-1] + (k,) for k in
+                         difflib.get_close_matches(str(loc[-1]), known, n=1, cutoff=0.5))
+            unknown.append(f"{path}:{_line(lines, loc)}: {_fmt(loc)}: unknown key "
+                           f"{loc[-1]!r}{did_you_mean(str(loc[-1]), known)}")
+            continue
+        if err["type"] == "missing":
+            if loc in meant:
+                continue
+            msg = f"missing required key {loc[-1]!r}"
+        else:
+            msg = err["msg"].removeprefix("Value error, ")
+        other.append(f"{path}:{_line(lines, loc)}: {_fmt(loc)}: {msg}")
+    return SuiteError("\n".join(dict.fromkeys(unknown + other)))
 
 
 def _check_grid(suite: Suite) -> None:
+    problems = []
     for i, exp in suite.experiments():
         for axis, values in exp.grid.items():
             if not values:
-                raise suite.error(("experiments", i, "grid", axis), "an axis needs values")
-            if axis == "gestures":
-                for j, v in enumerate(values):
-                    try:
-                        parse_gestures(v)
-                    except ValueError as exc:
-                        raise suite.error(("experiments", i, "grid", axis, j), str(exc)) from None
+                problems.append(str(suite.error(("experiments", i, "grid", axis),
+                                                "an axis needs values")))
+    if problems:
+        raise SuiteError("\n".join(problems))
 
 
 def check_plugin_names(suite: Suite) -> None:
-    """Every encoder, head, dataset, protocol and executor name must be registered."""
+    """Every plugin name must be registered and every option declared by its plugin; all
+    problems are reported at once, one line each, at their own file:line."""
+    from gesturebench.options import option_problems
     from gesturebench.plugins import registry, unknown_message
 
-    def check(kind: str, name: str, at: Path_) -> None:
+    problems: list[str] = []
+
+    def entry(kind: str, name: str, at: Path_) -> Any:
         reg = registry(kind)
         if name not in reg:
-            raise suite.error(at, unknown_message(kind[:-1], name, reg.names()))
+            problems.append(str(suite.error(at, unknown_message(kind[:-1], name, reg.names()))))
+            return None
+        return reg.get(name)
+
+    def check(kind: str, name: str, options: dict[str, Any], at: Path_, name_at: Path_,
+              grid: dict[str, list[Any]] | None = None) -> None:
+        found = entry(kind, name, name_at)
+        if found is None:
+            return
+        try:
+            model = found.options_model()
+        except GestureBenchError as exc:
+            problems.append(str(suite.error(name_at, str(exc))))
+            return
+        what = f"{kind[:-1]} {name!r}"
+        for loc, message in option_problems(model, options, what):
+            problems.append(str(suite.error(at + loc, message)))
+        for axis, values in (grid or {}).items():
+            if model is not None and axis not in model.model_fields:
+                problems.append(str(suite.error(
+                    at[:-1] + ("grid", axis),
+                    unknown_message(f"axis of protocol {name!r}:", axis,
+                                    sorted(model.model_fields)))))
+                continue
+            for j, value in enumerate(values):
+                for loc, message in option_problems(model, {axis: value}, what):
+                    problems.append(str(suite.error(at[:-1] + ("grid", axis, j) + loc[1:],
+                                                    message)))
+
+    def check_dataset(d: DatasetConfig, at: Path_) -> None:
+        options = d.options
+        for key in ("root", "tasks"):
+            if getattr(d, key) is not None:
+                options[key] = getattr(d, key)
+        check("datasets", d.name, options, at, at + ("name",))
 
     def check_head(head: HeadConfig, at: Path_) -> None:
-        check("heads", head.name, at + ("name",))
-        factory = registry("heads").get(head.name).resolve()
-        check_options = getattr(factory, "check_options", None)
-        if check_options is None:
-            return
-        for key, value in head.options.items():
-            try:
-                check_options({key: value})
-            except GestureBenchError as exc:
-                raise suite.error(at + (key,), str(exc)) from None
+        check("heads", head.name, head.options, at, at + ("name",))
 
     cfg = suite.config
-    check("datasets", cfg.dataset.name, ("dataset", "name"))
+    check_dataset(cfg.dataset, ("dataset",))
     check_head(cfg.head, ("head",))
-    check("executors", cfg.executor.name, ("executor", "name"))
+    check("executors", cfg.executor.name, cfg.executor.options, ("executor",),
+          ("executor", "name"))
     for i, exp in suite.experiments():
-        check("protocols", exp.protocol, ("experiments", i, "protocol"))
+        at_exp: Path_ = ("experiments", i)
+        check("protocols", exp.protocol, exp.options, at_exp + ("options",),
+              at_exp + ("protocol",), grid=exp.grid)
         for j, enc in enumerate(exp.encoders):
-            name = enc if isinstance(enc, str) else enc.name
-            at: Path_ = ("experiments", i, "encoders", j)
-            check("encoders", name, at if isinstance(enc, str) else at + ("name",))
+            at: Path_ = at_exp + ("encoders", j)
+            if isinstance(enc, str):
+                check("encoders", enc, {}, at, at)
+            else:
+                check("encoders", enc.name, enc.options, at, at + ("name",))
         if exp.head:
-            check_head(exp.head, ("experiments", i, "head"))
+            check_head(exp.head, at_exp + ("head",))
         if exp.dataset:
-            check("datasets", exp.dataset.name, ("experiments", i, "dataset", "name"))
-        protocol = registry("protocols").create(exp.protocol)
-        for axis in list(exp.grid) + list(exp.options):
-            if axis not in protocol.axes:
-                key = "grid" if axis in exp.grid else "options"
-                raise suite.error(("experiments", i, key, axis),
-                                  unknown_message(f"axis of protocol {exp.protocol!r}:", axis,
-                                                  list(protocol.axes)))
+            check_dataset(exp.dataset, at_exp + ("dataset",))
+    problems.extend(fold_problems(suite))
+    if problems:
+        raise SuiteError("\n".join(dict.fromkeys(problems)))
+
+
+def fold_problems(suite: Suite) -> list[str]:
+    """Fold names that the dataset's catalogue does not know (checked without the data)."""
+    out = []
+    for i, exp in suite.experiments():
+        spec = exp.folds if exp.folds is not None else suite.config.folds
+        if spec == "all":
+            continue
+        dcfg = exp.dataset or suite.config.dataset
+        known = catalogue_folds(dcfg)
+        if known is None:
+            continue
+        at: Path_ = ("experiments", i, "folds") if exp.folds is not None else ("folds",)
+        for j, name in enumerate(spec):
+            if name not in known:
+                out.append(str(suite.error(at + (j,), f"unknown fold {name!r}"
+                                           f"{did_you_mean(name, sorted(known))}; known: "
+                                           f"{', '.join(sorted(known))}")))
+    return out
+
+
+def catalogue_folds(dcfg: DatasetConfig) -> set[str] | None:
+    """Fold names from the dataset's declared catalogue, or ``None`` if it has none."""
+    from gesturebench.plugins import registry
+
+    reg = registry("datasets")
+    if dcfg.name not in reg or reg.get(dcfg.name).catalogue is None:
+        return None
+    options = dcfg.options
+    if dcfg.tasks is not None:
+        options["tasks"] = dcfg.tasks
+    try:
+        catalogue = open_catalogue(dcfg.name, options)
+        return {f.name for t in catalogue.tasks for f in catalogue.folds(t)}
+    except Exception:  # a bad option is reported by the option check
+        return None
+
+
+def open_catalogue(name: str, options: dict[str, Any]) -> Any:
+    """The dataset's no-data catalogue, as its plugin declared it."""
+    from gesturebench.plugins import _import_ref, registry
+
+    factory = registry("datasets").get(name).catalogue
+    if isinstance(factory, str):
+        factory = _import_ref(factory)
+    return factory(**options)
 
 
 # --------------------------------------------------------------------------------------------

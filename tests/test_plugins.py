@@ -87,15 +87,16 @@ def test_plugins_json_shape(listing: dict[str, Any]) -> None:
     doc = listing["doc"]
     assert set(doc) == {"plugins", *KINDS}
     for p in doc["plugins"]:
-        assert set(p) == {"name", "version", "error"}
+        assert set(p) == {"name", "version", "error", "problem"}
         assert isinstance(p["name"], str) and p["name"]
         assert p["version"] is None or isinstance(p["version"], str)
         assert p["error"] is None or isinstance(p["error"], str)
     for kind in KINDS:
         assert isinstance(doc[kind], list)
         for e in doc[kind]:
-            assert set(e) == {"name", "plugin", "summary"}
-            assert all(isinstance(v, str) for v in e.values())
+            assert {"name", "plugin", "summary", "label", "family", "tuning", "capabilities",
+                    "options"} <= set(e)
+            assert all(isinstance(e[k], str) for k in ("name", "plugin", "summary"))
     assert [e["name"] for e in doc["encoders"]] == sorted(e["name"] for e in doc["encoders"])
 
 
@@ -104,11 +105,13 @@ def test_broken_plugin_is_listed_with_its_error_and_the_others_load(
     plugins_by_name = {p["name"]: p for p in listing["doc"]["plugins"]}
     broken = plugins_by_name["fixture_broken"]
     assert broken["version"] == "0.1.0"
-    assert broken["error"] == "RuntimeError: fixture plugin exploded on import"
+    assert broken["error"] == ("cannot import entry point fixture_broken = 'gb_fixture_broken': "
+                               "RuntimeError: fixture plugin exploded on import")
     good = plugins_by_name["fixture_good"]
-    assert good == {"name": "fixture_good", "version": "0.2.0", "error": None}
+    assert good == {"name": "fixture_good", "version": "0.2.0", "error": None, "problem": None}
     assert {"name": "fixture-encoder", "plugin": "fixture_good",
-            "summary": "fixture encoder"} in listing["doc"]["encoders"]
+            "summary": "fixture encoder"} in [
+        {k: e[k] for k in ("name", "plugin", "summary")} for e in listing["doc"]["encoders"]]
     assert plugins_by_name["clip"]["error"] is None  # a built-in, next to the broken one
 
 
@@ -152,17 +155,18 @@ def test_factories_are_resolved_only_when_an_object_is_created(
     class Lazy:
         @staticmethod
         @hookimpl
-        def gesturebench_register_heads(register: Any) -> None:
+        def gesturebench_register_tables(register: Any) -> None:  # no base class to check
             register("lazy-head", "gbfix_lazy:make")
             register("eager-head", lambda **options: ("eager", options))
 
     sys.modules.pop("gbfix_lazy", None)
     fresh_host.register(Lazy(), name="lazy")
-    assert fresh_host.registry("heads").names() == ["eager-head", "lazy-head"]
+    assert fresh_host.registry("tables").names() == ["eager-head", "lazy-head"]
     assert "gbfix_lazy" not in sys.modules
-    assert gesturebench.create_head("eager-head", in_dim=3) == ("eager", {"in_dim": 3})
+    tables = fresh_host.registry("tables")
+    assert tables.create("eager-head", in_dim=3) == ("eager", {"in_dim": 3})
     assert "gbfix_lazy" not in sys.modules
-    assert gesturebench.create_head("lazy-head", in_dim=3) == {"in_dim": 3}
+    assert tables.create("lazy-head", in_dim=3) == {"in_dim": 3}
     assert "gbfix_lazy" in sys.modules
 
 
@@ -188,7 +192,8 @@ def test_a_hook_that_raises_marks_its_plugin_broken(fresh_host: PluginHost) -> N
 
 
 def _registered(host: PluginHost, kind: str, name: str) -> dict[str, str]:
-    return next(e for e in host.describe()[kind] if e["name"] == name)
+    entry = next(e for e in host.describe()[kind] if e["name"] == name)
+    return {k: entry[k] for k in ("name", "plugin", "summary")}
 
 
 def test_hook_gesturebench_register_encoders(fresh_host: PluginHost) -> None:

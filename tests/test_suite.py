@@ -92,7 +92,7 @@ def test_misspelt_head_option_names_its_line(tmp_path):
     with pytest.raises(SuiteError) as err:
         load_suite(p)
     msg = str(err.value)
-    assert msg.startswith(f"{p}:4: head.epohcs: unknown mstcn++ option 'epohcs'")
+    assert msg.startswith(f"{p}:4: head.epohcs: unknown head 'mstcn++' option 'epohcs'")
     assert "did you mean 'epochs'?" in msg
 
 
@@ -100,14 +100,14 @@ def test_bad_head_option_value_inside_an_experiment(tmp_path):
     p = write(tmp_path, GOOD.replace("    protocol: zero-shot",
                                      "    protocol: zero-shot\n    head: {name: mstcn++, "
                                      "kernels: cuda}"))
-    with pytest.raises(SuiteError, match=r":10: experiments\[1\].head.kernels: mstcn\+\+: "
-                                         r"kernels must be one of fused, reference"):
+    with pytest.raises(SuiteError, match=r":10: experiments\[1\].head.kernels: head 'mstcn\+\+' "
+                                         r"option kernels: Input should be 'fused' or 'reference'"):
         load_suite(p)
 
 
 def test_bad_gesture_range(tmp_path):
     p = write(tmp_path, GOOD.replace("G1-G5", "G5-G1"))
-    with pytest.raises(SuiteError, match=r"grid.gestures\[1\]: empty gesture range"):
+    with pytest.raises(SuiteError, match=r"grid.gestures\[1\]: .*empty gesture range"):
         load_suite(p)
 
 

@@ -94,50 +94,6 @@ def clip_indices(centres: np.ndarray, n_frames: int, frames_per_clip: int,
                    max(0, n_frames - 1))
 
 
-def _clip_batches(path: Any, clips: np.ndarray, size: int, batch_size: int
-                  ) -> Iterator[tuple[int, np.ndarray]]:
-    """``(first row, (B, T, size, size, 3) uint8)`` for consecutive rows of ``clips``.
-
-    Every needed frame is decoded once, in order; the ring buffer holds only frames that a
-    later clip still needs (rows are sorted by centre, so their first column never drops).
-    """
-    needed = np.unique(clips)
-    stream = iter_frame_batches(path, indices=needed.tolist(), size=size,
-                                batch_size=DECODE_BATCH)
-    ring: dict[int, np.ndarray] = {}
-    newest = -1
-    n, t = clips.shape
-    with contextlib.closing(stream):
-        for start in range(0, n, batch_size):
-            rows = clips[start:start + batch_size]
-            last = int(rows.max())
-            while newest < last:
-                ids, frames = next(stream)
-                for j, frame in zip(ids, frames, strict=True):
-                    ring[j] = frame
-                newest = ids[-1]
-            batch = np.empty((len(rows), t, size, size, 3), dtype=np.uint8)
-            for r, row in enumerate(rows):
-                for k, j in enumerate(row):
-                    batch[r, k] = ring[int(j)]
-            yield start, batch
-            if start + batch_size < n:
-                keep_from = int(clips[start + batch_size, 0])
-                for j in [j for j in ring if j < keep_from]:
-                    del ring[j]
-
-
-def _frame_batches(path: Any, indices: np.ndarray, size: int, batch_size: int
-                   ) -> Iterator[tuple[int, np.ndarray]]:
-    start = 0
-    stream = iter_frame_batches(path, indices=indices.tolist(), size=size,
-                                batch_size=batch_size)
-    with contextlib.closing(stream):
-        for ids, frames in stream:
-            yield start, frames
-            start += len(ids)
-
-
 # --------------------------------------------------------------------------------------------
 # Progress
 # --------------------------------------------------------------------------------------------
@@ -189,66 +145,7 @@ def _prepare(batch: np.ndarray, device: str, mean: torch.Tensor, inv_std: torch.
     return x.contiguous(memory_format=memory_format)
 
 
-def extract_video(encoder: Encoder, video: Video, *, stride: int = 1,
-                  batch_size: int | None = None, device: str = "cpu",
-                  precision: str = "auto", progress: Progress | None = None) -> np.ndarray:
-    """Features of every ``stride``-th frame of ``video``: ``(ceil(n_frames / stride), D)``
-    float16, exactly as long as the video's frames (``video.n_frames``) allow.
-
-    ``batch_size`` defaults to the encoder's own ``batch_size`` attribute (else 64): frames for
-    image encoders, clips for clip encoders. ``precision``: ``auto`` (bf16 where the
-    hardware is fast at it), ``fp32`` or ``bf16``. ``progress``: a rich ``Progress`` (e.g.
-    :func:`extraction_progress`) that shows this video's frames/s while it runs.
-    """
-    import torch
-
-    spec = encoder.spec
-    dev = resolve_device(device)
-    prec = resolve_precision(dev, precision)
-    bs = int(batch_size or getattr(encoder, "batch_size", None) or 64)
-    centres = output_indices(video.n_frames, stride)
-    out = np.empty((len(centres), spec.feature_dim), dtype=np.float16)
-    if len(centres) == 0:
-        return out
-    module = encoder.module
-    module.to(dev).eval()
-    memory_format = torch.contiguous_format
-    if spec.channels_last:
-        memory_format = _channels_last(module)
-        module.to(memory_format=memory_format)
-        if memory_format == torch.channels_last_3d and spec.frames_per_clip == 1:
-            memory_format = torch.channels_last  # frames are 4-D; the encoder lifts them
-    is_clip = spec.frames_per_clip > 1
-    shape = (1, 3, 1, 1, 1) if is_clip else (1, 3, 1, 1)
-    mean = torch.tensor(spec.mean, device=dev).mul(255).view(shape)
-    inv_std = torch.tensor(spec.std, device=dev).mul(255).reciprocal().view(shape)
-    if is_clip:
-        clips = clip_indices(centres, video.n_frames, spec.frames_per_clip, spec.clip_stride)
-        batches = prefetch(_clip_batches(video.path, clips, spec.input_size, bs), depth=2)
-    else:
-        batches = _frame_batches(video.path, centres, spec.input_size, bs)
-    task = (progress.add_task(f"extract {video.id}", total=len(centres))
-            if progress is not None else None)
-    try:
-        with contextlib.closing(batches), torch.inference_mode(), autocast(dev, prec):
-            for start, frames in batches:
-                x = _prepare(frames, dev, mean, inv_std, memory_format)
-                y = encoder.encode(x)
-                if tuple(y.shape) != (len(frames), spec.feature_dim):
-                    raise GestureBenchError(
-                        f"{spec.name}: encode returned {tuple(y.shape)} for {len(frames)} "
-                        f"inputs; spec says {spec.feature_dim}-D")
-                out[start:start + len(frames)] = y.float().cpu().numpy()
-                if task is not None:
-                    progress.advance(task, len(frames))
-    finally:
-        if task is not None:
-            progress.remove_task(task)  # one line per video would flood a dataset display
-    if not np.isfinite(out).all():
-        raise GestureBenchError(f"{spec.name}: non-finite features for {video.id} ({video.path}) "
-                                f"at precision {prec}; try precision=fp32")
-    return out
-
+EXTRACT_ENGINE
 
 # --------------------------------------------------------------------------------------------
 # Cache

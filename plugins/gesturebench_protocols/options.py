@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from pydantic import Field
+from pydantic import Field, field_validator
 
 from gesturebench.options import PluginOptions
 
@@ -26,6 +26,14 @@ class WithinTaskOptions(CommonOptions):
 
 class ZeroShotOptions(CommonOptions):
     gestures: Any = Field(None, description="none, all, a range (G1-G5) or a list of ids")
+
+    @field_validator("gestures")
+    @classmethod
+    def _grammar(cls, value: Any) -> Any:
+        from gesturebench.suite import parse_gestures
+
+        parse_gestures(value)  # ValueError names the bad item
+        return value
 
 
 class CrossTaskOptions(CommonOptions):

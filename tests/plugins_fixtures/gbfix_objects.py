@@ -19,6 +19,7 @@ from gesturebench.interfaces import (
     Dataset,
     Encoder,
     EncoderSpec,
+    Executor,
     Fold,
     FoldPlan,
     Gesture,
@@ -302,7 +303,7 @@ class FixtureProtocol(Protocol):
                 if folds is None or fold.name in folds]
 
 
-class SerialExecutor:
+class SerialExecutor(Executor):
     """Runs stages in order in this process; a stage whose dependency failed is not run."""
 
     def __init__(self, **options: Any) -> None:
