@@ -104,7 +104,7 @@ def measure(mode: str, path: Path) -> dict:
 
 def make_video(folder: Path, minutes: float, args: argparse.Namespace) -> tuple[Path, float]:
     """Generate (or, in a kept --workdir, reuse) a synthetic video of ``minutes``."""
-    from gesturebench.data.synth import SynthParams, generate
+    from gesturebench_jigsaws.synth import SynthParams, generate
 
     seconds = minutes * 60
     params = SynthParams(seed=0, users=1, tasks=("Suturing",), trials=1, min_seconds=seconds,

@@ -20,3 +20,8 @@ class WeightsNotFoundError(GestureBenchError):
 
 class DataError(GestureBenchError):
     """A dataset file is malformed; the message names the file and line."""
+
+
+class GestureBenchWarning(UserWarning):
+    """Something the user should know that did not stop the work (a skipped video, a damaged
+    checkpoint that tuning restarted without); runs list these in their summary."""

@@ -203,6 +203,30 @@ class Dataset(abc.ABC):
         """What identifies this dataset instance in cache keys (never its root path alone)."""
         return {"name": self.name}
 
+    # ---- optional: tuning pools, label cut-offs, generated data ----------------------------
+
+    def pool_videos(self) -> list[Video]:
+        """Every video a tuning stage may pool (a protocol's ``tuning_tasks: all``), sorted by
+        id: :meth:`videos` plus those of tasks on disk that this instance does not serve (its
+        ``tasks:`` filter). :meth:`video`, :meth:`labels` and :meth:`vocabulary` accept them."""
+        return self.videos()
+
+    def keep_labels(self, k: int) -> tuple[str, ...]:
+        """The gesture ids that a label-number cut-off ``k`` keeps (label numbers below
+        ``k``, in the dataset's own numbering, where the number of unlabeled frames counts):
+        how a suite's ``keep_labels: k`` maps onto this dataset's gestures."""
+        raise NotImplementedError(f"{self.name or type(self).__name__} does not define "
+                                  "keep_labels")
+
+    @classmethod
+    def generate(cls, out: Path, options: Mapping[str, Any], *, progress: bool = False,
+                 overwrite: bool = False) -> str:
+        """Write a generated dataset into ``out`` (a dataset registered with the capability
+        ``"generate"``; ``gesturebench data synth`` runs this). ``options`` are the
+        generator's; bad ones raise :class:`~gesturebench.errors.GestureBenchError`. Returns a
+        one-line summary of what was written."""
+        raise NotImplementedError(f"{cls.__name__} cannot generate data")
+
 
 # --------------------------------------------------------------------------------------------
 # Encoder

@@ -16,7 +16,7 @@ import inspect
 import os
 import traceback
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
 from typing import Any, Generic, TypeVar
@@ -370,12 +370,9 @@ class PluginHost:
 
 def unknown_hooks(plugin: Any) -> tuple[str, ...]:
     """Names that look like hooks (``gesturebench_*`` callables) but are not hooks."""
-    names = []
-    for attr in dir(plugin):
-        if attr.startswith("gesturebench_") and attr not in hookspecs.HOOKS:
-            if inspect.isfunction(getattr(plugin, attr, None)):
-                names.append(attr)
-    return tuple(names)
+    return tuple(attr for attr in dir(plugin)
+                 if attr.startswith("gesturebench_") and attr not in hookspecs.HOOKS
+                 and inspect.isfunction(getattr(plugin, attr, None)))
 
 
 _host: PluginHost | None = None

@@ -12,13 +12,119 @@ import re
 from pathlib import Path
 from typing import Any
 
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
 from gesturebench import __version__
 from gesturebench.cache import atomic_write_json
 from gesturebench.errors import GestureBenchError
 
-SCHEMA_VERSION = 1
+#: The version of :class:`ResultDoc`. 2: ``keyed_by_name``, per-gesture frame F1, key inputs
+#: by content. Version 1 files are read by mapping them (:func:`upgrade`).
+SCHEMA_VERSION = 2
+READABLE_VERSIONS = (1, 2)
 RESULTS_DIR = "results"
 MANIFEST = "manifest.json"
+
+
+class _Doc(BaseModel):
+    model_config = ConfigDict(extra="forbid", populate_by_name=True, protected_namespaces=())
+
+
+class CellDoc(_Doc):
+    """Which cell a result is: experiment, condition, encoder, task, fold, seed."""
+
+    experiment: str
+    table: str | None = None
+    protocol: str
+    encoder: str
+    encoder_label: str | None = None
+    head: str
+    dataset: str
+    task: str
+    fold: str
+    seed: int
+    axes: dict[str, Any] = Field(default_factory=dict)
+    condition: str
+
+    @field_validator("table", "fold", mode="before")
+    @classmethod
+    def _number_to_str(cls, value: Any) -> Any:  # ``table: 3`` and ``fold: 1`` are fine too
+        return str(value) if isinstance(value, int) and not isinstance(value, bool) else value
+
+
+class MetricsDoc(_Doc):
+    """Scores in percent: pooled over the fold's frames, averaged per video, per gesture."""
+
+    model_config = ConfigDict(extra="allow", populate_by_name=True)
+    pooled: dict[str, float | None]
+    per_video: dict[str, float | None] = Field(default_factory=dict)
+    per_gesture: dict[str, float | None] = Field(default_factory=dict, alias="per_gesture_f1@10")
+    per_gesture_frame: dict[str, float | None] = Field(default_factory=dict,
+                                                       alias="per_gesture_frame_f1")
+
+
+class GesturesDoc(_Doc):
+    seen: list[str] | None = None
+    unseen: list[str] = Field(default_factory=list)
+    all_seen: bool = False
+
+
+class ResultDoc(_Doc):
+    """One ``result.json``: written by the runner and read by ``report`` through this model."""
+
+    model_config = ConfigDict(extra="allow", populate_by_name=True, protected_namespaces=())
+    schema_version: int = SCHEMA_VERSION
+    suite: str = ""
+    status: str = "ok"
+    error: str | None = None
+    cell: CellDoc
+    cell_key: str = ""
+    config: dict[str, Any] = Field(default_factory=dict)
+    gestures: GesturesDoc = Field(default_factory=GesturesDoc)
+    split_hash: str | None = None
+    fold: dict[str, list[str]] = Field(default_factory=dict)
+    tuning_split_hash: str | None = None
+    tuning: dict[str, Any] | None = None
+    upstream: dict[str, Any] = Field(default_factory=dict)
+    features: dict[str, str] = Field(default_factory=dict)
+    weights: Any = None
+    weights_sha256: str | None = None
+    keyed_by_name: bool = False  #: the encoder could not be built: keys are name-based
+    versions: dict[str, Any] = Field(default_factory=dict)
+    timings: dict[str, float] = Field(default_factory=dict)
+    synthetic: bool = False
+    n_test_videos: int | None = None
+    metrics: MetricsDoc | None = None  #: ``None`` for a failed cell
+
+    def to_json(self) -> dict[str, Any]:
+        return self.model_dump(mode="json", by_alias=True)
+
+
+def upgrade(data: dict[str, Any]) -> dict[str, Any]:
+    """Map an older result document onto the current schema (version 1 lacks only optional
+    fields)."""
+    return {**data, "schema_version": SCHEMA_VERSION}
+
+
+def parse_result_doc(data: Any, where: Path | str) -> ResultDoc:
+    """Validate one decoded result document; any problem is one line naming ``where``."""
+    if not isinstance(data, dict):
+        raise GestureBenchError(f"{where}: malformed result: expected a JSON object")
+    version = data.get("schema_version")
+    if version not in READABLE_VERSIONS:
+        raise GestureBenchError(f"{where}: unsupported result schema_version {version!r} "
+                                f"(this gesturebench reads versions "
+                                f"{', '.join(map(str, READABLE_VERSIONS))})")
+    try:
+        doc = ResultDoc.model_validate(upgrade(data))
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        loc = ".".join(str(p) for p in first["loc"]) or "(top level)"
+        raise GestureBenchError(f"{where}: malformed result: {loc}: {first['msg']}") from None
+    if doc.status == "ok" and doc.metrics is None:
+        raise GestureBenchError(f"{where}: malformed result: metrics: missing for a cell with "
+                                "status ok")
+    return doc
 
 
 def slug(text: str) -> str:
@@ -49,8 +155,10 @@ def environment_versions(plugins: dict[str, str | None]) -> dict[str, Any]:
 
 
 def write_result(run_dir: Path, doc: dict[str, Any]) -> Path:
+    """Validate ``doc`` through :class:`ResultDoc` and write it atomically."""
+    checked = ResultDoc.model_validate(doc).to_json()
     path = result_path(run_dir, doc["cell"])
-    atomic_write_json(path, doc)
+    atomic_write_json(path, checked)
     return path
 
 
@@ -60,12 +168,10 @@ def load_results(run_dir: Path, *, include_failed: bool = False) -> list[dict[st
     docs = []
     for path in sorted(root.rglob("result.json")):
         try:
-            doc = json.loads(path.read_text())
+            data = json.loads(path.read_text())
         except (OSError, ValueError) as exc:
             raise GestureBenchError(f"{path}: not a result file: {exc}") from None
-        if doc.get("schema_version") != SCHEMA_VERSION:
-            raise GestureBenchError(f"{path}: schema_version {doc.get('schema_version')!r}, "
-                                    f"expected {SCHEMA_VERSION}")
+        doc = parse_result_doc(data, path).to_json()
         if doc.get("status", "ok") != "ok" and not include_failed:
             continue
         docs.append(doc)

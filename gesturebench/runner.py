@@ -24,9 +24,9 @@ from rich.table import Table
 from gesturebench import __version__, create_executor
 from gesturebench.cache import Cache, atomic_write_json, content_key
 from gesturebench.device import resolve_device
-from gesturebench.plugins import host
+from gesturebench.plugins import host, registry
 from gesturebench.results import MANIFEST, environment_versions, result_path, write_result
-from gesturebench.stages.plan import CACHE_KIND, Cell, Plan, build_plan, describe
+from gesturebench.stages.plan import CACHE_KIND, Cell, Plan, Stage, build_plan, describe
 from gesturebench.stages.work import StageWorker, read_score, stage_seconds, tuned_meta
 from gesturebench.suite import Suite, load_suite
 
@@ -55,8 +55,8 @@ def print_plan(plan: Plan, cache: Cache, device: str, console: Console) -> dict[
     console.print(table)
     console.print(f"GPU jobs: {info['gpu_jobs']} (tune, extract and fit stages)")
     console.print(f"cells: {len(info['cells'])}")
-    for name in info["cells"]:
-        console.print(f"  {name}", markup=False, highlight=False)
+    for cell in info["cells"]:
+        console.print(f"  {cell['cell']}", markup=False, highlight=False)
     if not info["data_available"]:
         console.print("[yellow]data not found: planned from the dataset catalogue; cached "
                       "counts are unknown and this plan cannot run as is[/yellow]")
@@ -95,6 +95,7 @@ def _result_doc(plan: Plan, cell: Cell, cache: Cache, worker: StageWorker,
         "upstream": {k: up[k] for k in ("tune", "encoder", "extract", "fit", "score")},
         "features": up["features"],
         "weights_sha256": up["encoder_identity"].get("weights_sha256"),
+        "keyed_by_name": bool(up["encoder_identity"].get("by_name")),
         "weights": extract_stage.payload["encoder"].get("weights"),
         "versions": environment_versions(host().versions()),
         "timings": {"tune_s": stage_seconds(cache, "tune", up["tune"]),
@@ -125,14 +126,15 @@ def run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str = "auto",
     name = executor or cfg.executor.name
     options = dict(cfg.executor.options if executor is None else {})
     options.update(executor_options or {})
+    check_executor_options(name, options)
     ex = create_executor(name, **options)
+    in_process = "in-process" in registry("executors").get(name).capabilities
     worker = StageWorker(str(cache.root), device)
-    stages = list(plan.stages.values())
+    stages, failed_stages = runnable(list(plan.stages.values()))
     cells_of: dict[str, list[Cell]] = {}
     for cell in plan.cells:
         cells_of.setdefault(cell.score, []).append(cell)
     statuses: dict[str, str] = {}
-    failed_stages: dict[str, str] = {}
     t0 = time.perf_counter()
 
     def cell_error(cell: Cell) -> str | None:
@@ -145,7 +147,7 @@ def run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str = "auto",
     columns = (SpinnerColumn(), TextColumn("{task.description}"), BarColumn(),
                MofNCompleteColumn(), TimeElapsedColumn())
     with Progress(*columns, console=console, disable=not progress, transient=False) as bar:
-        worker.progress = bar if name == "local" else None
+        worker.progress = bar if in_process else None
         overall = bar.add_task(f"suite {cfg.name}", total=len(stages))
         done_before = sum(1 for s in stages if cache.exists(CACHE_KIND[s.kind], s.id))
         bar.update(overall, completed=0, description=f"suite {cfg.name} "
@@ -165,7 +167,7 @@ def run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str = "auto",
             bar.update(overall, description=f"[{stage.kind}] {stage.label}")
             return worker(stage)
 
-        failed = ex.run(stages, labelled if name == "local" else worker, on_done=on_done)
+        failed = ex.run(stages, labelled if in_process else worker, on_done=on_done)
     failed_stages.update(failed)
     for cell in plan.cells:  # cells whose score stage never ran (upstream failure)
         if cell.name not in statuses:
@@ -181,13 +183,42 @@ def run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str = "auto",
                            "result": str(result_path(run_dir, c.doc).relative_to(run_dir))}
                           for c in plan.cells],
                 "failed_stages": failed_stages,
-                "executed_stages": list(worker.executed) if name == "local" else None}
+                "executed_stages": list(worker.executed) if in_process else None,
+                "key_inputs": {s.id: {"kind": s.kind, "inputs": s.inputs}
+                               for s in plan.stages.values()}}
     atomic_write_json(run_dir / MANIFEST, manifest)
     _print_summary(plan, cache, statuses, console)
     n_bad = sum(1 for s in statuses.values() if s != "ok")
     console.print(f"{len(statuses) - n_bad} of {len(statuses)} cells ok; results in {run_dir}"
                   f" ({time.perf_counter() - t0:.1f} s)", highlight=False)
     return 1 if n_bad else 0
+
+
+def runnable(stages: list[Stage]) -> tuple[list[Stage], dict[str, str]]:
+    """The stages an executor gets, and the ones failed before any work (their plugin cannot
+    be built) together with everything downstream of them."""
+    failed: dict[str, str] = {}
+    keep = []
+    for stage in stages:  # topological order
+        if stage.error:
+            failed[stage.id] = stage.error
+        elif any(d in failed for d in stage.deps):
+            failed[stage.id] = next(failed[d] for d in stage.deps if d in failed)
+        else:
+            keep.append(stage)
+    return keep, failed
+
+
+def check_executor_options(name: str, options: dict[str, Any]) -> None:
+    """``--executor-option`` typos fail before any work, like the suite's own options."""
+    from gesturebench.errors import GestureBenchError
+    from gesturebench.options import option_problems
+
+    entry = registry("executors").get(name)
+    problems = option_problems(entry.options_model(), options, f"executor {name!r}")
+    if problems:
+        raise GestureBenchError("\n".join(f"--executor-option {'.'.join(map(str, loc))}: {msg}"
+                                          for loc, msg in problems))
 
 
 def _print_summary(plan: Plan, cache: Cache, statuses: dict[str, str], console: Console) -> None:

@@ -59,7 +59,8 @@ class DatasetConfig(_Open):
 
 
 class HeadConfig(_Open):
-    name: str = "mstcn++"
+    #: ``None``: the head whose plugin declares the capability ``default``
+    name: str | None = None  # type: ignore[assignment]
 
 
 class EncoderConfig(_Open):
@@ -72,10 +73,13 @@ class ExtractConfig(_Strict):
     stride: int = Field(1, ge=1)
     batch_size: int = Field(32, ge=1)
     precision: Literal["auto", "fp32", "bf16"] = "auto"
+    #: decoder processes (speed only, never in a key); unset: from the cores and the device
+    workers: int | None = Field(None, ge=1)
 
 
 class ExecutorConfig(_Open):
-    name: str = "local"
+    #: ``None``: the executor whose plugin declares the capability ``default``
+    name: str | None = None  # type: ignore[assignment]
 
 
 FoldsSpec = Literal["all"] | list[str]
@@ -116,9 +120,9 @@ class SuiteConfig(_Strict):
     dataset: DatasetConfig
     folds: FoldsSpec = "all"
     seeds: list[int] = Field(default_factory=lambda: [0])
-    head: HeadConfig = Field(default_factory=lambda: HeadConfig(name="mstcn++"))
+    head: HeadConfig = Field(default_factory=HeadConfig)
     extract: ExtractConfig = Field(default_factory=ExtractConfig)
-    executor: ExecutorConfig = Field(default_factory=lambda: ExecutorConfig(name="local"))
+    executor: ExecutorConfig = Field(default_factory=ExecutorConfig)
     device: Literal["auto", "cpu", "cuda"] = "auto"
     experiments: list[ExperimentConfig]
 
@@ -247,6 +251,7 @@ def load_suite(path: str | Path, *, strict_env: bool = True, check_plugins: bool
     except ValidationError as exc:
         raise _validation_error(exc, path, lines) from None
     suite = Suite(config, path, lines, raw, unresolved)
+    _fill_defaults(suite)
     _check_grid(suite)
     if check_plugins:
         check_plugin_names(suite)
@@ -309,6 +314,27 @@ def _validation_error(exc: ValidationError, path: Path, lines: dict[Path_, int])
             msg = err["msg"].removeprefix("Value error, ")
         other.append(f"{path}:{_line(lines, loc)}: {_fmt(loc)}: {msg}")
     return SuiteError("\n".join(dict.fromkeys(unknown + other)))
+
+
+def _fill_defaults(suite: Suite) -> None:
+    """A head or executor left unnamed is the one a plugin declares as the default."""
+    from gesturebench.plugins import registry
+
+    cfg = suite.config
+    for head, at in [(cfg.head, ("head",))] + [(e.head, ("experiments", i, "head"))
+                                               for i, e in suite.experiments() if e.head]:
+        if head.name is None:
+            head.name = _default(registry("heads"), suite, at)
+    if cfg.executor.name is None:
+        cfg.executor.name = _default(registry("executors"), suite, ("executor",))
+
+
+def _default(reg: Any, suite: Suite, at: Path_) -> str:
+    names = [e.name for e in reg if "default" in e.capabilities]
+    if len(names) != 1:
+        raise suite.error(at, f"name a {reg.kind[:-1]}: installed plugins declare "
+                              f"{len(names)} defaults ({', '.join(names) or 'none'})")
+    return names[0]
 
 
 def _check_grid(suite: Suite) -> None:

@@ -491,7 +491,7 @@ def check_dataset_contract(dataset: Dataset) -> Dataset:
 # --------------------------------------------------------------------------------------------
 
 #: The tiny dataset's shape: users B-D x 2 tasks x 1 trial of 6-9 s at 10 fps, 64x48 pixels.
-TINY_DATASET: dict[str, Any] = {"users": 3, "tasks": ("Suturing", "Knot_Tying"), "trials": 1,
+TINY_DATASET: dict[str, Any] = {"users": 3, "tasks": ["Suturing", "Knot_Tying"], "trials": 1,
                                 "min_seconds": 6.0, "max_seconds": 9.0, "fps": 10.0,
                                 "width": 64, "height": 48}
 
@@ -499,9 +499,9 @@ TINY_DATASET: dict[str, Any] = {"users": 3, "tasks": ("Suturing", "Knot_Tying"),
 def make_tiny_jigsaws(out: Path, *, seed: int = 0) -> Path:
     """Write the tiny synthetic JIGSAWS-layout dataset (:data:`TINY_DATASET`) to ``out``, as
     ``gesturebench data synth`` would, and return ``out``."""
-    from gesturebench.data.synth import SynthParams, generate
+    from gesturebench.commands.data import generate_dataset
 
-    generate(out, SynthParams(seed=seed, **TINY_DATASET))
+    generate_dataset(Path(out), {"seed": seed, **TINY_DATASET})
     return Path(out)
 
 

@@ -249,7 +249,7 @@ def test_inspect_json(tree, tmp_path, capsys):
     doc = json.loads(capsys.readouterr().out)
     v = {x["id"]: x for x in doc["videos"]}["Suturing_B001"]
     assert v == {"id": "Suturing_B001", "task": "Suturing", "user": "B", "trial": "001",
-                 "fps": 30.0, "n_frames": 32,
+                 "fps": 30.0, "n_frames": 32, "served": True,
                  "segments": [[2, 10, "G1"], [10, 20, "G2"], [20, 25, "G10"], [25, 30, "G3"]]}
     folds = {(f["task"], f["name"]): f for f in doc["folds"]}
     assert sorted(folds) == [("Knot_Tying", "B"), ("Knot_Tying", "C"), ("Suturing", "B"),
@@ -259,6 +259,23 @@ def test_inspect_json(tree, tmp_path, capsys):
                                                     "G13"]
     assert doc["vocabulary"][0]["description"] == "reaching for needle with right hand"
     assert any("no transcription" in w for w in doc["warnings"])
+
+
+def test_inspect_shows_tasks_that_are_only_pooled(tree, tmp_path, capsys):
+    """A task on disk that the dataset does not serve is still shown: it has no folds, but
+    ``tuning_tasks: all`` tunes on it."""
+    code = main(["data", "inspect", "--dataset", "jigsaws", "--root", str(tree), "--set",
+                 f"cache_root={tmp_path}", "--set", "tasks=[Suturing]", "--json"])
+    assert code == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["tasks"] == ["Suturing"]
+    assert doc["pool_tasks"] == ["Knot_Tying", "Needle_Passing"]
+    assert {v["task"] for v in doc["videos"] if not v["served"]} == {"Knot_Tying",
+                                                                      "Needle_Passing"}
+    assert {f["task"] for f in doc["folds"]} == {"Suturing"}
+    assert main(["data", "inspect", "--dataset", "jigsaws", "--root", str(tree), "--set",
+                 f"cache_root={tmp_path}", "--set", "tasks=[Suturing]"]) == 0
+    assert "pool only" in capsys.readouterr().out
 
 
 def test_inspect_summary_and_errors(tree, tmp_path, capsys):

@@ -9,9 +9,9 @@ from data_fixtures import rarp_video_dir, write_rarp, write_video
 
 import gesturebench
 from gesturebench.cli import main
-from gesturebench.data.layouts import find_rarp45_videos
 from gesturebench.errors import DataError, GestureBenchError
 from gesturebench.interfaces import UNLABELED, split_hash
+from gesturebench_jigsaws.layouts import find_rarp45_videos
 from gesturebench_jigsaws.rarp45 import Rarp45Dataset
 
 SEGS = "0 10 1\n10 20 0\n20 30 3 \n\n"

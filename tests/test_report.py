@@ -396,7 +396,7 @@ def test_cli_run_without_results(tmp_path, capsys):
 
 @pytest.mark.parametrize("content, message", [
     ('{"schema_version": 1,', "malformed result JSON"),
-    (json.dumps({**doc(), "schema_version": 2}), "unsupported result schema_version 2"),
+    (json.dumps({**doc(), "schema_version": 99}), "unsupported result schema_version 99"),
     (json.dumps({**doc(), "metrics": {"per_video": {}}}), "metrics.pooled"),
     (json.dumps({"schema_version": 1, "cell": {}}), "cell.experiment"),
     ("[1, 2]", "expected a JSON object"),

@@ -10,15 +10,16 @@ import numpy as np
 import pytest
 
 from gesturebench.cli import main
-from gesturebench.data import synth
-from gesturebench.data.synth import GRAMMARS, SynthParams, generate
 from gesturebench.data.video import count_frames, iter_frames
 from gesturebench.errors import GestureBenchError
+from gesturebench_jigsaws import synth
 from gesturebench_jigsaws.jigsaws import JigsawsDataset
+from gesturebench_jigsaws.synth import GRAMMARS, SynthParams, generate
 from gesturebench_jigsaws.synthetic import SyntheticDataset
 
-SMALL = ["--trials", "1", "--min-seconds", "14", "--max-seconds", "16", "--width", "80",
-         "--height", "60", "--quiet"]
+SMALL = ["--set", "trials=1", "--set", "min_seconds=14", "--set", "max_seconds=16",
+         "--set", "width=80", "--set", "height=60", "--set", "tasks=[Suturing, Knot_Tying]",
+         "--quiet"]
 TINY = SynthParams(users=2, tasks=("Knot_Tying",), trials=1, min_seconds=4, max_seconds=5,
                    width=48, height=36)
 
@@ -26,7 +27,7 @@ TINY = SynthParams(users=2, tasks=("Knot_Tying",), trials=1, min_seconds=4, max_
 @pytest.fixture(scope="module")
 def synth_root(tmp_path_factory):
     out = tmp_path_factory.mktemp("synth") / "out"
-    assert main(["data", "synth", str(out), "--seed", "3", *SMALL]) == 0
+    assert main(["data", "synth", str(out), "--set", "seed=3", *SMALL]) == 0
     return out
 
 
@@ -45,7 +46,7 @@ def inspected(synth_root, tmp_path_factory):
 
 def test_inspect_shows_users_tasks_and_grammar(inspected):
     doc = inspected
-    assert doc["tasks"] == ["Suturing", "Knot_Tying"]
+    assert doc["tasks"] == ["Suturing", "Knot_Tying"] and doc["pool_tasks"] == []
     assert sorted({v["user"] for v in doc["videos"]}) == list("BCDEFGHI")
     assert len(doc["videos"]) == 16
     for v in doc["videos"]:
@@ -155,7 +156,7 @@ def test_interrupted_run_leaves_nothing(tmp_path, monkeypatch):
 def test_refuses_non_empty_out(tmp_path, capsys):
     (tmp_path / "out").mkdir()
     (tmp_path / "out" / "keep.txt").write_text("x")
-    assert main(["data", "synth", str(tmp_path / "out"), "--users", "1", "--quiet"]) == 2
+    assert main(["data", "synth", str(tmp_path / "out"), "--set", "users=1", "--quiet"]) == 2
     assert "already exists and is not empty" in capsys.readouterr().err
     assert (tmp_path / "out" / "keep.txt").read_text() == "x"
 
@@ -198,3 +199,31 @@ def test_synthetic_dataset_explicit_root(tmp_path):
     assert (root / "Knot_Tying" / "video").is_dir() and ds.warnings == []
     other = SyntheticDataset(root=root, **{**opts, "seed": 9})
     assert any("generated with other parameters" in w for w in other.warnings)
+
+
+def test_synth_cli_reaches_the_generator_through_the_dataset_plugin(tmp_path, capsys):
+    """``data synth`` has no generator of its own: it asks the dataset registered with the
+    capability ``generate``, and that generator's option checks apply."""
+    assert main(["data", "synth", str(tmp_path / "a"), "--set", "usres=2", "--quiet"]) == 2
+    assert "unknown option 'usres' (did you mean 'users'?)" in capsys.readouterr().err
+    assert main(["data", "synth", str(tmp_path / "b"), "--dataset", "jigsaws"]) == 2
+    assert "unknown generating dataset 'jigsaws'" in capsys.readouterr().err
+
+
+def test_extra_tasks_are_generated_and_pooled_but_not_served(tmp_path):
+    """The demo's layout: Needle Passing is written, read for tuning pools, and has no
+    folds unless a suite asks for it with ``tasks:``."""
+    opts = {"users": 2, "tasks": ["Knot_Tying"], "extra_tasks": ["Needle_Passing"],
+            "trials": 1, "min_seconds": 4, "max_seconds": 5, "width": 48, "height": 36,
+            "cache_root": tmp_path}
+    ds = SyntheticDataset(**opts)
+    assert ds.tasks == ("Knot_Tying",)
+    assert [v.task for v in ds.videos()] == ["Knot_Tying"] * 2
+    pool = ds.pool_videos()
+    assert [v.id for v in pool] == ["Knot_Tying_B001", "Knot_Tying_C001",
+                                    "Needle_Passing_B001", "Needle_Passing_C001"]
+    assert set(ds.vocabulary("Needle_Passing").ids) == set(GRAMMARS["Needle_Passing"])
+    assert len(ds.labels(ds.video("Needle_Passing_B001"))) == pool[2].n_frames
+    assert "pool" in ds.config()
+    evaluated = SyntheticDataset(**{**opts, "tasks": ["Needle_Passing"]})
+    assert [f.name for f in evaluated.folds("Needle_Passing")] == ["B", "C"]

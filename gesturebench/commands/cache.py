@@ -9,7 +9,7 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
-from gesturebench.cache import MANIFEST, Cache
+from gesturebench.cache import MANIFEST, RESERVED, Cache, verify_cache
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -20,11 +20,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def _entries(cache: Cache) -> list[tuple[str, Path]]:
-    out = []
+    out: list[tuple[str, Path]] = []
     if not cache.root.exists():
         return out
     for kind_dir in sorted(p for p in cache.root.iterdir() if p.is_dir()):
-        if kind_dir.name in ("tmp", "work"):
+        if kind_dir.name in RESERVED:
             continue
         for manifest in sorted(kind_dir.glob(f"*/*/{MANIFEST}")):
             out.append((kind_dir.name, manifest.parent))
@@ -51,9 +51,22 @@ def run(args: argparse.Namespace) -> int:
         console.print(table)
         return 0
     if args.action == "verify":
-        bad = [p for kind, p in entries if cache.get(kind, p.name) is None]
-        console.print(f"{len(entries) - len(bad)} of {len(entries)} entries ok; "
-                      f"{len(bad)} damaged entries removed")
+        report = verify_cache(cache)
+        for d in report.damaged + report.damaged_checkpoints:
+            console.print(f"damaged {d.kind} {d.key[:16]}: {d.reason}; removed ({d.path})",
+                          markup=False, highlight=False)
+        for d in report.dependents:
+            console.print(f"removed {d.kind} {d.key[:16]}: {d.reason}", markup=False,
+                          highlight=False)
+        ok = report.entries - len(report.damaged) - len(report.dependents)
+        console.print(f"{ok} of {report.entries} entries ok; {len(report.damaged)} damaged "
+                      f"entries removed, with {len(report.dependents)} made from them; "
+                      f"{report.checkpoints - len(report.damaged_checkpoints)} of "
+                      f"{report.checkpoints} tuning checkpoints ok"
+                      + (f", {len(report.damaged_checkpoints)} damaged removed"
+                         if report.damaged_checkpoints else "")
+                      + ("; the next run recomputes what was removed" if report.removed else ""),
+                      markup=False, highlight=False)
         return 0
     # gc: scratch directories of interrupted writes
     removed = 0

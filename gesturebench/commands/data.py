@@ -1,4 +1,4 @@
-"""``gesturebench data synth|inspect``: generate a synthetic dataset, or look inside one."""
+"""``gesturebench data synth|inspect``: generate a dataset (through its plugin), or look inside one."""
 
 from __future__ import annotations
 
@@ -11,6 +11,10 @@ from typing import Any
 import yaml
 
 from gesturebench.errors import GestureBenchError
+from gesturebench.report.table import natural_key
+
+#: the registration capability of a dataset whose class can generate data
+GENERATE = "generate"
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -19,19 +23,17 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                                 parser_class=type(p))
     p.set_defaults(func=lambda args: _usage(p))
 
-    s = data_sub.add_parser("synth", help="write a synthetic dataset in the JIGSAWS layout")
+    s = data_sub.add_parser(
+        "synth", help="write a generated dataset (the JIGSAWS-layout synthetic one)",
+        description="Write a generated dataset into OUT through the dataset plugin that "
+                    "can generate one (registered with the capability 'generate'). Generator "
+                    "options go in --set KEY=VALUE (values in YAML), e.g. --set users=4 "
+                    "--set tasks=[Suturing].")
     s.add_argument("out", type=Path, help="folder to create (must not exist or be empty)")
-    s.add_argument("--seed", type=int, default=0)
-    s.add_argument("--users", type=int, default=8, help="users B, C, ... (default 8: B-I)")
-    s.add_argument("--tasks", default="Suturing,Knot_Tying",
-                   help="comma-separated: Suturing, Knot_Tying, Needle_Passing")
-    s.add_argument("--trials", type=int, default=3, help="trials per user and task")
-    s.add_argument("--min-seconds", type=float, default=20.0)
-    s.add_argument("--max-seconds", type=float, default=40.0)
-    s.add_argument("--fps", type=float, default=10.0)
-    s.add_argument("--width", type=int, default=160)
-    s.add_argument("--height", type=int, default=120)
-    s.add_argument("--codec", default="MJPG", help="MJPG or XVID")
+    s.add_argument("--dataset", default=None,
+                   help="which generating dataset (default: the only one installed)")
+    s.add_argument("--set", dest="options", action="append", default=[], metavar="KEY=VALUE",
+                   help="generator option, value in YAML; repeatable")
     s.add_argument("--overwrite", action="store_true", help="replace a non-empty OUT")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=run_synth)
@@ -51,17 +53,34 @@ def _usage(parser: argparse.ArgumentParser) -> int:
     return 2
 
 
-def run_synth(args: argparse.Namespace) -> int:
-    from gesturebench.data.synth import SynthParams, generate
+def generating_dataset(name: str | None = None) -> Any:
+    """The registry entry of the dataset that ``data synth`` generates with: ``name``, or the
+    only installed dataset with the capability ``generate``."""
+    from gesturebench.plugins import registry, unknown_message
 
-    tasks = tuple(t.strip() for t in args.tasks.split(",") if t.strip())
-    params = SynthParams(seed=args.seed, users=args.users, tasks=tasks, trials=args.trials,
-                         min_seconds=args.min_seconds, max_seconds=args.max_seconds,
-                         fps=args.fps, width=args.width, height=args.height, codec=args.codec)
-    summary = generate(args.out, params, progress=not args.quiet, overwrite=args.overwrite)
-    frames = sum(v["n_frames"] for v in summary["videos"])
-    print(f"wrote {len(summary['videos'])} trials x 2 cameras "
-          f"({frames / params.fps / 60:.1f} min per camera) to {args.out}")
+    reg = registry("datasets")
+    able = [e.name for e in reg if GENERATE in e.capabilities]
+    if name is not None:
+        if name not in able:
+            raise GestureBenchError(unknown_message("generating dataset", name, able))
+        return reg.get(name)
+    if len(able) != 1:
+        raise GestureBenchError("data synth: " + (
+            f"choose one with --dataset ({', '.join(able)})" if able
+            else "no installed dataset plugin can generate data"))
+    return reg.get(able[0])
+
+
+def generate_dataset(out: Path, options: dict[str, Any], *, dataset: str | None = None,
+                     progress: bool = False, overwrite: bool = False) -> str:
+    """Write a generated dataset into ``out`` through its plugin; returns its summary line."""
+    entry = generating_dataset(dataset)
+    return entry.resolve().generate(Path(out), options, progress=progress, overwrite=overwrite)
+
+
+def run_synth(args: argparse.Namespace) -> int:
+    print(generate_dataset(args.out, _parse_options(args.options), dataset=args.dataset,
+                           progress=not args.quiet, overwrite=args.overwrite))
     return 0
 
 
@@ -80,26 +99,30 @@ def _parse_options(pairs: list[str]) -> dict[str, Any]:
 
 
 def inspect_document(dataset: Any, scheme: str | None = None) -> dict[str, Any]:
-    """The ``data inspect --json`` document (frames 0-based, segment ends exclusive)."""
+    """The ``data inspect --json`` document (frames 0-based, segment ends exclusive). Videos
+    of tasks that are on disk but not served (``pool_tasks``) are listed with
+    ``"served": false``: they have no folds, but ``tuning_tasks: all`` tunes on them."""
+    served = set(dataset.tasks)
     videos = []
-    for v in dataset.videos():
+    for v in dataset.pool_videos():
         videos.append({"id": v.id, "task": v.task, "user": v.user, "trial": v.trial,
-                       "fps": v.fps, "n_frames": v.n_frames,
+                       "fps": v.fps, "n_frames": v.n_frames, "served": v.task in served,
                        "segments": [[s.start, s.end, s.label] for s in dataset.segments(v)]})
+    pool_tasks = list(dict.fromkeys(v["task"] for v in videos if not v["served"]))
     folds = [f.to_json() for task in dataset.tasks for f in dataset.folds(task, scheme)]
     vocabulary: dict[str, dict[str, Any]] = {}
     per_task = {}
-    for task in dataset.tasks:
+    for task in [*dataset.tasks, *pool_tasks]:
         vocab = dataset.vocabulary(task)
         per_task[task] = list(vocab.ids)
         for g in vocab.gestures:
             vocabulary.setdefault(g.id, {"id": g.id, "description": g.description,
                                          "index_text": g.index_text})
-    order = sorted(vocabulary, key=lambda g: int(g[1:]) if g[1:].isdigit() else 10**6)
-    return {"dataset": dataset.name, "synthetic": bool(getattr(dataset, "synthetic", False)),
-            "tasks": list(dataset.tasks), "videos": videos, "folds": folds,
-            "vocabulary": [vocabulary[g] for g in order], "task_vocabulary": per_task,
-            "warnings": list(dataset.warnings)}
+    order = sorted(vocabulary, key=natural_key)
+    return {"dataset": dataset.name, "synthetic": bool(dataset.synthetic),
+            "tasks": list(dataset.tasks), "pool_tasks": pool_tasks, "videos": videos,
+            "folds": folds, "vocabulary": [vocabulary[g] for g in order],
+            "task_vocabulary": per_task, "warnings": list(dataset.warnings)}
 
 
 def run_inspect(args: argparse.Namespace) -> int:
@@ -128,7 +151,7 @@ def _print_summary(doc: dict[str, Any]) -> None:
     table = Table(title=title)
     for col in ("task", "videos", "users", "minutes", "gestures", "folds"):
         table.add_column(col, justify="right" if col in ("videos", "minutes") else "left")
-    for task in doc["tasks"]:
+    for task in [*doc["tasks"], *doc["pool_tasks"]]:
         vids = [v for v in doc["videos"] if v["task"] == task]
         minutes = sum(v["n_frames"] / v["fps"] for v in vids if v["fps"]) / 60
         users = sorted({v["user"] for v in vids})
@@ -137,7 +160,8 @@ def _print_summary(doc: dict[str, Any]) -> None:
         table.add_row(task, str(len(vids)), "".join(users) if compact
                       else f"{len(users)} users", f"{minutes:.1f}",
                       " ".join(doc["task_vocabulary"][task]),
-                      f"{len(folds)} ({', '.join(folds)})" if len(folds) <= 10
+                      "pool only" if task in doc["pool_tasks"]
+                      else f"{len(folds)} ({', '.join(folds)})" if len(folds) <= 10
                       else str(len(folds)))
     console.print(table)
     vocab = Table(title="gestures")

@@ -1,8 +1,8 @@
 """Read ``RUN_DIR/results/**/result.json`` into :class:`Result` records.
 
-The report never runs a model: these files (schema_version 1, written by the runner) are its only
-input. Only the fields the report needs are validated; anything else in a file is ignored, so the
-runner may add fields without breaking old reports.
+The report never runs a model: these files are its only input. They are read through the one
+result model, :class:`gesturebench.results.ResultDoc`; older schema versions that it can map are
+upgraded, any other is refused in one line.
 """
 
 from __future__ import annotations
@@ -13,60 +13,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
-
 from gesturebench.errors import GestureBenchError
+from gesturebench.results import MetricsDoc, parse_result_doc
 
-SCHEMA_VERSION = 1
 RESULT_FILE = "result.json"
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="ignore")
-
-
-class _CellModel(_Strict):
-    experiment: str
-    table: str | None = None
-    protocol: str
-    encoder: str
-    encoder_label: str | None = None
-    head: str
-    dataset: str
-    task: str
-    fold: str
-    seed: int
-    axes: dict[str, Any] = {}
-    condition: str
-
-    @field_validator("table", "fold", mode="before")
-    @classmethod
-    def _number_to_str(cls, value: Any) -> Any:  # ``table: 3`` and ``fold: 1`` are fine too
-        return str(value) if isinstance(value, int) and not isinstance(value, bool) else value
-
-
-class _MetricsModel(_Strict):
-    pooled: dict[str, float | None]
-    per_video: dict[str, float | None] = {}
-    per_gesture: dict[str, float | None] = Field(default={}, alias="per_gesture_f1@10")
-
-
-class _GesturesModel(_Strict):
-    seen: list[str] | None = None
-    unseen: list[str] = []
-    all_seen: bool = False
-
-
-class _ResultModel(_Strict):
-    schema_version: int
-    status: str = "ok"
-    error: str | None = None
-    cell: _CellModel
-    cell_key: str = ""
-    metrics: _MetricsModel | None = None  #: ``None`` for a failed cell
-    gestures: _GesturesModel = _GesturesModel()
-    synthetic: bool = False
-    n_test_videos: int | None = None
 
 
 @dataclass(frozen=True)
@@ -112,21 +62,9 @@ def parse_result(data: Any, path: Path) -> Result:
     """Validate one decoded result document; errors name ``path`` on one line."""
     if not isinstance(data, dict):
         raise GestureBenchError(f"{path}: malformed result: expected a JSON object")
-    version = data.get("schema_version")
-    if version != SCHEMA_VERSION:
-        raise GestureBenchError(f"{path}: unsupported result schema_version {version!r} "
-                                f"(this report reads version {SCHEMA_VERSION})")
-    try:
-        model = _ResultModel.model_validate(data)
-    except ValidationError as exc:
-        first = exc.errors()[0]
-        where = ".".join(str(p) for p in first["loc"]) or "(top level)"
-        raise GestureBenchError(f"{path}: malformed result: {where}: {first['msg']}") from None
-    if model.status == "ok" and model.metrics is None:
-        raise GestureBenchError(f"{path}: malformed result: metrics: missing for a cell with "
-                                "status ok")
+    model = parse_result_doc(data, path)
     cell = model.cell
-    metrics = model.metrics or _MetricsModel(pooled={})
+    metrics = model.metrics or MetricsDoc(pooled={})
     return Result(
         path=path, experiment=cell.experiment, table=cell.table, protocol=cell.protocol,
         encoder=cell.encoder, encoder_label=cell.encoder_label, head=cell.head,

@@ -1,11 +1,14 @@
 """The extract stage: one ``(T, D)`` float16 feature array per video, cached by content.
 
-Speed (see ``bench/extract.py``): frames are decoded, resized and centre-cropped in a
-background thread (:func:`gesturebench.data.video.prefetch`) while the model runs; batches go
-through the encoder under ``torch.inference_mode`` with bf16 autocast where the hardware has
-it, and CNNs get channels_last inputs and weights. Clip encoders (``frames_per_clip > 1``)
-keep a ring buffer of the decoded frames the next clips still need, so memory stays flat
-however long the video is; each frame is decoded once.
+Speed (see ``bench/extract.py``): decoding is the bottleneck of a fast model, so several
+videos are decoded at once, by ``workers`` processes that each take a whole video (one decoder
+is a thread of this process), while one model fills fixed-shape batches with frames from any
+of them; each frame is decoded once, in order, resized and centre-cropped by its decoder.
+Batches go through the encoder under ``torch.inference_mode`` with bf16 autocast where the
+hardware has it, and CNNs get channels_last inputs and weights. Clip encoders
+(``frames_per_clip > 1``) keep, per video, a ring buffer of the decoded frames its next clips
+still need. Memory is bounded by ``workers x depth`` chunks of frames plus one batch, however
+long the videos are.
 
 Cache: ``FeatureStore`` keys an entry by the encoder key (name, config, weights sha256, spec,
 :data:`EXTRACTOR_VERSION`), the video fingerprint, the stride, the frame count and the
@@ -15,9 +18,16 @@ checksummed; a damaged entry is recomputed).
 
 from __future__ import annotations
 
+import atexit
 import contextlib
+import itertools
 import math
-from collections.abc import Iterator
+import os
+import queue
+import signal
+import threading
+from collections.abc import Iterator, Sequence
+from dataclasses import astuple, dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -32,23 +42,24 @@ from rich.progress import (
 )
 from rich.text import Text
 
-from gesturebench.cache import Cache, content_key
-from gesturebench.data.video import iter_frame_batches, prefetch, video_fingerprint
+from gesturebench import keys
+from gesturebench.cache import Cache
+from gesturebench.data.video import iter_frames, video_fingerprint
 from gesturebench.device import autocast, resolve_device, resolve_precision
-from gesturebench.errors import GestureBenchError
+from gesturebench.errors import DataError, GestureBenchError
 from gesturebench.interfaces import Encoder, Video
-from gesturebench.weights import weights_kind
 
 if TYPE_CHECKING:  # pragma: no cover
     import torch
 
-#: Bump when a change here changes the features an encoder produces.
-EXTRACTOR_VERSION = 2  # 2: resize_crop crops before it shrinks
+#: Bump ``gesturebench.keys.EXTRACTOR_VERSION`` when a change here changes the features an
+#: encoder produces (2: resize_crop crops before it shrinks; 3: fixed-shape batches).
+EXTRACTOR_VERSION = keys.EXTRACTOR_VERSION
 FEATURES_KIND = "features"
-DECODE_BATCH = 16  #: frames per decode batch for clip encoders
 
-__all__ = ["EXTRACTOR_VERSION", "FeatureStore", "FramesPerSecondColumn", "clip_indices",
-           "encoder_key", "extract_video", "extraction_progress", "output_indices"]
+__all__ = ["DECODE_CHUNK", "EXTRACTOR_VERSION", "QUEUE_DEPTH", "ExtractStats", "FeatureStore",
+           "FramesPerSecondColumn", "clip_indices", "default_workers", "encoder_key",
+           "extract_video", "extract_videos", "extraction_progress", "output_indices"]
 
 
 # --------------------------------------------------------------------------------------------
@@ -56,18 +67,10 @@ __all__ = ["EXTRACTOR_VERSION", "FeatureStore", "FramesPerSecondColumn", "clip_i
 # --------------------------------------------------------------------------------------------
 
 
-def encoder_key(encoder: Encoder) -> str:
-    """Content key of everything about an encoder that determines its features.
-
-    A weights *path* enters only through the file's sha256 (``spec.weights`` becomes
-    ``"file"``), so moving a file does not invalidate its features.
-    """
-    spec = encoder.spec.to_json()
-    if weights_kind(spec["weights"]) == "path":
-        spec["weights"] = "file"
-    return content_key({"name": encoder.spec.name, "config": encoder.config(),
-                        "weights_sha256": encoder.weights_sha256(), "spec": spec,
-                        "extractor": EXTRACTOR_VERSION})
+def encoder_key(encoder: Encoder, name: str | None = None) -> str:
+    """Content key of everything about an encoder that determines its features (the one
+    policy of :mod:`gesturebench.keys`, shared with ``run``)."""
+    return keys.encoder_key(encoder, name)
 
 
 _encoder_key = encoder_key  # FeatureStore methods take a parameter of the same name
@@ -145,7 +148,511 @@ def _prepare(batch: np.ndarray, device: str, mean: torch.Tensor, inv_std: torch.
     return x.contiguous(memory_format=memory_format)
 
 
-EXTRACT_ENGINE
+# --------------------------------------------------------------------------------------------
+# Decoding: worker processes, sharded by video
+# --------------------------------------------------------------------------------------------
+
+DECODE_CHUNK = 16  #: frames per message from a decoder
+QUEUE_DEPTH = 4  #: messages a decoder may have in flight; with the chunk, its memory bound
+
+
+@dataclass(frozen=True)
+class _Task:
+    """One video for a decoder: plain data, so it pickles to another process."""
+
+    call: int  #: which extract_videos call it belongs to (stale messages are told apart)
+    index: int
+    path: str
+    n_frames: int
+    stride: int
+    frames_per_clip: int
+    clip_stride: int
+    size: int
+    chunk: int
+
+
+def _needed_frames(task: _Task) -> np.ndarray:
+    """The frames to decode: each output frame, or every frame some clip uses (once each)."""
+    centres = output_indices(task.n_frames, task.stride)
+    if task.frames_per_clip == 1:
+        return centres
+    return np.unique(clip_indices(centres, task.n_frames, task.frames_per_clip,
+                                  task.clip_stride))
+
+
+def _decode(task: _Task) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """``(frame ids, (k, size, size, 3) uint8 RGB)`` chunks of the task's frames, in order."""
+    ids: list[int] = []
+    buf = np.empty((task.chunk, task.size, task.size, 3), dtype=np.uint8)
+    for i, frame in iter_frames(task.path, indices=_needed_frames(task).tolist(),
+                                size=task.size):
+        buf[len(ids)] = frame
+        ids.append(i)
+        if len(ids) == task.chunk:
+            yield np.asarray(ids, dtype=np.int64), buf
+            ids, buf = [], np.empty_like(buf)
+    if ids:
+        yield np.asarray(ids, dtype=np.int64), buf[:len(ids)]
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return text[0] if text else type(exc).__name__
+
+
+def _serve(tasks: Iterator[_Task | None], put: Any) -> None:
+    """Decode tasks until a ``None``; ``put(message) -> bool`` (False: stop now)."""
+    for task in tasks:
+        if task is None:
+            return
+        try:
+            for ids, frames in _decode(task):
+                if not put(("frames", task.call, task.index, ids, frames)):
+                    return
+            message: tuple[Any, ...] = ("done", task.call, task.index, None, None)
+        except Exception as exc:  # noqa: BLE001 - reported to the consumer, in one line
+            message = ("error", task.call, task.index, _one_line(exc), None)
+        if not put(message):
+            return
+
+
+def decoder_main() -> None:
+    """A decoder process (``python -c``, so no script of the parent's is re-imported): tasks
+    arrive pickled on stdin, one at a time; messages go back pickled on stdout. A full pipe
+    blocks it, which is what bounds the frames in flight."""
+    import pickle
+    import sys
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    out = os.fdopen(os.dup(1), "wb")
+    os.dup2(2, 1)  # nothing printed by a library may corrupt the message stream
+    stdin = sys.stdin.buffer
+
+    def tasks() -> Iterator[_Task | None]:
+        while True:
+            try:
+                fields = pickle.load(stdin)
+            except EOFError:  # the parent is gone
+                return
+            yield None if fields is None else _Task(*fields)
+
+    def put(message: tuple[Any, ...]) -> bool:
+        try:
+            pickle.dump(message, out, protocol=pickle.HIGHEST_PROTOCOL)
+            out.flush()
+            return True
+        except (BrokenPipeError, OSError):
+            return False
+
+    _serve(tasks(), put)
+
+
+class _ThreadDecoder:
+    """One decoder in a thread of this process (``workers: 1``): no process to start."""
+
+    def __init__(self, depth: int) -> None:
+        self.workers, self.depth = 1, depth
+
+    def run(self, tasks: list[_Task]) -> Iterator[tuple[Any, ...]]:
+        q: queue.Queue[tuple[Any, ...]] = queue.Queue(maxsize=self.depth)
+        stop = threading.Event()
+
+        def put(message: tuple[Any, ...]) -> bool:
+            while not stop.is_set():
+                with contextlib.suppress(queue.Full):
+                    q.put(message, timeout=0.05)
+                    return True
+            return False
+
+        thread = threading.Thread(target=_serve, args=(iter([*tasks, None]), put),
+                                  name="gesturebench-decode", daemon=True)
+        thread.start()
+        try:
+            for _ in range(len(tasks)):
+                while True:
+                    message = q.get()
+                    yield message
+                    if message[0] != "frames":
+                        break
+        finally:
+            stop.set()
+            with contextlib.suppress(queue.Empty):
+                while True:
+                    q.get_nowait()
+            thread.join()
+
+
+class _ProcessPool:
+    """``workers`` decoder processes, each given one whole video at a time (the next goes to
+    whichever finishes first). A reader thread per process moves its messages into one queue
+    of ``workers x depth`` messages; when that is full the readers wait and the decoders
+    block on their pipes, which bounds the decoded frames in flight. Kept between calls:
+    starting processes costs more than a short video takes to decode."""
+
+    def __init__(self, workers: int, depth: int) -> None:
+        import subprocess
+        import sys
+
+        self.workers, self.depth = workers, depth
+        self.queue: queue.Queue[tuple[int, Any]] = queue.Queue(maxsize=workers * depth)
+        self.stop = threading.Event()
+        env = dict(os.environ, OMP_NUM_THREADS="1")
+        code = "from gesturebench.stages.extract import decoder_main; decoder_main()"
+        self.procs = [subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE,
+                                       stdout=subprocess.PIPE, env=env, bufsize=0)
+                      for _ in range(workers)]
+        self.readers = [threading.Thread(target=self._read, args=(k,), daemon=True,
+                                         name=f"gesturebench-decode-reader-{k}")
+                        for k in range(workers)]
+        for t in self.readers:
+            t.start()
+        self.broken = False
+
+    def _read(self, k: int) -> None:
+        import pickle
+
+        stream = self.procs[k].stdout
+        while not self.stop.is_set():
+            try:
+                message: Any = pickle.load(stream)
+            except Exception:  # EOF: the process exited (or was killed)
+                message = ("exit", -1, -1, None, None)
+            while not self.stop.is_set():
+                with contextlib.suppress(queue.Full):
+                    self.queue.put((k, message), timeout=0.1)
+                    break
+            if message[0] == "exit":
+                return
+
+    def _send(self, k: int, fields: tuple[Any, ...] | None) -> None:
+        import pickle
+
+        stdin = self.procs[k].stdin
+        stdin.write(pickle.dumps(fields, protocol=pickle.HIGHEST_PROTOCOL))
+        stdin.flush()
+
+    def run(self, tasks: list[_Task]) -> Iterator[tuple[Any, ...]]:
+        todo = list(reversed(tasks))
+        call = tasks[0].call if tasks else -1
+        remaining = len(tasks)
+        clean = False
+        try:
+            for k in range(self.workers):
+                if todo:
+                    self._send(k, astuple(todo.pop()))
+            while remaining:
+                k, message = self.queue.get()
+                if message[0] == "exit":
+                    code = self.procs[k].wait()
+                    raise GestureBenchError(f"decode worker {k} (pid {self.procs[k].pid}) "
+                                            f"exited with code {code}")
+                if message[1] != call:
+                    continue  # left over from an abandoned call
+                if message[0] != "frames":
+                    remaining -= 1
+                    if todo:
+                        self._send(k, astuple(todo.pop()))
+                yield message
+            clean = True
+        finally:
+            if not clean:
+                self.close()  # tasks may be left in flight: never reuse this pool
+
+    def alive(self) -> bool:
+        return not self.broken and all(p.poll() is None for p in self.procs)
+
+    def close(self) -> None:
+        self.broken = True
+        self.stop.set()
+        for p in self.procs:
+            with contextlib.suppress(OSError, ValueError):
+                p.stdin.close()  # an idle decoder reads EOF and exits
+        for p in self.procs:
+            try:
+                p.wait(timeout=2.0)
+            except Exception:  # busy writing into a pipe nobody reads
+                p.kill()
+                p.wait()
+            with contextlib.suppress(OSError, ValueError):
+                p.stdout.close()
+        for t in self.readers:
+            t.join(timeout=1.0)
+
+
+_POOL: _ProcessPool | None = None
+_CALLS = itertools.count()
+
+
+def _decoders(workers: int, depth: int) -> _ThreadDecoder | _ProcessPool:
+    """The decoder(s) for a call: a thread for one worker, else the kept process pool."""
+    global _POOL
+    if workers <= 1:
+        return _ThreadDecoder(depth)
+    if _POOL is not None and (not _POOL.alive() or (_POOL.workers, _POOL.depth)
+                              != (workers, depth)):
+        _POOL.close()
+        _POOL = None
+    if _POOL is None:
+        _POOL = _ProcessPool(workers, depth)
+    return _POOL
+
+
+@atexit.register
+def _close_pool() -> None:
+    global _POOL
+    if _POOL is not None:
+        _POOL.close()
+        _POOL = None
+
+
+def default_workers(device: str = "cpu") -> int:
+    """Decoders for ``extract.workers`` left unset. A GPU model outruns one decode stream
+    several times over: up to 8 decoders, leaving a core to feed the GPU. On a CPU the model and
+    the decoders share the cores, and a decoder whose queue is full waits without using its
+    core: one per core, up to 4."""
+    try:
+        cores = len(os.sched_getaffinity(0))  # what Slurm or taskset gave this process
+    except (AttributeError, OSError):
+        cores = os.cpu_count() or 1
+    if device.split(":", 1)[0] == "cuda":
+        return max(1, min(8, cores - 1))
+    return max(1, min(4, cores))
+
+
+# --------------------------------------------------------------------------------------------
+# Extraction: one model, batches filled across videos
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class ExtractStats:
+    """What an :func:`extract_videos` call did. ``peak_frames_held`` counts the decoded frames
+    this process held at once (clip ring buffers and the batch being filled); with the
+    ``workers x depth`` chunks in flight it bounds memory, whatever the videos' length."""
+
+    workers: int = 1
+    depth: int = QUEUE_DEPTH
+    chunk: int = DECODE_CHUNK
+    batch_size: int = 0
+    batches: int = 0
+    inputs: int = 0
+    padded: int = 0  #: rows added to fill the last batch
+    frames_decoded: int = 0
+    peak_frames_held: int = 0
+
+    @property
+    def frames_in_flight(self) -> int:
+        """The most decoded frames the queues hold (``workers x depth x chunk``)."""
+        return self.workers * self.depth * self.chunk
+
+
+class _Pending:
+    """One video being extracted: its output rows, and the decoded frames its clips still
+    need (a ring buffer, kept only for clip encoders)."""
+
+    def __init__(self, video: Video, spec: Any, stride: int) -> None:
+        self.video = video
+        centres = output_indices(video.n_frames, stride)
+        self.n = len(centres)
+        self.out = np.empty((self.n, spec.feature_dim), dtype=np.float16)
+        self.clips = (clip_indices(centres, video.n_frames, spec.frames_per_clip,
+                                   spec.clip_stride) if spec.frames_per_clip > 1 else None)
+        self.ring: dict[int, np.ndarray] = {}
+        self.queued = 0  #: rows put into a batch
+        self.done = 0  #: rows whose features are computed
+        self.task: Any = None  #: its line in a progress display
+        self.shown = 0  #: rows the progress display has been told about
+
+
+class _Model:
+    """The encoder on its device, fed fixed-shape batches.
+
+    Every batch has exactly ``batch_size`` rows (the last one padded), so a row's features
+    never depend on which rows share its batch: kernels are chosen by shape, and each output
+    row depends only on its input row. That makes features identical whichever decoder
+    delivered which frames first, for any number of workers.
+    """
+
+    def __init__(self, encoder: Encoder, device: str, precision: str, batch_size: int) -> None:
+        import torch
+
+        spec = encoder.spec
+        self.encoder, self.spec, self.device, self.precision = encoder, spec, device, precision
+        self.module = encoder.module
+        self.module.to(device).eval()
+        self.memory_format = torch.contiguous_format
+        if spec.channels_last:
+            self.memory_format = _channels_last(self.module)
+            self.module.to(memory_format=self.memory_format)
+            if self.memory_format == torch.channels_last_3d and spec.frames_per_clip == 1:
+                self.memory_format = torch.channels_last  # 4-D frames; the encoder lifts them
+        clip = spec.frames_per_clip > 1
+        shape = (1, 3, 1, 1, 1) if clip else (1, 3, 1, 1)
+        self.mean = torch.tensor(spec.mean, device=device).mul(255).view(shape)
+        self.inv_std = torch.tensor(spec.std, device=device).mul(255).reciprocal().view(shape)
+        item = ((spec.frames_per_clip,) if clip else ()) + (spec.input_size,
+                                                            spec.input_size, 3)
+        self.batch = np.empty((batch_size, *item), dtype=np.uint8)
+        self.owners: list[tuple[_Pending, int]] = []
+
+    @property
+    def full(self) -> bool:
+        return len(self.owners) == len(self.batch)
+
+    def slot(self, pending: _Pending) -> np.ndarray:
+        """The next free row of the batch, now owned by ``pending``'s next output row."""
+        row = self.batch[len(self.owners)]
+        self.owners.append((pending, pending.queued))
+        pending.queued += 1
+        return row
+
+    def run(self, stats: ExtractStats) -> list[_Pending]:
+        """Encode the batch (padding it); returns the videos it advanced."""
+        import torch
+
+        n = len(self.owners)
+        if n < len(self.batch):
+            self.batch[n:] = 0
+            stats.padded += len(self.batch) - n
+        with torch.inference_mode(), autocast(self.device, self.precision):
+            x = _prepare(self.batch, self.device, self.mean, self.inv_std, self.memory_format)
+            y = self.encoder.encode(x)
+        if tuple(y.shape) != (len(self.batch), self.spec.feature_dim):
+            raise GestureBenchError(
+                f"{self.spec.name}: encode returned {tuple(y.shape)} for {len(self.batch)} "
+                f"inputs; spec says {self.spec.feature_dim}-D")
+        features = y.float().cpu().numpy()
+        touched: dict[int, _Pending] = {}
+        for i, (pending, row) in enumerate(self.owners):
+            pending.out[row] = features[i]
+            pending.done += 1
+            touched[id(pending)] = pending
+        stats.batches += 1
+        stats.inputs += n
+        self.owners.clear()
+        return list(touched.values())
+
+
+def extract_videos(encoder: Encoder, videos: Sequence[Video], *, stride: int = 1,
+                   batch_size: int | None = None, device: str = "cpu",
+                   precision: str = "auto", workers: int | None = 1,
+                   depth: int = QUEUE_DEPTH, progress: Progress | None = None,
+                   stats: ExtractStats | None = None) -> Iterator[tuple[Video, np.ndarray]]:
+    """``(video, features)`` for each of ``videos`` as its features complete (in no fixed
+    order); features as :func:`extract_video` gives them, bit for bit, for any ``workers``.
+
+    ``workers`` decoders (processes; one is a thread of this process; ``None``:
+    :func:`default_workers`) each take a whole video at a time, so every frame is decoded
+    once, in order, without seeking; the model fills each batch with frames (clips) from
+    whichever videos have them. Each decoder has at most ``depth`` chunks of
+    :data:`DECODE_CHUNK` frames in flight, so memory is bounded by ``workers x depth``, never
+    by a video's length. ``stats`` (an :class:`ExtractStats`) is filled in as it runs.
+    """
+    spec = encoder.spec
+    dev = resolve_device(device)
+    prec = resolve_precision(dev, precision)
+    bs = int(batch_size or getattr(encoder, "batch_size", None) or 64)
+    if depth < 1:
+        raise GestureBenchError(f"extract depth must be >= 1, got {depth}")
+    pending = [_Pending(v, spec, stride) for v in videos]
+    for p in pending:
+        if p.n == 0:
+            yield p.video, p.out
+    pending = [p for p in pending if p.n]
+    n_workers = max(1, min(int(workers or default_workers(dev)), len(pending)))
+    stats = stats if stats is not None else ExtractStats()
+    stats.workers, stats.depth, stats.batch_size = n_workers, depth, bs
+    if not pending:
+        return
+    model = _Model(encoder, dev, prec, bs)
+    call = next(_CALLS)
+    tasks = [_Task(call, k, str(p.video.path), p.video.n_frames, stride, spec.frames_per_clip,
+                   spec.clip_stride, spec.input_size, DECODE_CHUNK)
+             for k, p in enumerate(pending)]
+    per_input = spec.frames_per_clip
+
+    def track() -> None:
+        held = sum(len(q.ring) for q in pending) + len(model.owners) * per_input
+        stats.peak_frames_held = max(stats.peak_frames_held, held)
+
+    def finish(touched: list[_Pending]) -> Iterator[tuple[Video, np.ndarray]]:
+        for p in touched:
+            if progress is not None and p.task is not None:
+                progress.advance(p.task, p.done - p.shown)
+                p.shown = p.done
+            if p.done == p.n:
+                if progress is not None and p.task is not None:
+                    progress.remove_task(p.task)  # one line per video would flood a display
+                    p.task = None
+                if not np.isfinite(p.out).all():
+                    raise GestureBenchError(
+                        f"{spec.name}: non-finite features for {p.video.id} ({p.video.path}) "
+                        f"at precision {prec}; try precision=fp32")
+                yield p.video, p.out
+
+    messages = _decoders(n_workers, depth).run(tasks)
+    try:
+        with contextlib.closing(messages):
+            for kind, _, index, ids, frames in messages:
+                p = pending[index]
+                if kind == "error":
+                    raise DataError(ids)
+                if kind == "done":
+                    if p.queued != p.n:
+                        raise GestureBenchError(f"{p.video.path}: decoded frames for "
+                                                f"{p.queued} of {p.n} features")
+                    continue
+                if progress is not None and p.task is None:
+                    p.task = progress.add_task(f"extract {p.video.id}", total=p.n)
+                stats.frames_decoded += len(ids)
+                if p.clips is None:
+                    for frame in frames:
+                        model.slot(p)[...] = frame
+                        track()
+                        if model.full:
+                            yield from finish(model.run(stats))
+                    continue
+                for j, frame in zip(ids.tolist(), frames, strict=True):
+                    p.ring[j] = frame
+                newest = int(ids[-1])
+                while p.queued < p.n and p.clips[p.queued, -1] <= newest:
+                    row = p.clips[p.queued]
+                    slot = model.slot(p)
+                    for k, j in enumerate(row.tolist()):
+                        slot[k] = p.ring[j]
+                    track()
+                    if model.full:
+                        yield from finish(model.run(stats))
+                keep_from = int(p.clips[p.queued, 0]) if p.queued < p.n else newest + 1
+                for j in [j for j in p.ring if j < keep_from]:
+                    del p.ring[j]
+        if model.owners:
+            yield from finish(model.run(stats))
+    finally:
+        if progress is not None:
+            for p in pending:
+                if p.task is not None:
+                    progress.remove_task(p.task)
+                    p.task = None
+
+
+def extract_video(encoder: Encoder, video: Video, *, stride: int = 1,
+                  batch_size: int | None = None, device: str = "cpu",
+                  precision: str = "auto", progress: Progress | None = None) -> np.ndarray:
+    """Features of every ``stride``-th frame of ``video``: ``(ceil(n_frames / stride), D)``
+    float16, exactly as long as the video's frames (``video.n_frames``) allow.
+
+    ``batch_size`` defaults to the encoder's own ``batch_size`` attribute (else 64): frames for
+    image encoders, clips for clip encoders. ``precision``: ``auto`` (bf16 where the
+    hardware is fast at it), ``fp32`` or ``bf16``. ``progress``: a rich ``Progress`` (e.g.
+    :func:`extraction_progress`) that shows this video's frames/s while it runs. Decoding runs
+    in a background thread; :func:`extract_videos` decodes several videos at once.
+    """
+    ((_, features),) = list(extract_videos(encoder, [video], stride=stride,
+                                           batch_size=batch_size, device=device,
+                                           precision=precision, workers=1,
+                                           progress=progress))
+    return features
 
 # --------------------------------------------------------------------------------------------
 # Cache
@@ -167,10 +674,9 @@ class FeatureStore:
 
     def key(self, encoder_key: str, video_fingerprint: str, stride: int, *,
             n_frames: int | None = None, precision: str | None = None) -> str:
-        """Content key of one video's features."""
-        return content_key({"encoder": encoder_key, "video": video_fingerprint,
-                            "stride": int(stride), "n_frames": n_frames,
-                            "precision": precision, "extractor": EXTRACTOR_VERSION})
+        """Content key of one video's features (:func:`gesturebench.keys.features_key`)."""
+        return keys.features_key(encoder_key, video_fingerprint, stride, n_frames=n_frames,
+                                 precision=precision)
 
     def get_or_extract(self, encoder: Encoder, video: Video, *, encoder_key: str | None = None,
                        stride: int = 1, batch_size: int | None = None, device: str = "cpu",

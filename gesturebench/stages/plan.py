@@ -10,18 +10,17 @@ ids are derived from names only; such a plan can be counted but not executed.
 from __future__ import annotations
 
 import fnmatch
-import typing
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
 from gesturebench import __version__
-from gesturebench.cache import Cache, content_key, file_sha256
+from gesturebench.cache import Cache, content_key
 from gesturebench.device import resolve_precision
 from gesturebench.errors import GestureBenchError
 from gesturebench.interfaces import Dataset, FoldPlan
-from gesturebench.plugins import host, registry
+from gesturebench.plugins import registry
 from gesturebench.suite import (
     DatasetConfig,
     EncoderConfig,
@@ -30,19 +29,13 @@ from gesturebench.suite import (
     Suite,
     encoder_entries,
     grid_points,
+    open_catalogue,
     parse_gestures,
 )
 
 StageKind = Literal["tune", "extract", "fit", "score"]
 KINDS: tuple[StageKind, ...] = ("tune", "extract", "fit", "score")
-#: Bump a stage's version when a code change changes what it produces (it keys the cache).
-#: extract 2: resize_crop crops before it shrinks; fit 2: the fused MS-TCN kernels.
-STAGE_VERSIONS = {"tune": 1, "extract": 2, "fit": 2, "score": 1}
 CACHE_KIND = {"tune": "tuned", "extract": "extracted", "fit": "heads", "score": "scores"}
-DEFAULT_LABELS = {"clip-vit-b16": "CLIP-ViT", "clip-rn50": "CLIP-ResNet50",
-                  "bridge-prompt-vit-b16": "BP-ViT", "bridge-prompt-rn50": "BP-ResNet50",
-                  "i3d-r50": "I3D", "resnet3d": "3DResNet"}
-
 
 @dataclass
 class Stage:
@@ -52,6 +45,10 @@ class Stage:
     label: str
     payload: dict[str, Any]
     gpu: bool = True
+    #: what the key was computed from (kept for ``cache explain``)
+    inputs: dict[str, Any] = field(default_factory=dict, repr=False)
+    #: set when the stage cannot run at all (its plugin cannot be built): fails its cells
+    error: str | None = None
 
 
 @dataclass
@@ -124,44 +121,52 @@ def normalise_axes(point: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def encoder_identity(entry: EncoderConfig) -> dict[str, Any]:
-    """What determines an untuned encoder's weights and features, without building it."""
-    reg = registry("encoders")
-    plugin = reg.get(entry.name).plugin
+@dataclass
+class EncoderInfo:
+    """What the planner knows of one encoder entry: its key inputs, tuning phase and, when
+    it cannot be built (a broken plugin, missing weights), the one-line reason."""
+
+    identity: dict[str, Any]
+    key: str
+    mode: str
+    label: str | None
+    error: str | None = None
+
+
+def resolve_encoder(entry: EncoderConfig, *, build: bool) -> EncoderInfo:
+    """Key an encoder by content: build it (reading ``config()`` and the weights' sha256),
+    or, when ``build`` is false or it fails for want of weights, by name and options."""
+    from gesturebench.keys import encoder_identity, encoder_identity_by_name
+
+    reg_entry = registry("encoders").get(entry.name)
     options = entry.options
-    ident: dict[str, Any] = {"name": entry.name, "options": options, "plugin": plugin,
-                             "plugin_version": host().versions().get(plugin)}
-    if entry.torchrun and entry.torchrun > 1:
-        ident["torchrun"] = entry.torchrun
-    weights = options.get("weights")
-    if isinstance(weights, str) and Path(weights).expanduser().is_file():
-        ident["weights_sha256"] = file_sha256(Path(weights).expanduser())
-    return ident
-
-
-def tuning_mode(entry: EncoderConfig) -> str:
-    """Ask the encoder class; build the encoder only if the class cannot tell."""
-    factory = registry("encoders").get(entry.name).resolve()
-    ask = getattr(factory, "tuning_mode", None)
-    if ask is None and not isinstance(factory, type):  # a function: ask the class it returns
+    error = None
+    mode = "none"
+    identity: dict[str, Any] | None = None
+    try:
+        mode = reg_entry.tuning_mode(options)
+        if build:
+            encoder = reg_entry.create(**options)
+            identity = encoder_identity(encoder, entry.name)
+            del encoder
+    except GestureBenchError as exc:
+        error = str(exc) if "plugin " in str(exc) else f"{entry.name}: {exc}"
+    except Exception as exc:  # a plugin bug: its cells fail, the others run
+        error = (f"plugin {reg_entry.plugin!r}: encoder {entry.name!r} cannot be built: "
+                 f"{type(exc).__name__}: {exc}")
+    if identity is None:
         try:
-            returned = typing.get_type_hints(factory).get("return")
+            identity = encoder_identity_by_name(entry.name, options)
         except Exception:
-            returned = None
-        ask = getattr(returned, "tuning_mode", None)
-    mode = ask(entry.options) if callable(ask) else None
-    if mode is None:
-        from gesturebench import create_encoder
-
-        try:
-            mode = create_encoder(entry.name, **entry.options).spec.tuning
-        except Exception:  # the extract stage will fail with this error, as a failed cell
-            mode = "none"
-    return mode
+            identity = {"name": entry.name, "options": options, "by_name": True}
+    if entry.torchrun and entry.torchrun > 1:
+        identity["torchrun"] = entry.torchrun
+    return EncoderInfo(identity, content_key(identity), mode,
+                       entry.label or reg_entry.label, error)
 
 
 def open_dataset(cfg: DatasetConfig, *, allow_catalogue: bool) -> tuple[Dataset, bool]:
-    """The dataset, or (for dry runs without data) its catalogue: folds and vocabularies."""
+    """The dataset, or (for dry runs without data) its declared catalogue."""
     reg = registry("datasets")
     options = cfg.options
     if cfg.tasks is not None:
@@ -169,12 +174,10 @@ def open_dataset(cfg: DatasetConfig, *, allow_catalogue: bool) -> tuple[Dataset,
     missing = cfg.root is None or "${" in cfg.root or (
         cfg.root != "auto" and not Path(cfg.root).expanduser().exists())
     if missing and allow_catalogue:
-        factory = reg.get(cfg.name).resolve()
-        catalogue = getattr(factory, "catalogue", None)
-        if catalogue is None:
+        if reg.get(cfg.name).catalogue is None:
             raise GestureBenchError(f"dataset {cfg.name!r} has no data at {cfg.root!r} and no "
                                     "catalogue to plan from")
-        return catalogue(**options), False
+        return open_catalogue(cfg.name, options), False
     if cfg.root is None or "${" in (cfg.root or ""):
         raise GestureBenchError(f"dataset {cfg.name!r}: root is not set ({cfg.root!r})")
     if missing:
@@ -182,32 +185,75 @@ def open_dataset(cfg: DatasetConfig, *, allow_catalogue: bool) -> tuple[Dataset,
     return reg.create(cfg.name, root=cfg.root, **options), True
 
 
-def build_plan(suite: Suite, *, allow_catalogue: bool = False, device: str = "cpu") -> Plan:
-    """Expand every experiment × grid point × encoder × seed into cells and shared stages."""
-    from gesturebench.data.video import video_fingerprint
+@dataclass
+class _Videos:
+    """Per-video content of a dataset (fingerprint, labels digest, frames), computed once."""
+
+    dataset: Dataset
+    available: bool
+    seen: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    def __call__(self, vid: str) -> dict[str, Any]:
+        from gesturebench.data.video import video_fingerprint
+        from gesturebench.keys import labels_fingerprint
+
+        if vid not in self.seen:
+            if not self.available:
+                self.seen[vid] = {"video": f"name:{vid}", "labels": f"name:{vid}",
+                                  "n_frames": None}
+            else:
+                video = self.dataset.video(vid)
+                self.seen[vid] = {"video": video_fingerprint(video.path),
+                                  "labels": labels_fingerprint(self.dataset.labels(video)),
+                                  "n_frames": video.n_frames}
+        return self.seen[vid]
+
+
+def build_plan(suite: Suite, *, allow_catalogue: bool = False, device: str = "cpu",
+               build_encoders: bool | None = None) -> Plan:
+    """Expand every experiment × grid point × encoder × seed into cells and shared stages.
+
+    Encoders are built once each (``build_encoders``, default: when the data is there) so
+    that their keys follow their resolved config and weights."""
+    from gesturebench.keys import head_identity
 
     plan = Plan(suite, device=device)
     cfg = suite.config
-    datasets: dict[str, tuple[Dataset, bool]] = {}
-    fingerprints: dict[str, str] = {}
+    datasets: dict[str, tuple[Dataset, _Videos]] = {}
+    encoders: dict[str, EncoderInfo] = {}
+    heads: dict[str, dict[str, Any]] = {}
 
-    def dataset_for(dcfg: DatasetConfig) -> tuple[Dataset, bool]:
+    def dataset_for(dcfg: DatasetConfig) -> tuple[Dataset, _Videos]:
         key = content_key(dcfg.model_dump())
         if key not in datasets:
-            datasets[key] = open_dataset(dcfg, allow_catalogue=allow_catalogue)
+            ds, available = open_dataset(dcfg, allow_catalogue=allow_catalogue)
+            datasets[key] = (ds, _Videos(ds, available))
         return datasets[key]
 
-    def fingerprint(ds: Dataset, available: bool, vid: str) -> str:
-        if not available:
-            return f"name:{vid}"
-        if vid not in fingerprints:
-            fingerprints[vid] = video_fingerprint(ds.video(vid).path)
-        return fingerprints[vid]
+    def encoder_for(entry: EncoderConfig, build: bool) -> EncoderInfo:
+        key = content_key(entry.model_dump(exclude={"label"}))
+        if key not in encoders:
+            encoders[key] = info = resolve_encoder(entry, build=build)
+            if info.identity.get("by_name") and not info.error:
+                plan.notes.append(f"encoder {entry.name}: keyed by name (not built"
+                                  f"{'' if build else ' in a dry run'}); a real run re-keys it "
+                                  "from its config and weights")
+            if info.error and not build_all:
+                plan.notes.append(info.error)
+        return encoders[key]
 
+    def head_for(head: HeadConfig) -> dict[str, Any]:
+        key = content_key(head.model_dump())
+        if key not in heads:
+            heads[key] = head_identity(head.name, head.options)
+        return heads[key]
+
+    build_all = build_encoders
     for ei, exp in suite.experiments():
         dcfg = exp.dataset or cfg.dataset
-        dataset, available = dataset_for(dcfg)
-        plan.data_available &= available
+        dataset, videos = dataset_for(dcfg)
+        plan.data_available &= videos.available
+        build = videos.available if build_all is None else build_all
         head: HeadConfig = exp.head or cfg.head
         extract: ExtractConfig = exp.extract or cfg.extract
         seeds = exp.seeds if exp.seeds is not None else cfg.seeds
@@ -218,110 +264,143 @@ def build_plan(suite: Suite, *, allow_catalogue: bool = False, device: str = "cp
             if t not in dataset.tasks:
                 raise suite.error(("experiments", ei, "tasks"),
                                   f"task {t!r} is not in the dataset ({', '.join(dataset.tasks)})")
+        if folds is not None:
+            _check_folds(suite, ei, exp, dataset, tasks, folds)
         protocol = registry("protocols").create(exp.protocol)
         entries = encoder_entries(exp)
         labels_used: Counter[str] = Counter()
         for entry in entries:
             labels_used[entry.label or entry.name] += 1
+        head_ident = head_for(head)
         for point in grid_points(exp):
             axes = normalise_axes(point)
             for ji, entry in enumerate(entries):
                 display = entry.label or entry.name
                 if labels_used[display] > 1:
                     display = f"{display}#{ji}"
-                mode = tuning_mode(entry)
-                tunes = mode != "none"
-                ident = encoder_identity(entry)
-                base_key = content_key({"encoder": ident})
+                info = encoder_for(entry, build)
                 options = dict(point)
                 if "tuning_users" in entry.options:  # an encoder may ask for the paper's leak
                     options.setdefault("tuning_users", entry.options["tuning_users"])
                 try:
-                    fold_plans = protocol.plan(dataset, tasks=tasks, folds=folds, tunes=tunes,
-                                               options=options)
+                    fold_plans = protocol.plan(dataset, tasks=tasks, folds=folds,
+                                               tunes=info.mode != "none", options=options)
                 except GestureBenchError as exc:
                     raise suite.error(("experiments", ei), str(exc)) from None
                 if not fold_plans:
                     plan.notes.append(f"{exp.name}: no folds match {folds_spec!r}")
                 for seed in seeds:
                     for fp in fold_plans:
-                        _add_cell(plan, exp.name, exp.table, exp.protocol, entry, display, mode,
-                                  ident, base_key, head, extract, dcfg, dataset, available, fp,
-                                  seed, axes, fingerprint, resolve_precision(device,
-                                                                             extract.precision))
+                        _add_cell(plan, _CellSpec(
+                            exp.name, exp.table, exp.protocol, entry, display, info, head,
+                            head_ident, extract, dcfg, dataset, videos, fp, seed, axes,
+                            resolve_precision(device, extract.precision)))
     return plan
 
 
-def _add_cell(plan: Plan, experiment: str, table: str | None, protocol: str,
-              entry: EncoderConfig, display: str, mode: str, ident: dict[str, Any],
-              base_key: str, head: HeadConfig, extract: ExtractConfig, dcfg: DatasetConfig,
-              dataset: Dataset, available: bool, fp: FoldPlan, seed: int, axes: dict[str, Any],
-              fingerprint: Any, precision: str) -> None:
-    dataset_id = dataset.config()
-    dataset_cfg = dcfg.model_dump()
+def _check_folds(suite: Suite, ei: int, exp: Any, dataset: Dataset, tasks: list[str],
+                 folds: list[str]) -> None:
+    """A fold name that no task of the dataset has is a typo: say so at its line."""
+    from gesturebench.plugins import did_you_mean
+
+    known = sorted({f.name for t in tasks for f in dataset.folds(t)})
+    at = ("experiments", ei, "folds") if exp.folds is not None else ("folds",)
+    for j, name in enumerate(folds):
+        if name not in known:
+            raise suite.error(at + (j,), f"unknown fold {name!r}{did_you_mean(name, known)}; "
+                                         f"known: {', '.join(known)}")
+
+
+@dataclass
+class _CellSpec:
+    experiment: str
+    table: str | None
+    protocol: str
+    entry: EncoderConfig
+    display: str
+    encoder: EncoderInfo
+    head: HeadConfig
+    head_identity: dict[str, Any]
+    extract: ExtractConfig
+    dcfg: DatasetConfig
+    dataset: Dataset
+    videos: _Videos
+    fold_plan: FoldPlan
+    seed: int
+    axes: dict[str, Any]
+    precision: str
+
+
+def _add_cell(plan: Plan, c: _CellSpec) -> None:
+    from gesturebench.keys import features_key, stage_key, tuned_encoder_key
+
+    fp, seed, ex = c.fold_plan, c.seed, c.extract
+    dataset_id = c.dataset.config()
+    dataset_cfg = c.dcfg.model_dump()
+    error = c.encoder.error
     tune_id = None
-    encoder_key = base_key
+    encoder_key = c.encoder.key
     if fp.tuning is not None:
         tp = fp.tuning
-        tune_payload = {"encoder": entry.model_dump(), "dataset": dataset_cfg, "task": tp.task,
-                        "video_ids": list(tp.video_ids), "gestures": tp.gestures,
-                        "label_text": tp.label_text, "held_out": list(tp.held_out), "seed": seed,
-                        "tuning": mode, "split_hash": tp.split_hash}
-        tune_id = content_key({"kind": "tune", "v": STAGE_VERSIONS["tune"], "encoder": ident,
-                               "dataset": dataset_id, "task": tp.task,
-                               "videos": {v: fingerprint(dataset, available, v)
-                                          for v in tp.video_ids},
-                               "gestures": tp.gestures, "label_text": tp.label_text,
-                               "seed": seed})
-        plan.add(Stage(tune_id, "tune", (), f"tune {display} on {tp.task} "
+        tuning = {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(tp).items()}
+        tune_inputs = {"encoder": c.encoder.key, "dataset": dataset_id,
+                       "tuning": {k: v for k, v in tuning.items() if k != "held_out"},
+                       "videos": {v: c.videos(v) for v in tp.video_ids}, "seed": seed,
+                       "mode": c.encoder.mode}
+        tune_id = stage_key("tune", tune_inputs)
+        plan.add(Stage(tune_id, "tune", (), f"tune {c.display} on {tp.task} "
                        f"[{format_axis(tp.gestures) if tp.gestures else 'all'}, "
                        f"{tp.label_text}] for {fp.name} seed {seed}",
-                       tune_payload))
-        encoder_key = content_key({"encoder": ident, "tuned": tune_id})
+                       {"encoder": c.entry.model_dump(), "dataset": dataset_cfg,
+                        "plan": tuning, "seed": seed, "tuning": c.encoder.mode,
+                        "split_hash": tp.split_hash},
+                       inputs=tune_inputs, error=error))
+        encoder_key = tuned_encoder_key(c.encoder.key, tune_id)
     videos = sorted(set(fp.fold.train) | set(fp.fold.test))
-    features = {v: content_key({"encoder": encoder_key, "video": fingerprint(dataset, available, v),
-                                "stride": extract.stride, "precision": precision,
-                                "v": STAGE_VERSIONS["extract"]})
+    features = {v: features_key(encoder_key, c.videos(v)["video"], ex.stride,
+                                n_frames=c.videos(v)["n_frames"], precision=c.precision)
                 for v in videos}
-    extract_id = content_key({"kind": "extract", "features": features})
+    extract_inputs = {"features": features}
+    extract_id = stage_key("extract", extract_inputs)
     plan.add(Stage(extract_id, "extract", (tune_id,) if tune_id else (),
-                   f"extract {display} on {fp.task} ({len(videos)} videos)"
+                   f"extract {c.display} on {fp.task} ({len(videos)} videos)"
                    + (f" for {fp.name}" if tune_id else ""),
-                   {"encoder": entry.model_dump(), "encoder_key": encoder_key, "tune": tune_id,
+                   {"encoder": c.entry.model_dump(), "encoder_key": encoder_key, "tune": tune_id,
                     "dataset": dataset_cfg, "videos": videos, "features": features,
-                    "extract": {**extract.model_dump(), "precision": precision}}))
-    unlabeled = getattr(dataset, "unlabeled", "drop")
-    fit_id = content_key({"kind": "fit", "v": STAGE_VERSIONS["fit"], "head": head.model_dump(),
-                          "dataset": dataset_id, "task": fp.task,
-                          "train": {v: features[v] for v in fp.fold.train},
-                          "unlabeled": unlabeled, "stride": extract.stride, "seed": seed})
+                    "extract": {**ex.model_dump(), "precision": c.precision}},
+                   inputs={**extract_inputs, "encoder": c.encoder.identity}, error=error))
+    labelled = {v: [features[v], c.videos(v)["labels"]] for v in videos}
+    fit_inputs = {"head": c.head_identity, "dataset": dataset_id, "task": fp.task,
+                  "train": {v: labelled[v] for v in fp.fold.train},
+                  "unlabeled": c.dataset.unlabeled, "stride": ex.stride, "seed": seed}
+    fit_id = stage_key("fit", fit_inputs)
     plan.add(Stage(fit_id, "fit", (extract_id,),
-                   f"fit {head.name} on {display} features, {fp.name} seed {seed}",
-                   {"head": head.model_dump(), "dataset": dataset_cfg, "task": fp.task,
+                   f"fit {c.head.name} on {c.display} features, {fp.name} seed {seed}",
+                   {"head": c.head.model_dump(), "dataset": dataset_cfg, "task": fp.task,
                     "train": list(fp.fold.train),
                     "features": {v: features[v] for v in fp.fold.train},
-                    "stride": extract.stride, "seed": seed}))
-    score_id = content_key({"kind": "score", "v": STAGE_VERSIONS["score"], "fit": fit_id,
-                            "test": {v: features[v] for v in fp.fold.test}})
-    plan.add(Stage(score_id, "score", (fit_id, extract_id), f"score {fp.name} ({display})",
+                    "stride": ex.stride, "seed": seed}, inputs=fit_inputs))
+    score_inputs = {"fit": fit_id, "test": {v: labelled[v] for v in fp.fold.test}}
+    score_id = stage_key("score", score_inputs)
+    plan.add(Stage(score_id, "score", (fit_id, extract_id), f"score {fp.name} ({c.display})",
                    {"dataset": dataset_cfg, "task": fp.task, "test": list(fp.fold.test),
-                    "fit": fit_id, "head": head.model_dump(),
+                    "fit": fit_id, "head": c.head.model_dump(),
                     "features": {v: features[v] for v in fp.fold.test},
-                    "stride": extract.stride}, gpu=False))
-    cell_axes = dict(axes)
+                    "stride": ex.stride}, gpu=False, inputs=score_inputs))
+    cell_axes = dict(c.axes)
     cell_axes.update({k: v for k, v in fp.axes.items() if k == "source_task"})
     if "gestures" in cell_axes and isinstance(cell_axes["gestures"], tuple):
         cell_axes["gestures"] = list(cell_axes["gestures"])
-    condition = "/".join([protocol, display] + [f"{k}={format_axis(v)}"
-                                                for k, v in sorted(cell_axes.items())])
-    doc = {"experiment": experiment, "table": table, "protocol": protocol,
-           "encoder": entry.name, "encoder_label": entry.label or DEFAULT_LABELS.get(entry.name),
-           "head": head.name, "dataset": dataset.name, "task": fp.task, "fold": fp.fold.name,
-           "seed": seed, "axes": cell_axes, "condition": condition}
-    name = f"{experiment}/{condition.split('/', 1)[1]}/{fp.task}/{fp.fold.name}/seed={seed}"
+    condition = "/".join([c.protocol, c.display] + [f"{k}={format_axis(v)}"
+                                                    for k, v in sorted(cell_axes.items())])
+    doc = {"experiment": c.experiment, "table": c.table, "protocol": c.protocol,
+           "encoder": c.entry.name, "encoder_label": c.encoder.label,
+           "head": c.head.name, "dataset": c.dataset.name, "task": fp.task,
+           "fold": fp.fold.name, "seed": seed, "axes": cell_axes, "condition": condition}
+    name = f"{c.experiment}/{condition.split('/', 1)[1]}/{fp.task}/{fp.fold.name}/seed={seed}"
     upstream = {"tune": tune_id, "encoder": encoder_key, "extract": extract_id,
                 "features": features, "fit": fit_id, "score": score_id,
-                "tuning_mode": mode, "encoder_identity": ident}
+                "tuning_mode": c.encoder.mode, "encoder_identity": c.encoder.identity}
     plan.cells.append(Cell(name, doc, score_id, upstream, fp))
 
 
@@ -332,6 +411,13 @@ def describe(plan: Plan, cache: Cache | None, device: str) -> dict[str, Any]:
     gpu_jobs = sum(1 for s in plan.stages.values() if s.gpu)
     return {"stages": {k: counts.get(k, 0) for k in KINDS},
             "cached": None if cached is None else {k: cached.get(k, 0) for k in KINDS},
-            "gpu_jobs": gpu_jobs, "cells": [c.name for c in plan.cells],
+            "gpu_jobs": gpu_jobs,
+            "cells": [{"cell": c.name, "stages": {"tune": c.upstream["tune"],
+                                                  "extract": c.upstream["extract"],
+                                                  "fit": c.upstream["fit"], "score": c.score}}
+                      for c in plan.cells],
+            "key_inputs": {s.id: {"kind": s.kind, "label": s.label, "inputs": s.inputs,
+                                  **({"error": s.error} if s.error else {})}
+                           for s in plan.stages.values()},
             "data_available": plan.data_available, "device": device,
             "gesturebench": __version__, "notes": plan.notes}

@@ -11,12 +11,13 @@ import os
 import shutil
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from gesturebench import create_dataset, create_encoder, create_head, metrics
-from gesturebench.cache import Cache, content_key
+from gesturebench.cache import Cache, atomic_write_json, content_key
 from gesturebench.errors import GestureBenchError
 from gesturebench.interfaces import UNLABELED, Dataset, TuningPlan, Vocabulary
 from gesturebench.stages.plan import CACHE_KIND, Stage
@@ -61,7 +62,10 @@ class StageWorker:
         cache = self.cache
         if cache.get(CACHE_KIND[stage.kind], stage.id) is not None:
             return False
-        getattr(self, f"_{stage.kind}")(stage, cache)
+        {"tune": self._tune, "extract": self._extract, "fit": self._fit,
+         "score": self._score}[stage.kind](stage, cache)
+        if stage.inputs:
+            write_key_inputs(cache, stage)
         self.executed.append(stage.id)
         return True
 
@@ -88,9 +92,8 @@ class StageWorker:
             return
         t0 = time.perf_counter()
         dataset = self.dataset(p["dataset"])
-        plan = TuningPlan(task=p["task"], video_ids=tuple(p["video_ids"]),
-                          gestures=tuple(p["gestures"]) if p["gestures"] else None,
-                          label_text=p["label_text"], held_out=tuple(p["held_out"]))
+        plan = TuningPlan(**{k: tuple(v) if isinstance(v, list) else v
+                             for k, v in p["plan"].items()})
         leaked = set(plan.video_ids) & set(plan.held_out)
         if leaked:
             raise GestureBenchError(f"tuning set contains held-out videos: {sorted(leaked)}")
@@ -100,8 +103,8 @@ class StageWorker:
         stats = encoder.tune(data, workdir, device=self.device, progress=self.progress) or {}
         users = sorted({dataset.video(v).user for v in plan.video_ids})
         meta = {"stats": stats, "split_hash": plan.split_hash, "video_ids": list(plan.video_ids),
-                "held_out": list(plan.held_out), "users": users, "gestures": p["gestures"],
-                "label_text": p["label_text"], "n_clips": len(data.clips),
+                "held_out": list(plan.held_out), "users": users, "gestures": p["plan"]["gestures"],
+                "label_text": plan.label_text, "n_clips": len(data.clips),
                 "seconds": time.perf_counter() - t0}
         if int(os.environ.get("RANK", "0")) != 0:
             return  # under torchrun only rank 0 writes
@@ -110,13 +113,14 @@ class StageWorker:
         shutil.rmtree(workdir, ignore_errors=True)  # resume checkpoints are no longer needed
 
     def _extract(self, stage: Stage, cache: Cache) -> None:
-        from gesturebench.stages.extract import extract_video
+        from gesturebench.stages.extract import ExtractStats, default_workers, extract_videos
 
         p = stage.payload
         t0 = time.perf_counter()
         dataset = self.dataset(p["dataset"])
         todo = [v for v in p["videos"] if not cache.exists("features", p["features"][v])]
-        encoder = None
+        ex = p["extract"]
+        stats = ExtractStats(workers=0)
         if todo:
             encoder = self._encoder(p)
             if p["tune"]:
@@ -124,16 +128,20 @@ class StageWorker:
                 if entry is None:
                     raise GestureBenchError(f"tuned weights {p['tune'][:12]} are missing")
                 encoder.load_tuned(entry / "weights.pt")
-        ex = p["extract"]
-        for vid in todo:
-            video = dataset.video(vid)
-            array = extract_video(encoder, video, stride=ex["stride"], batch_size=ex["batch_size"],
-                                  device=self.device, precision=ex["precision"],
-                                  progress=self.progress)
-            cache.put_array("features", p["features"][vid], array,
-                            {"video": vid, "encoder_key": p["encoder_key"],
-                             "stride": ex["stride"], "shape": list(array.shape)})
+            # Several videos decode at once; each is cached as soon as its features are
+            # complete, so a killed stage keeps the videos it finished.
+            workers = ex.get("workers") or default_workers(self.device)
+            for video, array in extract_videos(
+                    encoder, [dataset.video(v) for v in todo], stride=ex["stride"],
+                    batch_size=ex["batch_size"], device=self.device,
+                    precision=ex["precision"], workers=workers, progress=self.progress,
+                    stats=stats):
+                cache.put_array("features", p["features"][video.id], array,
+                                {"video": video.id, "encoder_key": p["encoder_key"],
+                                 "stride": ex["stride"], "shape": list(array.shape)})
         with cache.writer("extracted", stage.id, {"videos": p["features"], "computed": len(todo),
+                                                   "workers": stats.workers,
+                                                   "frames_decoded": stats.frames_decoded,
                                                    "seconds": time.perf_counter() - t0}):
             pass
 
@@ -208,6 +216,17 @@ class StageWorker:
                                 **{vid: pr.astype(np.int16) for vid, pr in zip(ids, preds,
                                                                                strict=True)})
             (d / "metrics.json").write_text(json.dumps(doc, indent=2))
+
+
+def write_key_inputs(cache: Cache, stage: Stage) -> None:
+    """Keep what a stage's key was computed from beside the cache, for ``cache explain``."""
+    atomic_write_json(key_inputs_path(cache, stage.id),
+                      {"key": stage.id, "kind": stage.kind, "label": stage.label,
+                       "inputs": stage.inputs})
+
+
+def key_inputs_path(cache: Cache, key: str) -> Path:
+    return cache.root / "explain" / key[:2] / f"{key}.json"
 
 
 def stage_seconds(cache: Cache, stage_kind: str, key: str | None) -> float:

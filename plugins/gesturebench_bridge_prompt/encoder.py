@@ -133,6 +133,7 @@ class BridgePromptEncoder(Encoder):
             stats = trainer.fit(Path(workdir), progress=progress,
                                 stop_after_epoch=stop_after_epoch)
         finally:
+            self.model.float()  # fp16-weights tuning leaves fp16 values: exact in fp32
             self._freeze()
             self.model.eval()
         del trainer  # fusion module, optimiser state: tuning-only

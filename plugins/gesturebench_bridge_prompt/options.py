@@ -22,6 +22,7 @@ _CHOICES = {
     "jitter_per": ("frame", "clip"),
     "amp": ("auto", "bf16", "off"),
     "tuning_users": ("fold", "paper"),
+    "numerics": ("mixed", "fp16-weights"),
     "preset": (None, "tiny"),
 }
 
@@ -67,6 +68,9 @@ class BridgePromptOptions:
     grayscale_p: float = 0.2
     # execution
     amp: str = "auto"  #: bf16 autocast where the hardware has it
+    #: "mixed": fp32 weights (under ``amp``); "fp16-weights": the paper code's fp16 towers with
+    #: an fp32 optimiser step rounded back to fp16 (fp16 autocast, ``amp`` ignored); numerics.py
+    numerics: str = "mixed"
     text_bucket: int = 16  #: token-length rounding for trimmed text batches
     workers: int = 2  #: threads decoding and augmenting the next batch
     tuning_users: str = "fold"  #: "paper" = all tasks' users but the test user (leaky)

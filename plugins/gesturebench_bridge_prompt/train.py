@@ -11,6 +11,10 @@ Multi-GPU: under ``torchrun`` (``WORLD_SIZE`` > 1) the process group is initiali
 environment, the model is wrapped in DDP, every global batch is split across ranks
 (``batch[rank::world]``), the embeddings are all-gathered with gradients so the contrastive loss
 sees the whole global batch (as the paper's DataParallel did), and only rank 0 writes.
+
+Numerics: ``mixed`` (default) trains fp32 weights under ``amp``; ``fp16-weights`` holds the CLIP
+towers' weights in fp16 and steps fp32 masters that are rounded back after every step, as the
+paper's code did (:mod:`.numerics`).
 """
 
 from __future__ import annotations
@@ -39,6 +43,7 @@ from gesturebench.interfaces import TuningData
 from .augment import AugmentConfig, augment_clip, normalize
 from .fusion import BridgePromptFusion
 from .loss import LossTerms, bridge_prompt_loss
+from .numerics import HalfWeights, fp16_parameters
 from .options import BridgePromptOptions
 from .prompts import ClipPrompts, PromptBuilder
 from .samples import Sample, make_samples
@@ -108,8 +113,11 @@ def param_groups(clip: nn.Module, fusion: nn.Module, opts: BridgePromptOptions
             {"params": list(fusion.parameters()), "lr": opts.fusion_lr, "name": "fusion"}]
 
 
-def amp_dtype(mode: str, device: torch.device) -> torch.dtype | None:
-    """bf16 for ``auto`` where the device computes it fast; ``None`` = full precision."""
+def amp_dtype(mode: str, device: torch.device, numerics: str = "mixed") -> torch.dtype | None:
+    """bf16 for ``auto`` where the device computes it fast; ``None`` = full precision; fp16
+    whatever ``mode`` says when the weights are fp16 (the paper code's forward)."""
+    if numerics == "fp16-weights":
+        return torch.float16
     if mode == "off":
         return None
     if mode == "bf16":
@@ -281,7 +289,10 @@ class BridgePromptTrainer:
                                      index_phrase=opts.index_phrase)  # type: ignore[arg-type]
         self.tokens = PromptTokens(tokenizer, getattr(clip, "context_length", 77))
         self.loader = SampleLoader(data, self.samples, opts, input_size, mean, std, self.seed)
-        self.amp = amp_dtype(opts.amp, self.device)
+        self.amp = amp_dtype(opts.amp, self.device, opts.numerics)
+        #: the paper code's fp16 towers (numerics.py); None under ``numerics: mixed``
+        self.half = HalfWeights(fp16_parameters(clip)) if opts.numerics == "fp16-weights" \
+            else None
 
         batch = min(opts.batch_size, len(self.samples))
         if batch % self.dist.world:
@@ -299,9 +310,11 @@ class BridgePromptTrainer:
                 opts.frames, layers=opts.fusion_layers, heads=opts.fusion_heads,  # type: ignore[arg-type]
                 ffn=opts.fusion_ffn, dropout=opts.fusion_dropout)  # type: ignore[arg-type]
         self.model = BridgePromptModel(clip, fusion).to(self.device)
-        self.optimizer = torch.optim.AdamW(param_groups(clip, fusion, opts), lr=opts.lr,
-                                           betas=tuple(opts.betas), eps=opts.eps,
-                                           weight_decay=opts.weight_decay)
+        groups = param_groups(clip, fusion, opts)
+        if self.half is not None:
+            groups = self.half.param_groups(groups)  # fp32 masters where weights are fp16
+        self.optimizer = torch.optim.AdamW(groups, lr=opts.lr, betas=tuple(opts.betas),
+                                           eps=opts.eps, weight_decay=opts.weight_decay)
         self.scheduler = torch.optim.lr_scheduler.LambdaLR(
             self.optimizer, WarmupCosine(self.steps_per_epoch, opts.epochs, opts.warmup_epochs,
                                          opts.lr_update_every))
@@ -411,8 +424,13 @@ class BridgePromptTrainer:
         """One optimiser step; returns the loss, its three parts and the text forwards."""
         terms, n_text = self.batch_loss(raw, global_ids, epoch)
         self.optimizer.zero_grad(set_to_none=True)
+        if self.half is not None:
+            self.half.zero_grad()
         terms.total.backward()
-        self.optimizer.step()
+        if self.half is not None:
+            self.half.step(self.optimizer)
+        else:
+            self.optimizer.step()
         self.scheduler.step()
         self.steps_done += 1
         parts = [float(terms.integrated.detach()), float(terms.ordinal.detach().sum()),
@@ -481,6 +499,7 @@ class BridgePromptTrainer:
             "dropped_clips": self.sample_set.dropped, "split_clips": self.sample_set.split,
             "batch_size": self.batch_size, "world_size": self.dist.world,
             "amp": str(self.amp).replace("torch.", "") if self.amp else "off",
+            "numerics": self.opts.numerics,
             "resumed_from_epoch": resumed_from, "split_hash": self.data.split_hash,
             "run_key": self.run_key(),
         }

@@ -2,8 +2,9 @@
 
 Public API (the Bridge-Prompt plugin builds on it):
 
-- :func:`build_clip` — random (seeded), an open_clip pretrained tag, or a local ``.pt`` /
-  ``.safetensors`` file; ``preset="tiny"`` for tests and the demo.
+- :func:`build_clip` — random (seeded), an open_clip pretrained tag, the tag
+  ``actionclip-k400`` (ActionCLIP's Kinetics-400 ViT-B/16, :mod:`.actionclip`), or a local
+  ``.pt`` / ``.safetensors`` file; ``preset="tiny"`` for tests and the demo.
 - :func:`image_features` — ``pre_proj`` (ViT: the CLS token after ``ln_post``, before ``proj``;
   768-D for ViT-B/16, what the paper fed MS-TCN++) or ``proj`` (the joint-space embedding).
   RN50 gives its attention-pool output (1024-D) for both, as the paper's code did.
@@ -11,9 +12,9 @@ Public API (the Bridge-Prompt plugin builds on it):
 
 QuickGELU: OpenAI-trained weights need it, and open_clip turns it on only for the ``openai``
 *tag*; a fine-tuned OpenAI-derived file loaded from a path would silently run with GELU and
-score lower (open_clip #771). So ``quick_gelu=None`` infers True for tags trained with it and
-for every path (and for random init: the OpenAI architecture); pass ``quick_gelu=False`` to
-load a GELU-trained file.
+score lower (open_clip #771). So ``quick_gelu=None`` infers True for tags trained with it
+(``actionclip-k400`` too: it is fine-tuned from OpenAI CLIP) and for every path (and for random
+init: the OpenAI architecture); pass ``quick_gelu=False`` to load a GELU-trained file.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ from gesturebench.weights import (
     weights_dir,
     weights_kind,
 )
+from gesturebench_clip import actionclip
 
 if TYPE_CHECKING:  # pragma: no cover
     import open_clip
@@ -107,6 +109,8 @@ def resolve_clip_weights(arch: Arch, weights: str = "openai", *, cache_dir: str 
         return ResolvedWeights("random", "random", None, seed)
     if kind == "path":
         return ResolvedWeights("path", str(weights), require_file(weights), seed)
+    if weights == actionclip.TAG:
+        return actionclip.resolve(arch, cache_dir=cache_dir, seed=seed)
     cfg = open_clip.get_pretrained_cfg(arch, weights)
     if not cfg:
         tags = open_clip.list_pretrained_tags_by_model(arch)
@@ -152,22 +156,27 @@ def resolve_clip_weights(arch: Arch, weights: str = "openai", *, cache_dir: str 
     raise errors[0]
 
 
+def _tag_quick_gelu(arch: Arch, tag: str) -> bool:
+    """Whether the weights of ``tag`` were trained with QuickGELU."""
+    if tag == actionclip.TAG:
+        return True  # fine-tuned from OpenAI CLIP
+    import open_clip
+
+    return bool(open_clip.get_pretrained_cfg(arch, tag).get("quick_gelu", False))
+
+
 def infer_quick_gelu(arch: Arch, resolved: ResolvedWeights, quick_gelu: bool | None) -> bool:
     """QuickGELU unless told otherwise, except for tags trained with GELU (see module doc)."""
     if quick_gelu is not None:
         if resolved.kind == "tag":
-            import open_clip
-
-            wanted = bool(open_clip.get_pretrained_cfg(arch, resolved.value).get("quick_gelu"))
+            wanted = _tag_quick_gelu(arch, resolved.value)
             if wanted != quick_gelu:
                 warnings.warn(f"CLIP {arch} weights {resolved.value!r} were trained with "
                               f"quick_gelu={wanted}, but quick_gelu={quick_gelu} was asked for",
                               UserWarning, stacklevel=3)
         return bool(quick_gelu)
     if resolved.kind == "tag":
-        import open_clip
-
-        return bool(open_clip.get_pretrained_cfg(arch, resolved.value).get("quick_gelu", False))
+        return _tag_quick_gelu(arch, resolved.value)
     return True
 
 
@@ -177,7 +186,9 @@ def build_clip(arch: Arch, weights: str = "openai", *, preset: str | None = None
     """An open_clip ``CLIP`` in eval mode on the CPU, in fp32.
 
     ``weights``: ``random`` (seeded by ``seed``: the same model every time, so cache keys that
-    use ``random:<seed>`` are honest), an open_clip tag (``openai``, ...), or a file path
+    use ``random:<seed>`` are honest), an open_clip tag (``openai``, ...), ``actionclip-k400``
+    (ActionCLIP's Kinetics-400 ViT-B/16, loaded strictly from its training checkpoint; see
+    :mod:`gesturebench_clip.actionclip`), or a file path
     (``.pt`` / ``.pth`` / ``.safetensors``; plain, ``{"state_dict": ...}``-wrapped, DataParallel
     ``module.``-prefixed, or an OpenAI TorchScript archive). ``preset="tiny"`` builds a small
     model of the same family (see :data:`TINY_CONFIGS`); it accepts random weights or a file
@@ -199,9 +210,11 @@ def build_clip(arch: Arch, weights: str = "openai", *, preset: str | None = None
         torch.manual_seed(seed)
         model = open_clip.create_model(arch, pretrained=None, force_quick_gelu=qg,
                                        device="cpu", precision="fp32", **overrides)
-    if resolved.path is not None:
+    if resolved.kind == "tag" and resolved.value == actionclip.TAG:
+        actionclip.load(model, resolved.path)  # type: ignore[arg-type]
+    elif resolved.path is not None:
         load_clip_state(model, resolved.path, arch=arch)
-    if resolved.kind == "tag":
+    if resolved.kind == "tag" and resolved.value != actionclip.TAG:  # the tag's preprocessing
         cfg = open_clip.get_pretrained_cfg(arch, resolved.value)
         pp = dict(open_clip.get_model_preprocess_cfg(model))
         pp.update({k: cfg[k] for k in ("mean", "std", "interpolation", "resize_mode")
@@ -228,6 +241,9 @@ def load_clip_state(model: torch.nn.Module, path: Path, *, arch: str = "CLIP") -
             raise GestureBenchError(f"{path}: cannot read weights ({error_line(first)})") from None
     if not isinstance(sd, dict) and callable(getattr(sd, "state_dict", None)):
         sd = sd.state_dict()  # torch.load may hand back a TorchScript module
+    if isinstance(sd, dict) and actionclip.is_training_checkpoint(sd):
+        actionclip.load_checkpoint(model, sd, path, f"CLIP {arch}")  # ActionCLIP layout
+        return
     for key in _WRAPPER_KEYS:
         if isinstance(sd, dict) and isinstance(sd.get(key), dict):
             sd = sd[key]

@@ -10,7 +10,8 @@ from gesturebench.hookspecs import hookimpl
 @hookimpl
 def gesturebench_register_executors(register: Any) -> None:
     register("local", "gesturebench_executors.local:LocalExecutor",
-             options="gesturebench_executors.options:LocalOptions", capabilities=("in-process",),
+             options="gesturebench_executors.options:LocalOptions",
+             capabilities=("in-process", "default"),
              summary="run every stage in this process, in dependency order")
     register("slurm", "gesturebench_executors.slurm:SlurmExecutor",
              options="gesturebench_executors.options:SlurmOptions",

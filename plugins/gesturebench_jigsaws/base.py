@@ -73,11 +73,17 @@ class LoadedDataset(Dataset):
         self._warnings: list[str] = []
         self._videos: dict[str, Video] | None = None
         self._labels: dict[str, np.ndarray] = {}
+        #: videos of tasks on disk that this instance does not serve (tuning pools only)
+        self._pool: dict[str, Video] | None = None
 
     # ---- subclasses -----------------------------------------------------------------------
 
     def _load(self, progress: bool) -> None:  # fills _videos, _labels, _warnings
         raise NotImplementedError
+
+    def _load_pool(self) -> dict[str, Video]:
+        """Videos (with their labels) of the tasks on disk that are not served; none here."""
+        return {}
 
     # ---- shared ---------------------------------------------------------------------------
 
@@ -98,16 +104,45 @@ class LoadedDataset(Dataset):
         assert self._videos is not None
         return [self._videos[k] for k in sorted(self._videos)]
 
+    def pool_videos(self) -> list[Video]:
+        """Served videos plus those of the other tasks on disk, read on first use (their
+        frame counts too), so that a suite that never pools them never pays for them."""
+        self.load()
+        assert self._videos is not None
+        if self._pool is None:
+            self._pool = self._load_pool()
+        merged = {**self._pool, **self._videos}
+        return [merged[k] for k in sorted(merged)]
+
     def video(self, video_id: str) -> Video:
         self.load()
         assert self._videos is not None
-        try:
+        if video_id in self._videos:
             return self._videos[video_id]
-        except KeyError:
-            raise KeyError(f"{self.name}: no video {video_id!r}") from None
+        for v in self.pool_videos():
+            if v.id == video_id:
+                return v
+        raise KeyError(f"{self.name}: no video {video_id!r}")
+
+    def keep_labels(self, k: int) -> tuple[str, ...]:
+        """Label number 0 marks unlabeled frames (JIGSAWS' lead-in, tail and gaps, RARP-45's
+        "Other") and number ``n`` is gesture ``Gn``; ``k`` keeps the numbers below ``k``."""
+        k = check_int(self.name, "keep_labels", k, minimum=1)
+        known = self.gesture_ids()
+        kept = tuple(g for g in known if int(g[1:]) < k)
+        if not kept:
+            raise GestureBenchError(f"{self.name}: keep_labels {k} keeps no gesture (label 0 "
+                                    "is the unlabeled frames; keep_labels 2 keeps G1)")
+        return kept
+
+    def gesture_ids(self) -> tuple[str, ...]:
+        """Every gesture id of the dataset's label numbering, in number order."""
+        raise NotImplementedError
 
     def labels(self, video: Video) -> np.ndarray:
         self.load()
+        if video.id not in self._labels:
+            self.pool_videos()
         return self._labels[video.id].copy()
 
     @property

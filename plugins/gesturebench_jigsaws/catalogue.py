@@ -32,12 +32,15 @@ class _Catalogue(Dataset):
     catalogue = True
 
     def __init__(self, name: str, videos: list[Video], folds: dict[str, list[Fold]],
-                 vocabularies: dict[str, Vocabulary], unlabeled: str) -> None:
+                 vocabularies: dict[str, Vocabulary], unlabeled: str,
+                 gesture_ids: tuple[str, ...], pool: list[Video] | None = None) -> None:
         self.name = name
         self._videos = sorted(videos, key=lambda v: v.id)
+        self._pool = sorted(pool or [], key=lambda v: v.id)
         self._folds = folds
         self._vocabularies = vocabularies
         self.unlabeled = unlabeled
+        self._gesture_ids = gesture_ids
 
     @property
     def tasks(self) -> tuple[str, ...]:
@@ -45,6 +48,22 @@ class _Catalogue(Dataset):
 
     def videos(self) -> list[Video]:
         return list(self._videos)
+
+    def pool_videos(self) -> list[Video]:
+        return sorted(self._videos + self._pool, key=lambda v: v.id)
+
+    def video(self, video_id: str) -> Video:
+        for v in self.pool_videos():
+            if v.id == video_id:
+                return v
+        raise KeyError(f"{self.name}: no video {video_id!r}")
+
+    def keep_labels(self, k: int) -> tuple[str, ...]:
+        """Label 0 is unlabeled and ``n`` is ``Gn``, as in the datasets themselves."""
+        kept = tuple(g for g in self._gesture_ids if int(g[1:]) < int(k))
+        if not kept:
+            raise DataError(f"{self.name}: keep_labels {k} keeps no gesture")
+        return kept
 
     def labels(self, video: Video) -> np.ndarray:
         raise DataError(f"{self.name}: planned from the catalogue; no data to read")
@@ -60,16 +79,26 @@ class _Catalogue(Dataset):
 
 
 def jigsaws_catalogue(tasks: Any = None, unlabeled: str = "drop", **_: Any) -> Dataset:
+    """Served ``tasks`` (default: all three); the others are in the tuning pool, as a
+    release on disk would have them."""
     wanted = as_name_list(tasks) or list(TASK_GRAMMARS)
-    videos, folds, vocabs = [], {}, {}
-    for task in wanted:
+    unknown = [t for t in wanted if t not in TASK_GRAMMARS]
+    if unknown:
+        raise DataError(f"jigsaws: unknown task {unknown[0]!r}; known: {', '.join(TASK_GRAMMARS)}")
+    videos, pool, folds, vocabs = [], [], {}, {}
+    for task in TASK_GRAMMARS:
         vids = [Video(f"{task}_{u}{t:03d}", task, u, f"{t:03d}", Path("/catalogue"), 30.0, 0)
                 for u in USERS for t in range(1, TRIALS + 1)]
+        vocabs[task] = jigsaws_vocabulary(TASK_GRAMMARS[task])
+        if task not in wanted:
+            pool += vids
+            continue
         videos += vids
         folds[task] = [Fold(u, task, tuple(v.id for v in vids if v.user != u),
                             tuple(v.id for v in vids if v.user == u)) for u in USERS]
-        vocabs[task] = jigsaws_vocabulary(TASK_GRAMMARS[task])
-    return _Catalogue("jigsaws", videos, folds, vocabs, unlabeled)
+    folds = {t: folds[t] for t in wanted if t in folds}
+    return _Catalogue("jigsaws", videos, folds, vocabs, unlabeled,
+                      tuple(jigsaws_vocabulary().ids), pool)
 
 
 def rarp45_catalogue(unlabeled: str = "drop", **_: Any) -> Dataset:
@@ -77,4 +106,5 @@ def rarp45_catalogue(unlabeled: str = "drop", **_: Any) -> Dataset:
     test = [f"test_{i:02d}" for i in range(1, 11)]
     videos = [Video(v, "RARP", v, "1", Path("/catalogue"), 60.0, 0) for v in train + test]
     folds = {"RARP": [Fold("official", "RARP", tuple(train), tuple(test), scheme="official")]}
-    return _Catalogue("rarp45", videos, folds, {"RARP": rarp45_vocabulary()}, unlabeled)
+    return _Catalogue("rarp45", videos, folds, {"RARP": rarp45_vocabulary()}, unlabeled,
+                      tuple(rarp45_vocabulary().ids))

@@ -1,4 +1,4 @@
-"""The JIGSAWS dataset, read from the release layout (see :mod:`gesturebench.data.layouts`).
+"""The JIGSAWS dataset, read from the release layout (see :mod:`gesturebench_jigsaws.layouts`).
 
 Transcriptions are 1-based and inclusive on disk; they are converted once, here, to 0-based
 half-open segments. A video's length is the number of frames that really decode (counted once
@@ -12,18 +12,11 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
-from gesturebench.data import layouts
-from gesturebench.data.transcripts import (
-    LabelledSegment,
-    fit_to_frames,
-    gesture_number,
-    parse_jigsaws_transcription,
-    segments_to_labels,
-)
 from gesturebench.data.video import VideoDecodeError, probe
 from gesturebench.errors import DataError, GestureBenchError
 from gesturebench.interfaces import Fold, Video, Vocabulary
 
+from . import layouts
 from .base import (
     LoadedDataset,
     as_name_list,
@@ -34,6 +27,13 @@ from .base import (
 )
 from .catalogue import jigsaws_catalogue
 from .gestures import JIGSAWS_DESCRIPTIONS, jigsaws_vocabulary
+from .transcripts import (
+    LabelledSegment,
+    fit_to_frames,
+    gesture_number,
+    parse_jigsaws_transcription,
+    segments_to_labels,
+)
 
 JIGSAWS_FPS = 30.0
 SCHEMES = ("louo", "loso")
@@ -42,7 +42,8 @@ SCHEMES = ("louo", "loso")
 class JigsawsDataset(LoadedDataset):
     """JIGSAWS videos of one camera with per-frame gesture labels and LOUO/LOSO folds.
 
-    ``tasks``: which tasks (default: those present under ``root``). ``capture``: 1 (left, the
+    ``tasks``: which tasks are served, i.e. have folds (default: those present under ``root``);
+    every task on disk is read for tuning pools (``tuning_tasks: all``). ``capture``: 1 (left, the
     paper's) or 2. ``unlabeled``: ``drop`` (the paper: frames no gesture covers are removed
     before the head) or ``class`` (kept as one extra class). ``tolerance``: how many frames a
     transcription may run past the decodable end before it is an error rather than clamped.
@@ -82,6 +83,8 @@ class JigsawsDataset(LoadedDataset):
                 raise DataError(f"{self.name}: task {task} requested but "
                                 f"{self.root / task / layouts.JIGSAWS_VIDEO_DIR} does not exist")
         self._requested = tuple(t for t in layouts.JIGSAWS_TASKS if t in wanted)
+        #: every task on disk: the ones not served are read only for tuning pools
+        self._present: tuple[str, ...] = tuple(present)
         self._tasks: tuple[str, ...] = self._requested
         self._vocabularies: dict[str, Vocabulary] = {}
         self._transcripts: dict[str, Path] = {}
@@ -89,15 +92,38 @@ class JigsawsDataset(LoadedDataset):
     # ---- loading --------------------------------------------------------------------------
 
     def _load(self, progress: bool) -> None:
+        videos, segments, warnings = self._read_tasks(self._requested, progress, strict=True)
+        self._tasks = tuple(t for t in self._requested if any(v.task == t for v in videos.values()))
+        for task in self._requested:
+            if task not in self._tasks:
+                warnings.append(f"{self.root / task}: no usable {task} video; task left out")
+        if not videos:
+            raise DataError(f"{self.name}: no usable video under {self.root}")
+        self._index(videos, segments)
+        self._warnings = warnings
+        self._videos = videos
+
+    def _load_pool(self) -> dict[str, Video]:
+        """The tasks on disk that are not served (Needle Passing when a suite evaluates Knot
+        Tying and Suturing): read only for tuning pools, and leniently, since a video the
+        suite never evaluates must not stop it: a bad one is left out with a warning."""
+        extra = tuple(t for t in self._present if t not in self._requested)
+        videos, segments, warnings = self._read_tasks(extra, False, strict=False)
+        self._index(videos, segments)
+        self._warnings.extend(warnings)
+        return videos
+
+    def _read_tasks(self, tasks: tuple[str, ...], progress: bool, strict: bool
+                    ) -> tuple[dict[str, Video], dict[str, list[LabelledSegment]], list[str]]:
         found = {task: layouts.find_jigsaws_videos(self.root, task, self.capture)
-                 for task in self._requested}
+                 for task in tasks}
         bar = progress_bar(progress, f"{self.name}: counting frames",
                            sum(len(v) for v in found.values()))
         videos: dict[str, Video] = {}
         segments: dict[str, list[LabelledSegment]] = {}
         warnings: list[str] = []
         try:
-            for task in self._requested:
+            for task in tasks:
                 with_video = {f.transcription for f in found[task]}
                 for t in layouts.find_jigsaws_transcriptions(self.root, task):
                     if t not in with_video:
@@ -109,20 +135,26 @@ class JigsawsDataset(LoadedDataset):
                         warnings.append(f"{f.video}: no transcription ({f.transcription.name}); "
                                         "video skipped")
                         continue
-                    segs = parse_jigsaws_transcription(f.transcription, JIGSAWS_DESCRIPTIONS)
-                    video = self._read_video(f, warnings)
-                    segments[f.id] = fit_to_frames(segs, video.n_frames, self.tolerance, warnings)
+                    try:
+                        segs = parse_jigsaws_transcription(f.transcription, JIGSAWS_DESCRIPTIONS)
+                        video = self._read_video(f, warnings)
+                        segments[f.id] = fit_to_frames(segs, video.n_frames, self.tolerance,
+                                                       warnings)
+                    except DataError as exc:
+                        if strict:
+                            raise
+                        warnings.append(f"{exc}; left out of the tuning pool")
+                        continue
                     videos[f.id] = video
                     self._transcripts[f.id] = f.transcription
         finally:
             bar.close()
-        self._tasks = tuple(t for t in self._requested if any(v.task == t for v in videos.values()))
-        for task in self._requested:
-            if task not in self._tasks:
-                warnings.append(f"{self.root / task}: no usable {task} video; task left out")
-        if not videos:
-            raise DataError(f"{self.name}: no usable video under {self.root}")
-        for task in self._tasks:
+        return videos, segments, warnings
+
+    def _index(self, videos: dict[str, Video],
+               segments: dict[str, list[LabelledSegment]]) -> None:
+        """Per-task vocabularies (the gestures its transcriptions use) and label arrays."""
+        for task in sorted({v.task for v in videos.values()}):
             used = {s.label for vid, segs in segments.items() if videos[vid].task == task
                     for s in segs}
             self._vocabularies[task] = jigsaws_vocabulary(sorted(used, key=gesture_number))
@@ -130,8 +162,6 @@ class JigsawsDataset(LoadedDataset):
             vocab = self._vocabularies[video.task]
             index = {g: vocab.index(g) for g in vocab.ids}
             self._labels[vid] = segments_to_labels(segments[vid], video.n_frames, index)
-        self._warnings = warnings
-        self._videos = videos
 
     def _read_video(self, f: layouts.JigsawsFile, warnings: list[str]) -> Video:
         info = probe(f.video)
@@ -151,14 +181,22 @@ class JigsawsDataset(LoadedDataset):
         return self._tasks
 
     def vocabulary(self, task: str) -> Vocabulary:
-        """The gestures that occur in ``task``'s transcriptions, by number (Suturing: 10)."""
+        """The gestures that occur in ``task``'s transcriptions, by number (Suturing: 10).
+        A task on disk that is not served (a tuning pool's) has one too."""
         self.load()
-        self._check_task(task)
+        if task not in self._vocabularies and task in self._present:
+            self.pool_videos()
+        if task not in self._vocabularies:
+            self._check_task(task)
         return self._vocabularies[task]
 
     def full_vocabulary(self) -> Vocabulary:
         """All 15 JIGSAWS gestures (the paper code's MS-TCN++ label space)."""
         return jigsaws_vocabulary()
+
+    def gesture_ids(self) -> tuple[str, ...]:
+        """G1..G15: a transcription's ``Gn`` is label number ``n``; 0 is unlabeled."""
+        return tuple(JIGSAWS_DESCRIPTIONS)
 
     def transcription_path(self, video: Video) -> Path:
         self.load()
@@ -194,11 +232,20 @@ class JigsawsDataset(LoadedDataset):
     def config(self) -> dict[str, Any]:
         """Name, options and a hash of the transcriptions in use (never the root path)."""
         self.load()
+        assert self._videos is not None
         h = hashlib.sha256()
-        for vid in sorted(self._transcripts):
-            h.update(f"{vid}\0{self._videos[vid].n_frames}\0".encode())  # type: ignore[index]
+        for vid in sorted(self._videos):
+            h.update(f"{vid}\0{self._videos[vid].n_frames}\0".encode())
             h.update(self._transcripts[vid].read_bytes())
             h.update(b"\0")
-        return {"name": self.name, "tasks": list(self.tasks), "capture": self.capture,
-                "unlabeled": self.unlabeled, "tolerance": self.tolerance,
-                "transcripts": h.hexdigest()}
+        doc = {"name": self.name, "tasks": list(self.tasks), "capture": self.capture,
+               "unlabeled": self.unlabeled, "tolerance": self.tolerance,
+               "transcripts": h.hexdigest()}
+        extra = [t for t in self._present if t not in self._requested]
+        if extra:  # the tuning pool's labels too, from the files (no frame counting)
+            pool = hashlib.sha256()
+            for task in extra:
+                for path in layouts.find_jigsaws_transcriptions(self.root, task):
+                    pool.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+            doc["pool"] = {"tasks": extra, "transcripts": pool.hexdigest()}
+        return doc

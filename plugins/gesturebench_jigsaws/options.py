@@ -30,7 +30,9 @@ class Rarp45Options(_Common):
 
 class SyntheticOptions(_Common):
     root: str | None = Field("auto", description="auto: generate once into the cache")
-    tasks: Names = Field(None, description="tasks to generate")
+    tasks: Names = Field(None, description="tasks to generate and serve")
+    extra_tasks: Names = Field(None, description="tasks also generated, but read only for "
+                               "tuning pools (tuning_tasks: all)")
     seed: int = Field(0, description="seed of the generator")
     users: int = Field(8, ge=1, description="users (B, C, ...)")
     trials: int = Field(3, ge=1, description="trials per user and task")

@@ -1,7 +1,7 @@
 """The RARP-45 dataset (radical prostatectomy suturing, 60 fps), public release layout.
 
 Segment files are 0-based and end-exclusive already. Id 0 ("Other") frames are unlabeled. The
-layout is partly inferred; its patterns live in :mod:`gesturebench.data.layouts`.
+layout is partly inferred; its patterns live in :mod:`gesturebench_jigsaws.layouts`.
 """
 
 from __future__ import annotations
@@ -10,12 +10,11 @@ import hashlib
 from pathlib import Path
 from typing import Any
 
-from gesturebench.data import layouts
-from gesturebench.data.transcripts import fit_to_frames, parse_rarp45_segments, segments_to_labels
 from gesturebench.data.video import VideoDecodeError, probe
 from gesturebench.errors import DataError, GestureBenchError
 from gesturebench.interfaces import Fold, Video, Vocabulary
 
+from . import layouts
 from .base import (
     LoadedDataset,
     as_name_list,
@@ -26,6 +25,7 @@ from .base import (
 )
 from .catalogue import rarp45_catalogue
 from .gestures import RARP45_IDS, rarp45_vocabulary
+from .transcripts import fit_to_frames, parse_rarp45_segments, segments_to_labels
 
 RARP45_FPS = 60.0
 TASK = "RARP"
@@ -118,6 +118,11 @@ class Rarp45Dataset(LoadedDataset):
 
     def full_vocabulary(self) -> Vocabulary:
         return rarp45_vocabulary()
+
+    def gesture_ids(self) -> tuple[str, ...]:
+        """G1..G7: segment id ``n`` is ``Gn``; id 0 ("Other") is unlabeled, so the paper
+        code's ``keep_labels 3`` keeps Other, G1 and G2."""
+        return tuple(g for g in RARP45_IDS.values() if g is not None)
 
     def split_of(self, video: Video) -> str:
         """``train`` or ``test``: the official folder the video was found in."""

@@ -15,6 +15,7 @@ from gesturebench.hookspecs import hookimpl
 def gesturebench_register_heads(register: Any) -> None:
     register("mstcn++", "gesturebench_mstcn.heads:MSTCNPlusPlusHead", label="MS-TCN++",
              options="gesturebench_mstcn.options:MSTCNPlusPlusOptions", family="mstcn",
+             capabilities=("default",),
              summary="MS-TCN++: dual-dilated prediction stage + 3 refinement stages (the paper)")
     register("mstcn", "gesturebench_mstcn.heads:MSTCNHead", label="MS-TCN",
              options="gesturebench_mstcn.options:MSTCNOptions", family="mstcn",

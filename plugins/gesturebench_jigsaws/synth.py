@@ -28,8 +28,9 @@ from typing import Any
 import cv2
 import numpy as np
 
-from gesturebench.data import layouts
 from gesturebench.errors import GestureBenchError
+
+from . import layouts
 
 #: bump when the generated videos or transcriptions change for the same parameters
 GENERATOR_VERSION = "synth-v1"

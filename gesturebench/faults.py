@@ -1,0 +1,266 @@
+"""What went wrong, where and in which plugin: one-line descriptions and traceback logs.
+
+A benchmark run takes days, so a failure must keep its story. The full traceback goes to a log
+file; the one line the user sees names the exception, the plugin whose code raised it, the
+line that raised it and the log. Used by the CLI, the runner and the executors.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import os
+import platform
+import sys
+import tempfile
+import time
+import traceback
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+from gesturebench import __version__
+from gesturebench.errors import GestureBenchError
+
+#: set by ``gesturebench --debug`` so that stages (also in other processes) show tracebacks
+DEBUG_ENV = "GESTUREBENCH_DEBUG"
+#: where the CLI writes the log of an error that happens outside a run folder
+LOG_DIR_ENV = "GESTUREBENCH_LOG_DIR"
+_LOG = "gesturebench_log"  # attribute: the log file of an exception, once written
+_PLUGIN = "gesturebench_plugin"  # attribute: the plugin a stage failure is blamed on
+#: errors of the user's files or machine (not bugs): the CLI exits 2 on these
+_USER_ERRNOS = {errno.EACCES, errno.EPERM, errno.ENOENT, errno.EISDIR, errno.ENOTDIR,
+                errno.EROFS, errno.ENAMETOOLONG, errno.ENOSPC, errno.EDQUOT, errno.ELOOP,
+                errno.EEXIST}
+_MAX_MESSAGE = 400
+
+
+def debug_enabled() -> bool:
+    return os.environ.get(DEBUG_ENV, "") not in ("", "0")
+
+
+def _frames(exc: BaseException) -> list[traceback.FrameSummary]:
+    return list(traceback.extract_tb(exc.__traceback__)) if exc.__traceback__ else []
+
+
+def _chain(exc: BaseException) -> Iterator[BaseException]:
+    """``exc`` and the exceptions it was raised from (innermost last)."""
+    seen: set[int] = set()
+    current: BaseException | None = exc
+    while current is not None and id(current) not in seen:
+        seen.add(id(current))
+        yield current
+        current = current.__cause__ or (None if current.__suppress_context__
+                                         else current.__context__)
+
+
+def _plugin_packages() -> dict[str, str]:
+    """Top-level module name → plugin name, for every loaded plugin and registered factory."""
+    out: dict[str, str] = {}
+    try:
+        from gesturebench.plugins import KINDS, host
+
+        h = host()
+        for info in h.plugins:
+            if info.module:
+                out.setdefault(info.module.split(":")[0].split(".")[0], info.name)
+        for kind in KINDS:
+            for entry in h.registry(kind):
+                module = entry.factory_ref.partition(":")[0].split(".")[0]
+                if module and module != "gesturebench":
+                    out.setdefault(module, entry.plugin)
+    except Exception:  # noqa: BLE001 - describing an error must never raise another
+        pass
+    return out
+
+
+def _modules_by_file() -> dict[str, str]:
+    return {str(getattr(m, "__file__", None)): name for name, m in list(sys.modules.items())
+            if getattr(m, "__file__", None)}
+
+
+def blame(exc: BaseException) -> tuple[str | None, traceback.FrameSummary | None]:
+    """The plugin whose code raised ``exc`` (innermost plugin frame of it or its causes) and
+    the innermost frame; ``(None, frame)`` when only the core is on the stack."""
+    packages = _plugin_packages()
+    by_file = _modules_by_file()
+    innermost: traceback.FrameSummary | None = None
+    for link in _chain(exc):
+        frames = _frames(link)
+        if frames and innermost is None:
+            innermost = frames[-1]
+        for frame in reversed(frames):
+            module = by_file.get(frame.filename)
+            top = module.split(".")[0] if module else None
+            if top in packages:
+                return packages[top], frame
+    return getattr(exc, _PLUGIN, None), innermost
+
+
+def short_path(filename: str) -> str:
+    """``.../site-packages/pkg/mod.py`` → ``pkg/mod.py`` (the last two parts)."""
+    parts = Path(filename).parts
+    return "/".join(parts[-2:]) if len(parts) >= 2 else filename
+
+
+def message(exc: BaseException) -> str:
+    """The exception's own message on one line (OSErrors as ``permission denied: FILE``)."""
+    if isinstance(exc, OSError) and exc.strerror:
+        text = exc.strerror[0].lower() + exc.strerror[1:]
+        names = [str(n) for n in (exc.filename, exc.filename2) if n is not None]
+        text = f"{text}: {' -> '.join(names)}" if names else text
+    elif isinstance(exc, UnicodeDecodeError):
+        text = (f"not UTF-8 text: byte 0x{exc.object[exc.start]:02x} at offset {exc.start} "
+                f"({exc.reason})")
+    elif isinstance(exc, ModuleNotFoundError) and exc.name:
+        text = f"no module named {exc.name!r}"
+        if _not_installed(exc.name):
+            text += f" (the Python package {exc.name.split('.')[0]!r} is not installed)"
+    elif isinstance(exc, KeyError) and not isinstance(exc, GestureBenchError) and exc.args:
+        text = f"key {exc.args[0]!r}"
+    else:
+        text = str(exc)
+    text = " ".join(text.split())
+    if len(text) > _MAX_MESSAGE:
+        text = text[:_MAX_MESSAGE - 3] + "..."
+    return text
+
+
+def _not_installed(module: str) -> bool:
+    import importlib.util
+
+    try:
+        return importlib.util.find_spec(module.split(".")[0]) is None
+    except (ImportError, ValueError):
+        return True
+
+
+def is_user_error(exc: BaseException) -> bool:
+    """Bad input or a problem of the user's machine (exit 2), not a bug (exit 1): our own
+    errors, file errors (permission, missing, not a folder, disk full), a file that is not
+    text, a Python package that is not installed."""
+    if isinstance(exc, GestureBenchError):
+        return True
+    if isinstance(exc, OSError):
+        return exc.errno in _USER_ERRNOS
+    if isinstance(exc, UnicodeDecodeError):
+        return True
+    if isinstance(exc, ModuleNotFoundError):
+        return bool(exc.name) and _not_installed(exc.name)
+    return False
+
+
+def one_line(exc: BaseException, *, plugin: str | None = None) -> str:
+    """``Type: message (plugin P, raised at pkg/mod.py:42 in f); log: PATH`` on one line.
+    Our own errors (which already say what and where) keep only their message and the log."""
+    found, frame = blame(exc)
+    plugin = found or plugin
+    text = message(exc)
+    if isinstance(exc, GestureBenchError):
+        where = f" (plugin {plugin})" if plugin and found else ""
+        line = f"{text}{where}"
+    else:
+        bits = [f"plugin {plugin}"] if plugin else []
+        if frame is not None:
+            bits.append(f"raised at {short_path(frame.filename)}:{frame.lineno} in {frame.name}")
+        line = f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+        if bits:
+            line += f" ({', '.join(bits)})"
+    log = log_of(exc)
+    return f"{line}; log: {log}" if log else line
+
+
+def log_of(exc: BaseException) -> str | None:
+    return getattr(exc, _LOG, None)
+
+
+def mark(exc: BaseException, *, log: str | Path | None = None, plugin: str | None = None) -> None:
+    """Attach the log file (and the plugin to blame) to ``exc`` for whoever reports it."""
+    with contextlib.suppress(AttributeError, TypeError):
+        if log is not None:
+            setattr(exc, _LOG, str(log))
+        if plugin is not None and getattr(exc, _PLUGIN, None) is None:
+            setattr(exc, _PLUGIN, plugin)
+
+
+def format_log(exc: BaseException, header: dict[str, Any] | None = None) -> str:
+    """The log text: what failed, where, the environment, then the full traceback."""
+    plugin, frame = blame(exc)
+    lines = [f"# gesturebench {__version__} error log, {time.strftime('%Y-%m-%d %H:%M:%S')}"]
+    for key, value in (header or {}).items():
+        lines.append(f"# {key}: {value}")
+    lines.append(f"# plugin: {plugin or getattr(exc, _PLUGIN, None) or '(core)'}")
+    if frame is not None:
+        lines.append(f"# raised at: {frame.filename}:{frame.lineno} in {frame.name}")
+    lines.append(f"# python {platform.python_version()} on {platform.platform()}; "
+                 f"argv: {' '.join(sys.argv)}")
+    lines.append("")
+    lines.append("".join(traceback.format_exception(type(exc), exc, exc.__traceback__)).rstrip())
+    return "\n".join(lines) + "\n"
+
+
+def write_log(path: Path, exc: BaseException, header: dict[str, Any] | None = None) -> Path | None:
+    """Write ``exc``'s log to ``path`` atomically and attach it; ``None`` if it cannot be
+    written (the error being reported must not be replaced by this one)."""
+    from gesturebench.cache import atomic_write_text
+
+    try:
+        atomic_write_text(Path(path), format_log(exc, header))
+    except Exception:  # noqa: BLE001
+        return None
+    mark(exc, log=path)
+    return Path(path)
+
+
+def default_log_dirs() -> list[Path]:
+    """``$GESTUREBENCH_LOG_DIR``, else ``<cache>/logs``, then the system temp folder."""
+    from gesturebench.cache import default_root
+
+    dirs = []
+    if os.environ.get(LOG_DIR_ENV):
+        dirs.append(Path(os.environ[LOG_DIR_ENV]))
+    with contextlib.suppress(Exception):
+        dirs.append(default_root() / "logs")
+    uid = getattr(os, "getuid", lambda: "user")()
+    dirs.append(Path(tempfile.gettempdir()) / f"gesturebench-{uid}" / "logs")
+    return dirs
+
+
+def log_exception(exc: BaseException, *, dirs: list[Path] | None = None,
+                  header: dict[str, Any] | None = None) -> str | None:
+    """The log of ``exc``: the one already written, else a new ``error-*.log`` in the first
+    writable of ``dirs`` (default: :func:`default_log_dirs`)."""
+    if log_of(exc):
+        return log_of(exc)
+    name = f"error-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}.log"
+    for d in dirs if dirs is not None else default_log_dirs():
+        if write_log(d / name, exc, header) is not None:
+            return str(d / name)
+    return None
+
+
+def traceback_text(exc: BaseException) -> str:
+    return "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+
+
+def check_writable(folder: Path, what: str) -> None:
+    """Create ``folder`` if needed and write a probe file in it, so that an unwritable out
+    folder or cache fails now, in one line, rather than after hours of computing."""
+    folder = Path(folder).expanduser()
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        if not folder.is_dir():
+            raise NotADirectoryError(errno.ENOTDIR, "not a folder", str(folder))
+        fd, probe = tempfile.mkstemp(dir=folder, prefix=".gesturebench-probe-")
+        try:
+            os.write(fd, b"ok")
+        finally:
+            os.close(fd)
+            os.unlink(probe)
+    except OSError as exc:
+        raise GestureBenchError(f"{what} {folder} is not writable: {message(exc)}") from None
+
+
+__all__ = ["DEBUG_ENV", "blame", "check_writable", "debug_enabled", "format_log",
+           "is_user_error", "log_exception", "log_of", "mark", "message", "one_line",
+           "traceback_text", "write_log"]

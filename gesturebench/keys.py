@@ -1,0 +1,110 @@
+"""The one content-key policy: what every stage's cache key is computed from.
+
+A key is the sha256 of the canonical JSON of its *inputs*, and the inputs are content, never
+names: an encoder's resolved ``config()`` and the sha256 of the weights it really loaded (a tag
+too, once resolved), the plugin's version plus a fingerprint of its source files when it is a
+development install (so editing a plugin re-runs its stages, and only those), ``Head.config()``,
+each video's fingerprint and its labels, and each stage's own version. ``run`` and ``extract``
+both key through here, so features written by one are found by the other. The inputs of every
+key are kept beside it (cache entry metadata, the run manifest), so ``gesturebench cache
+explain`` can say why a stage is or is not cached.
+
+Without its weights (a dry run on a machine that has none) an encoder is keyed by its name and
+resolved options instead; such keys say ``"by_name": true`` and the real run re-keys.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from typing import Any
+
+import numpy as np
+
+from gesturebench.cache import content_key
+from gesturebench.weights import weights_kind
+
+#: Bump a stage's version when a code change changes what it produces.
+#: tune 2 / fit 3 / score 2: keys from content (this module); extract 3: the same, and
+#: resize_crop crops before it shrinks (2).
+STAGE_VERSIONS = {"tune": 2, "extract": 3, "fit": 3, "score": 2}
+#: Bump when a change in the extract stage's code changes the features an encoder produces.
+EXTRACTOR_VERSION = 3
+
+
+def plugin_identity(kind: str, name: str) -> dict[str, Any]:
+    """The registering plugin, its version and (development installs) its source digest."""
+    from gesturebench.plugins import host
+
+    reg = host().registry(kind)
+    if name not in reg:
+        return {"plugin": None}
+    entry = reg.get(name)
+    return {"plugin": entry.plugin, "version": host().versions().get(entry.plugin),
+            "source": entry.source_fingerprint()}
+
+
+def encoder_identity(encoder: Any, name: str | None = None) -> dict[str, Any]:
+    """The key inputs of a built encoder: what determines its features."""
+    name = name or encoder.spec.name
+    spec = encoder.spec.to_json()
+    if weights_kind(spec["weights"]) == "path":
+        spec["weights"] = "file"  # a moved file keeps its features: its sha256 is below
+    return {"name": name, "config": encoder.config(), "weights_sha256": encoder.weights_sha256(),
+            "spec": spec, "plugin": plugin_identity("encoders", name),
+            "extractor": EXTRACTOR_VERSION}
+
+
+def encoder_identity_by_name(name: str, options: dict[str, Any]) -> dict[str, Any]:
+    """Key inputs of an encoder that could not be built (no weights here): name-based."""
+    from gesturebench.options import resolved_options
+    from gesturebench.plugins import host
+
+    model = host().registry("encoders").get(name).options_model()
+    return {"name": name, "options": resolved_options(model, options), "by_name": True,
+            "plugin": plugin_identity("encoders", name), "extractor": EXTRACTOR_VERSION}
+
+
+def encoder_key(encoder: Any, name: str | None = None) -> str:
+    """Content key of everything about an encoder that determines its features."""
+    return content_key(encoder_identity(encoder, name))
+
+
+def tuned_encoder_key(base: str, tune: str) -> str:
+    """An encoder's key after a tune stage: its untuned key plus the tune stage's key."""
+    return content_key({"encoder": base, "tuned": tune})
+
+
+def features_inputs(encoder: str, video: str, stride: int, n_frames: int | None,
+                    precision: str | None) -> dict[str, Any]:
+    return {"encoder": encoder, "video": video, "stride": int(stride), "n_frames": n_frames,
+            "precision": precision, "extractor": EXTRACTOR_VERSION}
+
+
+def features_key(encoder: str, video: str, stride: int, *, n_frames: int | None = None,
+                 precision: str | None = None) -> str:
+    """Content key of one video's features under one encoder key."""
+    return content_key(features_inputs(encoder, video, stride, n_frames, precision))
+
+
+def labels_fingerprint(labels: np.ndarray) -> str:
+    """sha256 of a per-frame label array: a changed transcription re-keys what it trains."""
+    array = np.ascontiguousarray(np.asarray(labels, dtype=np.int64))
+    return hashlib.sha256(array.tobytes()).hexdigest()
+
+
+def head_identity(name: str, options: dict[str, Any]) -> dict[str, Any]:
+    """The key inputs of a head: its resolved ``config()`` (sizes aside) and its plugin.
+
+    A probe head is built with placeholder sizes to read the config, so a changed default in
+    the head's code re-keys its fits; the real sizes enter through the features and labels.
+    """
+    from gesturebench import create_head
+
+    probe = create_head(name, in_dim=1, num_classes=2, **options)
+    config = {k: v for k, v in probe.config().items() if k not in ("in_dim", "num_classes")}
+    return {"name": name, "config": config, "plugin": plugin_identity("heads", name)}
+
+
+def stage_key(kind: str, inputs: dict[str, Any]) -> str:
+    """The key of a stage of ``kind`` from its inputs, with the stage's version."""
+    return content_key({"kind": kind, "v": STAGE_VERSIONS[kind], **inputs})
