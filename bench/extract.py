@@ -19,11 +19,21 @@ ring buffer are; flat memory means both peaks match). Writes ``bench/figures/ext
     .venv/bin/python bench/extract.py                 # about 5 minutes on 2 cores
     .venv/bin/python bench/extract.py --window 4 --encoders clip-rn50 --out /tmp/x.md
     .venv/bin/python bench/extract.py --device cuda   # on a GPU machine
+
+With ``--workers 1 2`` it measures parallel decoding instead: ``extract_videos`` on several
+640x480 videos with each number of decoder processes, alternating, frames/s and the ratio to
+the first worker count (median over repeats), plus the peak RSS of the whole process tree for
+a short and a long video. On a CPU the default encoder is a tiny preset, so the run is
+decode-bound; ``bench/gpu.sh`` runs it with the full-size encoders on CUDA:
+
+    .venv/bin/python bench/extract.py --workers 1 2                 # about 2 minutes
+    .venv/bin/python bench/extract.py --workers 1 4 8 --device cuda --preset full
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime
 import json
 import os
@@ -171,6 +181,160 @@ def run_child(name: str, path: Path, n: int, options: dict) -> dict:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
+def tree_rss() -> int:
+    """RSS of this process and its children (the decoders), in bytes."""
+    import psutil
+
+    me = psutil.Process()
+    total = me.memory_info().rss
+    for child in me.children(recursive=True):
+        with contextlib.suppress(psutil.Error):
+            total += child.memory_info().rss
+    return total
+
+
+class PeakTreeRSS(PeakRSS):
+    def _run(self) -> None:
+        while not self._stop.wait(0.02):
+            self.peak = max(self.peak, tree_rss())
+
+
+def parallel_run(encoder, videos: list, workers: int, device: str, precision: str
+                 ) -> tuple[float, dict]:
+    """(frames per second, stats) of one ``extract_videos`` call over ``videos``."""
+    from gesturebench.stages.extract import ExtractStats, extract_videos
+
+    stats = ExtractStats()
+    t0 = time.perf_counter()
+    frames = sum(len(f) for _, f in extract_videos(encoder, videos, device=device,
+                                                   precision=precision, workers=workers,
+                                                   stats=stats))
+    return frames / (time.perf_counter() - t0), stats.__dict__
+
+
+def child_tree_rss(name: str, options: str, paths: str, n_frames: int, workers: int) -> None:
+    """Fresh process: extract ``paths`` with ``workers`` decoders; print JSON with the peak
+    RSS of the process tree (model process + decoders)."""
+    from gesturebench import create_encoder
+    from gesturebench.interfaces import Video
+    from gesturebench.stages.extract import extract_videos
+
+    encoder = create_encoder(name, **json.loads(options))
+    videos = [Video(f"v{k}", "rss", "X", "001", Path(p), FPS, n_frames)
+              for k, p in enumerate(paths.split(","))]
+    base = tree_rss()
+    with PeakTreeRSS() as rss:
+        t0 = time.perf_counter()
+        n = sum(len(f) for _, f in extract_videos(encoder, videos, workers=workers))
+        dt = time.perf_counter() - t0
+    print(json.dumps({"frames": n, "seconds": dt, "base": base, "peak": rss.peak}))
+
+
+def main_workers(args: argparse.Namespace) -> int:
+    """The ``--workers`` mode (see the module docstring)."""
+    import torch
+
+    from gesturebench import create_encoder
+    from gesturebench.device import resolve_device, resolve_precision
+
+    device = resolve_device(args.device)
+    precision = resolve_precision(device, args.precision)
+    preset = args.preset or ("tiny" if device == "cpu" else "full")
+    names = [n.strip() for n in (args.encoders if args.encoders_given else
+                                 ("clip-vit-b16" if preset == "tiny" else ",".join(ENCODERS))
+                                 ).split(",") if n.strip()]
+    options = {"weights": "random", **({"preset": "tiny"} if preset == "tiny" else {})}
+    started, load = time.perf_counter(), os.getloadavg()
+    tmp = Path(tempfile.mkdtemp(prefix="gb-bench-workers-"))
+    paths = [write_video(tmp / f"v{k}.avi", args.frames) for k in range(args.videos)]
+    from gesturebench.interfaces import Video
+
+    videos = [Video(f"v{k}", "bench", "X", "001", p, FPS, args.frames)
+              for k, p in enumerate(paths)]
+    rows = []
+    for name in names:
+        enc = create_encoder(name, **options)
+        parallel_run(enc, videos[:1], 1, device, precision)  # warm-up: kernels, decoders
+        for w in args.workers[1:]:
+            parallel_run(enc, videos[:w], w, device, precision)
+        runs: dict[int, list[float]] = {w: [] for w in args.workers}
+        ratios: dict[int, list[float]] = {w: [] for w in args.workers}
+        for _ in range(args.repeats):  # alternate, so that drifting load hits every count
+            rates = {}
+            for w in args.workers:
+                rates[w], stats = parallel_run(enc, videos, w, device, precision)
+                runs[w].append(rates[w])
+            for w in args.workers:
+                ratios[w].append(rates[w] / rates[args.workers[0]])
+        row = {"encoder": name, "preset": preset, "batch": int(enc.batch_size),
+               "input": enc.spec.input_size, "fpc": enc.spec.frames_per_clip,
+               "rates": {w: statistics.median(r) for w, r in runs.items()},
+               "runs": runs, "ratio": {w: statistics.median(r) for w, r in ratios.items()},
+               "ratios": ratios}
+        rows.append(row)
+        print(f"{name} ({preset}): " + "; ".join(
+            f"{w} workers {row['rates'][w]:.0f} frames/s (x{row['ratio'][w]:.2f})"
+            for w in args.workers), flush=True)
+        del enc
+    rss_rows = []
+    if args.rss_frames:
+        short, long = (int(v) for v in args.rss_frames.split(","))
+        w = max(args.workers)
+        rss_paths = [write_video(tmp / f"rss{k}.avi", long, 320, 240) for k in range(w)]
+        for n in (short, long):
+            cmd = [sys.executable, __file__, "--child-tree-rss", names[0], json.dumps(options),
+                   ",".join(map(str, rss_paths)), str(n), str(w)]
+            r = json.loads(subprocess.run(cmd, capture_output=True, text=True, check=True)
+                           .stdout.strip().splitlines()[-1])
+            rss_rows.append({"frames": n, "workers": w, **r})
+            print(f"RSS, {w} workers x {n} frames: peak {r['peak'] / 2**20:.0f} MiB "
+                  f"(baseline {r['base'] / 2**20:.0f} MiB)", flush=True)
+    total = time.perf_counter() - started
+    end_load = os.getloadavg()
+    lines = [
+        "# Parallel decoding (bench/extract.py --workers)",
+        "",
+        f"- Date: {datetime.date.today().isoformat()}; device `{device}`, precision "
+        f"`{precision}`; `bench/extract.py {' '.join(sys.argv[1:])}`.",
+        f"- Machine: {machine()}.",
+        f"- Load average at start {load[0]:.1f} / end {end_load[0]:.1f} on {os.cpu_count()} "
+        f"vCPUs; torch {torch.get_num_threads()} threads in the model process.",
+        f"- {args.videos} synthetic 640x480 30 fps MJPG videos of {args.frames} frames, one "
+        f"`extract_videos` call per run (each video whole to one decoder process; one "
+        f"worker is a thread of the model's process), stride 1, random weights, preset "
+        f"`{preset}`. {args.repeats} rounds, worker counts alternating; medians. Total "
+        f"{total:.0f} s.",
+        "",
+        "| encoder | input | batch | " + " | ".join(f"{w} workers frames/s" for w in
+                                                    args.workers)
+        + " | " + " | ".join(f"ratio {w}/{args.workers[0]} (each round)"
+                             for w in args.workers[1:]) + " |",
+        "|---|---|---|" + "---|" * (2 * len(args.workers) - 1),
+    ]
+    for r in rows:
+        shape = f"{r['fpc']}x{r['input']}²" if r["fpc"] > 1 else f"{r['input']}²"
+        lines.append(f"| {r['encoder']} ({r['preset']}) | {shape} | {r['batch']} | "
+                     + " | ".join(f"{r['rates'][w]:.0f}" for w in args.workers) + " | "
+                     + " | ".join(f"**{r['ratio'][w]:.2f}** ("
+                                  + ", ".join(f"{x:.2f}" for x in r["ratios"][w]) + ")"
+                                  for w in args.workers[1:]) + " |")
+    if rss_rows:
+        lines += ["", "Peak RSS of the process tree (model process + decoders; fresh process, "
+                  "320x240 videos, one per worker):", "",
+                  "| workers | frames per video | seconds | baseline | peak |",
+                  "|---|---|---|---|---|"]
+        for r in rss_rows:
+            lines.append(f"| {r['workers']} | {r['frames']} | {r['seconds']:.1f} | "
+                         f"{r['base'] / 2**20:.0f} MiB | {r['peak'] / 2**20:.0f} MiB |")
+    from gesturebench.cache import atomic_write_text
+
+    out = args.out if args.out_given else args.out.with_name(
+        f"extract-workers{'-cuda' if device.startswith('cuda') else ''}.md")
+    atomic_write_text(out, "\n".join(lines) + "\n")
+    print(f"wrote {out} ({total:.0f} s)")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--encoders", default=",".join(ENCODERS))
@@ -187,8 +351,30 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rss-frames", default="300,3000",
                     help="short,long video lengths (frames) for the RSS check")
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "figures" / "extract.md")
+    ap.add_argument("--workers", type=int, nargs="+", default=None,
+                    help="parallel-decoding mode: these numbers of decoder processes")
+    ap.add_argument("--preset", choices=("tiny", "full"), default=None,
+                    help="--workers mode: tiny encoders (decode-bound; the CPU default) or "
+                         "full-size ones (the CUDA default)")
+    ap.add_argument("--videos", type=int, default=4, help="--workers mode: videos per run")
+    ap.add_argument("--frames", type=int, default=600,
+                    help="--workers mode: frames per video")
     ap.add_argument("--child-rss", nargs=4, help=argparse.SUPPRESS)
+    ap.add_argument("--child-tree-rss", nargs=5, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    given = set(argv if argv is not None else sys.argv[1:])
+    args.encoders_given = "--encoders" in given
+    args.out_given = "--out" in given
+    if args.child_tree_rss:
+        a = args.child_tree_rss
+        child_tree_rss(a[0], a[1], a[2], int(a[3]), int(a[4]))
+        return 0
+    if args.workers:
+        if "--repeats" not in given:
+            args.repeats = 5
+        if "--rss-frames" not in given:
+            args.rss_frames = "300,3000"
+        return main_workers(args)
     if args.child_rss:
         child_rss(args.child_rss[0], args.child_rss[1], int(args.child_rss[2]),
                   args.child_rss[3])

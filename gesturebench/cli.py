@@ -1,22 +1,27 @@
 """The ``gesturebench`` command: argument parsing, one-line errors, exit codes.
 
-Exit codes: 0 ok, 1 some cells failed, 2 bad input or usage. Errors print one line; ``--debug``
-shows the traceback instead.
+Exit codes: 0 ok, 1 some cells failed or an internal error (a bug), 2 bad input or usage (a
+file, an option, a name, a permission, a missing package). Every error prints one line that
+says what happened and where; an unexpected one also names the plugin and the log file that
+holds its traceback. ``--debug`` prints the traceback as well (also for stages, which read it
+from ``$GESTUREBENCH_DEBUG``) and never changes the exit code.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import os
 import sys
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 
 from rich.console import Console
 
-from gesturebench import __version__
+from gesturebench import __version__, faults
 from gesturebench.commands import COMMAND_MODULES
-from gesturebench.errors import GestureBenchError
+from gesturebench.errors import GestureBenchError, GestureBenchWarning
 
 err_console = Console(stderr=True, highlight=False, soft_wrap=True)
 
@@ -40,28 +45,90 @@ def build_parser() -> argparse.ArgumentParser:
                 continue  # not built yet
             raise
         module.add_parser(sub)
+    for command in sub.choices.values():  # `gesturebench run ... --debug` works too
+        with contextlib.suppress(argparse.ArgumentError):
+            command.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                                 help="show tracebacks on errors")
     return parser
+
+
+@contextlib.contextmanager
+def _session(debug: bool) -> Iterator[None]:
+    """``$GESTUREBENCH_DEBUG`` for the stages, and our warnings as one ``warning:`` line."""
+    old_env = os.environ.get(faults.DEBUG_ENV)
+    old_show = warnings.showwarning
+
+    def show(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+             file: object = None, line: str | None = None) -> None:
+        if issubclass(category, GestureBenchWarning):
+            err_console.print(f"warning: {message}", markup=False, highlight=False)
+        else:
+            old_show(message, category, filename, lineno, file, line)  # type: ignore[arg-type]
+
+    if debug:
+        os.environ[faults.DEBUG_ENV] = "1"
+    warnings.showwarning = show
+    try:
+        yield
+    finally:
+        warnings.showwarning = old_show
+        if debug:
+            if old_env is None:
+                os.environ.pop(faults.DEBUG_ENV, None)
+            else:
+                os.environ[faults.DEBUG_ENV] = old_env
+
+
+def report_error(exc: BaseException, *, debug: bool, command: str | None = None) -> int:
+    """Print ``exc`` as one line (after its traceback with ``debug``); return the exit code:
+    2 for bad input or the user's environment, 1 for an internal error."""
+    code = 2 if faults.is_user_error(exc) else 1
+    if debug:
+        err_console.print(faults.traceback_text(exc).rstrip(), markup=False, highlight=False)
+    if isinstance(exc, GestureBenchError):
+        err_console.print(f"error: {exc}", markup=False, highlight=False)
+        return code
+    faults.log_exception(exc, header={"command": command or "?"})
+    line = faults.one_line(exc)
+    if faults.log_of(exc) is None:
+        line += "; no log (no writable log folder)"
+    if code == 1:
+        err_console.print(f"internal error: {line}; this is a bug: please report it with the "
+                          "log", markup=False, highlight=False)
+    else:
+        err_console.print(f"error: {line}", markup=False, highlight=False)
+    return code
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     # third-party libraries' deprecation chatter is not the user's business
     warnings.filterwarnings("ignore", category=FutureWarning)
     warnings.filterwarnings("ignore", category=DeprecationWarning)
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    raw = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in raw
+    try:
+        parser = build_parser()
+        args = parser.parse_args(raw)
+    except SystemExit:
+        raise
+    except Exception as exc:  # a command module or plugin that breaks the parser itself
+        return report_error(exc, debug=debug)
+    debug = bool(getattr(args, "debug", False))
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
-    try:
-        return int(args.func(args) or 0)
-    except GestureBenchError as exc:
-        if args.debug:
-            raise
-        err_console.print(f"error: {exc}", markup=False)
-        return 2
-    except KeyboardInterrupt:
-        err_console.print("interrupted", markup=False)
-        return 130
+    with _session(debug):
+        try:
+            return int(args.func(args) or 0)
+        except KeyboardInterrupt:
+            err_console.print("interrupted", markup=False)
+            return 130
+        except BrokenPipeError:  # `gesturebench ... | head`: the reader has had enough
+            with contextlib.suppress(OSError):
+                os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            return 0
+        except Exception as exc:
+            return report_error(exc, debug=debug, command=args.command)
 
 
 if __name__ == "__main__":  # pragma: no cover

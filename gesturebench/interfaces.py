@@ -305,6 +305,13 @@ class Encoder(abc.ABC):
         ``None`` means unknown: the runner then builds the encoder and reads ``spec.tuning``."""
         return None
 
+    @classmethod
+    def weights_files(cls, options: Mapping[str, Any]) -> list[tuple[Path, str]]:
+        """The local weights files a run with ``options`` reads, each with a note on what it
+        is and where it is published, answered without building the model, so that
+        ``run --dry-run`` names them on a machine that has none. Default: none declared."""
+        return []
+
     @abc.abstractmethod
     def encode(self, batch: torch.Tensor) -> torch.Tensor:
         """Map a normalised float batch to ``(N, spec.feature_dim)`` features.
@@ -429,7 +436,17 @@ class Protocol(abc.ABC):
              tunes: bool, options: Mapping[str, Any]) -> list[FoldPlan]:
         """Expand into fold plans. ``tunes`` is whether the encoder has a tuning phase;
         ``options`` holds the axis values of one grid cell. Test videos of a fold must never
-        appear in its tuning plan."""
+        appear in its tuning plan. Each plan's ``axes`` are the cell's axis values as JSON,
+        as the protocol resolved them (they name the cell and its result)."""
+
+    def axis_text(self, axis: str, value: Any) -> str:
+        """How an axis value is written in a cell's name (``label_text=index``); a protocol
+        with a grammar of its own writes it back compactly (a gesture list as ``G1-G5``)."""
+        if value is None:
+            return "none"
+        if isinstance(value, (list, tuple)):
+            return "+".join(str(v) for v in value)
+        return str(value)
 
     def config(self) -> dict[str, Any]:
         return {"name": getattr(self, "name", type(self).__name__)}

@@ -1,4 +1,5 @@
-"""Segmentation metrics: frame accuracy, segmental edit score, F1@k and per-class F1@k.
+"""Segmentation metrics: frame accuracy, segmental edit score, F1@k, per-class F1@k and
+per-class frame-wise F1.
 
 The definitions follow the MS-TCN evaluation (``notes/mstcn_metrics.md`` §3) with its known
 traps settled (§6):
@@ -264,6 +265,34 @@ def per_class_f1(predictions: Sequence[np.ndarray], targets: Sequence[np.ndarray
                                               [s for s in t_seg if s[2] == c], k)
         result[c] = f1_from_counts(*(int(v) for v in totals))
     return result
+
+
+def frame_f1_counts(predictions: Sequence[np.ndarray], targets: Sequence[np.ndarray],
+                    classes: Iterable[int]) -> dict[int, tuple[int, int, int]]:
+    """Per class ``(tp, fp, fn)`` counted over every frame of every video (no segments)."""
+    pairs = _pairs(predictions, targets)
+    p = np.concatenate([a for a, _ in pairs]) if pairs else np.zeros(0, np.int64)
+    t = np.concatenate([b for _, b in pairs]) if pairs else np.zeros(0, np.int64)
+    out = {}
+    for c in sorted({int(c) for c in classes}):
+        hit_p, hit_t = p == c, t == c
+        tp = int(np.count_nonzero(hit_p & hit_t))
+        out[c] = (tp, int(np.count_nonzero(hit_p)) - tp, int(np.count_nonzero(hit_t)) - tp)
+    return out
+
+
+def per_class_frame_f1(predictions: Sequence[np.ndarray], targets: Sequence[np.ndarray],
+                       classes: Iterable[int]) -> dict[int, float | None]:
+    """Frame-wise F1 per class, in percent: ``2 TP / (2 TP + FP + FN)`` over all frames of a
+    split (the Dice of the class's predicted and true frames).
+
+    This is what the paper's per-gesture tables print (its code's ``label_accuracy`` in
+    MS-TCN2's ``eval.py``, there as a fraction rounded to 4 decimals), although their
+    captions say F1@10, which :func:`per_class_f1` computes on segments. A class with no frame
+    in any prediction or target has no F1 (``None``), rather than a vacuous 100 or 0.
+    """
+    return {c: (None if 2 * tp + fp + fn == 0 else 100.0 * 2 * tp / (2 * tp + fp + fn))
+            for c, (tp, fp, fn) in frame_f1_counts(predictions, targets, classes).items()}
 
 
 def _mean(values: Sequence[float]) -> float:

@@ -170,28 +170,30 @@ class Entry:
                 "options": sorted(getattr(self.options_model(), "model_fields", {}) or {})}
 
 
-_FINGERPRINTS: dict[str, str | None] = {}
+_FINGERPRINTS: dict[tuple[Any, ...], str] = {}
 
 
 def package_fingerprint(package: str) -> str | None:
     """Fingerprint of a package's sources if it is a development install, else ``None``
-    (an installed release is identified by its version)."""
-    if package in _FINGERPRINTS:
-        return _FINGERPRINTS[package]
-    result = None
+    (an installed release is identified by its version). Files are re-read only when their
+    sizes or modification times change."""
     try:
         spec = importlib.util.find_spec(package)
     except (ImportError, ValueError):
-        spec = None
-    if spec is not None and spec.origin and _is_development(Path(spec.origin)):
-        root = Path(spec.origin).parent
+        return None
+    if spec is None or not spec.origin or not _is_development(Path(spec.origin)):
+        return None
+    root = Path(spec.origin).parent
+    files = sorted(root.rglob("*.py")) if spec.submodule_search_locations else [root / Path(
+        spec.origin).name]
+    stamp = tuple((str(p), p.stat().st_size, p.stat().st_mtime_ns) for p in files)
+    if stamp not in _FINGERPRINTS:
         h = hashlib.sha256()
-        for path in sorted(root.rglob("*.py")):
+        for path in files:
             h.update(path.relative_to(root).as_posix().encode() + b"\0")
             h.update(path.read_bytes())
-        result = h.hexdigest()
-    _FINGERPRINTS[package] = result
-    return result
+        _FINGERPRINTS[stamp] = h.hexdigest()
+    return _FINGERPRINTS[stamp]
 
 
 def _is_development(origin: Path) -> bool:
@@ -333,11 +335,13 @@ class PluginHost:
         if info.error:
             return info.error
         if info.registered == 0:
-            typo = "".join(f"; {h}{did_you_mean(h, hookspecs.HOOKS)}"
-                           for h in info.unknown_hooks)
-            defines = f" (it defines {', '.join(info.unknown_hooks)}{typo})" \
-                if info.unknown_hooks else ""
-            return f"registers nothing{defines}"
+            defines = ", ".join(f"{h}{did_you_mean(h, hookspecs.HOOKS)}"
+                                for h in info.unknown_hooks)
+            if not defines:
+                return "registers nothing: it defines no gesturebench hook"
+            verb = "is no gesturebench hook" if len(info.unknown_hooks) == 1 else \
+                "are no gesturebench hooks"
+            return f"registers nothing: it defines {defines}, which {verb}"
         if info.unknown_hooks:
             return "defines unknown hooks: " + ", ".join(
                 f"{h}{did_you_mean(h, hookspecs.HOOKS)}" for h in info.unknown_hooks)

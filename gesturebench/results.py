@@ -6,6 +6,7 @@ these files, so everything a table needs is in them.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import platform
 import re
@@ -127,13 +128,30 @@ def parse_result_doc(data: Any, where: Path | str) -> ResultDoc:
     return doc
 
 
-def slug(text: str) -> str:
-    """A path-safe rendering of a cell component (``gestures=G1-G5`` stays readable)."""
-    return re.sub(r"[^A-Za-z0-9_.=+-]+", "_", text).strip("_") or "_"
+_UNSAFE = re.compile(r"[^A-Za-z0-9_.=+-]+")
+_MAX_PART = 120
+
+
+def slug(text: Any) -> str:
+    """A path-safe rendering of one path component (``gestures=G1-G5`` stays readable).
+
+    Result paths are built from suite values (experiment names, encoder labels, axis values),
+    so this never returns ``.``, ``..``, an empty or absolute part, or one longer than 120
+    characters: no suite value can lead a write outside the run folder. A value that had to be
+    changed gets a short hash of itself, so two values that differ only in what was changed
+    never share a file."""
+    text = str(text)
+    safe = _UNSAFE.sub("_", text).strip("_").lstrip(".")
+    if not safe or safe != text or len(safe) > _MAX_PART:
+        digest = hashlib.sha256(text.encode("utf-8", "surrogatepass")).hexdigest()[:8]
+        safe = f"{safe[:_MAX_PART - 9] or '_'}~{digest}"
+    return safe
 
 
 def result_path(run_dir: Path, cell: dict[str, Any]) -> Path:
-    parts = [cell["experiment"], *cell["condition"].split("/")[1:], cell["task"],
+    """``RUN_DIR/results/<experiment>/<condition parts>/<task>/fold=F/seed=S/result.json``;
+    every part goes through :func:`slug`, so the path stays inside ``RUN_DIR/results``."""
+    parts = [cell["experiment"], *str(cell["condition"]).split("/")[1:], cell["task"],
              f"fold={cell['fold']}", f"seed={cell['seed']}"]
     return Path(run_dir, RESULTS_DIR, *(slug(p) for p in parts), "result.json")
 

@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import (
     BarColumn,
     MofNCompleteColumn,
@@ -21,24 +22,50 @@ from rich.progress import (
 )
 from rich.table import Table
 
-from gesturebench import __version__, create_executor
+from gesturebench import __version__, create_executor, faults
 from gesturebench.cache import Cache, atomic_write_json, content_key
 from gesturebench.device import resolve_device
+from gesturebench.errors import GestureBenchError
+from gesturebench.faults import check_writable
 from gesturebench.plugins import host, registry
-from gesturebench.results import MANIFEST, environment_versions, result_path, write_result
+from gesturebench.results import MANIFEST, environment_versions, result_path, slug, write_result
+from gesturebench.stages.guard import (
+    LOGS_DIR,
+    StageGuard,
+    check_plan,
+    check_result_paths,
+    dataset_warnings,
+    log_path,
+)
 from gesturebench.stages.plan import CACHE_KIND, Cell, Plan, Stage, build_plan, describe
 from gesturebench.stages.work import StageWorker, read_score, stage_seconds, tuned_meta
 from gesturebench.suite import Suite, load_suite
 
 
 def plan_suite(path: str | Path, *, dry_run: bool = False, only: str | None = None,
-               device: str | None = None) -> tuple[Suite, Plan]:
+               device: str | None = None, out: Path | None = None,
+               cache: Cache | None = None) -> tuple[Suite, Plan]:
     """Load and plan a suite; ``device`` (default: the suite's) decides the precision that
-    ``precision: auto`` means, which is part of every feature key."""
+    ``precision: auto`` means, which is part of every feature key. For a real run, ``out``
+    and ``cache`` are checked for writability first (planning may already write to the
+    cache), and a plan with nothing to run is refused (:func:`~gesturebench.stages.guard.
+    check_plan`)."""
     suite = load_suite(path, strict_env=not dry_run)
+    if not dry_run:
+        if out is not None or cache is not None:
+            check_writable(out or default_run_dir(suite), "out folder")
+        if cache is not None:
+            check_writable(cache.root, "cache")
     resolved = "cpu" if dry_run and device is None else resolve_device(device or
                                                                         suite.config.device)
-    return suite, build_plan(suite, allow_catalogue=dry_run, device=resolved).select(only)
+    plan = build_plan(suite, allow_catalogue=dry_run, device=resolved)
+    check_plan(plan)
+    return suite, plan.select(only)
+
+
+def default_run_dir(suite: Suite) -> Path:
+    """``runs/<suite name>`` (the name is a plain folder name: the suite schema says so)."""
+    return Path("runs") / slug(suite.config.name)
 
 
 def print_plan(plan: Plan, cache: Cache, device: str, console: Console) -> dict[str, Any]:
@@ -64,7 +91,52 @@ def print_plan(plan: Plan, cache: Cache, device: str, console: Console) -> dict[
         console.print(f"[yellow]note: ${{{var}}} is not set ({plan.suite.path}:{line})[/yellow]")
     for note in plan.notes:
         console.print(f"[yellow]note: {note}[/yellow]")
+    if info["shared_tune"]:
+        console.print(f"shared tune stages (each run once for several conditions): "
+                      f"{len(info['shared_tune'])}")
+        groups: dict[tuple[str, ...], int] = {}
+        for shared in info["shared_tune"]:
+            key = tuple(shared["conditions"])
+            groups[key] = groups.get(key, 0) + 1
+        for conditions, n in groups.items():
+            console.print(f"  {n} shared by {' and '.join(conditions)}", markup=False,
+                          highlight=False)
+    for warning in info["warnings"]:
+        console.print(f"[yellow]warning: {escape(warning)}[/yellow]", highlight=False)
+    files = weights_files(plan)
+    if files:
+        console.print(f"weights files a real run reads: {len(files)}")
+        for path, note, present in files:
+            state = "present" if present else "[yellow]missing[/yellow]"
+            console.print(f"  {state} {escape(str(path))} ({escape(note)})", highlight=False)
+    info["weights_files"] = [{"path": str(p), "note": n, "present": ok} for p, n, ok in files]
     return info
+
+
+def weights_files(plan: Plan) -> list[tuple[Path, str, bool]]:
+    """``(path, note, present)`` for every weights file the plan's encoders declare
+    (:meth:`~gesturebench.interfaces.Encoder.weights_files`), each once, without building them."""
+    import typing
+
+    out: dict[Path, tuple[Path, str, bool]] = {}
+    for stage in plan.stages.values():
+        if stage.kind != "extract":
+            continue
+        entry = dict(stage.payload["encoder"])
+        name = entry.pop("name")
+        options = {k: v for k, v in entry.items() if k not in ("label", "torchrun")}
+        try:
+            factory = registry("encoders").get(name).resolve()
+            cls = factory if isinstance(factory, type) else \
+                typing.get_type_hints(factory).get("return")
+            declared = getattr(cls, "weights_files", None)
+            found = declared(options) if callable(declared) else []
+        except Exception:  # a broken plugin: its cells already fail with the reason
+            continue
+        for path, note in found:
+            path = Path(path).expanduser()
+            out.setdefault(path, (path, note, path.is_file()))
+    return sorted(out.values(), key=lambda item: str(item[0]))
 
 
 def _result_doc(plan: Plan, cell: Cell, cache: Cache, worker: StageWorker,
@@ -110,15 +182,43 @@ def _result_doc(plan: Plan, cell: Cell, cache: Cache, worker: StageWorker,
         doc["error"] = error or "score stage produced no result"
         doc["metrics"] = None
     else:
-        doc["metrics"] = {k: scores[k] for k in ("pooled", "per_video", "per_gesture_f1@10")}
+        doc["metrics"] = {k: scores.get(k, {}) for k in ("pooled", "per_video",
+                                                         "per_gesture_f1@10",
+                                                         "per_gesture_frame_f1")}
     return doc
 
 
 def run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str = "auto",
              executor: str | None = None, executor_options: dict[str, Any] | None = None,
-             console: Console | None = None, progress: bool = True) -> int:
-    """Execute the plan; write results and the manifest. 0 = all cells ok, 1 = some failed."""
+             console: Console | None = None, progress: bool = True,
+             debug: bool | None = None) -> int:
+    """Execute the plan; write results and the manifest. 0 = all cells ok, 1 = some failed.
+
+    The out folder and the cache are checked for writability first. A stage that fails
+    leaves its traceback in ``run_dir/logs/<stage-key>.log`` (``debug``, default
+    ``$GESTUREBENCH_DEBUG``: also printed); any other unexpected error leaves
+    ``run_dir/logs/run.log``."""
     console = console or Console()
+    run_dir = Path(run_dir)
+    if not plan.cells:
+        raise GestureBenchError(f"{plan.suite.path}: the plan has no cells; nothing would run")
+    check_writable(run_dir, "out folder")
+    check_writable(run_dir / LOGS_DIR, "out folder")
+    check_writable(cache.root, "cache")
+    try:
+        return _run_plan(plan, run_dir=run_dir, cache=cache, device=device, executor=executor,
+                         executor_options=executor_options, console=console, progress=progress,
+                         debug=faults.debug_enabled() if debug is None else debug)
+    except (KeyboardInterrupt, SystemExit, GestureBenchError):
+        raise
+    except BaseException as exc:
+        faults.write_log(run_dir / LOGS_DIR / "run.log", exc, {"run": str(run_dir)})
+        raise
+
+
+def _run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str,
+              executor: str | None, executor_options: dict[str, Any] | None,
+              console: Console, progress: bool, debug: bool) -> int:
     device = resolve_device(device)
     if device != plan.device:
         raise ValueError(f"plan was made for {plan.device}, not {device}")
@@ -130,7 +230,18 @@ def run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str = "auto",
     ex = create_executor(name, **options)
     in_process = "in-process" in registry("executors").get(name).capabilities
     worker = StageWorker(str(cache.root), device)
+    check_result_paths(plan, run_dir)
+    log_dir = run_dir / LOGS_DIR
+    guard = StageGuard(worker, str(cache.root), str(log_dir))
+    notes = dataset_warnings({content_key(c): worker.dataset(c) for c in
+                              {content_key(s.payload["dataset"]): s.payload["dataset"]
+                               for s in plan.stages.values()
+                               if isinstance(s.payload.get("dataset"), dict)}.values()})
+    for line in notes:
+        console.print(f"[yellow]warning:[/yellow] {escape(line)}", highlight=False)
     stages, failed_stages = runnable(list(plan.stages.values()))
+    for error in dict.fromkeys(s.error for s in plan.stages.values() if s.error):
+        console.print(f"[red]cannot run[/red] {escape(error)}", highlight=False)  # once each
     cells_of: dict[str, list[Cell]] = {}
     for cell in plan.cells:
         cells_of.setdefault(cell.score, []).append(cell)
@@ -155,8 +266,15 @@ def run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str = "auto",
 
         def on_done(stage: Any, error: str | None) -> None:
             if error:
+                log = log_path(log_dir, stage)
+                if log.is_file() and "log: " not in error:  # an executor that lost the path
+                    error = f"{error}; log: {log}"
                 failed_stages[stage.id] = error
-                console.print(f"[red]failed[/red] {stage.label}: {error}", highlight=False)
+                console.print(f"[red]failed[/red] {escape(stage.label)}: {escape(error)}",
+                              highlight=False)
+                if debug and log.is_file():
+                    console.print(log.read_text(errors="replace"), markup=False,
+                                  highlight=False)
             bar.advance(overall)
             for cell in cells_of.get(stage.id, []):
                 doc = _result_doc(plan, cell, cache, worker, cell_error(cell))
@@ -165,9 +283,10 @@ def run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str = "auto",
 
         def labelled(stage: Any) -> bool:  # in-process only: show which stage runs now
             bar.update(overall, description=f"[{stage.kind}] {stage.label}")
-            return worker(stage)
+            return guard(stage)
 
-        failed = ex.run(stages, labelled if in_process else worker, on_done=on_done)
+        guard.notify = lambda line: console.print(line, markup=False, highlight=False)
+        failed = ex.run(stages, labelled if in_process else guard, on_done=on_done)
     failed_stages.update(failed)
     for cell in plan.cells:  # cells whose score stage never ran (upstream failure)
         if cell.name not in statuses:
@@ -185,9 +304,18 @@ def run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str = "auto",
                 "failed_stages": failed_stages,
                 "executed_stages": list(worker.executed) if in_process else None,
                 "key_inputs": {s.id: {"kind": s.kind, "inputs": s.inputs}
-                               for s in plan.stages.values()}}
+                               for s in plan.stages.values()},
+                "warnings": notes + guard.warnings,
+                "logs": {sid: str(log_path(log_dir, plan.stages[sid]).relative_to(run_dir))
+                         for sid in failed_stages if sid in plan.stages
+                         and log_path(log_dir, plan.stages[sid]).is_file()}}
     atomic_write_json(run_dir / MANIFEST, manifest)
     _print_summary(plan, cache, statuses, console)
+    for line in notes + guard.warnings:
+        console.print(f"[yellow]warning:[/yellow] {escape(line)}", highlight=False)
+    for sid, log in manifest["logs"].items():
+        console.print(f"[red]failed[/red] {escape(plan.stages[sid].label)}: traceback in "
+                      f"{escape(str(run_dir / log))}", highlight=False)
     n_bad = sum(1 for s in statuses.values() if s != "ok")
     console.print(f"{len(statuses) - n_bad} of {len(statuses)} cells ok; results in {run_dir}"
                   f" ({time.perf_counter() - t0:.1f} s)", highlight=False)

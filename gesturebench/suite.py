@@ -9,6 +9,7 @@ unset variable is an error when the value is needed, and only a note for ``valid
 
 from __future__ import annotations
 
+import datetime
 import difflib
 import itertools
 import os
@@ -20,13 +21,19 @@ from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from gesturebench.errors import GestureBenchError
 from gesturebench.plugins import did_you_mean
 
 _ENV = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_]*)(?::-([^}]*))?\}")
-_RANGE = re.compile(r"^G(\d+)\s*-\s*G?(\d+)$")
 
 
 class SuiteError(GestureBenchError):
@@ -64,9 +71,30 @@ class HeadConfig(_Open):
 
 
 class EncoderConfig(_Open):
+    #: unset in a combined entry, whose name is then its parts' names joined by ``+``
+    name: str | None = None  # type: ignore[assignment]
     label: str | None = None  #: display name in reports (e.g. ``BP-ViT``)
     #: tune under ``torchrun --nproc_per_node N`` (multi-GPU DDP, as the paper's two GPUs)
     torchrun: int | None = Field(None, ge=1)
+    #: a combined encoder: these encoders' features (each extracted once, cached as when used
+    #: alone) joined per frame as ``how`` says (see :mod:`gesturebench.stages.combine`)
+    combine: list[str | EncoderConfig] | None = None
+    how: Literal["concat"] = "concat"
+
+    @model_validator(mode="after")
+    def _name_or_parts(self) -> EncoderConfig:
+        if self.combine is None:
+            if self.name is None:
+                raise ValueError("an encoder needs a name (or combine: [encoder, ...])")
+            return self
+        parts = [EncoderConfig(name=p) if isinstance(p, str) else p for p in self.combine]
+        if len(parts) < 2 or any(p.combine is not None for p in parts):
+            raise ValueError("combine: needs two or more encoders, none of them combined")
+        joined = "+".join(str(p.name) for p in parts)
+        if self.name not in (None, joined):
+            raise ValueError("give an encoder's name or combine, not both")
+        self.name = joined
+        return self
 
 
 class ExtractConfig(_Strict):
@@ -126,6 +154,14 @@ class SuiteConfig(_Strict):
     device: Literal["auto", "cpu", "cuda"] = "auto"
     experiments: list[ExperimentConfig]
 
+    @field_validator("name")
+    @classmethod
+    def _folder_name(cls, v: str) -> str:  # the default run folder is runs/<name>
+        if not v.strip(". ") or any(c in "/\\" or ord(c) < 32 for c in v) or len(v) > 100:
+            raise ValueError("the suite name is its run folder's name: at most 100 characters, "
+                             "no '/', '\\', control characters, and not only dots")
+        return v
+
     @field_validator("experiments")
     @classmethod
     def _unique(cls, v: list[ExperimentConfig]) -> list[ExperimentConfig]:
@@ -145,23 +181,97 @@ class SuiteConfig(_Strict):
 Path_ = tuple[str | int, ...]
 
 
+#: A suite that uses anchors for shared options repeats a few hundred values at most; a YAML
+#: "billion laughs" file repeats billions. Alias expansion past this bound is refused.
+MAX_ALIAS_VALUES = 10_000
+MAX_DEPTH = 64  #: nesting of mappings and lists
+MAX_SUITE_BYTES = 4 << 20
+_MAP_TAG = "tag:yaml.org,2002:map"
+_SEQ_TAG = "tag:yaml.org,2002:seq"
+_MERGE_TAG = "tag:yaml.org,2002:merge"
+_PLAIN_TYPES = (str, int, float, bool, type(None))
+
+
+@dataclass
+class _Budget:
+    """Nodes already built (a second visit is an alias expanding) and the current branch."""
+
+    seen: set[int] = field(default_factory=set)
+    branch: set[int] = field(default_factory=set)
+    expanded: int = 0
+
+
 def _construct(node: yaml.Node, path: Path_, lines: dict[Path_, int],
-               loader: yaml.SafeLoader) -> Any:
-    """Build Python data from a composed YAML node, recording the line of every key path."""
-    lines.setdefault(path, node.start_mark.line + 1)
-    if isinstance(node, yaml.MappingNode):
-        out: dict[str, Any] = {}
-        for key_node, value_node in node.value:
-            key = str(loader.construct_object(key_node, deep=True))
-            line = key_node.start_mark.line + 1
-            lines[path + (key,)] = line
-            if key in out:
-                raise SuiteError(f"{{file}}:{line}: {_fmt(path + (key,))}: duplicate key")
-            out[key] = _construct(value_node, path + (key,), lines, loader)
-        return out
-    if isinstance(node, yaml.SequenceNode):
-        return [_construct(v, path + (i,), lines, loader) for i, v in enumerate(node.value)]
-    return loader.construct_object(node, deep=True)
+               loader: yaml.SafeLoader, budget: _Budget | None = None) -> Any:
+    """Build Python data from a composed YAML node, recording the line of every key path.
+
+    Only plain data: mappings with plain keys (``<<`` merges included), lists, strings,
+    numbers, booleans and null (a date stays the text it was written as). Aliases may repeat
+    at most :data:`MAX_ALIAS_VALUES` values in all, and never contain themselves."""
+    budget = budget if budget is not None else _Budget()
+    line = node.start_mark.line + 1
+    lines.setdefault(path, line)
+    where = f"{{file}}:{line}: {_fmt(path)}"
+    if id(node) in budget.branch:
+        raise SuiteError(f"{where}: a YAML alias that contains itself")
+    if id(node) in budget.seen:
+        budget.expanded += 1
+        if budget.expanded > MAX_ALIAS_VALUES:
+            raise SuiteError(f"{where}: YAML aliases expand to more than {MAX_ALIAS_VALUES} "
+                             "values; refused (write the repeated part out, or alias less)")
+    budget.seen.add(id(node))
+    if len(path) > MAX_DEPTH:
+        raise SuiteError(f"{where}: nested more than {MAX_DEPTH} levels deep")
+    if isinstance(node, (yaml.MappingNode, yaml.SequenceNode)):
+        if node.tag not in (_MAP_TAG, _SEQ_TAG):
+            raise SuiteError(f"{where}: unsupported YAML tag {node.tag!r}")
+        budget.branch.add(id(node))
+        try:
+            if isinstance(node, yaml.SequenceNode):
+                return [_construct(v, path + (i,), lines, loader, budget)
+                        for i, v in enumerate(node.value)]
+            return _construct_mapping(node, path, lines, loader, budget)
+        finally:
+            budget.branch.discard(id(node))
+    try:
+        value = loader.construct_object(node, deep=True)
+    except yaml.YAMLError as exc:
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise SuiteError(f"{where}: {problem}") from None
+    if isinstance(value, (datetime.date, datetime.datetime)):
+        return node.value  # `seed: 2024-01-01` means the text, not a timestamp
+    if not isinstance(value, _PLAIN_TYPES):
+        raise SuiteError(f"{where}: unsupported YAML value of type {type(value).__name__} "
+                         f"({node.tag})")
+    return value
+
+
+def _construct_mapping(node: yaml.MappingNode, path: Path_, lines: dict[Path_, int],
+                       loader: yaml.SafeLoader, budget: _Budget) -> dict[str, Any]:
+    merged: dict[str, Any] = {}
+    out: dict[str, Any] = {}
+    for key_node, value_node in node.value:
+        line = key_node.start_mark.line + 1
+        if key_node.tag == _MERGE_TAG:  # `<<: *defaults` (explicit keys win)
+            sources = value_node.value if isinstance(value_node, yaml.SequenceNode) \
+                else [value_node]
+            for source in sources:
+                value = _construct(source, path, lines, loader, budget)
+                if not isinstance(value, dict):
+                    raise SuiteError(f"{{file}}:{line}: {_fmt(path)}: `<<` merges a mapping, "
+                                     f"not {type(value).__name__}")
+                for k, v in value.items():
+                    merged.setdefault(k, v)
+            continue
+        if not isinstance(key_node, yaml.ScalarNode):
+            raise SuiteError(f"{{file}}:{line}: {_fmt(path)}: a key must be a plain name, not "
+                             "a list or a mapping")
+        key = str(_construct(key_node, path + ("<key>",), {}, loader, budget))
+        lines[path + (key,)] = line
+        if key in out:
+            raise SuiteError(f"{{file}}:{line}: {_fmt(path + (key,))}: duplicate key")
+        out[key] = _construct(value_node, path + (key,), lines, loader, budget)
+    return {**{k: v for k, v in merged.items() if k not in out}, **out}
 
 
 def _fmt(path: Path_) -> str:
@@ -221,27 +331,49 @@ def _substitute_env(obj: Any, path: Path_, lines: dict[Path_, int], unresolved: 
     return _ENV.sub(repl, obj)
 
 
+def _read_text(path: Path) -> str:
+    """The suite's text: UTF-8, at most :data:`MAX_SUITE_BYTES`; one-line errors."""
+    try:
+        with open(path, "rb") as f:
+            data = f.read(MAX_SUITE_BYTES + 1)
+    except OSError as exc:
+        raise SuiteError(f"{path}: cannot read suite: "
+                         f"{(exc.strerror or str(exc)).lower()}") from None
+    if len(data) > MAX_SUITE_BYTES:
+        raise SuiteError(f"{path}: larger than {MAX_SUITE_BYTES >> 20} MiB: not a suite file")
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        raise SuiteError(f"{path}:{line}: not UTF-8 text (byte 0x{data[exc.start]:02x}); "
+                         "save the suite as UTF-8") from None
+
+
 def load_suite(path: str | Path, *, strict_env: bool = True, check_plugins: bool = True) -> Suite:
     """Parse and validate a suite file. Every error is a one-line :class:`SuiteError`."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise SuiteError(f"{path}: cannot read suite: {exc.strerror or exc}") from None
+    text = _read_text(path)
     lines: dict[Path_, int] = {}
     try:
         node = yaml.compose(text, Loader=yaml.SafeLoader)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
-        line = f":{mark.line + 1}" if mark else ""
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        position = getattr(exc, "position", None)  # a ReaderError (a control character)
+        line = f":{mark.line + 1}" if mark else (
+            f":{text.count(chr(10), 0, position) + 1}" if isinstance(position, int) else "")
+        problem = getattr(exc, "problem", None) or getattr(exc, "reason", None) or \
+            str(exc).splitlines()[0]
         raise SuiteError(f"{path}{line}: invalid YAML: {problem}") from None
+    except RecursionError:
+        raise SuiteError(f"{path}: invalid YAML: nested too deeply") from None
     if node is None:
         raise SuiteError(f"{path}:1: the suite is empty")
     try:
         raw = _construct(node, (), lines, yaml.SafeLoader(""))
     except SuiteError as exc:
         raise SuiteError(str(exc).replace("{file}", str(path))) from None
+    except RecursionError:
+        raise SuiteError(f"{path}: invalid YAML: nested too deeply") from None
     if not isinstance(raw, dict):
         raise SuiteError(f"{path}:1: a suite is a mapping (name, dataset, experiments, ...)")
     unresolved: list[tuple[str, int]] = []
@@ -249,7 +381,24 @@ def load_suite(path: str | Path, *, strict_env: bool = True, check_plugins: bool
     try:
         config = SuiteConfig.model_validate(data)
     except ValidationError as exc:
-        raise _validation_error(exc, path, lines) from None
+        schema = _validation_error(exc, path, lines)
+        # Unknown keys alone still let the rest be checked, so that every typo of the file
+        # is reported in one go, each at its own line.
+        rest = _without_unknown_keys(data, exc) if check_plugins else None
+        if rest is not None:
+            try:
+                load_checked(SuiteConfig.model_validate(rest), path, lines, raw, unresolved,
+                             check_plugins)
+            except SuiteError as more:
+                raise SuiteError(f"{schema}\n{more}") from None
+            except (ValidationError, GestureBenchError):
+                pass
+        raise schema from None
+    return load_checked(config, path, lines, raw, unresolved, check_plugins)
+
+
+def load_checked(config: SuiteConfig, path: Path, lines: dict[Path_, int], raw: dict[str, Any],
+                 unresolved: list[tuple[str, int]], check_plugins: bool) -> Suite:
     suite = Suite(config, path, lines, raw, unresolved)
     _fill_defaults(suite)
     _check_grid(suite)
@@ -258,7 +407,22 @@ def load_suite(path: str | Path, *, strict_env: bool = True, check_plugins: bool
     return suite
 
 
-_MODELS: dict[str, type[BaseModel]] = {}
+def _without_unknown_keys(data: Any, exc: ValidationError) -> Any:
+    """``data`` without the keys the schema rejected as unknown; ``None`` if other errors."""
+    import copy
+
+    if any(e["type"] != "extra_forbidden" for e in exc.errors()):
+        return None
+    out = copy.deepcopy(data)
+    for err in exc.errors():
+        node = out
+        loc = [p for p in err["loc"] if not (isinstance(p, str) and (
+            p in ("str", "list[str]", "EncoderConfig") or p.startswith(("function-",
+                                                                       "literal["))))]
+        for part in loc[:-1]:
+            node = node[part]
+        node.pop(loc[-1], None)
+    return out
 
 
 def _model_at(loc: Path_) -> type[BaseModel] | None:
@@ -411,6 +575,14 @@ def check_plugin_names(suite: Suite) -> None:
             at: Path_ = at_exp + ("encoders", j)
             if isinstance(enc, str):
                 check("encoders", enc, {}, at, at)
+            elif enc.combine is not None:
+                for k, (raw, part) in enumerate(zip(enc.combine, combine_parts(enc),
+                                                    strict=True)):
+                    check("encoders", part.name, part.options, at + ("combine", k),
+                          at + ("combine", k) + (() if isinstance(raw, str) else ("name",)))
+                problems.extend(str(suite.error(at + (key,), f"unknown key {key!r} of a "
+                                                "combined encoder; known: combine, how, label"))
+                                for key in enc.options)
             else:
                 check("encoders", enc.name, enc.options, at, at + ("name",))
         if exp.head:
@@ -474,32 +646,13 @@ def open_catalogue(name: str, options: dict[str, Any]) -> Any:
 # --------------------------------------------------------------------------------------------
 
 
-def parse_gestures(value: Any) -> tuple[str, ...] | str | None:
-    """``none``/null → None (no tuning); ``all`` → "all"; ``G1-G5`` or a list → ids."""
-    if value is None or (isinstance(value, str) and value.lower() == "none"):
-        return None
-    if isinstance(value, str) and value.lower() == "all":
-        return "all"
-    items = value if isinstance(value, list) else [value]
-    out: list[str] = []
-    for item in items:
-        if not isinstance(item, str):
-            raise ValueError(f"a gesture is written like 'G3', not {item!r}")
-        m = _RANGE.match(item.strip())
-        if m:
-            lo, hi = int(m.group(1)), int(m.group(2))
-            if lo > hi:
-                raise ValueError(f"empty gesture range {item!r}")
-            out.extend(f"G{k}" for k in range(lo, hi + 1))
-        elif re.fullmatch(r"G\d+", item.strip()):
-            out.append(item.strip())
-        else:
-            raise ValueError(f"a gesture is written like 'G3' or 'G1-G5', not {item!r}")
-    return tuple(dict.fromkeys(out))
-
-
 def encoder_entries(exp: ExperimentConfig) -> list[EncoderConfig]:
     return [EncoderConfig(name=e) if isinstance(e, str) else e for e in exp.encoders]
+
+
+def combine_parts(entry: EncoderConfig) -> list[EncoderConfig]:
+    """The encoders a combined entry joins, as entries of their own."""
+    return [EncoderConfig(name=p) if isinstance(p, str) else p for p in entry.combine or ()]
 
 
 def grid_points(exp: ExperimentConfig) -> list[dict[str, Any]]:

@@ -12,6 +12,9 @@ Fixtures (available in any pytest session once gesturebench is installed):
 - ``tiny_jigsaws_root`` — a tiny synthetic dataset in the JIGSAWS layout, made once a session;
 - ``tiny_suite`` — a function writing a tiny suite YAML around the encoders you name.
 
+:func:`write_fixture` writes the real-layout fixture tree that a dataset plugin ships (a
+dataset registered with the capability ``fixture``), without the kit importing the plugin.
+
 pytest imports this module for every session, so it imports nothing heavy at module level.
 """
 
@@ -35,7 +38,7 @@ if TYPE_CHECKING:  # pragma: no cover - typing only
 
 __all__ = ["HEAVY_MODULES", "TINY_DATASET", "TUNING_KINDS", "check_dataset_contract",
            "check_encoder_contract", "check_head_contract", "check_plugin_is_lazy",
-           "make_tiny_jigsaws", "random_frames", "write_tiny_suite"]
+           "make_tiny_jigsaws", "random_frames", "write_fixture", "write_tiny_suite"]
 
 #: Modules a plugin must not import when its hooks run (only when an object is created).
 HEAVY_MODULES: tuple[str, ...] = ("torch", "open_clip", "pytorchvideo", "timm", "torchvision")
@@ -265,7 +268,7 @@ for kind in sys.argv[3].split(","):
     if hook is None:
         continue
     names = registered.setdefault(kind, [])
-    def register(name, factory, summary="", _names=names):
+    def register(name, factory, summary="", _names=names, **declared):
         if isinstance(factory, str) and ":" not in factory:
             raise SystemExit("factory %r of %r is not a 'module:attr' string" % (factory, name))
         if not isinstance(factory, str) and not callable(factory):
@@ -503,6 +506,25 @@ def make_tiny_jigsaws(out: Path, *, seed: int = 0) -> Path:
 
     generate_dataset(Path(out), {"seed": seed, **TINY_DATASET})
     return Path(out)
+
+
+#: The registration capability of a dataset whose class ships a real-layout fixture writer.
+FIXTURE_CAPABILITY = "fixture"
+
+
+def write_fixture(dataset: str, out: Path, **options: Any) -> Path:
+    """Write the small real-layout fixture tree of the installed dataset plugin ``dataset``
+    (one registered with the capability ``fixture``: its class's ``write_fixture(out,
+    **options)``, resolved through the registry, so the kit never imports a plugin) to ``out``
+    and return it. Fixtures reproduce the quirks of a release, for loader tests."""
+    from gesturebench.errors import GestureBenchError
+    from gesturebench.plugins import registry, unknown_message
+
+    reg = registry("datasets")
+    able = [e.name for e in reg if FIXTURE_CAPABILITY in e.capabilities]
+    if dataset not in able:
+        raise GestureBenchError(unknown_message("dataset with a fixture", dataset, able))
+    return Path(reg.get(dataset).resolve().write_fixture(Path(out), **options))
 
 
 def write_tiny_suite(path: Path, encoders: Sequence[str | dict[str, Any]], *,

@@ -537,11 +537,14 @@ if torch.distributed.get_rank() == 0:
 def test_torchrun_ddp_matches_one_process(tmp_path):
     """Two CPU ranks (gloo) under torchrun train the same model as one process: the loss is
     computed on the all-gathered global batch and each sample's randomness is its own."""
+    import io
     import json
     import os
     import subprocess
     import sys
     from pathlib import Path
+
+    from gesturebench.cache import read_checkpoint
 
     opts = dict(epochs=2, lr=1e-4, fusion_dropout=0.0, amp="off")
     script = tmp_path / "ddp.py"
@@ -554,7 +557,9 @@ def test_torchrun_ddp_matches_one_process(tmp_path):
     assert done.returncode == 0, done.stderr[-3000:]
     report = json.loads(done.stdout.strip().splitlines()[-1])
     assert report["world"] == 2
-    assert sorted(p.name for p in (tmp_path / "ddp").iterdir()) == ["checkpoint.pt"]
+    # only rank 0 writes: the checkpoint and the one before it (kept in case it is damaged)
+    assert sorted(p.name for p in (tmp_path / "ddp").iterdir()) == ["checkpoint.pt",
+                                                                    "checkpoint.pt.prev"]
 
     data, _ = make_data()
     single = tiny_encoder(**opts)
@@ -567,8 +572,8 @@ def test_torchrun_ddp_matches_one_process(tmp_path):
         torch.testing.assert_close(ddp[key], value, rtol=1e-3, atol=2 * 2 * 1e-4)
     # Adam's moments scale with the gradient: they prove the gradients (not only the
     # updates) of the global batch agree.
-    moments = [torch.load(tmp_path / d / "checkpoint.pt", weights_only=True)["optimizer"]["state"]
-               for d in ("ddp", "one")]
+    moments = [torch.load(io.BytesIO(read_checkpoint(tmp_path / d / "checkpoint.pt")),
+                          weights_only=True)["optimizer"]["state"] for d in ("ddp", "one")]
     for index, state in moments[1].items():
         for name in ("exp_avg", "exp_avg_sq"):
             ref = state[name]

@@ -100,9 +100,12 @@ def test_held_out_videos_are_refused(ds):
         make_tuning_data(ds, plan, size=8)
 
 
-def test_unknown_and_absent_gestures(ds):
-    with pytest.raises(GestureBenchError, match="unknown gesture\\(s\\) G99"):
-        make_tuning_data(ds, TuningPlan("Suturing", ("Suturing_B001",), ("G1", "G99")), size=8)
+def test_absent_gestures(ds):
+    """A subset gesture that no pooled task has selects nothing: it is recorded, and a subset
+    that selects nothing at all is an error."""
+    data = make_tuning_data(ds, TuningPlan("Suturing", ("Suturing_B001",), ("G1", "G99")),
+                            size=8)
+    assert data.meta["absent_gestures"] == ["G99"]
     with pytest.raises(GestureBenchError, match="none of the tuning gestures"):
         make_tuning_data(ds, TuningPlan("Suturing", ("Suturing_B001",), ("G12",)), size=8)
     data = make_tuning_data(ds, TuningPlan("Suturing", ("Suturing_B001",), ("G1", "G9")),

@@ -14,6 +14,7 @@ from gesturebench.metrics import (
     f1_counts,
     levenshtein,
     per_class_f1,
+    per_class_frame_f1,
     score,
     segments,
 )
@@ -359,3 +360,52 @@ def test_random_frame_noise_matches_slow_reference():
 @given(st.lists(st.integers(0, 3), max_size=30), st.lists(st.integers(0, 3), max_size=30))
 def test_levenshtein_matches_dp(a, b):
     assert levenshtein(a, b) == ref_levenshtein(a, b)
+
+
+# ---- frame-wise per-class F1 (the paper's per-gesture numbers) ----------------------------
+
+
+def test_frame_f1_hand_case():
+    """Two videos, pooled over frames. Class A: TP 2 + 1, FP 1 + 1, FN 1 + 2 -> 6 / 11.
+    Class B: TP 1, FP 2, FN 1 -> 2 / 5. Class 3 appears nowhere -> None (no vacuous score)."""
+    p1, t1 = arr(A, A, A, B, B), arr(A, A, B, B, A)
+    p2, t2 = arr(B, A, BG, A), arr(A, A, A, BG)
+    got = per_class_frame_f1([p1, p2], [t1, t2], classes=[A, B, 3])
+    assert got[A] == pytest.approx(100 * 6 / 11)
+    assert got[B] == pytest.approx(100 * 2 / 5)
+    assert got[3] is None
+    assert per_class_frame_f1([arr(A)], [arr(B)], classes=[A])[A] == 0.0
+
+
+def _independent_frame_f1(preds, targets, c):
+    """Precision and recall from a confusion matrix, F1 as their harmonic mean."""
+    n = 1 + max(int(max(x.max() for x in preds)), int(max(x.max() for x in targets)), c)
+    confusion = np.zeros((n, n), dtype=np.int64)
+    for p, t in zip(preds, targets, strict=True):
+        np.add.at(confusion, (t, p), 1)
+    tp = confusion[c, c]
+    predicted, actual = confusion[:, c].sum(), confusion[c, :].sum()
+    if predicted + actual == 0:
+        return None
+    if tp == 0:
+        return 0.0
+    precision, recall = tp / predicted, tp / actual
+    return 100 * 2 * precision * recall / (precision + recall)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(1, 4), st.integers(2, 6))
+def test_frame_f1_matches_an_independent_computation(seed, n_videos, n_classes):
+    rng = np.random.default_rng(seed)
+    lengths = rng.integers(1, 40, n_videos)
+    targets = [rng.integers(0, n_classes, n) for n in lengths]
+    preds = [np.where(rng.random(n) < 0.6, t, rng.integers(0, n_classes, n))
+             for n, t in zip(lengths, targets, strict=True)]
+    got = per_class_frame_f1(preds, targets, classes=range(n_classes + 1))
+    for c in range(n_classes + 1):
+        expected = _independent_frame_f1(preds, targets, c)
+        if expected is None:
+            assert got[c] is None
+        else:
+            assert got[c] == pytest.approx(expected)
+            assert 0.0 <= got[c] <= 100.0

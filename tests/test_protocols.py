@@ -30,11 +30,16 @@ def test_within_task_tunes_on_training_users_of_the_task(ds):
 
 def test_paper_tuning_users_reproduces_the_leak_on_request(ds):
     plans = create_protocol("within-task").plan(ds, tasks=["Suturing"], folds=["B"], tunes=True,
-                                                options={"tuning_users": "paper"})
+                                                options={"tuning_users": "paper",
+                                                         "tuning_tasks": "all"})
     (p,) = plans
     # the paper's code kept the test user's other-task videos
     assert "B" in users_of(ds, p.tuning.video_ids)
     assert not set(p.tuning.video_ids) & set(p.fold.test)
+    # on the target task alone, the leak has nothing to leak
+    (q,) = create_protocol("within-task").plan(ds, tasks=["Suturing"], folds=["B"], tunes=True,
+                                               options={"tuning_users": "paper"})
+    assert "B" not in users_of(ds, q.tuning.video_ids)
 
 
 def test_untunable_encoder_gets_no_tuning(ds):

@@ -24,14 +24,15 @@ from gesturebench.errors import GestureBenchError
 from gesturebench.report import build_tables, compare, load_results, render
 from gesturebench.report import csv as report_csv
 from gesturebench.report.latex import escape as latex_escape
-from gesturebench.report.layouts import condition_row_label, gestures_text
 from gesturebench.report.load import parse_result
 from gesturebench.report.table import Cell, Column, Row, Table
+from gesturebench_protocols.tables import PAPER_TABLES, condition_row_label, gestures_text
 
 FIXTURES = Path(__file__).parent / "fixtures" / "results"
 RUN_A, RUN_B = FIXTURES / "run_a", FIXTURES / "run_b"
 GOLDEN = Path(__file__).parent / "golden"
 UPDATE = os.environ.get("GESTUREBENCH_UPDATE_GOLDEN") == "1"
+G1_5 = [f"G{i}" for i in range(1, 6)]
 
 
 def check_golden(name: str, text: str) -> None:
@@ -115,8 +116,15 @@ def test_paper_tables_are_recognised_and_numbered(tables_a):
 
 def test_table1_rows_and_columns(tables_a):
     t = by_id(tables_a, "table1")
-    assert [r.label for r in t.rows] == ["3DResNet", "I3D", "CLIP-ViT", "BP-ViT"]
-    assert [r.group for r in t.rows] == [0, 0, 1, 2]  # a rule between encoder families
+    assert [r.label for r in t.rows] == ["3DResNet", "I3D", "CLIP-ViT", "BP-ViT",
+                                         "MA-TCN[C] (quoted)"]
+    assert [r.group for r in t.rows[:4]] == [0, 0, 1, 2]  # a rule between encoder families
+    quoted = t.rows[-1]  # the paper's literature row: its numbers, never "best", own block
+    assert quoted.role == "quoted" and quoted.block != t.rows[0].block
+    assert quoted.cells["Suturing/acc"].values == (83.4,) and "Knot_Tying/acc" not in \
+        quoted.cells
+    assert "quoted from the paper" in t.caption()
+    assert not any(i == len(t.rows) - 1 for i, _ in t.best())
     assert [(c.task, c.metric) for c in t.columns[:5]] == [
         ("Knot_Tying", m) for m in ("acc", "edit", "f1@10", "f1@25", "f1@50")]
     assert t.columns[5].task == "Suturing"
@@ -210,21 +218,62 @@ def test_zero_shot_rows_and_cross_task_below_double_rule(tables_a):
     assert "\\midrule\\midrule\nCross-task" in render([t], "latex")
 
 
-def test_per_gesture_tables(tables_a):
+def test_per_gesture_tables(tables_a, results_a):
     t = by_id(tables_a, "table5")
+    # the paper's columns exactly: KT G11-G15, SU G6, G8, G11 (not G9, G10, though unseen)
     assert [(c.task, c.gesture) for c in t.columns] == [
         ("Knot_Tying", g) for g in ("G11", "G12", "G13", "G14", "G15")] + [
-        ("Suturing", g) for g in ("G6", "G8", "G11")]  # G9: unseen but never scored
-    assert shown(t, "10 gestures", "Suturing", "f1@10", "G6").status == "seen"
-    assert shown(t, "5 gestures", "Suturing", "f1@10", "G6").status == "value"
-    assert shown(t, "All gestures", "Suturing", "f1@10", "G6").status == "value"  # reference
+        ("Suturing", g) for g in ("G6", "G8", "G11")]
+    assert {c.metric for c in t.columns} == {"frame"}  # the paper's numbers are frame-wise
+    assert "frame-wise F1" in t.caption()
+    assert shown(t, "10 gestures", "Suturing", "frame", "G6").status == "seen"
+    assert shown(t, "5 gestures", "Suturing", "frame", "G6").status == "value"
+    assert shown(t, "All gestures", "Suturing", "frame", "G6").status == "value"  # reference
     assert "Cross-task" not in [r.label for r in t.rows]
+    five = [r.per_gesture_frame["G6"] for r in results_a if r.table == "3" and r.task ==
+            "Suturing" and r.axes.get("gestures") == [f"G{i}" for i in range(1, 6)]
+            and r.axes.get("label_text") == "description"]
+    assert row(t, "5 gestures").cells["Suturing/frame/G6"].mean == pytest.approx(np.mean(five))
     rarp = by_id(tables_a, "table7")
+    assert [c.gesture for c in rarp.columns] == ["G3", "G4", "G7"]
     assert [r.label for r in rarp.rows] == ["3 gestures", "6 gestures", "3 gestures (ind)"]
     assert [r.block for r in rarp.rows] == [0, 0, 1]  # "(ind)" rows below a double rule
     latex = render([rarp], "latex")
-    assert "6 gestures & - & - & - &" in latex  # seen: "-", as in the paper
+    assert "6 gestures & - & - & $" in latex  # seen: "-", as in the paper
     assert r"-: the gesture was seen" in latex
+
+
+def test_per_gesture_score_and_full_layout_options(results_a):
+    segmental = by_id(build_tables(results_a, per_gesture="f1@10"), "table5")
+    assert {c.metric for c in segmental.columns} == {"f1@10"}
+    assert "segmental F1@10" in segmental.caption()
+    full = build_tables(results_a, full=True)
+    t5 = by_id(full, "table5")
+    # every gesture some subset-tuned row did not see, but G9 is in no test video: no column
+    assert [c.gesture for c in t5.columns if c.task == "Suturing"] == ["G6", "G8", "G11"]
+    assert [c.gesture for c in by_id(full, "table7").columns] == ["G4", "G5", "G6", "G7"]
+    with pytest.raises(GestureBenchError, match="per-gesture"):
+        build_tables(results_a, per_gesture="dice")
+
+
+def test_table4_shows_only_the_papers_subset_rows(tmp_path):
+    """The paper's Table 4 has no "No gestures" and no "All gestures" rows (they are
+    commented out); the run's are left out, with a note, unless --full."""
+    conditions = [("none", None), ("keep3", {"gestures": ["G1", "G2"], "keep_labels": 3}),
+                  ("all", "all")]
+    for name, gestures in conditions:
+        axes = gestures if isinstance(gestures, dict) else {"gestures": gestures}
+        d = doc(table="4", protocol="zero-shot", task="RARP", fold="official",
+                dataset="rarp45", axes=axes, condition=f"zero-shot/x/{name}")
+        path = tmp_path / "results" / name / "result.json"
+        path.parent.mkdir(parents=True)
+        path.write_text(json.dumps(d))
+    results = load_results(tmp_path)
+    t = by_id(build_tables(results), "table4")
+    assert [r.label for r in t.rows] == ["3 gestures"]  # keep_labels 3 counts Other, G1, G2
+    assert "2 condition(s) that the paper's table does not have" in t.caption()
+    full = by_id(build_tables(results, full=True), "table4")
+    assert [r.label for r in full.rows] == ["No gestures", "3 gestures", "All gestures"]
 
 
 def test_row_labels_from_axes():
@@ -232,6 +281,10 @@ def test_row_labels_from_axes():
         return parse_result(doc(**changes), Path("r.json"))
 
     assert gestures_text(result(axes={"gestures": None})) == "No gestures"
+    assert gestures_text(result(axes={"gestures": ["G1", "G2"], "keep_labels": 3}),
+                         PAPER_TABLES["4"]) == "3 gestures"  # RARP-45: Other counts
+    assert gestures_text(result(axes={"gestures": G1_5, "keep_labels": 6}),
+                         PAPER_TABLES["3"]) == "5 gestures"  # JIGSAWS: K=6 is G1-G5
     assert gestures_text(result(axes={"gestures": "all"})) == "All gestures"
     assert gestures_text(result(axes={"gestures": [f"G{i}" for i in range(1, 11)]})) == \
         "10 gestures"
@@ -308,7 +361,7 @@ def test_csv_long_rows(tables_a):
                   x["row"] == label and x["task"] == task and x["metric"] == metric]
         assert np.mean(values) == pytest.approx(row(t, label).cells[f"{task}/{metric}"].mean)
     gesture_rows = [x for x in rows if x["table"] == "table5"]
-    assert gesture_rows and all(x["gesture"] and x["metric"] == "f1@10" for x in gesture_rows)
+    assert gesture_rows and all(x["gesture"] and x["metric"] == "frame" for x in gesture_rows)
     assert {x["synthetic"] for x in rows} == {"0", "1"}
 
 
@@ -434,3 +487,40 @@ def test_table2_single_task_layout_and_decimals(tmp_path):
     latex = render([t], "latex")
     assert "\\cmidrule" not in latex and " & Acc. & Edit & F1@10" in latex
     assert "I3D & $66.0$ & -- &" in latex  # one fold: no std; no edit: missing
+
+
+# ---- the table hook ----------------------------------------------------------------------
+
+def test_hook_gesturebench_register_tables(results_a):
+    """A third party's layout claims its results (they leave the generic tables) and builds
+    its own tables from them, next to the built-in paper layout."""
+    from typing import Any
+
+    from gesturebench import plugins
+    from gesturebench.hookspecs import hookimpl
+    from gesturebench.report.layouts import TableLayout, generic_table
+
+    class Ablation(TableLayout):
+        def claims(self, result):
+            return result.experiment == "head_ablation"
+
+        def build(self, results, options):
+            mine = [r for r in results if self.claims(r)]
+            return [generic_table(mine, options, table_id="ablation", title="Heads")]
+
+    class Plugin:
+        @staticmethod
+        @hookimpl
+        def gesturebench_register_tables(register: Any) -> None:
+            register("ablation", Ablation, summary="the head ablation, my way")
+
+    host = plugins.PluginHost()
+    host.register(Plugin(), name="mine")
+    plugins.reset(host)
+    try:
+        tables = build_tables(results_a)
+    finally:
+        plugins.reset()
+    ids = [t.id for t in tables]
+    assert "ablation" in ids and "exp-head_ablation" not in ids and "table1" in ids
+    assert by_id(tables, "ablation").title == "Heads"

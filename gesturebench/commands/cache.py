@@ -10,11 +10,15 @@ from rich.console import Console
 from rich.table import Table
 
 from gesturebench.cache import MANIFEST, RESERVED, Cache, verify_cache
+from gesturebench.errors import GestureBenchError
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("cache", help="list, verify or clean the artifact cache")
-    p.add_argument("action", choices=("ls", "verify", "gc"))
+    p = sub.add_parser("cache", help="list, verify, clean or explain the artifact cache")
+    p.add_argument("action", choices=("ls", "verify", "gc", "explain"))
+    p.add_argument("key", nargs="?", help="explain: a stage key (or its first characters)")
+    p.add_argument("--suite", type=Path, help="explain: plan this suite to find the key")
+    p.add_argument("--json", action="store_true", help="explain: print JSON")
     p.add_argument("--cache", type=Path, help="cache directory")
     p.set_defaults(func=run)
 
@@ -35,9 +39,38 @@ def _size(path: Path) -> int:
     return sum(f.stat().st_size for f in path.rglob("*") if f.is_file())
 
 
+def _explain(cache: Cache, args: argparse.Namespace, console: Console) -> int:
+    import json
+
+    from gesturebench.explain import explain, planned_records
+
+    if not args.key:
+        raise GestureBenchError("cache explain needs a KEY (from run --dry-run --json)")
+    planned = planned_records(args.suite) if args.suite else None
+    info = explain(cache, args.key, planned)
+    if args.json:
+        print(json.dumps(info, indent=2, sort_keys=True))
+        return 0
+    state = "cached" if info["cached"] else "not cached"
+    console.print(f"{info['kind']} {info['key']} ({state}): {info['label']}", markup=False,
+                  highlight=False)
+    console.print_json(json.dumps(info["inputs"], sort_keys=True))
+    closest = info.get("closest_cached")
+    if closest:
+        console.print(f"closest cached {info['kind']}: {closest['key'][:16]} "
+                      f"({closest['label']}); inputs that differ: "
+                      f"{', '.join(closest['differs_in']) or 'none'}", markup=False,
+                      highlight=False)
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     cache = Cache(args.cache)
     console = Console()
+    if args.action == "explain":
+        return _explain(cache, args, console)
+    if args.key is not None:
+        raise GestureBenchError(f"cache {args.action} takes no key")
     entries = _entries(cache)
     if args.action == "ls":
         table = Table(title=str(cache.root))

@@ -30,8 +30,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     "options go in --set KEY=VALUE (values in YAML), e.g. --set users=4 "
                     "--set tasks=[Suturing].")
     s.add_argument("out", type=Path, help="folder to create (must not exist or be empty)")
-    s.add_argument("--dataset", default=None,
-                   help="which generating dataset (default: the only one installed)")
+    s.add_argument("--dataset", "--layout", dest="dataset", default=None,
+                   help="which generating dataset, i.e. which layout (default: the only one "
+                        "installed, or the one declared 'default')")
     s.add_argument("--set", dest="options", action="append", default=[], metavar="KEY=VALUE",
                    help="generator option, value in YAML; repeatable")
     s.add_argument("--overwrite", action="store_true", help="replace a non-empty OUT")
@@ -55,7 +56,8 @@ def _usage(parser: argparse.ArgumentParser) -> int:
 
 def generating_dataset(name: str | None = None) -> Any:
     """The registry entry of the dataset that ``data synth`` generates with: ``name``, or the
-    only installed dataset with the capability ``generate``."""
+    only installed dataset with the capability ``generate`` (of several, the one that also
+    declares ``default``)."""
     from gesturebench.plugins import registry, unknown_message
 
     reg = registry("datasets")
@@ -64,6 +66,8 @@ def generating_dataset(name: str | None = None) -> Any:
         if name not in able:
             raise GestureBenchError(unknown_message("generating dataset", name, able))
         return reg.get(name)
+    if len(able) > 1:  # several layouts: the one its plugin declares the default
+        able = [n for n in able if "default" in reg.get(n).capabilities] or able
     if len(able) != 1:
         raise GestureBenchError("data synth: " + (
             f"choose one with --dataset ({', '.join(able)})" if able

@@ -6,6 +6,7 @@ import argparse
 import json
 
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from gesturebench.plugins import KINDS, host
@@ -27,7 +28,9 @@ def run(args: argparse.Namespace) -> int:
     for col in ("plugin", "version", "status"):
         table.add_column(col)
     for p in doc["plugins"]:
-        status = f"[red]broken: {p['error']}[/red]" if p["error"] else "[green]ok[/green]"
+        status = (f"[red]broken: {escape(p['error'])}[/red]" if p["error"] else
+                  f"[yellow]{escape(p['problem'])}[/yellow]" if p.get("problem") else
+                  "[green]ok[/green]")
         table.add_row(p["name"], p["version"] or "-", status)
     console.print(table)
     for kind in KINDS:

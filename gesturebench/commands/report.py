@@ -16,6 +16,7 @@ from rich.console import Console
 
 from gesturebench.cache import atomic_write_text
 from gesturebench.errors import GestureBenchError
+from gesturebench.plugins import unknown_message
 from gesturebench.report import (
     EXTENSIONS,
     FORMATS,
@@ -27,6 +28,13 @@ from gesturebench.report import (
     render,
     select_tables,
 )
+from gesturebench.report.layouts import (
+    PER_GESTURE,
+    ReferenceValue,
+    TableLayout,
+    registered_layouts,
+)
+from gesturebench.report.reference import with_reference
 
 _BY_EXTENSION = {ext: fmt for fmt, ext in EXTENSIONS.items()} | {".latex": "latex",
                                                                   ".markdown": "markdown"}
@@ -50,6 +58,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="metrics pooled over a fold's test videos or averaged per video")
     p.add_argument("--compare", type=Path, metavar="OTHER_RUN",
                    help="put OTHER_RUN beside RUN_DIR, with Δ = OTHER − RUN_DIR")
+    p.add_argument("--reference", metavar="NAME",
+                   help="put the published values of table layout NAME beside the run's "
+                        "(e.g. the paper's), with Δ = run − published; ‡ where |Δ| exceeds "
+                        "the run's std over folds")
+    p.add_argument("--per-gesture", choices=PER_GESTURE, default=None,
+                   help="per-gesture tables: frame-wise F1 (frame) or segmental F1@10 "
+                        "(default: the layout's; the paper's tables show frame)")
+    p.add_argument("--full", action="store_true",
+                   help="every unseen gesture and every condition, not only the published "
+                        "layout's columns and rows")
     p.add_argument("--table", action="append", metavar="ID",
                    help="only this table: a paper number (3), an id (table3) or an experiment "
                         "name; repeatable")
@@ -87,21 +105,42 @@ def _load(run_dir: Path, err: Console) -> list[Result]:
     return results
 
 
+def _reference_values(layouts: list[tuple[str, TableLayout]], name: str | None
+                      ) -> list[ReferenceValue] | None:
+    """The published values of the layout ``name`` (``None`` when none is asked for)."""
+    if name is None:
+        return None
+    having = {n: layout for n, layout in layouts if layout.reference_values()}
+    if name not in having:
+        raise GestureBenchError("--reference: " + unknown_message(
+            "table layout with published values", name, sorted(having)))
+    return list(having[name].reference_values())
+
+
 def run(args: argparse.Namespace) -> int:
     fmt = _format(args)
     if args.standalone and fmt != "latex":
         raise GestureBenchError("--standalone applies to --format latex only")
     if not 0 <= args.decimals <= 6:
         raise GestureBenchError(f"--decimals {args.decimals}: use 0 to 6")
+    if args.compare is not None and args.reference is not None:
+        raise GestureBenchError("--compare and --reference: choose one")
     err = Console(stderr=True, highlight=False, soft_wrap=True)
-    tables = select_tables(build_tables(_load(args.run_dir, err), args.pooling, args.decimals),
-                           args.table)
+    layouts = registered_layouts()
+    references = _reference_values(layouts, args.reference)
+
+    def tables_of(run_dir: Path) -> list[Table]:
+        return build_tables(_load(run_dir, err), args.pooling, args.decimals,
+                            per_gesture=args.per_gesture, full=args.full, layouts=layouts)
+
+    plain = tables_of(args.run_dir)
+    built = plain if references is None else with_reference(plain, references, args.reference)
+    tables = select_tables(built, args.table)
     other: list[Table] | None = None
     labels = ("A", "B")
     shown = tables
     if args.compare is not None:
-        other = select_tables(build_tables(_load(args.compare, err), args.pooling,
-                                           args.decimals), None)
+        other = select_tables(tables_of(args.compare), None)
         if args.table:
             ids = {t.id for t in tables}
             other = [t for t in other if t.id in ids]
@@ -125,6 +164,8 @@ def run(args: argparse.Namespace) -> int:
     if args.plots is not None:
         from gesturebench.report.plots import write_plots
 
-        written = write_plots(tables, args.plots, other=other, run_labels=labels)
+        picked = {t.id for t in tables}
+        written = write_plots([t for t in plain if t.id in picked], args.plots, other=other,
+                              run_labels=labels)
         err.print(f"wrote {len(written)} plot(s) to {args.plots}", markup=False)
     return 0

@@ -11,7 +11,7 @@ from rich.console import Console
 
 from gesturebench.cache import Cache
 from gesturebench.errors import GestureBenchError
-from gesturebench.runner import plan_suite, print_plan, run_plan
+from gesturebench.runner import default_run_dir, plan_suite, print_plan, run_plan
 
 
 def _kv(text: str) -> tuple[str, object]:
@@ -43,11 +43,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    cache = Cache(args.cache)
     suite, plan = plan_suite(args.suite, dry_run=args.dry_run, only=args.only,
-                             device=args.device)
+                             device=args.device, out=args.out, cache=cache)
     if args.only and not plan.cells:
         raise GestureBenchError(f"--only {args.only!r} matches no cell")
-    cache = Cache(args.cache)
     device = plan.device
     console = Console()
     if args.dry_run:
@@ -58,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
         else:
             print_plan(plan, cache, device, console)
         return 0
-    run_dir = args.out or Path("runs") / suite.config.name
+    run_dir = args.out or default_run_dir(suite)
     progress = not args.no_progress and not os.environ.get("GESTUREBENCH_NO_PROGRESS")
     return run_plan(plan, run_dir=run_dir, cache=cache, device=device,
                     executor=args.executor, executor_options=dict(args.executor_option),

@@ -1,10 +1,12 @@
-"""Clip sampling for tuning stages, with gesture subsets removed *logically*.
+"""Clip sampling for tuning stages: a gesture subset selects frames, the timeline is compacted.
 
-As in the paper's code: frames of gestures outside the tuning subset are dropped from the
-sequence before sampling, so windows run over the remaining frames as if they were contiguous
-(jumping across the gaps). Unlike the paper's code, nothing on disk is touched: a clip holds
-the ORIGINAL frame indices of what it samples. Unlabeled frames are always kept; they are the
-lead-in/tail that the prompt texts describe.
+As in the paper's code (``preprocess.py --filter_labels --keep_labels K``): the frames of
+gestures outside the tuning subset are deleted from each video's sequence before sampling, so
+windows run over the remaining frames as if they were contiguous (jumping across the gaps).
+Unlabeled frames are always kept; they are the lead-in/tail that the prompt texts describe.
+The subset applies to every video of the tuning pool, whatever its task, so a Suturing or
+Needle Passing video gives its G2-G5 frames to a Knot Tying fold's "G1-G5" encoder. Unlike the
+paper's code, nothing on disk is touched: a clip holds the ORIGINAL frame indices it samples.
 
 Windows: ``frames`` samples at stride ``ds`` from the kept sequence, one window starting every
 ``frames * ds`` kept frames (non-overlapping, the paper's ``overlap = 1``), for each stride;
@@ -18,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from gesturebench.data.transcripts import gesture_number
+from gesturebench.cache import content_key
 from gesturebench.data.video import read_frames
 from gesturebench.errors import GestureBenchError
 from gesturebench.interfaces import (
@@ -29,6 +31,7 @@ from gesturebench.interfaces import (
     TuningPlan,
     Vocabulary,
 )
+from gesturebench.report.table import natural_key
 
 #: strides (in frames) used when a dataset declares none: the paper's JIGSAWS setting
 DEFAULT_STRIDES: tuple[int, ...] = (4, 8, 16)
@@ -47,12 +50,10 @@ def sample_clips(labels_by_video: Mapping[str, np.ndarray], *, frames: int = 16,
         raise ValueError(f"frames must be >= 1, got {frames}")
     if not strides or any(int(ds) < 1 for ds in strides):
         raise ValueError(f"strides must be positive, got {list(strides)}")
-    keep_values = None if keep is None else np.array(sorted(set(keep)) + [UNLABELED])
     clips: list[Clip] = []
     for video_id in sorted(labels_by_video):
         labels = np.asarray(labels_by_video[video_id], dtype=np.int64)
-        kept = (np.arange(labels.size) if keep_values is None
-                else np.flatnonzero(np.isin(labels, keep_values)))
+        kept = compact_timeline(labels, keep)
         if kept.size == 0:
             continue
         for ds in strides:
@@ -66,15 +67,38 @@ def sample_clips(labels_by_video: Mapping[str, np.ndarray], *, frames: int = 16,
     return clips
 
 
+def compact_timeline(labels: np.ndarray, keep: Collection[int] | None) -> np.ndarray:
+    """The original indices of the frames a subset keeps, in order: frames labelled in
+    ``keep`` and every :data:`UNLABELED` frame (``keep=None``: all frames). Sampling over
+    these positions is sampling the compacted timeline that the paper's code wrote to disk."""
+    labels = np.asarray(labels, dtype=np.int64)
+    if keep is None:
+        return np.arange(labels.size)
+    return np.flatnonzero(np.isin(labels, np.array(sorted(set(keep)) + [UNLABELED])))
+
+
 def _union_vocabulary(dataset: Dataset, tasks: Sequence[str]) -> Vocabulary:
-    """The gestures of several tasks, by number (for tuning sets that mix tasks)."""
+    """The gestures of several tasks, in natural id order (for pools that mix tasks)."""
     by_id = {}
     for task in tasks:
         for g in dataset.vocabulary(task).gestures:
             by_id.setdefault(g.id, g)
     first = dataset.vocabulary(tasks[0])
-    ordered = sorted(by_id.values(), key=lambda g: gesture_number(g.id))
+    ordered = sorted(by_id.values(), key=lambda g: natural_key(g.id))
     return Vocabulary(tuple(ordered), first.lead_in, first.tail)
+
+
+def tuning_set_hash(data: TuningData) -> str:
+    """A content hash of what a tuning stage learns from: every clip (video, original frame
+    indices, label ids, stride) and the texts its labels are written with. Two tuning sets
+    with the same hash train the same encoder."""
+    texts = [[g.id, g.text(data.label_text)] for g in data.vocabulary.gestures]
+    return content_key({"clips": [[c.video_id, list(c.frames), [data.full_vocabulary.gestures[v].id
+                                                               if v >= 0 else None
+                                                               for v in c.labels], c.stride]
+                                  for c in data.clips],
+                        "texts": texts, "lead_in": data.vocabulary.lead_in,
+                        "tail": data.vocabulary.tail})
 
 
 def make_tuning_data(dataset: Dataset, plan: TuningPlan, *, frames: int = 16,
@@ -82,9 +106,10 @@ def make_tuning_data(dataset: Dataset, plan: TuningPlan, *, frames: int = 16,
     """The clips a tuning stage may see for ``plan``: its tuning videos only, its gestures only.
 
     Raises :class:`GestureBenchError` if a held-out (test) video is among the tuning videos, or
-    if the subset names a gesture the dataset does not know. Label values in the clips index
+    if no gesture of the subset occurs in the pooled tasks. Label values in the clips index
     ``full_vocabulary``: the task's vocabulary, or, when the tuning videos span several tasks
-    (the paper code's ``tuning_users: paper``), the union of those tasks' vocabularies.
+    (``tuning_tasks: all``), the union of those tasks' vocabularies. A subset's gestures are
+    selected from every pooled video (:func:`compact_timeline`).
     ``read_clip(clip, size=size)`` decodes a clip with :func:`read_frames`.
     """
     leaked = sorted(set(plan.video_ids) & set(plan.held_out))
@@ -102,18 +127,12 @@ def make_tuning_data(dataset: Dataset, plan: TuningPlan, *, frames: int = 16,
     if plan.gestures is None:
         vocabulary = full
     else:
-        known = set(full.ids)
-        if hasattr(dataset, "full_vocabulary"):
-            known |= set(dataset.full_vocabulary().ids)
-        unknown = [g for g in plan.gestures if g not in known]
-        if unknown:
-            raise GestureBenchError(f"{dataset.name}: unknown gesture(s) {', '.join(unknown)} "
-                                    f"in the tuning subset; known: {', '.join(sorted(known, key=gesture_number))}")
         absent = [g for g in plan.gestures if g not in full.ids]
         vocabulary = full.subset(plan.gestures)
         if not len(vocabulary):
             raise GestureBenchError(f"{dataset.name}: none of the tuning gestures "
-                                    f"{', '.join(plan.gestures)} occurs in {', '.join(tasks)}")
+                                    f"{', '.join(plan.gestures)} occurs in {', '.join(tasks)} "
+                                    f"(their gestures: {', '.join(full.ids)})")
 
     labels_by_video = {}
     for v in videos:
@@ -137,6 +156,7 @@ def make_tuning_data(dataset: Dataset, plan: TuningPlan, *, frames: int = 16,
                             {str(ds): sum(c.stride == ds for c in clips) for ds in strides}}
     if absent:
         meta["absent_gestures"] = absent
+    meta["paths"] = {v: str(p) for v, p in paths.items()}  # for encoders that read side files
     return TuningData(dataset=dataset.name, task=plan.task, vocabulary=vocabulary,
                       full_vocabulary=full, clips=clips, label_text=plan.label_text,
                       video_ids=tuple(v.id for v in videos), split_hash=plan.split_hash,

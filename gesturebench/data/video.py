@@ -71,23 +71,47 @@ def video_fingerprint(path: Path | str) -> str:
     does not happen to video files in practice. Files up to 3 MiB are hashed whole.
     """
     path = Path(path)
-    size = path.stat().st_size
-    h = hashlib.sha256(f"gesturebench-video-v1:{size}:".encode())
-    with open(path, "rb") as f:
-        if size <= 3 * _FINGERPRINT_CHUNK:
-            h.update(f.read())
-        else:
-            for offset in (0, (size - _FINGERPRINT_CHUNK) // 2, size - _FINGERPRINT_CHUNK):
-                f.seek(offset)
-                h.update(f.read(_FINGERPRINT_CHUNK))
+    try:
+        size = path.stat().st_size
+        h = hashlib.sha256(f"gesturebench-video-v1:{size}:".encode())
+        with open(path, "rb") as f:
+            if size <= 3 * _FINGERPRINT_CHUNK:
+                h.update(f.read())
+            else:
+                for offset in (0, (size - _FINGERPRINT_CHUNK) // 2, size - _FINGERPRINT_CHUNK):
+                    f.seek(offset)
+                    h.update(f.read(_FINGERPRINT_CHUNK))
+    except OSError as exc:
+        raise VideoDecodeError(path, _os_reason(exc)) from None
     return h.hexdigest()
+
+
+def _os_reason(exc: OSError) -> str:
+    """``permission denied``, ``is a directory``, ...: what the system said, not a guess."""
+    text = exc.strerror or type(exc).__name__
+    return text[0].lower() + text[1:]
+
+
+def _check_readable(path: Path) -> None:
+    """OpenCV says only "cannot open" for every reason; ask the system first, so that a
+    permission problem says "permission denied" and not "corrupt video"."""
+    if path.is_dir():
+        raise VideoDecodeError(path, "is a directory, not a video file")
+    if not path.exists():
+        raise VideoDecodeError(path, "video file not found")
+    try:
+        with open(path, "rb") as f:
+            head = f.read(1)
+    except OSError as exc:
+        raise VideoDecodeError(path, _os_reason(exc)) from None
+    if not head:
+        raise VideoDecodeError(path, "empty file (0 bytes)")
 
 
 @contextlib.contextmanager
 def _open(path: Path | str) -> Iterator[cv2.VideoCapture]:
     path = Path(path)
-    if not path.is_file():
-        raise VideoDecodeError(path, "video file not found")
+    _check_readable(path)
     cap = cv2.VideoCapture(str(path), cv2.CAP_FFMPEG)
     try:
         if not cap.isOpened():

@@ -39,8 +39,11 @@ def compare_table(a: Table | None, b: Table | None, label_a: str, label_b: str) 
     by_key = {c.key: c for c in (*(a.columns if a else ()), *(b.columns if b else ()))}
     columns: list[Column] = [by_key[k] for k in merge_order(
         [c.key for c in (a.columns if a else ())], [c.key for c in (b.columns if b else ())])]
-    rows_a = {r.key: r for r in (a.rows if a else ())}
-    rows_b = {r.key: r for r in (b.rows if b else ())}
+    rows_a = {r.key: r for r in (a.rows if a else ()) if r.role != "quoted"}
+    rows_b = {r.key: r for r in (b.rows if b else ()) if r.role != "quoted"}
+    # quoted rows (a publication's numbers, the same in both runs) are shown once, at the end
+    quoted = {r.key: r for r in (*(a.rows if a else ()), *(b.rows if b else ()))
+              if r.role == "quoted"}
     keys = merge_order(list(rows_a), list(rows_b))
     rows: list[Row] = []
     for group, key in enumerate(keys):
@@ -59,6 +62,7 @@ def compare_table(a: Table | None, b: Table | None, label_a: str, label_b: str) 
                 deltas[col.key] = cell
         rows.append(Row(label=f"{first.label} Δ", key=key, cells=deltas, group=group,
                         block=first.block, meta={**first.meta, "run": "delta"}, role="delta"))
+    rows.extend(quoted.values())
     note = (f"Per condition: run A ({label_a}), run B ({label_b}), and Δ = B − A of the "
             "displayed means.")
     return replace(base, title=f"{base.title}: {label_a} vs {label_b}", columns=tuple(columns),

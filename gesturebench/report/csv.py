@@ -15,7 +15,7 @@ from gesturebench.report.table import Table
 COLUMNS: tuple[str, ...] = (
     "table", "run", "row", "block", "experiment", "condition", "protocol", "encoder",
     "encoder_label", "head", "dataset", "task", "metric", "gesture", "pooling", "fold", "n_seeds",
-    "value", "synthetic",
+    "value", "synthetic", "flag",
 )
 
 
@@ -33,10 +33,14 @@ def rows(table: Table) -> list[dict[str, object]]:
                 continue
             common = {**base, "task": col.task, "metric": col.metric,
                       "gesture": col.gesture or "", "pooling": table.pooling,
-                      "synthetic": int(cell.synthetic)}
+                      "synthetic": int(cell.synthetic), "flag": int(cell.flag)}
             if cell.delta is not None:
                 out.append({**common, "fold": "", "n_seeds": "",
                             "value": f"{cell.delta:.{table.decimals}f}"})
+                continue
+            if not cell.folds:  # a quoted or published value: no fold
+                out.extend({**common, "fold": "", "n_seeds": "", "value": repr(v)}
+                           for v in cell.values)
                 continue
             for fold, seeds, value in zip(cell.folds, cell.n_seeds, cell.values, strict=True):
                 out.append({**common, "fold": fold, "n_seeds": seeds, "value": repr(value)})

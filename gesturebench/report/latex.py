@@ -17,7 +17,8 @@ _SPECIALS = {
     "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}",
     "<": r"\textless{}", ">": r"\textgreater{}", "|": r"\textbar{}",
     # Unicode the table model uses in its text
-    "±": r"$\pm$", "†": r"$^\dagger$", "–": "--", "—": "---", "Δ": r"$\Delta$", "−": "$-$",
+    "±": r"$\pm$", "†": r"$^\dagger$", "‡": r"$^\ddagger$", "–": "--", "—": "---",
+    "Δ": r"$\Delta$", "−": "$-$",
     "·": r"$\cdot$", "×": r"$\times$",
     _MISSING: "--", _SEEN: "-",
 }
@@ -36,7 +37,8 @@ def _cell(shown: Shown) -> str:
         return "-"
     mark = r"^{\dagger}" if shown.synthetic else ""
     if shown.status == "delta":
-        return f"${shown.mean}{mark}$"
+        flag = r"^{\ddagger}" if shown.flag else ""
+        return f"${shown.mean}{mark}{flag}$"
     mean = rf"\mathbf{{{shown.mean}}}" if shown.bold else shown.mean
     std = rf"\pm{shown.std}" if shown.std else ""
     return f"${mean}{std}{mark}$"

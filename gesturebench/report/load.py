@@ -45,6 +45,8 @@ class Result:
     all_seen: bool
     synthetic: bool
     n_test_videos: int | None = None
+    #: frame-wise F1 per class (2TP / (2TP + FP + FN) over the fold's frames)
+    per_gesture_frame: Mapping[str, float | None] = field(default_factory=dict)
     status: str = "ok"  #: ``failed`` cells have no metrics; tables show them as missing
     error: str | None = None
     raw: Mapping[str, Any] = field(default_factory=dict, repr=False, compare=False)
@@ -71,6 +73,7 @@ def parse_result(data: Any, path: Path) -> Result:
         dataset=cell.dataset, task=cell.task, fold=cell.fold, seed=cell.seed, axes=cell.axes,
         condition=cell.condition, cell_key=model.cell_key, pooled=metrics.pooled,
         per_video=metrics.per_video, per_gesture=metrics.per_gesture,
+        per_gesture_frame=metrics.per_gesture_frame,
         seen=tuple(model.gestures.seen) if model.gestures.seen is not None else None,
         unseen=tuple(model.gestures.unseen), all_seen=model.gestures.all_seen,
         synthetic=model.synthetic, n_test_videos=model.n_test_videos, status=model.status,

@@ -22,7 +22,7 @@ def _cell(shown: Shown) -> str:
         return "–"
     mark = "†" if shown.synthetic else ""
     if shown.status == "delta":
-        return shown.mean + mark
+        return shown.mean + mark + ("‡" if shown.flag else "")
     mean = f"**{shown.mean}**" if shown.bold else shown.mean
     return f"{mean} ± {shown.std}{mark}" if shown.std else f"{mean}{mark}"
 

@@ -71,6 +71,7 @@ class Cell:
     synthetic: bool = False  #: any of its results came from synthetic data
     seen: bool = False  #: per-gesture tables: the row's encoder was tuned on this gesture
     delta: float | None = None  #: compare tables: run B − run A of the displayed means
+    flag: bool = False  #: reference tables: |Δ| exceeds the run's std over folds
 
     @property
     def n(self) -> int:
@@ -94,7 +95,14 @@ class Row:
     group: int = 0  #: a single rule is drawn where the group changes (e.g. encoder families)
     block: int = 0  #: a double rule where the block changes; "best" is chosen within a block
     meta: dict[str, str] = field(default_factory=dict)  #: experiment, condition, ... for CSV
-    role: str = ""  #: compare tables: ``a``, ``b`` or ``delta`` (``""`` otherwise)
+    #: compare tables: ``a``, ``b`` or ``delta``; ``quoted``: numbers quoted from a publication
+    #: (not computed here); ``reference``: published values beside a run's (``""`` otherwise)
+    role: str = ""
+
+    @property
+    def computed(self) -> bool:
+        """Whether the row holds this run's own numbers (only those can be "best")."""
+        return self.role not in ("delta", "quoted", "reference")
 
 
 @dataclass(frozen=True)
@@ -106,6 +114,7 @@ class Shown:
     std: str = ""  #: empty when there is a single fold
     bold: bool = False
     synthetic: bool = False
+    flag: bool = False  #: reference tables: |Δ| exceeds the run's std over folds
 
 
 @dataclass(frozen=True)
@@ -120,6 +129,7 @@ class Table:
     decimals: int = 2
     notes: tuple[str, ...] = ()  #: extra caption sentences
     bold_best: bool = True
+    per_gesture: str = "f1@10"  #: per-gesture tables: ``frame`` or ``f1@10``
 
     # ---- display -------------------------------------------------------------------------
 
@@ -157,7 +167,7 @@ class Table:
             by_block: dict[int, list[tuple[int, float]]] = {}
             for i, row in enumerate(self.rows):
                 cell = row.cells.get(col.key)
-                if cell is None or cell.seen or cell.mean is None or row.role == "delta":
+                if cell is None or cell.seen or cell.mean is None or not row.computed:
                     continue
                 by_block.setdefault(row.block, []).append((i, self.displayed(cell.mean)))
             for entries in by_block.values():
@@ -191,7 +201,7 @@ class Table:
                 text = "+" + text
             elif float(text) == 0:
                 text = self.fmt(0.0)
-            return Shown("delta", mean=text, synthetic=cell.synthetic)
+            return Shown("delta", mean=text, synthetic=cell.synthetic, flag=cell.flag)
         if cell.mean is None:
             return Shown("missing")
         std = cell.std
@@ -210,14 +220,24 @@ class Table:
         return any(c.seen for r in self.rows for c in r.cells.values())
 
     @property
+    def has_flag(self) -> bool:
+        return any(c.flag for r in self.rows for c in r.cells.values())
+
+    @property
+    def has_quoted(self) -> bool:
+        return any(r.role == "quoted" for r in self.rows)
+
+    @property
     def has_missing(self) -> bool:
         return any(shown.status == "missing" for line in self.shown() for shown in line)
 
     def fold_counts(self) -> list[int]:
-        return sorted({c.n for r in self.rows for c in r.cells.values() if c.values})
+        return sorted({c.n for r in self.rows if r.computed for c in r.cells.values()
+                       if c.values})
 
     def seed_counts(self) -> list[int]:
-        return sorted({s for r in self.rows for c in r.cells.values() for s in c.n_seeds})
+        return sorted({s for r in self.rows if r.computed for c in r.cells.values()
+                       for s in c.n_seeds})
 
     def caption(self, missing: str = "--", seen: str = "–") -> str:
         """Plain-text caption (± † are kept as Unicode; renderers translate them). ``missing``
@@ -233,6 +253,8 @@ class Table:
             parts.append(f"{seen}: the gesture was seen in prompt-tuning (not zero-shot).")
         if self.has_missing:
             parts.append(f"{missing}: no result.")
+        if self.has_flag:
+            parts.append("‡: |Δ| exceeds this run's std over folds.")
         if self.synthetic:
             parts.append("†: synthetic data (the figures check the pipeline; they are not the "
                          "paper's results).")
@@ -240,12 +262,14 @@ class Table:
 
     def _statistics_sentence(self) -> str:
         folds = self.fold_counts()
+        if not folds and any(r.cells for r in self.rows):
+            return "No value of this run."
         n = _span(folds) if folds else "0"
         seeds = self.seed_counts()
         seed_text = (f"; seeds averaged within each fold ({_span(seeds)} seeds)"
                      if seeds and max(seeds) > 1 else "")
         single = ("; a cell from one fold shows no std" if folds and min(folds) == 1 else "")
-        pooling = ("per-class F1@10 from counts pooled over the fold's test videos"
+        pooling = (_PER_GESTURE_TEXT.get(self.per_gesture, self.per_gesture)
                    if self.kind == "per_gesture" else _POOLING_TEXT.get(self.pooling,
                                                                          self.pooling))
         fold_word = "fold" if n == "1" else "folds"
@@ -253,6 +277,10 @@ class Table:
                 f"metrics {pooling}.")
 
 
+_PER_GESTURE_TEXT = {
+    "f1@10": "per-class segmental F1@10 from counts pooled over the fold's test videos",
+    "frame": "per-class frame-wise F1, 2TP/(2TP+FP+FN) over the fold's test frames",
+}
 _POOLING_TEXT = {
     "pooled": "pooled over each fold's test videos (pooling: pooled)",
     "per_video": "averaged over each fold's test videos (pooling: per_video)",

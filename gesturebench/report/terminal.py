@@ -21,7 +21,7 @@ def _cell(shown: Shown) -> Text:
     if shown.status == "delta":
         style = "green" if shown.mean.startswith("+") else "red" if shown.mean.startswith("-") \
             else ""
-        return Text(shown.mean + mark, style=style)
+        return Text(shown.mean + mark + ("‡" if shown.flag else ""), style=style)
     text = Text(shown.mean, style="bold" if shown.bold else "")
     if shown.std:
         text.append(f" ± {shown.std}")

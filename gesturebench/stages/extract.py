@@ -296,10 +296,13 @@ class _ProcessPool:
         self.workers, self.depth = workers, depth
         self.queue: queue.Queue[tuple[int, Any]] = queue.Queue(maxsize=workers * depth)
         self.stop = threading.Event()
-        env = dict(os.environ, OMP_NUM_THREADS="1")
+        # the child imports the same gesturebench as this process, whatever put it on sys.path
+        env = dict(os.environ, OMP_NUM_THREADS="1",
+                   PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
         code = "from gesturebench.stages.extract import decoder_main; decoder_main()"
+        self.owner = os.getpid()
         self.procs = [subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE,
-                                       stdout=subprocess.PIPE, env=env, bufsize=0)
+                                       stdout=subprocess.PIPE, env=env)
                       for _ in range(workers)]
         self.readers = [threading.Thread(target=self._read, args=(k,), daemon=True,
                                          name=f"gesturebench-decode-reader-{k}")
@@ -315,8 +318,8 @@ class _ProcessPool:
         while not self.stop.is_set():
             try:
                 message: Any = pickle.load(stream)
-            except Exception:  # EOF: the process exited (or was killed)
-                message = ("exit", -1, -1, None, None)
+            except Exception as exc:  # EOF: the process exited (or was killed)
+                message = ("exit", -1, -1, _one_line(exc), None)
             while not self.stop.is_set():
                 with contextlib.suppress(queue.Full):
                     self.queue.put((k, message), timeout=0.1)
@@ -341,11 +344,20 @@ class _ProcessPool:
                 if todo:
                     self._send(k, astuple(todo.pop()))
             while remaining:
-                k, message = self.queue.get()
+                try:
+                    k, message = self.queue.get(timeout=1.0)
+                except queue.Empty:
+                    if not any(t.is_alive() for t in self.readers):
+                        raise GestureBenchError("every decode worker is gone") from None
+                    continue
                 if message[0] == "exit":
-                    code = self.procs[k].wait()
-                    raise GestureBenchError(f"decode worker {k} (pid {self.procs[k].pid}) "
-                                            f"exited with code {code}")
+                    proc = self.procs[k]
+                    try:
+                        code: Any = proc.wait(timeout=1.0)
+                    except Exception:
+                        code = f"none yet; its stream broke: {message[3]}"
+                    raise GestureBenchError(f"decode worker {k} (pid {proc.pid}) exited "
+                                            f"(code {code})")
                 if message[1] != call:
                     continue  # left over from an abandoned call
                 if message[0] != "frames":
@@ -356,21 +368,27 @@ class _ProcessPool:
             clean = True
         finally:
             if not clean:
-                self.close()  # tasks may be left in flight: never reuse this pool
+                self.close(kill=True)  # tasks may be in flight: never reuse this pool
 
     def alive(self) -> bool:
-        return not self.broken and all(p.poll() is None for p in self.procs)
+        return (not self.broken and os.getpid() == self.owner
+                and all(p.poll() is None for p in self.procs))
 
-    def close(self) -> None:
+    def close(self, kill: bool = False) -> None:
+        """Stop the decoders: idle ones exit on EOF; busy ones (``kill``) are killed."""
         self.broken = True
         self.stop.set()
+        if os.getpid() != self.owner:
+            return  # a forked copy: the processes are the parent's
         for p in self.procs:
+            if kill:
+                p.kill()
             with contextlib.suppress(OSError, ValueError):
                 p.stdin.close()  # an idle decoder reads EOF and exits
         for p in self.procs:
             try:
                 p.wait(timeout=2.0)
-            except Exception:  # busy writing into a pipe nobody reads
+            except Exception:  # still busy, writing into a pipe nobody reads
                 p.kill()
                 p.wait()
             with contextlib.suppress(OSError, ValueError):

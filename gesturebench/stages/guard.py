@@ -70,11 +70,13 @@ class StageGuard:
         cache = Cache(self.cache_root)
         caught: list[warnings.WarningMessage] = []
         try:
-            with cache.lock(CACHE_KIND[stage.kind], stage.id, on_wait=lambda path: self._say(
-                    f"waiting: another process is computing {stage.label} ({path})")):
-                with warnings.catch_warnings(record=True) as caught:
-                    warnings.simplefilter("always", GestureBenchWarning)
-                    result = self.work(stage)
+            def waiting(path: Path) -> None:
+                self._say(f"waiting: another process is computing {stage.label} ({path})")
+
+            with cache.lock(CACHE_KIND[stage.kind], stage.id, on_wait=waiting), \
+                    warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always", GestureBenchWarning)
+                result = self.work(stage)
         except (KeyboardInterrupt, SystemExit):
             raise
         except BaseException as exc:

@@ -10,6 +10,7 @@ ids are derived from names only; such a plan can be counted but not executed.
 from __future__ import annotations
 
 import fnmatch
+import functools
 from collections import Counter
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -19,7 +20,7 @@ from gesturebench import __version__
 from gesturebench.cache import Cache, content_key
 from gesturebench.device import resolve_precision
 from gesturebench.errors import GestureBenchError
-from gesturebench.interfaces import Dataset, FoldPlan
+from gesturebench.interfaces import Dataset, FoldPlan, Protocol
 from gesturebench.plugins import registry
 from gesturebench.suite import (
     DatasetConfig,
@@ -30,7 +31,6 @@ from gesturebench.suite import (
     encoder_entries,
     grid_points,
     open_catalogue,
-    parse_gestures,
 )
 
 StageKind = Literal["tune", "extract", "fit", "score"]
@@ -101,26 +101,6 @@ class Plan:
 # --------------------------------------------------------------------------------------------
 
 
-def format_axis(value: Any) -> str:
-    """``('G1','G2','G3')`` → ``G1-G3``; ``None`` → ``none``."""
-    if value is None:
-        return "none"
-    if isinstance(value, (list, tuple)):
-        nums = [int(v[1:]) for v in value if isinstance(v, str) and v[1:].isdigit()]
-        if len(nums) == len(value) and nums and nums == list(range(nums[0], nums[-1] + 1)):
-            return f"G{nums[0]}-G{nums[-1]}" if len(nums) > 1 else f"G{nums[0]}"
-        return "+".join(str(v) for v in value)
-    return str(value)
-
-
-def normalise_axes(point: dict[str, Any]) -> dict[str, Any]:
-    out = dict(point)
-    if "gestures" in out:
-        g = parse_gestures(out["gestures"])
-        out["gestures"] = list(g) if isinstance(g, tuple) else g
-    return out
-
-
 @dataclass
 class EncoderInfo:
     """What the planner knows of one encoder entry: its key inputs, tuning phase and, when
@@ -131,6 +111,17 @@ class EncoderInfo:
     mode: str
     label: str | None
     error: str | None = None
+
+
+def build_error(entry: Any, exc: Exception) -> str:
+    """One line naming the plugin and the object that could not be built, and why."""
+    from gesturebench.plugins import PluginError
+
+    if isinstance(exc, PluginError):
+        return " ".join(str(exc).split())
+    what = f"plugin {entry.plugin!r}: {entry.kind[:-1]} {entry.name!r}"
+    cause = str(exc) if isinstance(exc, GestureBenchError) else f"{type(exc).__name__}: {exc}"
+    return f"{what}: {' '.join(cause.split())}"
 
 
 def resolve_encoder(entry: EncoderConfig, *, build: bool) -> EncoderInfo:
@@ -149,11 +140,8 @@ def resolve_encoder(entry: EncoderConfig, *, build: bool) -> EncoderInfo:
             encoder = reg_entry.create(**options)
             identity = encoder_identity(encoder, entry.name)
             del encoder
-    except GestureBenchError as exc:
-        error = str(exc) if "plugin " in str(exc) else f"{entry.name}: {exc}"
-    except Exception as exc:  # a plugin bug: its cells fail, the others run
-        error = (f"plugin {reg_entry.plugin!r}: encoder {entry.name!r} cannot be built: "
-                 f"{type(exc).__name__}: {exc}")
+    except Exception as exc:  # a plugin bug or a bad option: its cells fail, the others run
+        error = build_error(reg_entry, exc)
     if identity is None:
         try:
             identity = encoder_identity_by_name(entry.name, options)
@@ -245,7 +233,12 @@ def build_plan(suite: Suite, *, allow_catalogue: bool = False, device: str = "cp
     def head_for(head: HeadConfig) -> dict[str, Any]:
         key = content_key(head.model_dump())
         if key not in heads:
-            heads[key] = head_identity(head.name, head.options)
+            try:
+                heads[key] = head_identity(head.name, head.options)
+            except Exception as exc:  # its fits fail (one line naming the plugin), others run
+                heads[key] = {"name": head.name, "options": head.options, "by_name": True,
+                              "error": build_error(registry("heads").get(head.name), exc)}
+                plan.notes.append(heads[key]["error"])
         return heads[key]
 
     build_all = build_encoders
@@ -273,12 +266,16 @@ def build_plan(suite: Suite, *, allow_catalogue: bool = False, device: str = "cp
             labels_used[entry.label or entry.name] += 1
         head_ident = head_for(head)
         for point in grid_points(exp):
-            axes = normalise_axes(point)
             for ji, entry in enumerate(entries):
                 display = entry.label or entry.name
                 if labels_used[display] > 1:
                     display = f"{display}#{ji}"
-                info = encoder_for(entry, build)
+                if entry.combine is not None:  # its parts are keyed (and shared) one by one
+                    from gesturebench.stages.combine import combined_info
+
+                    info = combined_info(entry, functools.partial(encoder_for, build=build))
+                else:
+                    info = encoder_for(entry, build)
                 options = dict(point)
                 if "tuning_users" in entry.options:  # an encoder may ask for the paper's leak
                     options.setdefault("tuning_users", entry.options["tuning_users"])
@@ -293,7 +290,7 @@ def build_plan(suite: Suite, *, allow_catalogue: bool = False, device: str = "cp
                     for fp in fold_plans:
                         _add_cell(plan, _CellSpec(
                             exp.name, exp.table, exp.protocol, entry, display, info, head,
-                            head_ident, extract, dcfg, dataset, videos, fp, seed, axes,
+                            head_ident, extract, dcfg, dataset, videos, fp, seed, protocol,
                             resolve_precision(device, extract.precision)))
     return plan
 
@@ -327,13 +324,20 @@ class _CellSpec:
     videos: _Videos
     fold_plan: FoldPlan
     seed: int
-    axes: dict[str, Any]
+    protocol_obj: Protocol  #: writes the axis values (the protocol owns their grammar)
     precision: str
 
 
-def _add_cell(plan: Plan, c: _CellSpec) -> None:
+def _add_features(plan: Plan, c: _CellSpec) -> tuple[str | None, str, dict[str, str], str]:
+    """The tune (if any) and extract stages of a cell: ``(tune id, encoder key, feature key
+    per video, extract id)``. A combined entry gets its parts' stages (shared with the cells
+    that use each part alone) and one that joins them (:mod:`gesturebench.stages.combine`)."""
     from gesturebench.keys import features_key, stage_key, tuned_encoder_key
 
+    if c.entry.combine is not None:
+        from gesturebench.stages.combine import add_combined_features
+
+        return add_combined_features(plan, c, _add_features)
     fp, seed, ex = c.fold_plan, c.seed, c.extract
     dataset_id = c.dataset.config()
     dataset_cfg = c.dcfg.model_dump()
@@ -349,7 +353,7 @@ def _add_cell(plan: Plan, c: _CellSpec) -> None:
                        "mode": c.encoder.mode}
         tune_id = stage_key("tune", tune_inputs)
         plan.add(Stage(tune_id, "tune", (), f"tune {c.display} on {tp.task} "
-                       f"[{format_axis(tp.gestures) if tp.gestures else 'all'}, "
+                       f"[{c.protocol_obj.axis_text('gestures', tp.gestures) if tp.gestures else 'all'}, "
                        f"{tp.label_text}] for {fp.name} seed {seed}",
                        {"encoder": c.entry.model_dump(), "dataset": dataset_cfg,
                         "plan": tuning, "seed": seed, "tuning": c.encoder.mode,
@@ -369,6 +373,17 @@ def _add_cell(plan: Plan, c: _CellSpec) -> None:
                     "dataset": dataset_cfg, "videos": videos, "features": features,
                     "extract": {**ex.model_dump(), "precision": c.precision}},
                    inputs={**extract_inputs, "encoder": c.encoder.identity}, error=error))
+    return tune_id, encoder_key, features, extract_id
+
+
+def _add_cell(plan: Plan, c: _CellSpec) -> None:
+    from gesturebench.keys import stage_key
+
+    tune_id, encoder_key, features, extract_id = _add_features(plan, c)
+    fp, seed, ex = c.fold_plan, c.seed, c.extract
+    dataset_id = c.dataset.config()
+    dataset_cfg = c.dcfg.model_dump()
+    videos = sorted(set(fp.fold.train) | set(fp.fold.test))
     labelled = {v: [features[v], c.videos(v)["labels"]] for v in videos}
     fit_inputs = {"head": c.head_identity, "dataset": dataset_id, "task": fp.task,
                   "train": {v: labelled[v] for v in fp.fold.train},
@@ -379,7 +394,8 @@ def _add_cell(plan: Plan, c: _CellSpec) -> None:
                    {"head": c.head.model_dump(), "dataset": dataset_cfg, "task": fp.task,
                     "train": list(fp.fold.train),
                     "features": {v: features[v] for v in fp.fold.train},
-                    "stride": ex.stride, "seed": seed}, inputs=fit_inputs))
+                    "stride": ex.stride, "seed": seed}, inputs=fit_inputs,
+                   error=c.head_identity.get("error")))
     score_inputs = {"fit": fit_id, "test": {v: labelled[v] for v in fp.fold.test}}
     score_id = stage_key("score", score_inputs)
     plan.add(Stage(score_id, "score", (fit_id, extract_id), f"score {fp.name} ({c.display})",
@@ -387,12 +403,11 @@ def _add_cell(plan: Plan, c: _CellSpec) -> None:
                     "fit": fit_id, "head": c.head.model_dump(),
                     "features": {v: features[v] for v in fp.fold.test},
                     "stride": ex.stride}, gpu=False, inputs=score_inputs))
-    cell_axes = dict(c.axes)
-    cell_axes.update({k: v for k, v in fp.axes.items() if k == "source_task"})
-    if "gestures" in cell_axes and isinstance(cell_axes["gestures"], tuple):
-        cell_axes["gestures"] = list(cell_axes["gestures"])
-    condition = "/".join([c.protocol, c.display] + [f"{k}={format_axis(v)}"
-                                                    for k, v in sorted(cell_axes.items())])
+    # the axes as the protocol resolved them (a gesture range as its ids), written back by it
+    cell_axes = {k: list(v) if isinstance(v, tuple) else v for k, v in fp.axes.items()}
+    condition = "/".join([c.protocol, c.display]
+                         + [f"{k}={c.protocol_obj.axis_text(k, v)}"
+                            for k, v in sorted(cell_axes.items())])
     doc = {"experiment": c.experiment, "table": c.table, "protocol": c.protocol,
            "encoder": c.entry.name, "encoder_label": c.encoder.label,
            "head": c.head.name, "dataset": c.dataset.name, "task": fp.task,
@@ -419,5 +434,51 @@ def describe(plan: Plan, cache: Cache | None, device: str) -> dict[str, Any]:
             "key_inputs": {s.id: {"kind": s.kind, "label": s.label, "inputs": s.inputs,
                                   **({"error": s.error} if s.error else {})}
                            for s in plan.stages.values()},
+            "shared_tune": shared_tune_stages(plan),
+            "warnings": grid_warnings(plan),
             "data_available": plan.data_available, "device": device,
             "gesturebench": __version__, "notes": plan.notes}
+
+
+def _tune_users(plan: Plan) -> dict[str, dict[tuple[str, str], list[Cell]]]:
+    """tune stage id → (experiment, condition) → the cells it serves."""
+    users: dict[str, dict[tuple[str, str], list[Cell]]] = {}
+    for cell in plan.cells:
+        tune = cell.upstream.get("tune")
+        if tune:
+            key = (cell.doc["experiment"], cell.doc["condition"])
+            users.setdefault(tune, {}).setdefault(key, []).append(cell)
+    return users
+
+
+def shared_tune_stages(plan: Plan) -> list[dict[str, Any]]:
+    """Tune stages that serve more than one suite condition (they are run once), with the
+    conditions that share each: identical tuning data, whatever the suite called them."""
+    out = []
+    for tune, conditions in _tune_users(plan).items():
+        if len(conditions) > 1:
+            out.append({"tune": tune, "label": plan.stages[tune].label,
+                        "conditions": [f"{e}/{c}" for e, c in conditions]})
+    return out
+
+
+def grid_warnings(plan: Plan) -> list[str]:
+    """Grid points of one experiment that tune on the same data for a task: the axis that
+    tells them apart selects nothing different there (say, two gesture subsets that keep
+    the same frames), so their rows would repeat one encoder."""
+    pairs: dict[tuple[str, str, tuple[str, ...]], set[str]] = {}
+    for conditions in _tune_users(plan).values():
+        by_experiment: dict[str, list[str]] = {}
+        for experiment, condition in conditions:
+            by_experiment.setdefault(experiment, []).append(condition)
+        for experiment, names in by_experiment.items():
+            if len(names) < 2:
+                continue
+            cells = [c for (e, _), cs in conditions.items() if e == experiment for c in cs]
+            for task in sorted({c.doc["task"] for c in cells}):
+                folds = {str(c.doc["fold"]) for c in cells if c.doc["task"] == task}
+                pairs.setdefault((experiment, task, tuple(sorted(names))), set()).update(folds)
+    return [f"{experiment}: {' and '.join(names)} tune on the same data for {task} "
+            f"(fold{'s' if len(folds) > 1 else ''} {', '.join(sorted(folds))}): the grid "
+            "point changes nothing there"
+            for (experiment, task, names), folds in sorted(pairs.items())]

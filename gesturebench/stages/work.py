@@ -72,11 +72,11 @@ class StageWorker:
     # ---- stages ------------------------------------------------------------------------
 
     def _encoder(self, payload: dict[str, Any]) -> Any:
-        entry = dict(payload["encoder"])
-        name = entry.pop("name")
-        for key in ("label", "torchrun"):
-            entry.pop(key, None)
-        return create_encoder(name, **entry)
+        from gesturebench.suite import EncoderConfig
+
+        # the entry as the suite wrote it: the core's own keys are not the plugin's options
+        entry = EncoderConfig.model_validate(payload["encoder"])
+        return create_encoder(entry.name, **entry.options)
 
     def _tune(self, stage: Stage, cache: Cache) -> None:
         from gesturebench.data.clips import make_tuning_data
@@ -113,12 +113,18 @@ class StageWorker:
         shutil.rmtree(workdir, ignore_errors=True)  # resume checkpoints are no longer needed
 
     def _extract(self, stage: Stage, cache: Cache) -> None:
-        from gesturebench.stages.extract import ExtractStats, default_workers, extract_videos
+        from gesturebench.stages.direct import encoder_features
+        from gesturebench.stages.extract import ExtractStats, default_workers
 
         p = stage.payload
+        if "combine" in p:  # a combined encoder: its parts' cached features, joined
+            from gesturebench.stages.combine import join_features
+
+            return join_features(stage, cache)
         t0 = time.perf_counter()
         dataset = self.dataset(p["dataset"])
-        todo = [v for v in p["videos"] if not cache.exists("features", p["features"][v])]
+        # verified, so that a damaged feature file is recomputed here, not failed on later
+        todo = [v for v in p["videos"] if cache.get("features", p["features"][v]) is None]
         ex = p["extract"]
         stats = ExtractStats(workers=0)
         if todo:
@@ -131,18 +137,20 @@ class StageWorker:
             # Several videos decode at once; each is cached as soon as its features are
             # complete, so a killed stage keeps the videos it finished.
             workers = ex.get("workers") or default_workers(self.device)
-            for video, array in extract_videos(
+            for video, array in encoder_features(
                     encoder, [dataset.video(v) for v in todo], stride=ex["stride"],
                     batch_size=ex["batch_size"], device=self.device,
                     precision=ex["precision"], workers=workers, progress=self.progress,
                     stats=stats):
                 cache.put_array("features", p["features"][video.id], array,
                                 {"video": video.id, "encoder_key": p["encoder_key"],
-                                 "stride": ex["stride"], "shape": list(array.shape)})
+                                 "stride": ex["stride"], "shape": list(array.shape)},
+                                refs=[("tuned", p["tune"])] if p["tune"] else ())
         with cache.writer("extracted", stage.id, {"videos": p["features"], "computed": len(todo),
                                                    "workers": stats.workers,
                                                    "frames_decoded": stats.frames_decoded,
-                                                   "seconds": time.perf_counter() - t0}):
+                                                   "seconds": time.perf_counter() - t0},
+                          refs=[("features", k) for k in p["features"].values()]):
             pass
 
     def _load(self, cache: Cache, dataset: Dataset, keys: dict[str, str], stride: int,
@@ -187,7 +195,8 @@ class StageWorker:
                          progress=self.progress) or {}
         meta = {"stats": stats, "train": ids, "in_dim": int(feats[0].shape[1]),
                 "num_classes": n_classes, "seconds": time.perf_counter() - t0}
-        with cache.writer("heads", stage.id, meta) as d:
+        with cache.writer("heads", stage.id, meta,
+                          refs=[("features", k) for k in p["features"].values()]) as d:
             head.save(d / "head.pt")
 
     def _score(self, stage: Stage, cache: Cache) -> None:
@@ -206,12 +215,18 @@ class StageWorker:
         head.load(fit_entry / "head.pt")
         preds = head.predict(feats, device=self.device)
         names = list(vocab.ids) + (["unlabeled"] if n_classes > len(vocab) else [])
+        # Both per-gesture scores, for every gesture of the task (None: the gesture is in
+        # neither the fold's test frames nor the predictions): the segmental F1@10, and the
+        # frame-wise F1 that the paper's per-gesture tables print.
+        segmental = metrics.per_class_f1(preds, labels, k=0.10, classes=range(n_classes))
+        frame = metrics.per_class_frame_f1(preds, labels, classes=range(n_classes))
         doc = {"pooled": metrics.score(preds, labels, pooling="pooled"),
                "per_video": metrics.score(preds, labels, pooling="per_video"),
-               "per_gesture_f1@10": {names[c]: v for c, v in
-                                     metrics.per_class_f1(preds, labels, k=0.10).items()},
+               "per_gesture_f1@10": {g: segmental.get(c) for c, g in enumerate(names)},
+               "per_gesture_frame_f1": {g: frame[c] for c, g in enumerate(names)},
                "videos": ids, "seconds": time.perf_counter() - t0}
-        with cache.writer("scores", stage.id, doc) as d:
+        with cache.writer("scores", stage.id, doc, refs=[("heads", p["fit"])] + [
+                ("features", k) for k in p["features"].values()]) as d:
             np.savez_compressed(d / "predictions.npz",
                                 **{vid: pr.astype(np.int16) for vid, pr in zip(ids, preds,
                                                                                strict=True)})

@@ -24,11 +24,13 @@ import torch
 from gesturebench.cache import atomic_write_bytes
 from gesturebench.errors import GestureBenchError
 from gesturebench.interfaces import Encoder, EncoderSpec, TuningData
+from gesturebench_clip.encoder import clip_weights_files
 from gesturebench_clip.models import (
     Arch,
     build_clip,
     clip_preprocess_spec,
     clip_weights,
+    clip_weights_sha256,
     feature_dim,
     image_features,
     is_vit,
@@ -55,6 +57,10 @@ class BridgePromptEncoder(Encoder):
     @classmethod
     def tuning_mode(cls, options: Mapping[str, Any]) -> str:
         return "bridge-prompt"
+
+    @classmethod
+    def weights_files(cls, options: Mapping[str, Any]) -> list[tuple[Path, str]]:
+        return clip_weights_files(options)
 
     def __init__(self, arch: Arch, name: str, **options: Any) -> None:
         opts = BridgePromptOptions.from_kwargs(**options)
@@ -99,7 +105,7 @@ class BridgePromptEncoder(Encoder):
         cfg.update({
             "arch": self.arch,
             "weights": resolved.value if resolved.kind != "path" else "file",
-            "base_weights_sha256": resolved.sha256(),
+            "base_weights_sha256": clip_weights_sha256(self.model),
             "feature": self.feature,
             "quick_gelu": bool(getattr(self.model, "gesturebench_quick_gelu", True)),
         })
@@ -109,7 +115,7 @@ class BridgePromptEncoder(Encoder):
 
     def weights_sha256(self) -> str:
         """Tuned image tower's tensors once tuned or loaded; else the base weights'."""
-        return self._tuned_sha or clip_weights(self.model).sha256()
+        return self._tuned_sha or clip_weights_sha256(self.model)
 
     # ---- tuning ----------------------------------------------------------------------------
 

@@ -35,7 +35,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from gesturebench.cache import atomic_write_bytes, content_key
+from gesturebench.cache import content_key, load_checkpoint, write_checkpoint
 from gesturebench.device import bf16_supported
 from gesturebench.errors import GestureBenchError
 from gesturebench.interfaces import TuningData
@@ -355,20 +355,26 @@ class BridgePromptTrainer:
         }
         buf = io.BytesIO()
         torch.save(state, buf)
-        atomic_write_bytes(Path(workdir) / CHECKPOINT, buf.getbuffer())  # type: ignore[arg-type]
+        write_checkpoint(Path(workdir) / CHECKPOINT, buf.getbuffer())
 
     def try_resume(self, workdir: Path) -> bool:
+        """Resume from the newest readable checkpoint (a damaged one is skipped, with a
+        warning, for the one before it, or tuning starts from scratch)."""
         path = Path(workdir) / CHECKPOINT
-        if not path.is_file():
+
+        def read(data: bytes) -> dict[str, Any]:
+            state = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
+            if not isinstance(state, dict) or not {"model", "optimizer", "scheduler", "rng",
+                                                   "epoch"} <= set(state):
+                raise ValueError("not a tuning checkpoint")
+            if state.get("format") != CHECKPOINT_FORMAT or state.get("run_key") != self.run_key():
+                raise GestureBenchError(f"{path}: checkpoint of another tuning run (different "
+                                        "options or data); delete it or use another workdir")
+            return state
+
+        state = load_checkpoint(path, read)
+        if state is None:
             return False
-        try:
-            state = torch.load(path, map_location="cpu", weights_only=True)
-        except Exception as exc:  # a damaged file is a user-visible problem, not a restart
-            raise GestureBenchError(f"{path}: unreadable checkpoint ({exc}); delete it to "
-                                    "restart tuning") from None
-        if state.get("format") != CHECKPOINT_FORMAT or state.get("run_key") != self.run_key():
-            raise GestureBenchError(f"{path}: checkpoint of another tuning run (different "
-                                    "options or data); delete it or use another workdir")
         self.model.load_state_dict(state["model"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.scheduler.load_state_dict(state["scheduler"])

@@ -22,8 +22,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from gesturebench.errors import GestureBenchError, WeightsNotFoundError
-from gesturebench.weights import ResolvedWeights, error_line, weights_dir
+from gesturebench.errors import GestureBenchError
+from gesturebench.weights import ResolvedWeights, error_line, missing_weights, weights_dir
 
 if TYPE_CHECKING:  # pragma: no cover
     import torch
@@ -32,8 +32,8 @@ TAG = "actionclip-k400"
 ARCH = "ViT-B-16"
 SUBDIR = "actionclip"
 FILE_NAME = "vit-b-16-32f.pt"
-ZOO = ("the ActionCLIP project's model zoo (https://github.com/sallymmx/ActionCLIP, "
-       "Kinetics-400, ViT-B/16, 32 frames; the paper's code calls it vit-16-32f.pt)")
+#: Where the file is published (the paper's code calls it ``vit-16-32f.pt``).
+ZOO = "the ActionCLIP project's model zoo, https://github.com/sallymmx/ActionCLIP"
 #: Top-level keys of an ActionCLIP training checkpoint that are not CLIP.
 NOT_CLIP = ("fusion_model_state_dict", "optimizer_state_dict", "epoch")
 
@@ -50,10 +50,8 @@ def resolve(arch: str, *, cache_dir: str | None = None, seed: int = 0) -> Resolv
                                 "load them (use weights: openai, random or a path)")
     target = tag_file(cache_dir)
     if not target.is_file():
-        raise WeightsNotFoundError(
-            f"ActionCLIP Kinetics-400 ViT-B/16 weights ({TAG!r}) are not on this machine: "
-            f"{target} is missing; the file is published in {ZOO}: save it as {FILE_NAME} in "
-            f"{target.parent}/ (or pass weights=<path to the file>)")
+        raise missing_weights(f"ActionCLIP Kinetics-400 ViT-B/16 weights {TAG!r}", target,
+                              reason=f"published in {ZOO}")
     return ResolvedWeights("tag", TAG, target, seed)
 
 

@@ -3,7 +3,8 @@
 This is the paper's feature extraction: every frame is encoded on its own (no temporal
 context). Options (all keyword, all in :meth:`ClipEncoder.config` if they change features):
 
-- ``weights``: ``openai`` (default), another open_clip tag, a file path, or ``random``.
+- ``weights``: ``openai`` (default), another open_clip tag, ``actionclip-k400`` (ViT-B/16:
+  ActionCLIP's Kinetics-400 checkpoint, the paper code's weights), a file path, or ``random``.
 - ``feature``: ``pre_proj`` (default; ViT-B/16 768-D CLS token after ``ln_post``, the paper's)
   or ``proj`` (512-D joint-space embedding). RN50 always gives its 1024-D attention-pool output.
 - ``preset``: ``tiny`` for tests and the demo (random weights, 64 px).
@@ -17,16 +18,20 @@ from __future__ import annotations
 
 import inspect
 from collections.abc import Mapping
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from gesturebench.errors import GestureBenchError
 from gesturebench.interfaces import Encoder, EncoderSpec
+from gesturebench.weights import weights_kind
+from gesturebench_clip import actionclip
 from gesturebench_clip.models import (
     FEATURES,
     Arch,
     build_clip,
     clip_preprocess_spec,
     clip_weights,
+    clip_weights_sha256,
     feature_dim,
     image_features,
     is_vit,
@@ -42,6 +47,10 @@ class ClipEncoder(Encoder):
     @classmethod
     def tuning_mode(cls, options: Mapping[str, Any]) -> str:
         return "none"  # plain CLIP is used as pretrained
+
+    @classmethod
+    def weights_files(cls, options: Mapping[str, Any]) -> list[tuple[Path, str]]:
+        return clip_weights_files(options)
 
     def __init__(self, arch: Arch, name: str, *, weights: str = "openai",
                  feature: str = "pre_proj", preset: str | None = None,
@@ -95,7 +104,20 @@ class ClipEncoder(Encoder):
 
     def weights_sha256(self) -> str:
         """sha256 of the loaded file; of ``random:<seed>`` for random init."""
-        return clip_weights(self.model).sha256()
+        return clip_weights_sha256(self.model)
+
+
+def clip_weights_files(options: Mapping[str, Any]) -> list[tuple[Path, str]]:
+    """The local file behind ``weights``, for ``--dry-run``: the ``actionclip-k400`` file or a
+    path. open_clip tags are left out: open_clip finds them in several caches or downloads
+    them."""
+    weights = str(options.get("weights", "openai"))
+    if weights == actionclip.TAG:
+        return [(actionclip.tag_file(options.get("cache_dir")),
+                 f"CLIP weights {weights!r}, published in {actionclip.ZOO}")]
+    if weights_kind(weights) == "path":
+        return [(Path(weights).expanduser(), "CLIP weights")]
+    return []
 
 
 def check_options(name: str, cls: type, options: dict[str, Any], skip: int = 2) -> None:

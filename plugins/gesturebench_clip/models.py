@@ -8,7 +8,8 @@ Public API (the Bridge-Prompt plugin builds on it):
 - :func:`image_features` — ``pre_proj`` (ViT: the CLS token after ``ln_post``, before ``proj``;
   768-D for ViT-B/16, what the paper fed MS-TCN++) or ``proj`` (the joint-space embedding).
   RN50 gives its attention-pool output (1024-D) for both, as the paper's code did.
-- :func:`feature_dim`, :func:`clip_preprocess_spec`, :func:`clip_weights`.
+- :func:`feature_dim`, :func:`clip_preprocess_spec`, :func:`clip_weights`,
+  :func:`clip_weights_sha256`.
 
 QuickGELU: OpenAI-trained weights need it, and open_clip turns it on only for the ``openai``
 *tag*; a fine-tuned OpenAI-derived file loaded from a path would silently run with GELU and
@@ -69,6 +70,7 @@ TINY_CONFIGS: dict[str, dict[str, Any]] = {
 }
 
 _WEIGHTS_ATTR = "gesturebench_weights"
+_SHA_ATTR = "gesturebench_weights_sha256"
 _HF_FILES = ("open_clip_model.safetensors", "open_clip_pytorch_model.bin")
 _WRAPPER_KEYS = ("state_dict", "model_state_dict", "model_state", "model")
 _JIT_EXTRA_KEYS = ("input_resolution", "context_length", "vocab_size")
@@ -222,6 +224,8 @@ def build_clip(arch: Arch, weights: str = "openai", *, preset: str | None = None
         open_clip.model.set_model_preprocess_cfg(model, pp)
     model.eval()
     setattr(model, _WEIGHTS_ATTR, resolved)
+    # the identity of what was loaded, fixed now: a file replaced later must not change it
+    setattr(model, _SHA_ATTR, resolved.sha256())
     model.gesturebench_quick_gelu = qg
     return model
 
@@ -264,6 +268,12 @@ def clip_weights(model: torch.nn.Module) -> ResolvedWeights:
     if found is None:
         raise GestureBenchError("this CLIP model was not built by gesturebench_clip.build_clip")
     return found
+
+
+def clip_weights_sha256(model: torch.nn.Module) -> str:
+    """sha256 of the weights :func:`build_clip` loaded (taken when it loaded them)."""
+    found = getattr(model, _SHA_ATTR, None)
+    return found if found is not None else clip_weights(model).sha256()
 
 
 def is_vit(model: torch.nn.Module) -> bool:

@@ -10,7 +10,9 @@ from gesturebench.options import PluginOptions
 
 
 class ClipOptions(PluginOptions):
-    weights: str = Field("openai", description="random, an open_clip tag (openai) or a file path")
+    weights: str = Field("openai", description="random, an open_clip tag (openai), "
+                         "actionclip-k400 (ViT-B/16 only: ActionCLIP's Kinetics-400 checkpoint, "
+                         "the paper code's starting weights) or a file path")
     feature: Literal["pre_proj", "proj"] = Field(
         "pre_proj", description="ViT: 768-D CLS after ln_post (the paper's) or 512-D joint space")
     preset: Literal["tiny"] | None = Field(None, description="tiny: random 64 px towers (tests)")

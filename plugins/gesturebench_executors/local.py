@@ -1,11 +1,17 @@
-"""Run stages in this process, in dependency order; a failure skips only its dependents."""
+"""Run stages in this process, in dependency order; a failure skips only its dependents.
+
+A failure keeps its story: the one-line error names the exception, the plugin and the line
+that raised it, and the log that holds the full traceback (the runner writes
+``RUN_DIR/logs/<stage-key>.log``; called without the runner, this executor keeps the traceback
+in a log of its own).
+"""
 
 from __future__ import annotations
 
-import traceback
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from gesturebench import faults
 from gesturebench.errors import GestureBenchError
 from gesturebench.interfaces import Executor
 
@@ -27,11 +33,10 @@ class LocalExecutor(Executor):
                     work(stage)
                 except (KeyboardInterrupt, SystemExit):
                     raise
-                except GestureBenchError as exc:
-                    failed[stage.id] = str(exc)
                 except Exception as exc:  # a failing cell must not stop the suite
-                    last = traceback.format_exception_only(type(exc), exc)[-1].strip()
-                    failed[stage.id] = f"{last} ({stage.label})"
+                    if faults.log_of(exc) is None and not isinstance(exc, GestureBenchError):
+                        faults.log_exception(exc, header={"stage": getattr(stage, "label", "")})
+                    failed[stage.id] = faults.one_line(exc)
             if on_done is not None:
                 on_done(stage, failed.get(stage.id))
         return failed

@@ -25,5 +25,5 @@ def gesturebench_register_datasets(register: Any) -> None:
              summary="RARP-45 radical prostatectomy, 60 fps, official train/test split")
     register("synthetic", "gesturebench_jigsaws.synthetic:SyntheticDataset",
              options="gesturebench_jigsaws.options:SyntheticOptions", label="synthetic",
-             capabilities=("generate",),
+             capabilities=("generate", "default"),  # data synth's default layout
              summary="generated JIGSAWS-layout data (root: auto generates it once into the cache)")

@@ -7,6 +7,7 @@ needed, and kept; frames are never loaded, only decoded on demand by the consume
 from __future__ import annotations
 
 import difflib
+import json
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -62,6 +63,20 @@ def as_name_list(value: Any) -> list[str] | None:
     return [str(v) for v in value]
 
 
+#: the file the synthetic generator writes at the root of every tree it makes
+GENERATED_MARKER = "synthetic.json"
+
+
+def is_generated(root: Path) -> bool:
+    """Whether ``root`` holds generated data (the generator's marker file is there), so that
+    results on it are marked synthetic whichever loader reads it."""
+    try:
+        doc = json.loads((Path(root) / GENERATED_MARKER).read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(doc, dict) and "params" in doc
+
+
 class LoadedDataset(Dataset):
     """A dataset that reads its root once (on first use) into videos, labels and warnings."""
 
@@ -69,6 +84,8 @@ class LoadedDataset(Dataset):
 
     def __init__(self, root: Path, cache_root: Path | str | None) -> None:
         self.root = Path(root).expanduser()
+        if not self.synthetic and is_generated(self.root):
+            self.synthetic = True  # generated data read by a real dataset's loader
         self._cache = Cache(cache_root) if cache_root is not None else None
         self._warnings: list[str] = []
         self._videos: dict[str, Video] | None = None

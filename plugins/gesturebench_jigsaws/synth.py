@@ -33,7 +33,7 @@ from gesturebench.errors import GestureBenchError
 from . import layouts
 
 #: bump when the generated videos or transcriptions change for the same parameters
-GENERATOR_VERSION = "synth-v1"
+GENERATOR_VERSION = "synth-v2"  # v2: kinematics files
 USER_LETTERS = "BCDEFGHIJKLMNOPQRSTUVWXYZ"  # JIGSAWS users are B–I; A is unused there too
 CODECS = ("MJPG", "XVID")
 
@@ -516,7 +516,48 @@ def render_trial(out_dir: Path, task: str, user: str, trial: str, params: SynthP
     path = layouts.jigsaws_transcription_path(out_dir, task, user, trial)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(lines) + "\n")
+    noise = np.random.default_rng(np.random.SeedSequence(  # its own stream: videos unchanged
+        [params.seed, 104729, list(GRAMMARS).index(task), int(trial), ord(user)]))
+    kin = kinematics_path(out_dir, task, user, trial)
+    kin.parent.mkdir(parents=True, exist_ok=True)
+    np.savetxt(kin, kinematics_rows(poses, params.fps, noise), fmt="%.6f", delimiter="  ")
     return plan
+
+
+# ---- kinematics -------------------------------------------------------------------------------
+
+
+def kinematics_path(root: Path, task: str, user: str, trial: str) -> Path:
+    """``<root>/<Task>/kinematics/AllGestures/<Task>_<U><NNN>.txt``, as JIGSAWS ships them."""
+    return Path(root) / task / "kinematics" / "AllGestures" / f"{task}_{user}{trial}.txt"
+
+
+def kinematics_rows(poses: Sequence[Pose], fps: float, rng: np.random.Generator) -> np.ndarray:
+    """The 76 JIGSAWS columns of each frame, from the poses the video is drawn from, so that
+    they carry the gestures: per manipulator (master left, master right, instrument left,
+    instrument right) the tip position (3), rotation matrix (9), linear and angular velocity
+    (3 + 3) and gripper angle (1). Instruments move in a 10 cm field; masters move 3x as far."""
+    n = len(poses)
+    arms = np.zeros((2, n, 19))
+    for a, (side, anchor) in enumerate((("left", (-0.15, 1.15)), ("right", (1.15, 1.15)))):
+        tip = np.array([getattr(q, side) for q in poses])
+        jaw = np.array([q.jaw_left if a == 0 else q.jaw_right for q in poses])
+        holds = np.array([q.needle == ("L", "R")[a] for q in poses])
+        roll = np.where(holds, [q.angle for q in poses], 0.0)
+        yaw = np.arctan2(tip[:, 1] - anchor[1], tip[:, 0] - anchor[0])
+        pos = np.stack([(tip[:, 0] - 0.5) * 0.1, (0.5 - tip[:, 1]) * 0.1, 0.03 * jaw], axis=1)
+        cy, sy, cr, sr = np.cos(yaw), np.sin(yaw), np.cos(roll), np.sin(roll)
+        rot = np.stack([cy, -sy * cr, sy * sr, sy, cy * cr, -cy * sr,
+                        np.zeros(n), sr, cr], axis=1)  # Rz(yaw) @ Rx(roll)
+        lin = np.gradient(pos, axis=0) * fps if n > 1 else np.zeros((n, 3))
+        ang = np.stack([np.gradient(roll), np.zeros(n), np.gradient(yaw)], axis=1) * fps \
+            if n > 1 else np.zeros((n, 3))
+        arms[a] = np.concatenate([pos, rot, lin, ang, (1.2 * jaw - 0.2)[:, None]], axis=1)
+    arms[:, :, :3] += rng.normal(0, 0.0005, (2, n, 3))  # sensor noise
+    masters = arms.copy()
+    masters[:, :, :3] = arms[:, :, :3] * 3 + np.array([0.0, 0.1, -0.05])
+    masters[:, :, 12:15] *= 3
+    return np.concatenate([masters[0], masters[1], arms[0], arms[1]], axis=1)
 
 
 # ---- the whole tree ---------------------------------------------------------------------------

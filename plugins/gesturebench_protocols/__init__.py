@@ -1,4 +1,8 @@
-"""Built-in protocols: within-task, zero-shot and cross-task (paper Tables 1–5, 7)."""
+"""Built-in protocols (within-task, zero-shot, cross-task) and the paper's table layouts.
+
+The layouts (``paper``: Tables 1–5 and 7, with the published numbers beside a run's through
+``report --reference paper``) live here because they report these protocols' experiments.
+"""
 
 from __future__ import annotations
 
@@ -18,3 +22,9 @@ def gesturebench_register_protocols(register: Any) -> None:
     register("cross-task", "gesturebench_protocols.protocols:CrossTask",
              options="gesturebench_protocols.options:CrossTaskOptions",
              summary="tune on task A, train and test the head on task B, same fold users")
+
+
+@hookimpl
+def gesturebench_register_tables(register: Any) -> None:
+    register("paper", "gesturebench_protocols.tables:PaperTables",
+             summary="Rao et al.: Tables 1-5 and 7 (table: 1..7), and their published numbers")

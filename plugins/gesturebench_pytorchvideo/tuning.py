@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from gesturebench.cache import atomic_write_bytes
+from gesturebench.cache import load_checkpoint, write_checkpoint
 from gesturebench.device import autocast
 from gesturebench.errors import GestureBenchError
 from gesturebench.interfaces import UNLABELED, Clip, TuningData
@@ -112,7 +112,17 @@ def _save_state(path: Path, state: dict[str, Any]) -> None:
 
     buf = io.BytesIO()
     torch.save(state, buf)
-    atomic_write_bytes(path, buf.getvalue())
+    write_checkpoint(path, buf.getbuffer())
+
+
+def _read_state(data: bytes) -> dict[str, Any]:
+    import torch
+
+    state = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
+    if not isinstance(state, dict) or not {"net", "classifier", "optimizer", "scheduler",
+                                           "epoch"} <= set(state):
+        raise ValueError("not a tuning checkpoint")
+    return state
 
 
 def supervised_tune(net: Any, features: Any, feature_dim: int, data: TuningData, workdir: Path,
@@ -150,14 +160,14 @@ def supervised_tune(net: Any, features: Any, feature_dim: int, data: TuningData,
     resume_key = {"config": config.resume_key(), "split_hash": data.split_hash,
                   "num_classes": num_classes, "seed": seed}
     start, losses, steps = 0, [], 0
-    if state_path.is_file():
-        state = torch.load(state_path, map_location="cpu", weights_only=True)
-        if state.get("resume_key") == resume_key:
-            net.load_state_dict(state["net"])
-            classifier.load_state_dict(state["classifier"])
-            opt.load_state_dict(state["optimizer"])
-            sched.load_state_dict(state["scheduler"])
-            start, losses, steps = state["epoch"], list(state["losses"]), state["steps"]
+    # a damaged checkpoint is skipped with a warning (the one before it, or from scratch)
+    state = load_checkpoint(state_path, _read_state)
+    if state is not None and state.get("resume_key") == resume_key:
+        net.load_state_dict(state["net"])
+        classifier.load_state_dict(state["classifier"])
+        opt.load_state_dict(state["optimizer"])
+        sched.load_state_dict(state["scheduler"])
+        start, losses, steps = state["epoch"], list(state["losses"]), state["steps"]
 
     read_size = max(spec.input_size, int(round(spec.input_size * spec.crop_scale)))
     batches_per_epoch = -(-len(items) // config.batch_size)

@@ -7,7 +7,10 @@ from gesturebench.hookspecs import hookimpl
 
 @hookimpl
 def gesturebench_register_encoders(register: Any) -> None:
-    # The factory is a "module:attr" string, so encoder.py (and torch) is imported only when
-    # someone builds this encoder, never when `gesturebench plugins` lists it.
+    # The factory and the options model are "module:attr" strings: encoder.py (and torch) is
+    # imported only when someone builds this encoder; options.py, which imports no torch, when
+    # a suite is checked. `gesturebench plugins` imports neither.
     register("colour-histogram", "gesturebench_example_encoder.encoder:ColourHistogramEncoder",
+             options="gesturebench_example_encoder.options:ColourHistogramOptions",
+             label="ColourHist", family="histogram",
              summary="per-cell RGB colour histograms of each frame; no weights")

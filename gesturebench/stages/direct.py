@@ -1,0 +1,41 @@
+"""Features from encoders that read no pixels (robot kinematics, event streams, ...).
+
+Such an encoder implements ``encode_video(video, *, stride) -> (ceil(n_frames / stride), D)``
+and reads its own per-video signal, aligned to the frames that the dataset reports
+(``video.n_frames``); the extract stage then decodes nothing. Every other encoder goes
+through :func:`gesturebench.stages.extract.extract_videos`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator, Sequence
+from typing import Any
+
+import numpy as np
+
+from gesturebench.errors import GestureBenchError
+from gesturebench.interfaces import Video
+
+
+def reads_pixels(encoder: Any) -> bool:
+    return not callable(getattr(encoder, "encode_video", None))
+
+
+def encoder_features(encoder: Any, videos: Sequence[Video], *, stride: int = 1,
+                     **extract: Any) -> Iterator[tuple[Video, np.ndarray]]:
+    """``(video, features)`` for each video, as ``extract_videos`` gives them."""
+    if reads_pixels(encoder):
+        from gesturebench.stages.extract import extract_videos
+
+        yield from extract_videos(encoder, videos, stride=stride, **extract)
+        return
+    for video in videos:
+        array = np.asarray(encoder.encode_video(video, stride=stride), dtype=np.float16)
+        expected = (math.ceil(video.n_frames / stride), encoder.spec.feature_dim)
+        if array.shape != expected:
+            raise GestureBenchError(f"{encoder.spec.name}: encode_video gave {array.shape} "
+                                    f"for {video.id}; expected {expected}")
+        if not np.isfinite(array).all():
+            raise GestureBenchError(f"{encoder.spec.name}: non-finite features for {video.id}")
+        yield video, array

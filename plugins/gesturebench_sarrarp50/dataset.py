@@ -1,0 +1,193 @@
+"""The SAR-RARP50 dataset: the published layout (:mod:`.layout`), 10 Hz labels (:mod:`.labels`).
+
+Gesture texts are the paper's RARP-45 texts: the two datasets name the same seven gestures and
+"other" (SAR-RARP50's class ids 1-7 are RARP-45's), so ``keep_labels`` means the same on both
+(label number 0 is "other", number ``n`` is ``Gn``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gesturebench.data.video import VideoDecodeError, probe
+from gesturebench.errors import DataError, GestureBenchError
+from gesturebench.interfaces import Fold, Video, Vocabulary
+from gesturebench_jigsaws.base import (
+    LoadedDataset,
+    check_int,
+    check_unlabeled,
+    progress_bar,
+    reject_unknown_options,
+)
+from gesturebench_jigsaws.gestures import rarp45_vocabulary
+
+from . import labels as L
+from . import layout
+
+FPS = 60.0
+TASK = "RARP"
+SCHEMES = ("official", "cv")
+
+
+def vocabulary() -> Vocabulary:
+    """G1-G7 with the paper's RARP-45 texts; "other" is the lead-in/tail text."""
+    return rarp45_vocabulary()
+
+
+def cv_folds(task: str, train_ids: list[str], k: int) -> list[Fold]:
+    """``k`` folds over the training videos (``cv1`` .. ``cvk``), contiguous in id order;
+    fragments of one video (``video_11_1``, ``video_11_2``) stay in one fold."""
+    groups: dict[str, list[str]] = {}
+    for vid in sorted(train_ids):
+        parts = vid.split("_")
+        groups.setdefault("_".join(parts[:2]), []).append(vid)
+    names = sorted(groups)
+    if len(names) < k:
+        raise GestureBenchError(f"sar-rarp50: cv_folds {k} needs at least {k} training "
+                                f"videos, found {len(names)}")
+    chunks = np.array_split(np.arange(len(names)), k)
+    folds = []
+    for i, chunk in enumerate(chunks, start=1):
+        test = sorted(v for j in chunk for v in groups[names[j]])
+        train = tuple(v for v in sorted(train_ids) if v not in set(test))
+        folds.append(Fold(f"cv{i}", task, train, tuple(test), scheme="cv"))
+    return folds
+
+
+class SarRarp50Dataset(LoadedDataset):
+    """SAR-RARP50 videos with per-frame labels; the ``official`` split, or k-fold CV.
+
+    ``cv_folds: k`` makes ``cv`` (folds ``cv1``..``cvk`` over the training videos; the
+    official test videos are in none) the default scheme; ``official`` stays available.
+    ``unlabeled``: ``drop`` "other" and unannotated frames, or keep them as one ``class``.
+    """
+
+    name = "sar-rarp50"
+    default_strides = (6, 15, 30)
+    OPTIONS = ("root", "unlabeled", "tolerance", "cv_folds", "cache_root")
+
+    def __init__(self, root: Path | str, unlabeled: str = "drop", tolerance: int = 12,
+                 cv_folds: int | None = None, cache_root: Path | str | None = None,
+                 **unknown: Any) -> None:
+        reject_unknown_options(self.name, unknown, self.OPTIONS)
+        super().__init__(Path(root), cache_root)
+        if not self.root.is_dir():
+            raise DataError(f"{self.name}: root {self.root} is not a directory")
+        self.unlabeled = check_unlabeled(self.name, unlabeled)
+        self.tolerance = check_int(self.name, "tolerance", tolerance, minimum=0)
+        self.cv_folds = None if cv_folds is None else check_int(self.name, "cv_folds",
+                                                                cv_folds, minimum=2)
+        self._split: dict[str, str] = {}
+        self._files: dict[str, Path] = {}
+
+    def _load(self, progress: bool) -> None:
+        found = layout.find_videos(self.root)
+        if not found:
+            raise DataError(f"{self.name}: no video folder ({layout.VIDEO_DIR_PREFIX}*/"
+                            f"{layout.VIDEO_FILE}) under {self.root}")
+        index = {g: i for i, g in enumerate(vocabulary().ids)}
+        videos: dict[str, Video] = {}
+        warnings: list[str] = []
+        bar = progress_bar(progress, f"{self.name}: counting frames", len(found))
+        try:
+            for f in found:
+                bar.advance()
+                annotations = L.parse_action_discrete(f.labels)
+                fps = probe(f.video).fps
+                if not fps > 0:
+                    warnings.append(f"{f.video}: container gives no frame rate; assuming "
+                                    f"{FPS:g}")
+                    fps = FPS
+                elif abs(fps - FPS) > 0.01:
+                    warnings.append(f"{f.video}: container says {fps:g} fps, SAR-RARP50 is "
+                                    f"{FPS:g}; one annotation holds {L.annotation_period(fps)} "
+                                    "frames")
+                n_frames = self._count_frames(f.video)
+                if n_frames == 0:
+                    raise VideoDecodeError(f.video, "no frame decodes")
+                ids = L.expand(annotations, f.labels, n_frames, fps, self.tolerance, warnings)
+                videos[f.id] = Video(f.id, TASK, f.id, "", f.video, fps, n_frames)
+                self._labels[f.id] = L.to_labels(ids, index)
+                self._split[f.id] = f.split
+                self._files[f.id] = f.labels
+        finally:
+            bar.close()
+        self._warnings = warnings
+        self._videos = videos
+
+    @property
+    def tasks(self) -> tuple[str, ...]:
+        return (TASK,)
+
+    def vocabulary(self, task: str) -> Vocabulary:
+        self._check_task(task)
+        return vocabulary()
+
+    def full_vocabulary(self) -> Vocabulary:
+        return vocabulary()
+
+    def gesture_ids(self) -> tuple[str, ...]:
+        """G1..G7: class id ``n`` is ``Gn``; 0 ("other") is unlabeled, as RARP-45's."""
+        return vocabulary().ids
+
+    def split_of(self, video: Video) -> str:
+        """``train`` or ``test``: the official split of the folder it was found in."""
+        self.load()
+        return self._split[video.id]
+
+    def folds(self, task: str, scheme: str | None = None) -> list[Fold]:
+        """``official`` (test folders test, the rest train) or ``cv`` (``cv_folds`` folds of
+        the training videos); the default is ``cv`` when ``cv_folds`` is set."""
+        self._check_task(task)
+        scheme = scheme or ("cv" if self.cv_folds else "official")
+        if scheme not in SCHEMES:
+            raise GestureBenchError(f"{self.name}: unknown fold scheme {scheme!r}; known: "
+                                    f"{', '.join(SCHEMES)}")
+        ids = [v.id for v in self.videos()]
+        train = [i for i in ids if self._split[i] == "train"]
+        if scheme == "cv":
+            if not self.cv_folds:
+                raise GestureBenchError(f"{self.name}: fold scheme 'cv' needs cv_folds")
+            return cv_folds(task, train, self.cv_folds)
+        test = tuple(i for i in ids if self._split[i] == "test")
+        if not train or not test:
+            note = (f"{self.name}: the official split has no {'test' if not test else 'train'} "
+                    "video; no fold")
+            if note not in self._warnings:
+                self._warnings.append(note)
+            return []
+        return [Fold("official", task, tuple(train), test, scheme="official")]
+
+    def config(self) -> dict[str, Any]:
+        self.load()
+        assert self._videos is not None
+        h = hashlib.sha256()
+        for vid in sorted(self._files):
+            h.update(f"{vid}\0{self._split[vid]}\0{self._videos[vid].n_frames}\0".encode())
+            h.update(self._files[vid].read_bytes())
+            h.update(b"\0")
+        return {"name": self.name, "unlabeled": self.unlabeled, "tolerance": self.tolerance,
+                "cv_folds": self.cv_folds, "labels": h.hexdigest()}
+
+    # ---- generated data ---------------------------------------------------------------------
+
+    @classmethod
+    def generate(cls, out: Path, options: Mapping[str, Any], *, progress: bool = False,
+                 overwrite: bool = False) -> str:
+        """``gesturebench data synth OUT --dataset sar-rarp50``: generated data in the
+        published layout (:mod:`.synth`)."""
+        from .synth import generate
+
+        return generate(Path(out), dict(options), progress=progress, overwrite=overwrite)
+
+    @classmethod
+    def write_fixture(cls, out: Path, **options: Any) -> Path:
+        """The small real-layout tree with the release's quirks (:mod:`.fixture`)."""
+        from .fixture import write_fixture
+
+        return write_fixture(Path(out), **options)

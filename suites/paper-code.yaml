@@ -1,0 +1,115 @@
+# Every table of suites/paper.yaml, run the way the paper's code (mx-ethan-rao/Robotic_Gesture_Tools)
+# really ran it, where the paper's text says otherwise (README: "paper text vs paper code"):
+#
+# - starting weights: ActionCLIP's Kinetics-400 ViT-B/16 (`weights: actionclip-k400`, the file
+#   $GESTUREBENCH_WEIGHTS/actionclip/vit-b-16-32f.pt), not OpenAI CLIP, for the ViT rows, tuned or
+#   not. ActionCLIP has no RN50: the code cannot load that file into RN50 (a strict load of ViT
+#   keys), so its RN50 rows can only have run from OpenAI CLIP (`weights: openai`).
+#   Note: the code's JIGSAWS_exfm_clip.yaml writes the path with a stray quote
+#   ("'./models/vit-16-32f.pt"), which would make that untuned extraction fall back to OpenAI
+#   CLIP; `weights: openai` on the CLIP-ViT rows selects that reading.
+# - baselines: the code's Inception I3D (`i3d-inception`, from rgb_imagenet.pt, BCE recipe) and
+#   its 3D-ResNet-50 (`r3d-50`, from scratch, 16 classes with background), not pytorchvideo's R50s.
+# - numerics: CLIP towers held in fp16, the optimiser step in fp32 then rounded back
+#   (`numerics: fp16-weights`).
+# - tuning users: every task's videos but the test user's (`tuning_users: paper`, the code's leak).
+#   TODO(lead): with the protocols' new `tuning_tasks`, the leak also needs `tuning_tasks: all`.
+#
+#   gesturebench run suites/paper-code.yaml --dry-run   # the plan and the weights files it reads
+name: paper-code
+description: Rao et al. — every table, as the paper's code ran it (real data and real weights)
+dataset: {name: jigsaws, root: "${JIGSAWS_ROOT}", tasks: [Knot_Tying, Suturing], capture: 1,
+          unlabeled: drop}
+folds: all
+seeds: [0]
+head: {name: mstcn++, epochs: 100, lr: 0.0005, batch_size: 1}
+extract: {stride: 1, batch_size: 256, precision: auto}
+device: auto
+
+experiments:
+  # Table 1: JIGSAWS Knot Tying and Suturing, within-task, per encoder.
+  - name: table1-jigsaws-encoders
+    table: "1"
+    protocol: within-task
+    encoders:
+      - {name: r3d-50, weights: random, tuning: supervised, temporal: repeat,
+         tuning_users: paper, label: 3DResNet}
+      - {name: i3d-inception, weights: rgb-imagenet, tuning: supervised, temporal: single,
+         tuning_users: paper, label: I3D}
+      - {name: clip-vit-b16, weights: actionclip-k400, feature: pre_proj, label: CLIP-ViT}
+      - {name: clip-rn50, weights: openai, label: CLIP-ResNet50}
+      - {name: bridge-prompt-rn50, weights: openai, numerics: fp16-weights, epochs: 50,
+         batch_size: 12, tuning_users: paper, label: BP-ResNet50}
+      - {name: bridge-prompt-vit-b16, weights: actionclip-k400, numerics: fp16-weights,
+         feature: pre_proj, epochs: 50, batch_size: 12, tuning_users: paper, label: BP-ViT}
+
+  # Table 2: RARP-45, fixed split (the official test folder), per encoder.
+  - name: table2-rarp45-encoders
+    table: "2"
+    protocol: within-task
+    dataset: {name: rarp45, root: "${RARP45_ROOT}", unlabeled: drop}
+    encoders:
+      - {name: r3d-50, weights: random, tuning: supervised, temporal: repeat,
+         tuning_users: paper, label: 3DResNet}
+      - {name: i3d-inception, weights: rgb-imagenet, tuning: supervised, temporal: single,
+         tuning_users: paper, label: I3D}
+      - {name: clip-vit-b16, weights: actionclip-k400, feature: pre_proj, label: CLIP-ViT}
+      - {name: clip-rn50, weights: openai, label: CLIP-ResNet50}
+      - {name: bridge-prompt-vit-b16, weights: actionclip-k400, numerics: fp16-weights,
+         feature: pre_proj, epochs: 50, batch_size: 12, tuning_users: paper, label: BP-ViT}
+
+  # Table 3 (above the double line) and Table 5: JIGSAWS zero-shot.
+  - name: table3-no-gestures
+    table: "3"
+    protocol: zero-shot
+    encoders: [{name: clip-vit-b16, weights: actionclip-k400, feature: pre_proj,
+                label: CLIP-ViT}]
+    grid: {gestures: [none]}
+  - name: table3-gesture-subsets
+    table: "3"
+    protocol: zero-shot
+    encoders: [{name: bridge-prompt-vit-b16, weights: actionclip-k400, numerics: fp16-weights,
+                feature: pre_proj, epochs: 50, batch_size: 12, tuning_users: paper,
+                label: BP-ViT}]
+    # TODO(lead): keep_labels (the code's --keep_labels 6 / 11 instead of G1-G5 / G1-G10)
+    grid: {gestures: [G1-G5, G1-G10], label_text: [description, index]}
+  - name: table3-all-gestures
+    table: "3"
+    protocol: zero-shot
+    encoders: [{name: bridge-prompt-vit-b16, weights: actionclip-k400, numerics: fp16-weights,
+                feature: pre_proj, epochs: 50, batch_size: 12, tuning_users: paper,
+                label: BP-ViT}]
+    grid: {gestures: [all]}
+  # Table 3 (below the double line): tuned on Knot Tying, head on Suturing, and vice versa.
+  - name: table3-cross-task
+    table: "3"
+    protocol: cross-task
+    encoders: [{name: bridge-prompt-vit-b16, weights: actionclip-k400, numerics: fp16-weights,
+                feature: pre_proj, epochs: 50, batch_size: 12, tuning_users: paper,
+                label: BP-ViT}]
+
+  # Table 4 and Table 7: RARP-45 zero-shot, plus the untuned and all-gesture rows.
+  - name: table4-rarp45-zero-shot
+    table: "4"
+    protocol: zero-shot
+    dataset: {name: rarp45, root: "${RARP45_ROOT}", unlabeled: drop}
+    encoders: [{name: bridge-prompt-vit-b16, weights: actionclip-k400, numerics: fp16-weights,
+                feature: pre_proj, epochs: 50, batch_size: 12, tuning_users: paper,
+                label: BP-ViT}]
+    # TODO(lead): keep_labels (the code's --keep_labels 4 / 7 instead of G1-G3 / G1-G6)
+    grid: {gestures: [G1-G3, G1-G6], label_text: [description, index]}
+  - name: table4-rarp45-reference
+    table: "4"
+    protocol: zero-shot
+    dataset: {name: rarp45, root: "${RARP45_ROOT}", unlabeled: drop}
+    encoders: [{name: bridge-prompt-vit-b16, weights: actionclip-k400, numerics: fp16-weights,
+                feature: pre_proj, epochs: 50, batch_size: 12, tuning_users: paper,
+                label: BP-ViT}]
+    grid: {gestures: [all]}
+  - name: table4-rarp45-no-gestures
+    table: "4"
+    protocol: zero-shot
+    dataset: {name: rarp45, root: "${RARP45_ROOT}", unlabeled: drop}
+    encoders: [{name: clip-vit-b16, weights: actionclip-k400, feature: pre_proj,
+                label: CLIP-ViT}]
+    grid: {gestures: [none]}

@@ -1,0 +1,156 @@
+"""The SAR-RARP50 plugin on its real-layout fixture: parsing, expansion to frames, splits,
+broken files (one line, exit 2), generated data, and dry-run planning of its suite."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from gesturebench import create_dataset
+from gesturebench.cli import main
+from gesturebench.interfaces import UNLABELED
+from gesturebench.testing import check_dataset_contract, check_plugin_is_lazy, write_fixture
+
+ROOT = Path(__file__).resolve().parents[1]
+#: what the fixture holds, worked out by hand from its 10 Hz rows (one row = 6 frames at 60
+#: fps; class 0 "other" is unlabeled; frames after the last row's 6 are unannotated)
+EXPECTED = {
+    "video_01": (60, [[6, 18, "G1"], [18, 30, "G2"], [30, 42, "G3"]]),
+    "video_02": (72, [[6, 12, "G1"], [12, 24, "G2"], [24, 30, "G3"], [30, 36, "G4"],
+                      [36, 48, "G7"]]),
+    "video_03": (48, [[0, 6, "G1"], [6, 12, "G2"], [12, 18, "G3"], [18, 30, "G4"],
+                      [30, 36, "G5"], [36, 42, "G6"], [42, 48, "G7"]]),
+    "video_41": (51, [[6, 12, "G1"], [12, 18, "G2"], [18, 30, "G3"], [30, 36, "G4"],
+                      [36, 48, "G5"], [48, 51, "G6"]]),
+}
+
+
+@pytest.fixture(scope="module")
+def fixture_root(tmp_path_factory) -> Path:
+    return write_fixture("sar-rarp50", tmp_path_factory.mktemp("sar") / "SAR-RARP50")
+
+
+def inspect(root: Path, tmp_path: Path, capsys, *options: str) -> tuple[int, str, str]:
+    sets = [a for o in options for a in ("--set", o)]
+    code = main(["data", "inspect", "--dataset", "sar-rarp50", "--root", str(root), "--set",
+                 f"cache_root={tmp_path / 'cache'}", *sets, "--json"])
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def test_inspect_parses_the_fixture_exactly(fixture_root, tmp_path, capsys):
+    code, out, _ = inspect(fixture_root, tmp_path, capsys)
+    assert code == 0
+    doc = json.loads(out)
+    assert doc["dataset"] == "sar-rarp50" and doc["tasks"] == ["RARP"]
+    got = {v["id"]: (v["n_frames"], v["segments"]) for v in doc["videos"]}
+    assert got == EXPECTED
+    assert all(v["fps"] == 60.0 for v in doc["videos"])
+    (fold,) = doc["folds"]
+    assert (fold["name"], fold["train"], fold["test"]) == (
+        "official", ["video_01", "video_02", "video_03"], ["video_41"])
+    assert [g["id"] for g in doc["vocabulary"]] == [f"G{i}" for i in range(1, 8)]
+    assert doc["vocabulary"][0]["description"] == "picking-up the needle"
+    warnings = "\n".join(doc["warnings"])
+    labels = fixture_root / "test" / "video_41" / "action_discrete.txt"
+    assert f"{labels}:10: annotation of frame 54 is past the video's 51" in warnings
+    assert "video_02/action_discrete.txt: the video has 24 frame(s) after the last" in warnings
+    assert "video_01" not in warnings  # a trailing blank line is no problem
+
+
+def test_labels_other_and_the_unannotated_tail(fixture_root, tmp_path):
+    ds = create_dataset("sar-rarp50", root=str(fixture_root), cache_root=str(tmp_path))
+    labels = ds.labels(ds.video("video_02"))
+    assert (labels[:6] == UNLABELED).all()  # class 0, "other"
+    assert (labels[48:] == UNLABELED).all()  # after the last annotation's 6 frames
+    assert labels[36:48].tolist() == [6] * 12  # class 7 -> G7 -> label value 6
+    check_dataset_contract(ds)
+    as_class = create_dataset("sar-rarp50", root=str(fixture_root), cache_root=str(tmp_path),
+                              unlabeled="class")
+    assert as_class.unlabeled == "class"
+    assert ds.keep_labels(3) == ("G1", "G2")  # RARP-45's numbering: 0 is "other"
+
+
+def test_cv_folds_on_the_training_videos(fixture_root, tmp_path):
+    ds = create_dataset("sar-rarp50", root=str(fixture_root), cache_root=str(tmp_path),
+                        cv_folds=3)
+    folds = ds.folds("RARP")
+    assert [f.name for f in folds] == ["cv1", "cv2", "cv3"]
+    assert sorted(v for f in folds for v in f.test) == ["video_01", "video_02", "video_03"]
+    assert all("video_41" not in f.train + f.test for f in folds)
+    assert [f.name for f in ds.folds("RARP", "official")] == ["official"]
+    check_dataset_contract(ds)
+
+
+def _broken(fixture_root: Path, tmp_path: Path) -> Path:
+    root = tmp_path / "broken"
+    shutil.copytree(fixture_root, root)
+    return root
+
+
+@pytest.mark.parametrize("case", ["non-monotonic", "unknown class", "missing video",
+                                  "missing labels"])
+def test_broken_files_fail_in_one_line_with_exit_2(fixture_root, tmp_path, capsys, case):
+    root = _broken(fixture_root, tmp_path)
+    folder = root / "train1" / "video_03"
+    labels = folder / "action_discrete.txt"
+    lines = labels.read_text().splitlines()
+    if case == "non-monotonic":
+        lines[3], lines[4] = lines[4], lines[3]
+        labels.write_text("\n".join(lines) + "\n")
+        where = f"{labels}:5: frame index 18 is not after"
+    elif case == "unknown class":
+        lines[2] = "000000012,9"
+        labels.write_text("\n".join(lines) + "\n")
+        where = f"{labels}:3: unknown class id 9"
+    elif case == "missing video":
+        (folder / "video_left.avi").unlink()
+        where = f"{folder / 'video_left.avi'}: missing"
+    else:
+        labels.unlink()
+        where = f"{labels}: missing"
+    code, _, err = inspect(root, tmp_path, capsys)
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1 and where in err
+
+
+def test_labels_far_past_the_video_are_an_error(fixture_root, tmp_path, capsys):
+    root = _broken(fixture_root, tmp_path)
+    labels = root / "test" / "video_41" / "action_discrete.txt"
+    labels.write_text(labels.read_text() + "000000090,1\n")
+    code, _, err = inspect(root, tmp_path, capsys)
+    assert code == 2 and f"{labels}:11: annotation of frame 90 is 40 frame(s) past" in err
+
+
+def test_data_synth_writes_the_layout(tmp_path, capsys):
+    out = tmp_path / "gen"
+    assert main(["data", "synth", str(out), "--layout", "sar-rarp50", "--quiet", "--set",
+                 "train=2", "--set", "test=1", "--set", "min_seconds=2", "--set",
+                 "max_seconds=3", "--set", "fps=30"]) == 0
+    assert "SAR-RARP50 layout" in capsys.readouterr().out
+    assert sorted(p.relative_to(out).as_posix() for p in out.rglob("video_left.avi")) == [
+        "test/video_03/video_left.avi", "train1/video_01/video_left.avi",
+        "train2/video_02/video_left.avi"]
+    ds = create_dataset("sar-rarp50", root=str(out), cache_root=str(tmp_path / "cache"))
+    assert ds.synthetic
+    assert {v.id: ds.split_of(v) for v in ds.videos()} == {
+        "video_01": "train", "video_02": "train", "video_03": "test"}
+    for v in ds.videos():  # 10 Hz rows at 30 fps: one every 3 frames, every gesture present
+        assert {s.label for s in ds.segments(v)} == {f"G{i}" for i in range(1, 8)}
+    assert main(["data", "synth", str(out), "--layout", "sar-rarp50", "--set",
+                 "bogus=1"]) == 2
+    assert "unknown option 'bogus'" in capsys.readouterr().err
+
+
+def test_listing_imports_nothing_heavy_and_the_suite_plans_without_data(tmp_path, capsys,
+                                                                        monkeypatch):
+    assert check_plugin_is_lazy("gesturebench_sarrarp50") == {"datasets": ["sar-rarp50"]}
+    monkeypatch.delenv("SARRARP50_ROOT", raising=False)
+    monkeypatch.setenv("GESTUREBENCH_CACHE", str(tmp_path / "cache"))
+    assert main(["run", str(ROOT / "suites" / "sar-rarp50.yaml"), "--dry-run",
+                 "--out", str(tmp_path / "run")]) == 0
+    out = capsys.readouterr().out
+    assert "planned from the dataset catalogue" in out and "official" in out
