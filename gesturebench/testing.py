@@ -36,14 +36,12 @@ if TYPE_CHECKING:  # pragma: no cover - typing only
 
     from gesturebench.interfaces import Dataset, Encoder, Head
 
-__all__ = ["HEAVY_MODULES", "TINY_DATASET", "TUNING_KINDS", "check_dataset_contract",
+__all__ = ["HEAVY_MODULES", "TINY_DATASET", "check_dataset_contract",
            "check_encoder_contract", "check_head_contract", "check_plugin_is_lazy",
            "make_tiny_jigsaws", "random_frames", "write_fixture", "write_tiny_suite"]
 
 #: Modules a plugin must not import when its hooks run (only when an object is created).
 HEAVY_MODULES: tuple[str, ...] = ("torch", "open_clip", "pytorchvideo", "timm", "torchvision")
-#: The values ``EncoderSpec.tuning`` may take.
-TUNING_KINDS: tuple[str, ...] = ("none", "bridge-prompt", "supervised")
 
 
 def _fail(what: str, message: str) -> None:
@@ -185,8 +183,11 @@ def _check_spec(encoder: Encoder, name: str) -> None:
             _fail(name, f"spec.{field_name} must be a tuple of 3 finite floats, got {value!r}")
     if not all(v > 0 for v in spec.std):
         _fail(name, f"spec.std must be positive, got {spec.std!r}")
-    if spec.tuning not in TUNING_KINDS:
-        _fail(name, f"spec.tuning must be one of {', '.join(TUNING_KINDS)}, got {spec.tuning!r}")
+    # The tuning phase is the plugin's own word ("none" means untuned); the registry entry
+    # declares it, so the kit only checks that the spec names one.
+    if not isinstance(spec.tuning, str) or not spec.tuning.strip():
+        _fail(name, f"spec.tuning must name the tuning phase ('none' if untuned), got "
+              f"{spec.tuning!r}")
     if not isinstance(spec.weights, str) or not spec.weights:
         _fail(name, f"spec.weights must say which weights are used (random, a tag or a path), "
               f"got {spec.weights!r}")

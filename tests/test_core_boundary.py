@@ -16,8 +16,9 @@ CORE = sorted((ROOT / "gesturebench").rglob("*.py"))
 
 
 #: Words that are both a built-in's name and the core's own vocabulary: the plugin kinds,
-#: the result flag ``synthetic`` and the ``mstcn`` export format of ``gesturebench extract``.
-CORE_WORDS = set(KINDS) | {"synthetic", "mstcn"}
+#: the result flag ``synthetic``, the ``mstcn`` export format of ``gesturebench extract`` and
+#: the pytorchvideo library, whose import the test kit's laziness check watches for.
+CORE_WORDS = set(KINDS) | {"synthetic", "mstcn", "pytorchvideo"}
 
 
 def _builtin_names() -> set[str]:

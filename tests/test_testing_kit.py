@@ -86,7 +86,7 @@ def test_fixture_encoders_pass_as_instances_and_factories() -> None:
     (fx.CountingConfigEncoder, "config\\(\\) changed after encode\\(\\)"),
     (fx.NoModuleEncoder, "module property is not implemented"),
     (fx.NameDigestEncoder, "weights_sha256\\(\\) must return a sha256 hex digest"),
-    (fx.with_spec(fx.FixtureEncoder, tuning="fine-tune"), "spec.tuning must be one of"),
+    (fx.with_spec(fx.FixtureEncoder, tuning=""), "spec.tuning must name the tuning phase"),
     (fx.with_spec(fx.FixtureEncoder, feature_dim=0), "spec.feature_dim must be a positive int"),
     (fx.with_spec(fx.FixtureEncoder, mean=(0.5, 0.5)), "spec.mean must be a tuple of 3"),
     (fx.with_spec(fx.FixtureEncoder, std=(1.0, 0.0, 1.0)), "spec.std must be positive"),

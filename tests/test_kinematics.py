@@ -1,0 +1,169 @@
+"""The ``jigsaws-kinematics`` encoder: column groups, alignment to the dataset's frames,
+standardisation on the fold's training users only (recomputed here), signal, and its suite."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gesturebench import create_dataset
+from gesturebench.cache import Cache
+from gesturebench.cli import main
+from gesturebench.data.clips import make_tuning_data
+from gesturebench.errors import DataError, GestureBenchError, GestureBenchWarning
+from gesturebench.interfaces import TuningPlan, Video
+from gesturebench.results import load_results
+from gesturebench.runner import plan_suite, run_plan
+from gesturebench.testing import check_plugin_is_lazy
+from gesturebench_kinematics.columns import GROUPS
+from gesturebench_kinematics.encoder import KinematicsEncoder, kinematics_path, read_kinematics
+
+ROOT = Path(__file__).resolve().parents[1]
+HEAD = "{name: mstcn++, epochs: 1, num_f_maps: 8, num_layers_pg: 3, num_layers_r: 2, num_r: 1}"
+
+
+def test_column_groups():
+    assert GROUPS["all"] == list(range(76))
+    assert GROUPS["psm_position"] == [38, 39, 40, 57, 58, 59]  # both instruments' tips
+    assert GROUPS["mtm_gripper"] == [18, 37]
+    assert len(GROUPS["psm_rotation"]) == 18 and len(GROUPS["mtm_velocity"]) == 12
+    assert sorted(GROUPS["psm"] + GROUPS["mtm"]) == GROUPS["all"]
+    assert KinematicsEncoder(groups=["psm_position", "psm_gripper"],
+                             standardise="none").spec.feature_dim == 8
+
+
+def _kinematics_tree(tmp_path: Path, rows: int) -> tuple[Path, Path]:
+    path = kinematics_path("Suturing_B001", root=tmp_path)
+    path.parent.mkdir(parents=True)
+    values = np.zeros((rows, 76))
+    values[:, 0] = np.arange(rows)
+    np.savetxt(path, values, fmt="%.3f")
+    return path, tmp_path / "Suturing" / "video" / "Suturing_B001_capture1.avi"
+
+
+def _video(path: Path, n_frames: int) -> Video:
+    return Video("Suturing_B001", "Suturing", "B", "001", path, 30.0, n_frames)
+
+
+def test_alignment_trims_clamps_and_warns(tmp_path):
+    kin, video = _kinematics_tree(tmp_path, rows=10)
+    enc = KinematicsEncoder(standardise="none", tolerance=2)  # next to the video
+    with pytest.warns(GestureBenchWarning, match="10 kinematics rows for the video's 8 "
+                                                 "frames; trimmed"):
+        assert enc.encode_video(_video(video, 8))[:, 0].tolist() == list(range(8))
+    with pytest.warns(GestureBenchWarning, match="the last row repeated"):
+        assert enc.encode_video(_video(video, 12))[:, 0].tolist() == [*range(10), 9, 9]
+    with pytest.raises(DataError, match=f"{kin}: 10 kinematics rows for the video's 13 "
+                                        r"decodable frames \(3 short; tolerance 2\)"):
+        enc.encode_video(_video(video, 13))
+    assert enc.encode_video(_video(video, 10), stride=3)[:, 0].tolist() == [0, 3, 6, 9]
+    kin.write_text(kin.read_text() + "1 2 3\n")
+    with pytest.raises(DataError, match=f"{kin}:11: 3 values, expected 76"):
+        read_kinematics(kin)
+    with pytest.raises(GestureBenchError, match="needs the fold's tune stage"):
+        KinematicsEncoder().encode_video(_video(video, 10))
+
+
+def test_generated_kinematics_have_one_row_per_frame(tiny_jigsaws_root, tmp_path):
+    ds = create_dataset("jigsaws", root=str(tiny_jigsaws_root), cache_root=str(tmp_path))
+    for v in ds.videos():
+        rows = read_kinematics(kinematics_path(v.id, video_path=v.path))
+        assert rows.shape == (v.n_frames, 76)
+        assert np.isfinite(rows).all()
+
+
+def _suite(tmp_path: Path, root: Path, encoders: str, name: str = "kin") -> Path:
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(f"""\
+name: {name}
+dataset: {{name: jigsaws, root: "{root}", tasks: [Suturing]}}
+folds: [B]
+head: {HEAD}
+extract: {{stride: 2}}
+experiments:
+  - name: within
+    protocol: within-task
+    encoders: {encoders}
+""")
+    return path
+
+
+def test_standardisation_uses_the_training_users_only(tiny_jigsaws_root, tmp_path,
+                                                      monkeypatch):
+    monkeypatch.setenv("GESTUREBENCH_CACHE", str(tmp_path / "cache"))
+    suite = _suite(tmp_path, tiny_jigsaws_root, "[{name: jigsaws-kinematics, groups: [psm]}]")
+    _, plan = plan_suite(suite, device="cpu")
+    run_dir = tmp_path / "run"
+    assert run_plan(plan, run_dir=run_dir, cache=Cache(), device="cpu", progress=False) == 0
+    (doc,) = load_results(run_dir)
+    assert doc["tuning"]["users"] == ["C", "D"] and doc["cell"]["fold"] == "B"
+    cache = Cache()
+    stats = json.loads((cache.get("tuned", doc["upstream"]["tune"]) / "weights.pt").read_text())
+    ds = create_dataset("jigsaws", root=str(tiny_jigsaws_root), tasks=["Suturing"],
+                        cache_root=str(tmp_path / "cache"))
+    cols = GROUPS["psm"]
+
+    def rows(users: str) -> np.ndarray:
+        return np.concatenate([read_kinematics(kinematics_path(v.id, video_path=v.path))[:, cols]
+                               for v in ds.videos() if v.user in users])
+
+    train = rows("CD")
+    std = train.std(axis=0)
+    assert np.allclose(stats["mean"], train.mean(axis=0))
+    assert np.allclose(stats["std"], np.where(std < 1e-8, 1.0, std))
+    assert not np.allclose(stats["mean"], rows("BCD").mean(axis=0))  # the test user matters
+    test = ds.video("Suturing_B001")
+    features = cache.get_array("features", doc["features"][test.id])
+    expected = (rows("B")[::2] - train.mean(axis=0)) / np.where(std < 1e-8, 1.0, std)
+    np.testing.assert_allclose(features, expected.astype(np.float16), rtol=1e-3, atol=1e-3)
+
+
+def test_kinematics_carry_the_gestures(tiny_jigsaws_root, tmp_path):
+    """Nearest class means of the standardised kinematics, learned on users C and D,
+    label user B's frames far above chance: the generator's kinematics follow its gestures."""
+    ds = create_dataset("jigsaws", root=str(tiny_jigsaws_root), tasks=["Suturing"],
+                        cache_root=str(tmp_path))
+    fold = next(f for f in ds.folds("Suturing") if f.name == "B")
+    enc = KinematicsEncoder()
+    data = make_tuning_data(ds, TuningPlan("Suturing", fold.train, None, held_out=fold.test),
+                            size=enc.spec.input_size)
+    enc.tune(data, tmp_path / "work")
+
+    def frames(ids: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+        xs = [enc.encode_video(ds.video(v)).astype(np.float32) for v in ids]
+        ys = [ds.labels(ds.video(v)) for v in ids]
+        x, y = np.concatenate(xs), np.concatenate(ys)
+        return x[y >= 0], y[y >= 0]
+
+    x, y = frames(fold.train)
+    classes = np.unique(y)
+    means = np.stack([x[y == c].mean(axis=0) for c in classes])
+    xt, yt = frames(fold.test)
+    predicted = classes[np.argmin(((xt[:, None] - means[None]) ** 2).sum(-1), axis=1)]
+    assert (predicted == yt).mean() > 5 / len(classes)  # chance is 1 / len(classes)
+
+
+def test_options_are_checked_at_their_line_and_the_plugin_is_lazy(tmp_path, capsys):
+    assert check_plugin_is_lazy("gesturebench_kinematics") == {"encoders": ["jigsaws-kinematics"]}
+    suite = _suite(tmp_path, tmp_path, "\n      - {name: jigsaws-kinematics, groups: [psm_pos]}")
+    assert main(["validate", str(suite)]) == 2
+    err = capsys.readouterr().err
+    assert f"{suite}:10:" in err and "unknown column group 'psm_pos'" in err
+
+
+def test_kinematics_suite_plans_without_data(tmp_path, monkeypatch, capsys):
+    monkeypatch.delenv("JIGSAWS_ROOT", raising=False)
+    monkeypatch.setenv("GESTUREBENCH_CACHE", str(tmp_path / "cache"))
+    path = ROOT / "suites" / "kinematics.yaml"
+    _, plan = plan_suite(path, dry_run=True, device="cpu")
+    assert not plan.data_available
+    by_encoder: dict[str, int] = {}
+    for cell in plan.cells:
+        by_encoder[cell.doc["encoder_label"]] = by_encoder.get(cell.doc["encoder_label"], 0) + 1
+    assert by_encoder == {label: 16 for label in ("CLIP-ViT", "BP-ViT", "Kinematics",
+                                                  "CLIP-ViT+Kinematics", "BP-ViT+Kinematics")}
+    assert main(["run", str(path), "--dry-run", "--out", str(tmp_path / "run")]) == 0
+    assert "planned from the dataset catalogue" in capsys.readouterr().out
