@@ -298,20 +298,6 @@ class Encoder(abc.ABC):
 
     spec: EncoderSpec
 
-    @classmethod
-    def tuning_mode(cls, options: Mapping[str, Any]) -> str | None:
-        """The tuning phase (``none``, ``bridge-prompt``, ``supervised``) that ``options``
-        select, answered without building the model so that a plan needs no weights.
-        ``None`` means unknown: the runner then builds the encoder and reads ``spec.tuning``."""
-        return None
-
-    @classmethod
-    def weights_files(cls, options: Mapping[str, Any]) -> list[tuple[Path, str]]:
-        """The local weights files a run with ``options`` reads, each with a note on what it
-        is and where it is published, answered without building the model, so that
-        ``run --dry-run`` names them on a machine that has none. Default: none declared."""
-        return []
-
     @abc.abstractmethod
     def encode(self, batch: torch.Tensor) -> torch.Tensor:
         """Map a normalised float batch to ``(N, spec.feature_dim)`` features.

@@ -28,6 +28,7 @@ experiments:
          lr: 0.01, temporal: single, label: I3D}
       - {name: clip-vit-b16, weights: random, preset: tiny, label: CLIP-ViT}
       - {name: clip-rn50, weights: random, preset: tiny, label: CLIP-ResNet50}
+      - {name: jigsaws-kinematics, label: Kinematics}  # robot kinematics, per-fold z-scores
       - {name: bridge-prompt-rn50, weights: random, preset: tiny, epochs: 2, batch_size: 8,
          lr: 1.0e-4, fusion_lr: 1.0e-3, warmup_epochs: 0, label: BP-ResNet50}
       - {name: bridge-prompt-vit-b16, weights: random, preset: tiny, epochs: 2, batch_size: 8,

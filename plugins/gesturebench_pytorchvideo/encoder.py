@@ -22,7 +22,6 @@ from __future__ import annotations
 import hashlib
 import inspect
 import io
-from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -52,10 +51,6 @@ TUNING_MODES = ("none", "supervised")
 
 class VideoResNetEncoder(Encoder):
     """A pytorchvideo 3D ResNet turned into a frame encoder."""
-
-    @classmethod
-    def tuning_mode(cls, options: Mapping[str, Any]) -> str:
-        return str(options.get("tuning", "none"))
 
     def __init__(self, arch: VideoArch, name: str, *, weights: str = "kinetics400",
                  preset: str | None = None, cache_dir: str | None = None,
