@@ -80,8 +80,12 @@ def _modules_by_file() -> dict[str, str]:
 
 
 def blame(exc: BaseException) -> tuple[str | None, traceback.FrameSummary | None]:
-    """The plugin whose code raised ``exc`` (innermost plugin frame of it or its causes) and
-    the innermost frame; ``(None, frame)`` when only the core is on the stack."""
+    """The plugin whose code raised ``exc``, and the innermost frame.
+
+    From the innermost frame outwards, library frames (torch, numpy, the standard library) are
+    passed over; the first gesturebench frame decides: a plugin's is that plugin, the core's
+    means the core raised (then ``None``, or the plugin that :func:`mark` named). Outer
+    frames (the executor that called the stage) are never blamed. Causes are searched too."""
     packages = _plugin_packages()
     by_file = _modules_by_file()
     innermost: traceback.FrameSummary | None = None
@@ -90,10 +94,12 @@ def blame(exc: BaseException) -> tuple[str | None, traceback.FrameSummary | None
         if frames and innermost is None:
             innermost = frames[-1]
         for frame in reversed(frames):
-            module = by_file.get(frame.filename)
-            top = module.split(".")[0] if module else None
+            module = by_file.get(frame.filename) or ""
+            top = module.split(".")[0]
             if top in packages:
                 return packages[top], frame
+            if top == "gesturebench":
+                break
     return getattr(exc, _PLUGIN, None), innermost
 
 

@@ -335,10 +335,40 @@ class Encoder(abc.ABC):
         """Load weights written by :meth:`save_tuned`."""
         raise NotImplementedError
 
+    # ---- label texts (only for encoders registered with the capability ``"text"``) -----
+
+    def embed_texts(self, gestures: Sequence[Gesture], *,
+                    label_text: LabelText = "description") -> np.ndarray:
+        """Joint-space embeddings of label texts: ``(len(gestures), D)`` float32 rows of unit
+        length, comparable by cosine with the frame features that :meth:`encode` gives (so
+        ``D == spec.feature_dim``; CLIP-like encoders need ``feature: proj``). Each row is the
+        normalised mean over the encoder's own prompt templates (those its tuning used) of
+        ``gesture.text(label_text)``, so that a head can match frames to gestures, also to
+        gestures no trained part saw labelled. After :meth:`load_tuned`, the tuned text tower.
+        Register the encoder with ``capabilities=("text",)``; the core asks the registry, not
+        the object, whether it can."""
+        raise NotImplementedError(f"{self.spec.name} cannot embed label texts")
+
 
 # --------------------------------------------------------------------------------------------
 # Head
 # --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class LabelTexts:
+    """The label texts of a head's classes, embedded by the encoder (:meth:`Encoder.
+    embed_texts`): what a head registered with the capability ``"label-texts"`` reads.
+
+    Row ``c`` of ``embeddings`` is class ``c`` (the task's vocabulary, then the unlabeled
+    class under ``unlabeled: class``). ``seen[c]`` says whether the head may see labels of
+    class ``c``; texts of unseen classes are given (they are names, not labels).
+    """
+
+    embeddings: np.ndarray  #: ``(num_classes, D)`` float32, unit rows
+    ids: tuple[str, ...]  #: class ids (gesture ids; ``unlabeled`` for the extra class)
+    seen: tuple[bool, ...]
+    label_text: LabelText = "description"
 
 
 class Head(abc.ABC):
@@ -369,6 +399,15 @@ class Head(abc.ABC):
     def config(self) -> dict[str, Any]:
         """Hyper-parameters that key the fit stage."""
         return dict(getattr(self, "_config", {}))
+
+    def use_label_texts(self, texts: LabelTexts) -> None:
+        """Receive the classes' label-text embeddings; only heads registered with the
+        capability ``"label-texts"`` are called, before :meth:`fit` and before :meth:`load`.
+        Such a head's :meth:`fit` gets each training video whole: frames whose label it may
+        not see (unlabeled frames, gestures outside :attr:`FoldPlan.head_gestures`) carry
+        :data:`UNLABELED`, so it may read them unlabeled (to calibrate, say), never their
+        gesture. :meth:`predict` gets what every head gets."""
+        raise NotImplementedError(f"{type(self).__name__} does not read label texts")
 
     @classmethod
     def check_options(cls, options: dict[str, Any]) -> None:
@@ -409,6 +448,10 @@ class FoldPlan:
     tuning: TuningPlan | None
     unseen: tuple[str, ...] = ()  #: gestures of the task absent from tuning (zero-shot)
     axes: Mapping[str, Any] = field(default_factory=dict)
+    #: the gestures whose labels the head may see (``None``: all). The fit stage treats the
+    #: labels of the others as unlabeled, so no trained head learns them (open vocabulary);
+    #: the test fold is still scored on every gesture.
+    head_gestures: tuple[str, ...] | None = None
 
 
 class Protocol(abc.ABC):

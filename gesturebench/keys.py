@@ -7,7 +7,9 @@ development install (so editing a plugin re-runs its stages, and only those), ``
 each video's fingerprint and its labels, and each stage's own version. ``run`` and ``extract``
 both key through here, so features written by one are found by the other. The inputs of every
 key are kept beside it (cache entry metadata, the run manifest), so ``gesturebench cache
-explain`` can say why a stage is or is not cached.
+explain`` can say why a stage is or is not cached. Label-text embeddings (for heads that match
+frames to texts) are keyed by the tuned encoder's key and the texts; a fit restricted to some
+gestures' labels (open vocabulary) has the restriction in its key.
 
 Without its weights (a dry run on a machine that has none) an encoder is keyed by its name and
 resolved options instead; such keys say ``"by_name": true`` and the real run re-keys.
@@ -84,6 +86,22 @@ def features_key(encoder: str, video: str, stride: int, *, n_frames: int | None 
                  precision: str | None = None) -> str:
     """Content key of one video's features under one encoder key."""
     return content_key(features_inputs(encoder, video, stride, n_frames, precision))
+
+
+#: Bump when the way label texts are handed to ``embed_texts`` changes.
+TEXTS_VERSION = 1
+
+
+def texts_inputs(encoder: str, gestures: list[list[str]], label_text: str) -> dict[str, Any]:
+    """What a label-text embedding artifact is made from: the (tuned) encoder key and every
+    class's id, description and index text, with the label-text mode."""
+    return {"encoder": encoder, "gestures": [list(g) for g in gestures],
+            "label_text": label_text, "texts": TEXTS_VERSION}
+
+
+def texts_key(encoder: str, gestures: list[list[str]], label_text: str) -> str:
+    """Content key of the label-text embeddings of one class list under one encoder key."""
+    return content_key(texts_inputs(encoder, gestures, label_text))
 
 
 def labels_fingerprint(labels: np.ndarray) -> str:

@@ -238,7 +238,8 @@ def _run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str,
                                for s in plan.stages.values()
                                if isinstance(s.payload.get("dataset"), dict)}.values()})
     for line in notes:
-        console.print(f"[yellow]warning:[/yellow] {escape(line)}", highlight=False)
+        console.print(f"[yellow]warning:[/yellow] {escape(line)}", highlight=False,
+                      soft_wrap=True)
     stages, failed_stages = runnable(list(plan.stages.values()))
     for error in dict.fromkeys(s.error for s in plan.stages.values() if s.error):
         console.print(f"[red]cannot run[/red] {escape(error)}", highlight=False)  # once each
@@ -271,7 +272,7 @@ def _run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str,
                     error = f"{error}; log: {log}"
                 failed_stages[stage.id] = error
                 console.print(f"[red]failed[/red] {escape(stage.label)}: {escape(error)}",
-                              highlight=False)
+                              highlight=False, soft_wrap=True)
                 if debug and log.is_file():
                     console.print(log.read_text(errors="replace"), markup=False,
                                   highlight=False)
@@ -285,7 +286,8 @@ def _run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str,
             bar.update(overall, description=f"[{stage.kind}] {stage.label}")
             return guard(stage)
 
-        guard.notify = lambda line: console.print(line, markup=False, highlight=False)
+        guard.notify = lambda line: console.print(line, markup=False, highlight=False,
+                                                  soft_wrap=True)
         failed = ex.run(stages, labelled if in_process else guard, on_done=on_done)
     failed_stages.update(failed)
     for cell in plan.cells:  # cells whose score stage never ran (upstream failure)
@@ -312,10 +314,11 @@ def _run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str,
     atomic_write_json(run_dir / MANIFEST, manifest)
     _print_summary(plan, cache, statuses, console)
     for line in notes + guard.warnings:
-        console.print(f"[yellow]warning:[/yellow] {escape(line)}", highlight=False)
+        console.print(f"[yellow]warning:[/yellow] {escape(line)}", highlight=False,
+                      soft_wrap=True)
     for sid, log in manifest["logs"].items():
         console.print(f"[red]failed[/red] {escape(plan.stages[sid].label)}: traceback in "
-                      f"{escape(str(run_dir / log))}", highlight=False)
+                      f"{escape(str(run_dir / log))}", highlight=False, soft_wrap=True)
     n_bad = sum(1 for s in statuses.values() if s != "ok")
     console.print(f"{len(statuses) - n_bad} of {len(statuses)} cells ok; results in {run_dir}"
                   f" ({time.perf_counter() - t0:.1f} s)", highlight=False)

@@ -12,8 +12,9 @@
 #   its 3D-ResNet-50 (`r3d-50`, from scratch, 16 classes with background), not pytorchvideo's R50s.
 # - numerics: CLIP towers held in fp16, the optimiser step in fp32 then rounded back
 #   (`numerics: fp16-weights`).
-# - tuning users: every task's videos but the test user's (`tuning_users: paper`, the code's leak).
-#   TODO(lead): with the protocols' new `tuning_tasks`, the leak also needs `tuning_tasks: all`.
+# - tuning users: the code's pool (`tuning_tasks: all`, as suites/paper.yaml) with its leak: only
+#   the test user's videos of the evaluated task are left out (`tuning_users: paper`, on the
+#   experiments and on each tuned encoder, which records it).
 #
 #   gesturebench run suites/paper-code.yaml --dry-run   # the plan and the weights files it reads
 name: paper-code
@@ -31,6 +32,7 @@ experiments:
   - name: table1-jigsaws-encoders
     table: "1"
     protocol: within-task
+    options: {tuning_tasks: all, tuning_users: paper}
     encoders:
       - {name: r3d-50, weights: random, tuning: supervised, temporal: repeat,
          tuning_users: paper, label: 3DResNet}
@@ -48,6 +50,7 @@ experiments:
     table: "2"
     protocol: within-task
     dataset: {name: rarp45, root: "${RARP45_ROOT}", unlabeled: drop}
+    options: {tuning_tasks: all, tuning_users: paper}
     encoders:
       - {name: r3d-50, weights: random, tuning: supervised, temporal: repeat,
          tuning_users: paper, label: 3DResNet}
@@ -71,14 +74,16 @@ experiments:
     encoders: [{name: bridge-prompt-vit-b16, weights: actionclip-k400, numerics: fp16-weights,
                 feature: pre_proj, epochs: 50, batch_size: 12, tuning_users: paper,
                 label: BP-ViT}]
-    # TODO(lead): keep_labels (the code's --keep_labels 6 / 11 instead of G1-G5 / G1-G10)
-    grid: {gestures: [G1-G5, G1-G10], label_text: [description, index]}
+    options: {tuning_tasks: all, tuning_users: paper}
+    # TODO(lead): keep_labels (the subsets as suites/paper.yaml writes them now)
+    grid: {keep_labels: [6, 11], label_text: [description, index]}
   - name: table3-all-gestures
     table: "3"
     protocol: zero-shot
     encoders: [{name: bridge-prompt-vit-b16, weights: actionclip-k400, numerics: fp16-weights,
                 feature: pre_proj, epochs: 50, batch_size: 12, tuning_users: paper,
                 label: BP-ViT}]
+    options: {tuning_tasks: all, tuning_users: paper}
     grid: {gestures: [all]}
   # Table 3 (below the double line): tuned on Knot Tying, head on Suturing, and vice versa.
   - name: table3-cross-task
@@ -96,8 +101,9 @@ experiments:
     encoders: [{name: bridge-prompt-vit-b16, weights: actionclip-k400, numerics: fp16-weights,
                 feature: pre_proj, epochs: 50, batch_size: 12, tuning_users: paper,
                 label: BP-ViT}]
-    # TODO(lead): keep_labels (the code's --keep_labels 4 / 7 instead of G1-G3 / G1-G6)
-    grid: {gestures: [G1-G3, G1-G6], label_text: [description, index]}
+    options: {tuning_tasks: all, tuning_users: paper}
+    # TODO(lead): keep_labels (the subsets as suites/paper.yaml writes them now)
+    grid: {keep_labels: [3, 6], label_text: [description, index]}
   - name: table4-rarp45-reference
     table: "4"
     protocol: zero-shot
@@ -105,6 +111,7 @@ experiments:
     encoders: [{name: bridge-prompt-vit-b16, weights: actionclip-k400, numerics: fp16-weights,
                 feature: pre_proj, epochs: 50, batch_size: 12, tuning_users: paper,
                 label: BP-ViT}]
+    options: {tuning_tasks: all, tuning_users: paper}
     grid: {gestures: [all]}
   - name: table4-rarp45-no-gestures
     table: "4"

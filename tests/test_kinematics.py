@@ -167,3 +167,11 @@ def test_kinematics_suite_plans_without_data(tmp_path, monkeypatch, capsys):
                                                   "CLIP-ViT+Kinematics", "BP-ViT+Kinematics")}
     assert main(["run", str(path), "--dry-run", "--out", str(tmp_path / "run")]) == 0
     assert "planned from the dataset catalogue" in capsys.readouterr().out
+
+
+def test_a_root_keys_the_features_by_the_files_content(tmp_path):
+    kin, _ = _kinematics_tree(tmp_path, rows=10)
+    before = KinematicsEncoder(root=str(tmp_path)).config()
+    assert before == KinematicsEncoder(root=str(tmp_path)).config()
+    kin.write_text(kin.read_text() + " ".join(["0.5"] * 76) + "\n")
+    assert KinematicsEncoder(root=str(tmp_path)).config()["files"] != before["files"]

@@ -414,10 +414,14 @@ def test_both_run_end_to_end_in_a_suite(tmp_path: Path) -> None:
 def test_paper_code_suite_has_every_table_of_the_paper_suite() -> None:
     paper = yaml.safe_load((ROOT / "suites" / "paper.yaml").read_text())
     code = yaml.safe_load((ROOT / "suites" / "paper-code.yaml").read_text())
-    shape = [(e["name"], e["table"], e["protocol"], e.get("grid"), e.get("dataset"),
-              len(e["encoders"])) for e in paper["experiments"]]
-    assert [(e["name"], e["table"], e["protocol"], e.get("grid"), e.get("dataset"),
-             len(e["encoders"])) for e in code["experiments"]] == shape
+    def shape(e: dict) -> tuple:
+        options = {**e.get("options", {}), "tuning_users": "paper"} if e.get("options") else {}
+        return (e["name"], e["table"], e["protocol"], e.get("grid"), e.get("dataset"),
+                len(e["encoders"]), options)
+
+    assert [shape(e) for e in code["experiments"]] == [shape(e) for e in paper["experiments"]]
+    assert all(e["options"]["tuning_users"] == "paper" for e in code["experiments"]
+               if "options" in e)
     encoders = [enc for e in code["experiments"] for enc in e["encoders"]]
     names = {enc["name"] for enc in encoders}
     assert {"r3d-50", "i3d-inception"} <= names and not {"i3d-r50", "resnet3d"} & names

@@ -150,13 +150,14 @@ def test_failing_cell_is_recorded_and_others_go_on(finished, tmp_path):
     bad.write_text(SUITE.replace("folds: [B]", "folds: [B]\nseeds: [0]").replace(
         "{name: clip-vit-b16, weights: random, preset: tiny}",
         "{name: clip-vit-b16, weights: random, preset: tiny}, "
-        "{name: clip-rn50, weights: random, preset: no-such-preset}"))
+        "{name: clip-rn50, weights: /no/such/weights.pt, preset: tiny}"))
     _, plan = plan_suite(bad, only="within/*", device="cpu")
     code = run_plan(plan, run_dir=tmp_path / "run", cache=Cache(), device="cpu", progress=False)
     assert code == 1
     docs = load_results(tmp_path / "run", include_failed=True)
     failed = [d for d in docs if d["status"] == "failed"]
-    assert failed and all("no-such-preset" in d["error"] for d in failed)
+    assert failed and all("/no/such/weights.pt" in d["error"] for d in failed)
+    assert all("\n" not in d["error"] for d in failed)
     assert any(d["status"] == "ok" for d in docs)
 
 
@@ -219,15 +220,19 @@ def test_paper_dry_run_needs_no_data_or_weights(monkeypatch, capsys):
     info = json.loads(capsys.readouterr().out)
     assert info["data_available"] is False
     assert info["stages"]["tune"] > 0 and info["gpu_jobs"] > 0
-    cells = info["cells"]
-    assert any(c.startswith("table1-jigsaws-encoders/BP-ViT/Suturing/") for c in cells)
-    assert any(c.startswith("table2-rarp45-encoders/I3D/RARP/official") for c in cells)
-    assert any("table3-gesture-subsets/BP-ViT/gestures=G1-G10/label_text=index" in c
-               for c in cells)
-    assert any(c.startswith("table3-cross-task/") for c in cells)
-    assert any("table4-rarp45-zero-shot/BP-ViT/gestures=G1-G3" in c for c in cells)
+    cells = [c["cell"] for c in info["cells"]]
+    assert all(set(c["stages"]) == {"tune", "extract", "fit", "score"} for c in info["cells"])
+    # experiment / label / axes... / task / fold / seed
+    parts = [(c.split("/")[0], c.split("/")[1], c.split("/")[-3], c.split("/")[-2], c)
+             for c in cells]
+    assert any(p[:3] == ("table1-jigsaws-encoders", "BP-ViT", "Suturing") for p in parts)
+    assert any(p[:4] == ("table2-rarp45-encoders", "I3D", "RARP", "official") for p in parts)
+    assert any(p[:2] == ("table3-gesture-subsets", "BP-ViT") and "gestures=G1-G10" in p[4]
+               and "label_text=index" in p[4] for p in parts)
+    assert any(p[0] == "table3-cross-task" for p in parts)
+    assert any(p[:2] == ("table4-rarp45-zero-shot", "BP-ViT") for p in parts)
     # 8 LOUO folds per JIGSAWS task
-    assert sum(c.startswith("table1-jigsaws-encoders/CLIP-ViT/Suturing/") for c in cells) == 8
+    assert sum(p[:3] == ("table1-jigsaws-encoders", "CLIP-ViT", "Suturing") for p in parts) == 8
 
 
 @pytest.mark.slow

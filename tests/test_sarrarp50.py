@@ -11,6 +11,7 @@ import pytest
 
 from gesturebench import create_dataset
 from gesturebench.cli import main
+from gesturebench.errors import GestureBenchError
 from gesturebench.interfaces import UNLABELED
 from gesturebench.testing import check_dataset_contract, check_plugin_is_lazy, write_fixture
 
@@ -154,3 +155,11 @@ def test_listing_imports_nothing_heavy_and_the_suite_plans_without_data(tmp_path
                  "--out", str(tmp_path / "run")]) == 0
     out = capsys.readouterr().out
     assert "planned from the dataset catalogue" in out and "official" in out
+
+
+def test_the_kit_finds_fixture_writers_through_the_registry(tmp_path):
+    with pytest.raises(GestureBenchError, match="unknown dataset with a fixture 'sar-rarp5' "
+                                                r"\(did you mean 'sar-rarp50'\?\)"):
+        write_fixture("sar-rarp5", tmp_path / "x")
+    with pytest.raises(GestureBenchError, match="exists and is not empty"):
+        write_fixture("sar-rarp50", Path(__file__).parent)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import functools
 import shutil
 from pathlib import Path
 
@@ -85,21 +86,20 @@ def run(args: argparse.Namespace) -> int:
         return 0
     if args.action == "verify":
         report = verify_cache(cache)
+        say = functools.partial(console.print, markup=False, highlight=False, soft_wrap=True)
         for d in report.damaged + report.damaged_checkpoints:
-            console.print(f"damaged {d.kind} {d.key[:16]}: {d.reason}; removed ({d.path})",
-                          markup=False, highlight=False)
+            say(f"damaged {d.kind} {d.key[:16]}: {d.reason}; removed ({d.path})")
         for d in report.dependents:
-            console.print(f"removed {d.kind} {d.key[:16]}: {d.reason}", markup=False,
-                          highlight=False)
+            say(f"removed {d.kind} {d.key[:16]}: {d.reason}")
         ok = report.entries - len(report.damaged) - len(report.dependents)
-        console.print(f"{ok} of {report.entries} entries ok; {len(report.damaged)} damaged "
-                      f"entries removed, with {len(report.dependents)} made from them; "
-                      f"{report.checkpoints - len(report.damaged_checkpoints)} of "
-                      f"{report.checkpoints} tuning checkpoints ok"
-                      + (f", {len(report.damaged_checkpoints)} damaged removed"
-                         if report.damaged_checkpoints else "")
-                      + ("; the next run recomputes what was removed" if report.removed else ""),
-                      markup=False, highlight=False)
+        line = (f"{ok} of {report.entries} entries ok; {len(report.damaged)} damaged entries "
+                f"removed, with {len(report.dependents)} made from them")
+        if report.checkpoints:
+            line += (f"; {report.checkpoints - len(report.damaged_checkpoints)} of "
+                     f"{report.checkpoints} tuning checkpoints ok")
+        if report.removed:
+            line += "; the next run recomputes what was removed"
+        say(line)
         return 0
     # gc: scratch directories of interrupted writes
     removed = 0

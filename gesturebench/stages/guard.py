@@ -65,6 +65,10 @@ class StageGuard:
         else:
             print(line, flush=True)  # a job's own output (Slurm): its log file
 
+    def is_done(self, stage: Stage) -> bool:
+        """Already computed: an out-of-process executor need not start a job for it."""
+        return Cache(self.cache_root).exists(CACHE_KIND[stage.kind], stage.id)
+
     def __call__(self, stage: Stage) -> Any:
         log = log_path(self.log_dir, stage)
         cache = Cache(self.cache_root)

@@ -5,10 +5,17 @@ stages of different cells collapse into one (one untuned CLIP extraction serves 
 that uses untuned CLIP), and a stage whose id is in the cache is already done. Without the data
 (``--dry-run`` on a machine that has none) the plan is built from the dataset's catalogue and
 ids are derived from names only; such a plan can be counted but not executed.
+
+A head registered with the capability ``label-texts`` (it matches frames to label texts) makes
+its cell's extract stage also embed the task's label texts with the (tuned) encoder, which must
+declare the capability ``text``; the embeddings are one more cache entry, keyed through
+:mod:`gesturebench.keys`, and its fit and score stages read them. A fold plan's
+``head_gestures`` restricts which labels the fit stage gives the head, and is part of its key.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import fnmatch
 import functools
 from collections import Counter
@@ -326,6 +333,45 @@ class _CellSpec:
     seed: int
     protocol_obj: Protocol  #: writes the axis values (the protocol owns their grammar)
     precision: str
+    #: the label texts the extract stage embeds for a ``label-texts`` head (``None``: none)
+    texts: dict[str, Any] | None = None
+    texts_error: str | None = None  #: why the head's label texts cannot be made
+
+
+#: The capabilities that link a head to its encoder: a head that matches frames to label
+#: texts, and an encoder that embeds texts in its features' space.
+HEAD_TEXTS, ENCODER_TEXTS = "label-texts", "text"
+
+
+def _label_texts_spec(c: _CellSpec) -> tuple[dict[str, Any] | None, str | None]:
+    """What a cell's extract stage embeds when its head reads label texts: every class of
+    the task (its vocabulary, then the unlabeled class under ``unlabeled: class``) and the
+    label-text mode; or the one-line reason the encoder cannot."""
+    if c.head.name is None or c.head.name not in registry("heads") or \
+            HEAD_TEXTS not in registry("heads").get(c.head.name).capabilities:
+        return None, None
+    encoders = registry("encoders")
+    if c.entry.combine is not None or c.entry.name not in encoders or \
+            ENCODER_TEXTS not in encoders.get(c.entry.name).capabilities:
+        return None, (f"head {c.head.name!r} matches frames to label texts, and encoder "
+                      f"{c.entry.name!r} does not declare the capability {ENCODER_TEXTS!r} "
+                      "(embed_texts)")
+    vocab = c.dataset.vocabulary(c.fold_plan.task)
+    gestures = [[g.id, g.description, g.index_text] for g in vocab.gestures]
+    if c.dataset.unlabeled == "class":
+        gestures.append(["unlabeled", vocab.lead_in or "unlabeled", "Gesture 0"])
+    fp = c.fold_plan
+    label_text = fp.tuning.label_text if fp.tuning is not None else \
+        str(fp.axes.get("label_text", "description"))
+    return {"gestures": gestures, "label_text": label_text}, None
+
+
+def _texts_id(c: _CellSpec, encoder_key: str) -> str | None:
+    from gesturebench.keys import texts_key
+
+    if c.texts is None:
+        return None
+    return texts_key(encoder_key, c.texts["gestures"], c.texts["label_text"])
 
 
 def _add_features(plan: Plan, c: _CellSpec) -> tuple[str | None, str, dict[str, str], str]:
@@ -337,7 +383,7 @@ def _add_features(plan: Plan, c: _CellSpec) -> tuple[str | None, str, dict[str, 
     if c.entry.combine is not None:
         from gesturebench.stages.combine import add_combined_features
 
-        return add_combined_features(plan, c, _add_features)
+        return add_combined_features(plan, dataclasses.replace(c, texts=None), _add_features)
     fp, seed, ex = c.fold_plan, c.seed, c.extract
     dataset_id = c.dataset.config()
     dataset_cfg = c.dcfg.model_dump()
@@ -364,14 +410,19 @@ def _add_features(plan: Plan, c: _CellSpec) -> tuple[str | None, str, dict[str, 
     features = {v: features_key(encoder_key, c.videos(v)["video"], ex.stride,
                                 n_frames=c.videos(v)["n_frames"], precision=c.precision)
                 for v in videos}
-    extract_inputs = {"features": features}
+    extract_inputs: dict[str, Any] = {"features": features}
+    texts_id = _texts_id(c, encoder_key)
+    if texts_id is not None:  # only then: the keys of cells without texts stay as they were
+        extract_inputs["texts"] = texts_id
     extract_id = stage_key("extract", extract_inputs)
     plan.add(Stage(extract_id, "extract", (tune_id,) if tune_id else (),
                    f"extract {c.display} on {fp.task} ({len(videos)} videos)"
-                   + (f" for {fp.name}" if tune_id else ""),
+                   + (f" for {fp.name}" if tune_id else "")
+                   + (" + label texts" if texts_id else ""),
                    {"encoder": c.entry.model_dump(), "encoder_key": encoder_key, "tune": tune_id,
                     "dataset": dataset_cfg, "videos": videos, "features": features,
-                    "extract": {**ex.model_dump(), "precision": c.precision}},
+                    "extract": {**ex.model_dump(), "precision": c.precision},
+                    "texts": None if texts_id is None else {**c.texts, "key": texts_id}},
                    inputs={**extract_inputs, "encoder": c.encoder.identity}, error=error))
     return tune_id, encoder_key, features, extract_id
 
@@ -379,30 +430,47 @@ def _add_features(plan: Plan, c: _CellSpec) -> tuple[str | None, str, dict[str, 
 def _add_cell(plan: Plan, c: _CellSpec) -> None:
     from gesturebench.keys import stage_key
 
+    texts, texts_error = _label_texts_spec(c)
+    c = dataclasses.replace(c, texts=texts, texts_error=texts_error)
     tune_id, encoder_key, features, extract_id = _add_features(plan, c)
     fp, seed, ex = c.fold_plan, c.seed, c.extract
     dataset_id = c.dataset.config()
     dataset_cfg = c.dcfg.model_dump()
     videos = sorted(set(fp.fold.train) | set(fp.fold.test))
     labelled = {v: [features[v], c.videos(v)["labels"]] for v in videos}
-    fit_inputs = {"head": c.head_identity, "dataset": dataset_id, "task": fp.task,
-                  "train": {v: labelled[v] for v in fp.fold.train},
-                  "unlabeled": c.dataset.unlabeled, "stride": ex.stride, "seed": seed}
+    fit_inputs: dict[str, Any] = {"head": c.head_identity, "dataset": dataset_id,
+                                  "task": fp.task,
+                                  "train": {v: labelled[v] for v in fp.fold.train},
+                                  "unlabeled": c.dataset.unlabeled, "stride": ex.stride,
+                                  "seed": seed}
+    head_gestures = None if fp.head_gestures is None else list(fp.head_gestures)
+    if head_gestures is not None:  # the labels the head may see (open vocabulary)
+        fit_inputs["head_gestures"] = head_gestures
+    texts_id = _texts_id(c, encoder_key)
+    texts_ref = None if texts_id is None else {"key": texts_id,
+                                               "label_text": c.texts["label_text"]}
+    if texts_id is not None:
+        fit_inputs["texts"] = texts_id
+    reads_texts = HEAD_TEXTS in (registry("heads").get(c.head.name).capabilities
+                                 if c.head.name in registry("heads") else ())
     fit_id = stage_key("fit", fit_inputs)
     plan.add(Stage(fit_id, "fit", (extract_id,),
                    f"fit {c.head.name} on {c.display} features, {fp.name} seed {seed}",
                    {"head": c.head.model_dump(), "dataset": dataset_cfg, "task": fp.task,
                     "train": list(fp.fold.train),
                     "features": {v: features[v] for v in fp.fold.train},
-                    "stride": ex.stride, "seed": seed}, inputs=fit_inputs,
-                   error=c.head_identity.get("error")))
+                    "stride": ex.stride, "seed": seed, "head_gestures": head_gestures,
+                    "label_texts": reads_texts, "texts": texts_ref}, inputs=fit_inputs,
+                   error=c.head_identity.get("error") or c.texts_error))
     score_inputs = {"fit": fit_id, "test": {v: labelled[v] for v in fp.fold.test}}
     score_id = stage_key("score", score_inputs)
     plan.add(Stage(score_id, "score", (fit_id, extract_id), f"score {fp.name} ({c.display})",
                    {"dataset": dataset_cfg, "task": fp.task, "test": list(fp.fold.test),
                     "fit": fit_id, "head": c.head.model_dump(),
                     "features": {v: features[v] for v in fp.fold.test},
-                    "stride": ex.stride}, gpu=False, inputs=score_inputs))
+                    "stride": ex.stride, "head_gestures": head_gestures,
+                    "label_texts": reads_texts, "texts": texts_ref},
+                   gpu=False, inputs=score_inputs))
     # the axes as the protocol resolved them (a gesture range as its ids), written back by it
     cell_axes = {k: list(v) if isinstance(v, tuple) else v for k, v in fp.axes.items()}
     condition = "/".join([c.protocol, c.display]

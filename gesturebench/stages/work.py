@@ -10,6 +10,7 @@ import json
 import os
 import shutil
 import time
+from collections.abc import Collection
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -19,7 +20,14 @@ import numpy as np
 from gesturebench import create_dataset, create_encoder, create_head, metrics
 from gesturebench.cache import Cache, atomic_write_json, content_key
 from gesturebench.errors import GestureBenchError
-from gesturebench.interfaces import UNLABELED, Dataset, TuningPlan, Vocabulary
+from gesturebench.interfaces import (
+    UNLABELED,
+    Dataset,
+    Gesture,
+    LabelTexts,
+    TuningPlan,
+    Vocabulary,
+)
 from gesturebench.stages.plan import CACHE_KIND, Stage
 
 
@@ -28,6 +36,14 @@ def head_labels(labels: np.ndarray, policy: str, n_classes: int) -> np.ndarray:
     if policy == "class":
         return np.where(labels == UNLABELED, n_classes, labels)
     return labels
+
+
+def visible_labels(labels: np.ndarray, visible: Collection[int] | None) -> np.ndarray:
+    """The labels a head may see: those of gestures outside ``visible`` (label values)
+    become :data:`UNLABELED`, as if nobody had annotated them (``None``: all are visible)."""
+    if visible is None:
+        return labels
+    return np.where(np.isin(labels, np.fromiter(visible, dtype=np.int64)), labels, UNLABELED)
 
 
 @dataclass
@@ -125,9 +141,11 @@ class StageWorker:
         dataset = self.dataset(p["dataset"])
         # verified, so that a damaged feature file is recomputed here, not failed on later
         todo = [v for v in p["videos"] if cache.get("features", p["features"][v]) is None]
+        texts = p.get("texts")
+        embed = texts is not None and cache.get("texts", texts["key"]) is None
         ex = p["extract"]
         stats = ExtractStats(workers=0)
-        if todo:
+        if todo or embed:
             encoder = self._encoder(p)
             if p["tune"]:
                 entry = cache.get("tuned", p["tune"])
@@ -146,15 +164,26 @@ class StageWorker:
                                 {"video": video.id, "encoder_key": p["encoder_key"],
                                  "stride": ex["stride"], "shape": list(array.shape)},
                                 refs=[("tuned", p["tune"])] if p["tune"] else ())
+            if embed:
+                embed_label_texts(encoder, texts, cache, p)
+        refs = [("features", k) for k in p["features"].values()]
+        if texts is not None:
+            refs.append(("texts", texts["key"]))
         with cache.writer("extracted", stage.id, {"videos": p["features"], "computed": len(todo),
                                                    "workers": stats.workers,
                                                    "frames_decoded": stats.frames_decoded,
+                                                   "texts": None if texts is None
+                                                   else texts["key"],
                                                    "seconds": time.perf_counter() - t0},
-                          refs=[("features", k) for k in p["features"].values()]):
+                          refs=refs):
             pass
 
     def _load(self, cache: Cache, dataset: Dataset, keys: dict[str, str], stride: int,
-              n_classes: int) -> tuple[list[np.ndarray], list[np.ndarray], list[str]]:
+              n_classes: int, *, visible: Collection[int] | None = None, whole: bool = False
+              ) -> tuple[list[np.ndarray], list[np.ndarray], list[str]]:
+        """Features and head labels per video: only the frames with a label the head may
+        see (``visible``: label values; ``None``: all), or (``whole``) every frame, the
+        others :data:`UNLABELED`."""
         feats, labels, ids = [], [], []
         for vid, key in keys.items():
             array = cache.get_array("features", key)
@@ -163,8 +192,8 @@ class StageWorker:
             y = dataset.labels(dataset.video(vid))[::stride]
             if len(y) != len(array):
                 raise GestureBenchError(f"{vid}: {len(array)} features for {len(y)} labels")
-            y = head_labels(y, dataset.unlabeled, n_classes)
-            keep = y != UNLABELED
+            y = head_labels(visible_labels(y, visible), dataset.unlabeled, n_classes)
+            keep = np.ones(len(y), dtype=bool) if whole else y != UNLABELED
             if not keep.any():
                 continue
             feats.append(np.asarray(array[keep], dtype=np.float32))
@@ -181,22 +210,60 @@ class StageWorker:
         vocab = dataset.vocabulary(task)
         return vocab, len(vocab) + (1 if dataset.unlabeled == "class" else 0)
 
+    @staticmethod
+    def _visible(vocab: Vocabulary, head_gestures: list[str] | None) -> set[int] | None:
+        if head_gestures is None:
+            return None
+        allowed = set(head_gestures)
+        return {i for i, g in enumerate(vocab.ids) if g in allowed}
+
+    def _label_texts(self, cache: Cache, p: dict[str, Any], vocab: Vocabulary,
+                     n_classes: int) -> LabelTexts:
+        """The classes' label-text embeddings (made by the extract stage) for the head."""
+        ref = p.get("texts")
+        if not ref:
+            raise GestureBenchError(f"head {p['head']['name']!r} reads label texts, and this "
+                                    "stage has none")
+        array = cache.get_array("texts", ref["key"])
+        if array is None:
+            raise GestureBenchError(f"label-text embeddings {ref['key'][:12]} are missing or "
+                                    "damaged")
+        ids = list(vocab.ids) + (["unlabeled"] if n_classes > len(vocab) else [])
+        if array.shape[0] != n_classes:
+            raise GestureBenchError(f"label-text embeddings {ref['key'][:12]} have "
+                                    f"{array.shape[0]} rows for {n_classes} classes")
+        visible = p.get("head_gestures")
+        seen = tuple(visible is None or g in visible or g == "unlabeled" for g in ids)
+        return LabelTexts(np.asarray(array, dtype=np.float32), tuple(ids), seen,
+                          ref["label_text"])
+
     def _fit(self, stage: Stage, cache: Cache) -> None:
         p = stage.payload
         t0 = time.perf_counter()
         dataset = self.dataset(p["dataset"])
-        _, n_classes = self._n_classes(dataset, p["task"])
-        feats, labels, ids = self._load(cache, dataset, p["features"], p["stride"],
-                                        len(dataset.vocabulary(p["task"])))
+        vocab, n_classes = self._n_classes(dataset, p["task"])
+        reads_texts = bool(p.get("label_texts"))
+        # Labels of gestures outside head_gestures are unlabeled for the head; a head that
+        # reads label texts gets whole videos (those frames UNLABELED), the others only the
+        # frames whose label they may see.
+        feats, labels, ids = self._load(cache, dataset, p["features"], p["stride"], len(vocab),
+                                        visible=self._visible(vocab, p.get("head_gestures")),
+                                        whole=reads_texts)
         if not feats:
             raise GestureBenchError(f"{stage.label}: no labelled training frames")
         head = self._head(p, feats[0].shape[1], n_classes)
+        if reads_texts:
+            head.use_label_texts(self._label_texts(cache, p, vocab, n_classes))
         stats = head.fit(feats, labels, seed=p["seed"], device=self.device,
                          progress=self.progress) or {}
+        shown = sorted({int(v) for y in labels for v in np.unique(y) if v != UNLABELED})
         meta = {"stats": stats, "train": ids, "in_dim": int(feats[0].shape[1]),
-                "num_classes": n_classes, "seconds": time.perf_counter() - t0}
-        with cache.writer("heads", stage.id, meta,
-                          refs=[("features", k) for k in p["features"].values()]) as d:
+                "num_classes": n_classes, "head_gestures": p.get("head_gestures"),
+                "labels_given": shown, "seconds": time.perf_counter() - t0}
+        refs = [("features", k) for k in p["features"].values()]
+        if p.get("texts"):
+            refs.append(("texts", p["texts"]["key"]))
+        with cache.writer("heads", stage.id, meta, refs=refs) as d:
             head.save(d / "head.pt")
 
     def _score(self, stage: Stage, cache: Cache) -> None:
@@ -212,6 +279,8 @@ class StageWorker:
         if not feats:
             raise GestureBenchError(f"{stage.label}: no labelled test frames")
         head = self._head(p, fit_meta["in_dim"], n_classes)
+        if p.get("label_texts"):
+            head.use_label_texts(self._label_texts(cache, p, vocab, n_classes))
         head.load(fit_entry / "head.pt")
         preds = head.predict(feats, device=self.device)
         names = list(vocab.ids) + (["unlabeled"] if n_classes > len(vocab) else [])
@@ -231,6 +300,31 @@ class StageWorker:
                                 **{vid: pr.astype(np.int16) for vid, pr in zip(ids, preds,
                                                                                strict=True)})
             (d / "metrics.json").write_text(json.dumps(doc, indent=2))
+
+
+def embed_label_texts(encoder: Any, texts: dict[str, Any], cache: Cache,
+                      payload: dict[str, Any]) -> np.ndarray:
+    """Embed a cell's label texts with ``encoder`` (:meth:`Encoder.embed_texts`) and store
+    them: one unit row per class, in the space of the encoder's frame features."""
+    gestures = [Gesture(*g) for g in texts["gestures"]]
+    name = encoder.spec.name
+    array = np.asarray(encoder.embed_texts(gestures, label_text=texts["label_text"]),
+                       dtype=np.float32)
+    dim = encoder.spec.feature_dim
+    if array.shape != (len(gestures), dim):
+        raise GestureBenchError(
+            f"{name}: embed_texts gave {array.shape} for {len(gestures)} texts; frame "
+            f"features are {dim}-D, and texts must be in the same space (CLIP-like encoders: "
+            "feature: proj)")
+    if not np.isfinite(array).all():
+        raise GestureBenchError(f"{name}: non-finite label-text embeddings")
+    norms = np.linalg.norm(array, axis=1, keepdims=True)
+    array = array / np.maximum(norms, 1e-12)
+    cache.put_array("texts", texts["key"], array,
+                    {"ids": [g.id for g in gestures], "label_text": texts["label_text"],
+                     "encoder_key": payload["encoder_key"]},
+                    refs=[("tuned", payload["tune"])] if payload.get("tune") else ())
+    return array
 
 
 def write_key_inputs(cache: Cache, stage: Stage) -> None:

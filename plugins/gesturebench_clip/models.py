@@ -212,6 +212,8 @@ def build_clip(arch: Arch, weights: str = "openai", *, preset: str | None = None
         torch.manual_seed(seed)
         model = open_clip.create_model(arch, pretrained=None, force_quick_gelu=qg,
                                        device="cpu", precision="fp32", **overrides)
+        if preset == "tiny" and resolved.path is None:
+            _calibrate_batch_norm(model.visual, overrides["vision_cfg"]["image_size"])
     if resolved.kind == "tag" and resolved.value == actionclip.TAG:
         actionclip.load(model, resolved.path)  # type: ignore[arg-type]
     elif resolved.path is not None:
@@ -228,6 +230,31 @@ def build_clip(arch: Arch, weights: str = "openai", *, preset: str | None = None
     setattr(model, _SHA_ATTR, resolved.sha256())
     model.gesturebench_quick_gelu = qg
     return model
+
+
+def _calibrate_batch_norm(visual: torch.nn.Module, size: int) -> None:
+    """A random tiny ResNet's BatchNorms hold running statistics 0 and 1 while its
+    activations shrink about twofold per layer, so its features hardly depend on the frame
+    (the demo's heads then all learn the same prior). One pass over a batch of smooth random
+    images (frames are smooth, white noise is not), seeded by the caller, sets each
+    BatchNorm's statistics to its own activations'. ViTs have none."""
+    import torch
+
+    norms = [m for m in visual.modules() if isinstance(m, torch.nn.modules.batchnorm._BatchNorm)]
+    if not norms:
+        return
+    for norm in norms:
+        norm.reset_running_stats()
+        norm.momentum = None  # a cumulative average over the one batch
+    visual.train()
+    with torch.no_grad():
+        coarse = torch.randn(16, 3, 4, 4)
+        images = torch.nn.functional.interpolate(coarse, size=(size, size), mode="bilinear",
+                                                 align_corners=False)
+        visual(images + 0.1 * torch.randn_like(images))
+    for norm in norms:
+        norm.momentum = 0.1
+    visual.eval()
 
 
 def load_clip_state(model: torch.nn.Module, path: Path, *, arch: str = "CLIP") -> None:

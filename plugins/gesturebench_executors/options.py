@@ -23,3 +23,4 @@ class SlurmOptions(PluginOptions):
     mem: int = Field(64, ge=1, description="GB of memory per job")
     array_parallelism: int = Field(64, ge=1, description="jobs of one array running at once")
     additional: dict[str, Any] | None = Field(None, description="extra sbatch parameters")
+    poll: float = Field(5.0, gt=0, description="seconds between looks at the queue (squeue)")

@@ -33,7 +33,7 @@ from gesturebench.errors import GestureBenchError
 from . import layouts
 
 #: bump when the generated videos or transcriptions change for the same parameters
-GENERATOR_VERSION = "synth-v2"  # v2: kinematics files
+GENERATOR_VERSION = "synth-v3"  # v2: kinematics files; v3: depth and tissue tension
 USER_LETTERS = "BCDEFGHIJKLMNOPQRSTUVWXYZ"  # JIGSAWS users are B–I; A is unused there too
 CODECS = ("MJPG", "XVID")
 
@@ -185,6 +185,24 @@ class Pose:
     thread: str = ""  #: "", "L", "R" or "LR": which tips the suture runs to
     jaw_left: float = 0.2  #: 0 closed .. 1 open
     jaw_right: float = 0.2
+    depth: float = 1.0  #: how close the instruments are to the camera (shaft width scales)
+    tension: float = 0.0  #: tissue tension, -1 (slack, darker) .. 1 (stretched, lighter)
+
+
+#: What each gesture does to the whole picture, (depth, tension): some gestures work close to
+#: the camera or stretch the tissue, others far away or slack. These coarse cues are what a
+#: small random encoder sees (its features follow large areas of colour, hardly a 3-pixel tip),
+#: so that the demo's features carry the gesture and its encoders can differ. They are
+#: blended across boundaries and jittered per instance, and users differ in gain and noise.
+GESTURE_LOOK: dict[str, tuple[float, float]] = {
+    "G1": (1.0, 0.0), "G2": (1.6, -0.5), "G3": (2.0, 0.8), "G4": (1.3, -0.9), "G5": (0.8, 0.4),
+    "G6": (1.8, -0.2), "G7": (1.1, 0.7), "G8": (2.2, -0.7), "G9": (0.7, 0.9), "G10": (1.4, 0.3),
+    "G11": (0.6, -0.4), "G12": (1.7, 0.6), "G13": (2.1, -0.1), "G14": (0.9, -0.8),
+    "G15": (1.5, 1.0),
+}
+IDLE_LOOK = (0.8, 0.0)
+#: grey levels that tension ±1 adds to the tissue
+TENSION_LEVELS = 40.0
 
 
 def _p(x: float, y: float) -> np.ndarray:
@@ -303,7 +321,9 @@ def _idle(u: float, start: Pose, phase: float) -> Pose:
     """Unlabeled lead-in/tail: the hands drift slowly around a pose."""
     wobble = _p(0.015 * math.sin(2 * math.pi * (u + phase)), 0.012 * math.cos(2 * math.pi * u))
     return Pose(start.left + wobble, start.right - wobble, needle=start.needle, angle=start.angle,
-                jaw_left=start.jaw_left, jaw_right=start.jaw_right)
+                jaw_left=start.jaw_left, jaw_right=start.jaw_right,
+                depth=start.depth + (IDLE_LOOK[0] - start.depth) * _ease(u),
+                tension=start.tension * (1 - _ease(u)))
 
 
 # ---- grammar ----------------------------------------------------------------------------------
@@ -379,7 +399,8 @@ def plan_trial(params: SynthParams, style: UserStyle, rng: np.random.Generator,
 def _poses(plan: TrialPlan, style: UserStyle, rng: np.random.Generator) -> list[Pose]:
     """One pose per frame: primitives with per-instance jitter, blended across boundaries."""
     user_off = _p(*style.offset)
-    rest = Pose(_p(0.22, 0.80), _p(0.78, 0.80), needle="spot", angle=0.0)
+    rest = Pose(_p(0.22, 0.80), _p(0.78, 0.80), needle="spot", angle=0.0, depth=IDLE_LOOK[0],
+                tension=IDLE_LOOK[1])
     poses: list[Pose] = []
     for f in range(plan.gestures[0][1]):  # lead-in
         poses.append(_shifted(_idle(f / max(1, plan.gestures[0][1]), rest, 0.0), user_off))
@@ -388,17 +409,22 @@ def _poses(plan: TrialPlan, style: UserStyle, rng: np.random.Generator) -> list[
         jitter = _p(*rng.uniform(-0.03, 0.03, 2)) + user_off
         warp = rng.uniform(0.8, 1.25)
         scale = rng.uniform(0.9, 1.1)
+        depth = GESTURE_LOOK[g][0] * rng.uniform(0.9, 1.1)
+        tension = GESTURE_LOOK[g][1] + rng.uniform(-0.15, 0.15)
         blend = max(1, round(0.2 * (end - start)))
         for f in range(start, end):
             u = ((f - start + 0.5) / (end - start)) ** warp
             pose = PRIMITIVES[g](u)
             pose.left = 0.5 + (pose.left - 0.5) * scale + jitter
             pose.right = 0.5 + (pose.right - 0.5) * scale + jitter
+            pose.depth, pose.tension = depth, tension
             k = f - start
             if k < blend:  # ease out of the previous gesture's last pose
                 t = _ease((k + 1) / (blend + 1))
                 pose.left = prev.left + (pose.left - prev.left) * t
                 pose.right = prev.right + (pose.right - prev.right) * t
+                pose.depth = prev.depth + (pose.depth - prev.depth) * t
+                pose.tension = prev.tension + (pose.tension - prev.tension) * t
             poses.append(pose)
         prev = poses[-1]
     tail = plan.n_frames - len(poses)
@@ -409,7 +435,7 @@ def _poses(plan: TrialPlan, style: UserStyle, rng: np.random.Generator) -> list[
 
 def _shifted(pose: Pose, offset: np.ndarray) -> Pose:
     return Pose(pose.left + offset, pose.right + offset, pose.needle, pose.angle, pose.thread,
-                pose.jaw_left, pose.jaw_right)
+                pose.jaw_left, pose.jaw_right, pose.depth, pose.tension)
 
 
 class _Renderer:
@@ -423,6 +449,11 @@ class _Renderer:
         axes = (rng.uniform(0.2, 0.25) * self.w, rng.uniform(0.12, 0.16) * self.h)
         cv2.ellipse(self.scene, self._px(centre), (int(axes[0]), int(axes[1])), 0, 0, 360,
                     style.tissue, -1, cv2.LINE_AA)
+        mask = np.zeros((self.h, self.w), np.uint8)  # the tissue, which tension lightens
+        cv2.ellipse(mask, self._px(centre), (int(axes[0] * 1.15), int(axes[1] * 1.15)), 0, 0,
+                    360, 255, -1, cv2.LINE_AA)
+        self.tissue = cv2.GaussianBlur(mask, (0, 0), max(1.0, 0.04 * self.w)
+                                       ).astype(np.float32)[..., None] / 255.0
         darker = tuple(int(c * 0.75) for c in style.tissue)
         for k in range(3):  # the incision / tissue folds
             y = centre[1] + (k - 1) * 0.05
@@ -439,23 +470,29 @@ class _Renderer:
         return int(round(float(p[0]) * self.w)), int(round(float(p[1]) * self.h))
 
     def _instrument(self, img: np.ndarray, tip: np.ndarray, anchor: tuple[float, float],
-                    colour: tuple[int, int, int], jaw: float) -> None:
+                    colour: tuple[int, int, int], jaw: float, depth: float = 1.0) -> None:
+        """A shaft from ``anchor`` (off-frame) to ``tip`` with two jaws; ``depth`` > 1 is closer
+        to the camera: a wider shaft and longer jaws."""
         a, t = np.array(anchor), tip
-        cv2.line(img, self._px(a), self._px(t), colour, self.thick, cv2.LINE_AA)
+        thick = max(2, round(self.thick * depth))
+        cv2.line(img, self._px(a), self._px(t), colour, thick, cv2.LINE_AA)
         d = t - a
         d = d / (np.linalg.norm(d) + 1e-9)
         n = np.array([-d[1], d[0]])
-        length = 0.06
+        length = 0.06 * depth
         spread = 0.15 + 0.6 * jaw
         for sign in (-1, 1):
             end = t + length * (d + sign * spread * n)
             cv2.line(img, self._px(t), self._px(end), self.style.jaw,
-                     max(1, self.thick // 2), cv2.LINE_AA)
-        cv2.circle(img, self._px(t), max(1, self.thick // 2 + 1), self.style.jaw, -1,
+                     max(1, thick // 2), cv2.LINE_AA)
+        cv2.circle(img, self._px(t), max(1, thick // 2 + 1), self.style.jaw, -1,
                    cv2.LINE_AA)
 
     def draw(self, pose: Pose) -> np.ndarray:
         img = self.scene.copy()
+        if pose.tension:
+            shifted = img.astype(np.float32) + self.tissue * (pose.tension * TENSION_LEVELS)
+            img = np.clip(shifted, 0, 255).astype(np.uint8)
         s = self.style
         if pose.needle == "L":
             self.needle_at = pose.left + _p(0.0, -0.02)
@@ -471,8 +508,8 @@ class _Renderer:
         r = (max(2, int(0.05 * self.w)), max(1, int(0.03 * self.w)))
         cv2.ellipse(img, self._px(self.needle_at), r, math.degrees(pose.angle), 0, 180,
                     (235, 235, 235), max(1, self.thick // 3), cv2.LINE_AA)
-        self._instrument(img, pose.left, (-0.15, 1.15), s.shaft[0], pose.jaw_left)
-        self._instrument(img, pose.right, (1.15, 1.15), s.shaft[1], pose.jaw_right)
+        self._instrument(img, pose.left, (-0.15, 1.15), s.shaft[0], pose.jaw_left, pose.depth)
+        self._instrument(img, pose.right, (1.15, 1.15), s.shaft[1], pose.jaw_right, pose.depth)
         return img
 
     def camera(self, clean: np.ndarray, rng: np.random.Generator, dx: float) -> np.ndarray:

@@ -102,13 +102,22 @@ def align(rows: np.ndarray, n_frames: int, tolerance: int, path: Path) -> np.nda
     return rows[np.minimum(np.arange(n_frames), len(rows) - 1)]
 
 
+_DIGESTS: dict[tuple[Any, ...], str] = {}
+
+
 def files_digest(root: Path) -> str:
-    """sha256 of every kinematics file under ``root`` (names and bytes)."""
-    h = hashlib.sha256()
-    for path in sorted(Path(root).expanduser().glob(f"*/{'/'.join(KINEMATICS_DIR)}/*.txt")):
-        h.update(str(path.relative_to(Path(root).expanduser())).encode() + b"\0")
-        h.update(path.read_bytes() + b"\0")
-    return h.hexdigest()
+    """sha256 of every kinematics file under ``root`` (names and bytes), computed once per
+    process for an unchanged listing (sizes and modification times)."""
+    root = Path(root).expanduser()
+    paths = sorted(root.glob(f"*/{'/'.join(KINEMATICS_DIR)}/*.txt"))
+    listing = tuple((str(p), p.stat().st_size, p.stat().st_mtime_ns) for p in paths)
+    if listing not in _DIGESTS:
+        h = hashlib.sha256()
+        for path in paths:
+            h.update(str(path.relative_to(root)).encode() + b"\0")
+            h.update(path.read_bytes() + b"\0")
+        _DIGESTS[listing] = h.hexdigest()
+    return _DIGESTS[listing]
 
 
 class KinematicsEncoder(Encoder):

@@ -13,8 +13,8 @@ class SarRarp50Options(PluginOptions):
     root: str | None = Field(None, description="the unpacked release (any split folders)")
     unlabeled: Literal["drop", "class"] = Field(
         "drop", description="'other' and unannotated frames: dropped, or one extra class")
-    tolerance: int = Field(12, ge=0, description="frames the labels may run past the video "
-                           "(clamped, with a warning); further is an error")
+    tolerance: int = Field(12, ge=0, description="frames past the video's end that an "
+                           "annotation may name (dropped, with a warning); further is an error")
     cv_folds: int | None = Field(None, ge=2, description="k: k-fold CV on the training videos "
                                  "becomes the default scheme (folds cv1..cvk)")
     cache_root: str | None = Field(None, description="where frame counts are cached")

@@ -83,7 +83,7 @@ class GRUHead(Head):
         if task is not None:
             progress.remove_task(task)
         self.net.eval()
-        return {"epochs": epochs, "videos": len(videos), "last_loss": float(loss)}
+        return {"epochs": epochs, "videos": len(videos), "last_loss": float(loss.detach())}
 
     @torch.inference_mode()
     def predict(self, features: Sequence[np.ndarray], *, device: str = "cpu") -> list[np.ndarray]:

@@ -1,0 +1,45 @@
+"""The ``open-vocabulary`` protocol: no trained part ever sees a label of an unseen gesture.
+
+The encoder is tuned on a gesture subset exactly as under ``zero-shot`` (the same tuning
+plan, so the two protocols share their tune stages). Unlike ``zero-shot``, the head then sees
+the labels of the subset's gestures only (:attr:`FoldPlan.head_gestures`): the fit stage
+treats every other label as unlabeled. The test fold is scored on every gesture of the task,
+and its unseen ones (the task's vocabulary minus the subset) are those no trained part saw,
+whether or not the encoder tunes; a text-matching head (``text-match``, ``gzsl``) is what can
+still name them.
+
+``gestures: none`` is the fully zero-shot case: nothing is tuned and no head sees a label
+(only ``text-match`` can run then). ``gestures: all`` hides nothing (a reference row).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from gesturebench.interfaces import Dataset, FoldPlan
+from gesturebench_protocols.protocols import ZeroShot
+
+
+class OpenVocabulary(ZeroShot):
+    """Tune on a subset (as zero-shot); the head sees only the subset's labels."""
+
+    name = "open-vocabulary"
+
+    def plan(self, dataset: Dataset, *, tasks: Sequence[str], folds: Sequence[str] | None,
+             tunes: bool, options: Mapping[str, Any]) -> list[FoldPlan]:
+        subset = self.subset(dataset, options)
+        plans = []
+        for fp in super().plan(dataset, tasks=tasks, folds=folds, tunes=tunes,
+                               options=options):
+            task_ids = dataset.vocabulary(fp.task).ids
+            if subset == "all":
+                seen: tuple[str, ...] | None = None
+                unseen: tuple[str, ...] = ()
+            else:
+                chosen = set(subset or ())
+                seen = tuple(g for g in task_ids if g in chosen)
+                unseen = tuple(g for g in task_ids if g not in chosen)
+            plans.append(dataclasses.replace(fp, unseen=unseen, head_gestures=seen))
+        return plans

@@ -1,0 +1,41 @@
+#!/usr/bin/env bash
+# Stop what tests/slurm/start-cluster.sh started (slurmd, slurmctld, munged), and remove the
+# /etc/slurm/slurm.conf link it made. Daemons it found already running are left alone.
+set -euo pipefail
+
+STATE=${GB_SLURM_STATE:-/var/tmp/gesturebench-slurm}
+MARK="# written by gesturebench tests/slurm/start-cluster.sh"
+say() { echo "stop-cluster.sh: $*"; }
+
+[ "$(id -u)" = 0 ] || { echo "stop-cluster.sh: needs root" >&2; exit 3; }
+[ -d "$STATE" ] || { say "nothing to stop ($STATE does not exist)"; exit 0; }
+
+stop_pidfile() {  # name pidfile
+    local pid
+    [ -s "$2" ] || return 0
+    pid=$(cat "$2")
+    if kill -0 "$pid" 2>/dev/null; then
+        kill "$pid"
+        for _ in $(seq 50); do kill -0 "$pid" 2>/dev/null || break; sleep 0.1; done
+        kill -0 "$pid" 2>/dev/null && kill -9 "$pid"
+        say "$1 stopped"
+    fi
+}
+
+if [ -e "$STATE/run/started-slurmd" ]; then
+    stop_pidfile slurmd "$STATE/run/slurmd.pid"
+    rm -f "$STATE/run/started-slurmd"
+fi
+if [ -e "$STATE/run/started-slurmctld" ]; then
+    stop_pidfile slurmctld "$STATE/run/slurmctld.pid"
+    rm -f "$STATE/run/started-slurmctld"
+fi
+if [ -e "$STATE/run/started-munged" ]; then
+    stop_pidfile munged /run/munge/munged.pid
+    rm -f "$STATE/run/started-munged"
+fi
+etc=/etc/slurm/slurm.conf
+if [ -L "$etc" ] && grep -qF "$MARK" "$etc" 2>/dev/null; then
+    rm -f "$etc"
+fi
+say "done (state kept in $STATE)"
