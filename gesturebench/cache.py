@@ -520,7 +520,8 @@ def load_checkpoint(path: Path, load: Callable[[bytes], T]) -> T | None:
         except GestureBenchError:
             raise
         except Exception as exc:  # noqa: BLE001 - any unreadable file is a damaged checkpoint
-            why = " ".join(str(exc).split())[:200] or type(exc).__name__
+            first = str(exc).strip().split(". ")[0].splitlines()
+            why = f"{type(exc).__name__}: {first[0][:120]}" if first else type(exc).__name__
             tried.append(candidate.name)
             warnings.warn(f"{candidate}: damaged checkpoint ({why}); removed", GestureBenchWarning,
                           stacklevel=2)

@@ -89,9 +89,12 @@ def gesturebench_register_executors(register: Any) -> None:
 def gesturebench_register_tables(register: Any) -> None:
     """Register report table layouts.
 
-    Each factory returns a layout that ``gesturebench report`` uses for the experiments whose
-    ``table:`` names it (for example the paper's tables); experiments without one get the
-    generic per-experiment table.
+    Each factory (called without arguments) returns a
+    :class:`gesturebench.report.layouts.TableLayout`: ``claims(result)`` picks the results it
+    lays out (the paper's layout: those whose ``table:`` is one of its numbers), ``build``
+    makes its tables, and ``reference_values()`` may give published numbers for
+    ``report --reference NAME``. Results that no layout claims get the generic
+    per-experiment table.
     """
 
 

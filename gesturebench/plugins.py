@@ -83,6 +83,9 @@ class Entry:
     capabilities: frozenset[str] = frozenset()
     #: datasets: factory of the no-data catalogue that dry runs plan from
     catalogue: Any = None
+    #: encoders: ``(options) -> [(path, note)]`` (or ``module:attr``): the local weights files
+    #: those options read, so ``run --dry-run`` can list what a real run needs
+    weights_files: Any = None
 
     @property
     def factory_ref(self) -> str:
@@ -155,6 +158,18 @@ class Entry:
             except Exception as exc:
                 raise self._fail(f"cannot load tuning rule {self.tuning!r}", exc) from None
         return str(tuning(dict(options)) if callable(tuning) else tuning)
+
+    def needed_files(self, options: dict[str, Any]) -> list[tuple[str, str]]:
+        """The weights files ``options`` read, as the plugin declared (none if undeclared)."""
+        rule = self.weights_files
+        if rule is None:
+            return []
+        if isinstance(rule, str):
+            try:
+                rule = self.weights_files = _import_ref(rule)
+            except Exception as exc:
+                raise self._fail(f"cannot load weights-files rule {rule!r}", exc) from None
+        return [(str(path), str(note)) for path, note in rule(dict(options))]
 
     def source_fingerprint(self) -> str | None:
         """sha256 of the plugin package's ``.py`` files when it is installed for development
@@ -244,7 +259,8 @@ def did_you_mean(name: str, known: list[str]) -> str:
     return f" (did you mean {close[0]!r}?)" if close else ""
 
 
-_METADATA = ("options", "label", "family", "tuning", "capabilities", "catalogue")
+_METADATA = ("options", "label", "family", "tuning", "capabilities", "catalogue",
+             "weights_files")
 
 
 class PluginHost:

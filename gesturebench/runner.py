@@ -114,28 +114,24 @@ def print_plan(plan: Plan, cache: Cache, device: str, console: Console) -> dict[
 
 
 def weights_files(plan: Plan) -> list[tuple[Path, str, bool]]:
-    """``(path, note, present)`` for every weights file the plan's encoders declare
-    (:meth:`~gesturebench.interfaces.Encoder.weights_files`), each once, without building them."""
-    import typing
+    """``(path, note, present)`` for every weights file the plan's encoders read, each once,
+    without building them: a plugin declares them with ``register(..., weights_files=...)``."""
+    from gesturebench.suite import EncoderConfig
 
     out: dict[Path, tuple[Path, str, bool]] = {}
     for stage in plan.stages.values():
         if stage.kind != "extract":
             continue
-        entry = dict(stage.payload["encoder"])
-        name = entry.pop("name")
-        options = {k: v for k, v in entry.items() if k not in ("label", "torchrun")}
+        entry = EncoderConfig.model_validate(stage.payload["encoder"])
+        if entry.name not in registry("encoders"):
+            continue  # a combined entry: its parts are listed under their own names
         try:
-            factory = registry("encoders").get(name).resolve()
-            cls = factory if isinstance(factory, type) else \
-                typing.get_type_hints(factory).get("return")
-            declared = getattr(cls, "weights_files", None)
-            found = declared(options) if callable(declared) else []
-        except Exception:  # a broken plugin: its cells already fail with the reason
+            found = registry("encoders").get(entry.name).needed_files(entry.options)
+        except GestureBenchError:  # a broken plugin: its cells already fail with the reason
             continue
         for path, note in found:
-            path = Path(path).expanduser()
-            out.setdefault(path, (path, note, path.is_file()))
+            full = Path(path).expanduser()
+            out.setdefault(full, (full, note, full.is_file()))
     return sorted(out.values(), key=lambda item: str(item[0]))
 
 

@@ -75,7 +75,7 @@ experiments:
                 feature: pre_proj, epochs: 50, batch_size: 12, tuning_users: paper,
                 label: BP-ViT}]
     options: {tuning_tasks: all, tuning_users: paper}
-    # TODO(lead): keep_labels (the subsets as suites/paper.yaml writes them now)
+    # the code's --keep_labels 6 and 11 (G1-G5, G1-G10), selected from every pooled task
     grid: {keep_labels: [6, 11], label_text: [description, index]}
   - name: table3-all-gestures
     table: "3"
@@ -102,7 +102,7 @@ experiments:
                 feature: pre_proj, epochs: 50, batch_size: 12, tuning_users: paper,
                 label: BP-ViT}]
     options: {tuning_tasks: all, tuning_users: paper}
-    # TODO(lead): keep_labels (the subsets as suites/paper.yaml writes them now)
+    # the code's --keep_labels 3 and 6: label 0 is "Other", so 3 is Other, G1, G2
     grid: {keep_labels: [3, 6], label_text: [description, index]}
   - name: table4-rarp45-reference
     table: "4"

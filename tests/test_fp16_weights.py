@@ -34,7 +34,7 @@ def one_adamw_step(numerics: str, value: float, lr: float = LR) -> torch.Tensor:
 
 def test_an_update_below_half_an_fp16_ulp_is_lost_and_kept_without_it() -> None:
     ulp = torch.finfo(torch.float16).eps * 0.5  # the fp16 spacing just above 0.5
-    assert LR < ulp / 2  # so the paper's step is below half an ulp of a weight of 0.5
+    assert ulp / 2 > LR  # the paper's step is below half an ulp of a weight of 0.5
     held = one_adamw_step("fp16-weights", 0.5)
     assert held.dtype == torch.float16 and torch.all(held == 0.5)  # rounded back: lost
     mixed = one_adamw_step("mixed", 0.5)

@@ -438,13 +438,29 @@ def test_paper_code_dry_run_needs_no_data_and_names_the_weights_files(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture) -> None:
     monkeypatch.delenv("JIGSAWS_ROOT", raising=False)
     monkeypatch.delenv("RARP45_ROOT", raising=False)
-    monkeypatch.setenv("COLUMNS", "400")
-    assert main(["run", str(ROOT / "suites" / "paper-code.yaml"), "--dry-run"]) == 0
-    out = capsys.readouterr().out
+    suite = str(ROOT / "suites" / "paper-code.yaml")
+    assert main(["run", suite, "--dry-run", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
     weights = tmp_path / "weights"
+    assert [(f["path"], f["present"]) for f in info["weights_files"]] == [
+        (str(weights / "actionclip" / "vit-b-16-32f.pt"), False),
+        (str(weights / "i3d" / "rgb_imagenet.pt"), False)]
+    assert "ActionCLIP" in info["weights_files"][0]["note"]
+    cells = [c["cell"] for c in info["cells"]]
+    for table in ("table1-jigsaws-encoders/I3D/", "table1-jigsaws-encoders/3DResNet/",
+                  "table1-jigsaws-encoders/BP-ViT/", "table2-rarp45-encoders/I3D/",
+                  "table3-gesture-subsets/BP-ViT/", "table3-all-gestures/BP-ViT/",
+                  "table3-cross-task/BP-ViT/", "table3-no-gestures/CLIP-ViT/",
+                  "table4-rarp45-zero-shot/BP-ViT/", "table4-rarp45-reference/BP-ViT/",
+                  "table4-rarp45-no-gestures/CLIP-ViT/"):
+        assert any(c.startswith(table) for c in cells), table
+
+    target = weights / "i3d" / "rgb_imagenet.pt"
+    target.parent.mkdir(parents=True)
+    target.write_bytes(b"x")
+    monkeypatch.setenv("COLUMNS", "400")
+    assert main(["run", suite, "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert "weights files a real run reads: 2" in out
     assert f"missing {weights / 'actionclip' / 'vit-b-16-32f.pt'}" in out
-    assert f"missing {weights / 'i3d' / 'rgb_imagenet.pt'}" in out
-    for table in ("table1-jigsaws-encoders/I3D", "table1-jigsaws-encoders/3DResNet",
-                  "table2-rarp45-encoders/BP-ViT", "table3-gesture-subsets/BP-ViT",
-                  "table3-cross-task/BP-ViT", "table4-rarp45-zero-shot/BP-ViT"):
-        assert table in out
+    assert f"present {target}" in out

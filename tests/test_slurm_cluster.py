@@ -27,7 +27,13 @@ import yaml
 from gesturebench.cache import Cache
 from gesturebench.runner import plan_suite, run_plan
 from gesturebench.testing import make_tiny_jigsaws
-from gesturebench_executors.slurm import JOBS_FILE, direct_deps, downstream, job_arrays
+from gesturebench_executors.slurm import (
+    JOBS_FILE,
+    direct_deps,
+    downstream,
+    job_arrays,
+    scontrol_record,
+)
 
 pytestmark = pytest.mark.slurm
 
@@ -75,11 +81,11 @@ def env(root: Path, monkeypatch: pytest.MonkeyPatch, request: pytest.FixtureRequ
     return here
 
 
-def write_suite(here: Path, data: Path) -> Path:
-    """Two experiments, one task each (each with a dataset of its own, so that a broken
-    video of one task breaks only that task's stages): extract -> fit (folds B, C) -> score."""
-    def experiment(task: str) -> dict:
-        return {"name": task.lower(), "protocol": "within-task", "encoders": [dict(ENCODER)],
+def write_suite(here: Path, data: Path, knot_tying_encoder: dict | None = None) -> Path:
+    """Two experiments, one task each, with a dataset of its own: extract -> fit (folds B,
+    C) -> score."""
+    def experiment(task: str, encoder: dict) -> dict:
+        return {"name": task.lower(), "protocol": "within-task", "encoders": [encoder],
                 "dataset": {"name": "jigsaws", "root": str(data), "tasks": [task]}}
 
     suite = {"name": "slurm", "dataset": {"name": "jigsaws", "root": str(data),
@@ -88,10 +94,57 @@ def write_suite(here: Path, data: Path) -> Path:
              "head": {"name": "mstcn++", "epochs": 2, "num_f_maps": 8, "num_layers_pg": 3,
                       "num_layers_r": 3, "num_r": 1},
              "extract": {"stride": 1},
-             "experiments": [experiment("Suturing"), experiment("Knot_Tying")]}
+             "experiments": [experiment("Suturing", dict(ENCODER)),
+                             experiment("Knot_Tying", knot_tying_encoder or dict(ENCODER))]}
     path = here / "suite.yaml"
     path.write_text(yaml.safe_dump(suite, sort_keys=False))
     return path
+
+
+FAULT_PLUGIN = """
+import os
+from typing import Any
+
+from gesturebench.errors import GestureBenchError
+from gesturebench.hookspecs import hookimpl
+
+
+def make(**options: Any) -> Any:
+    from gesturebench import create_encoder
+
+    if os.environ.get("SLURM_JOB_ID"):
+        raise GestureBenchError("job-fault-encoder: built inside a Slurm job")
+    return create_encoder("clip-vit-b16", weights="random", preset="tiny")
+
+
+@hookimpl
+def gesturebench_register_encoders(register: Any) -> None:
+    register("job-fault-encoder", "gb_slurm_fault:make",
+             summary="the tiny CLIP encoder, except in a Slurm job (test fixture)")
+"""
+
+
+@pytest.fixture
+def fault_plugin(env: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
+    """An encoder that plans here but fails in every Slurm job: installed (a dist-info on
+    the path) for this process and, through PYTHONPATH, for the jobs."""
+    from gesturebench import plugins
+
+    site = env / "site"
+    info = site / "gb_slurm_fault-0.1.0.dist-info"
+    info.mkdir(parents=True)
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: gb-slurm-fault\n"
+                                   "Version: 0.1.0\n")
+    (info / "entry_points.txt").write_text("[gesturebench]\nslurm_fault = gb_slurm_fault\n")
+    (site / "gb_slurm_fault.py").write_text(FAULT_PLUGIN)
+    monkeypatch.syspath_prepend(str(site))
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(
+        p for p in (str(site), os.environ.get("PYTHONPATH")) if p))
+    plugins.reset(None)
+    try:
+        yield
+    finally:
+        plugins.reset(None)
 
 
 def executor_options(logs: Path) -> dict:
@@ -117,7 +170,10 @@ def scontrol(job: str) -> list[dict[str, str]]:
 
 
 def job_info(job: str) -> dict[str, str]:
-    return scontrol(job)[0]
+    """One job's (or array task's) record."""
+    record = scontrol_record(job)
+    assert record is not None, f"Slurm does not know job {job}"
+    return record
 
 
 def settle(logs: Path, timeout: float = 120.0) -> None:
@@ -259,13 +315,9 @@ def test_jobs_arrays_and_dependencies_and_results_equal_local(cluster, env, data
     assert local_docs and local_docs == slurm_docs
 
 
-def test_a_failing_job_fails_its_cells_and_its_dependents_never_run(cluster, env,
-                                                                    data) -> None:
-    copy = env / "JIGSAWS"
-    shutil.copytree(data, copy)
-    _, plan = plan_suite(write_suite(env, copy), device="cpu")
-    broken = sorted((copy / "Knot_Tying" / "video").glob("*.avi"))[0]
-    broken.write_bytes(b"not a video" * 100)  # planned fine; breaks the Knot Tying jobs
+def test_a_failing_job_fails_its_cells_and_its_dependents_never_run(cluster, env, data,
+                                                                    fault_plugin) -> None:
+    _, plan = plan_suite(write_suite(env, data, {"name": "job-fault-encoder"}), device="cpu")
     logs, cache = env / "logs", Cache(env / "cache")
     code = run_plan(plan, run_dir=env / "run", cache=cache, device="cpu", executor="slurm",
                     executor_options=executor_options(logs), progress=False)
@@ -278,17 +330,19 @@ def test_a_failing_job_fails_its_cells_and_its_dependents_never_run(cluster, env
     stages = list(plan.stages.values())
     by_stage = arrays_of(stages, logs)
     (bad,) = [s.id for s in stages if s.kind == "extract" and "Knot_Tying" in s.label]
-    assert "Knot_Tying" in manifest["failed_stages"][bad] or \
-        broken.name in manifest["failed_stages"][bad]
+    assert "built inside a Slurm job" in manifest["failed_stages"][bad]
     assert job_info(by_stage[bad]["job"])["JobState"] == "FAILED"
     below = downstream(stages, bad)
-    assert below
+    assert {plan.stages[sid].kind for sid in below} == {"fit", "score"}
     for sid in below:  # cancelled while waiting on the failed job: never started
         info = job_info(by_stage[sid]["job"])
         assert info["JobState"] == "CANCELLED", info
         assert info.get("BatchHost", "(null)") == "(null)", info
         assert manifest["failed_stages"][sid].startswith("skipped")
-        assert not (cache.root / "heads" / sid[:2] / sid).exists()
+    for doc in (env / "run").rglob("result.json"):
+        result = json.loads(doc.read_text())
+        if result["cell"]["task"] == "Knot_Tying":
+            assert result["status"] == "failed" and "Slurm job" in result["error"]
 
 
 def test_scancel_then_rerun_resumes_without_recomputing(cluster, env, data) -> None:

@@ -52,9 +52,13 @@ def run(args: argparse.Namespace) -> int:
     console = Console()
     if args.dry_run:
         if args.json:
+            from gesturebench.runner import weights_files
             from gesturebench.stages.plan import describe
 
-            print(json.dumps(describe(plan, cache, device), indent=2))
+            doc = describe(plan, cache, device)
+            doc["weights_files"] = [{"path": str(path), "note": note, "present": present}
+                                    for path, note, present in weights_files(plan)]
+            print(json.dumps(doc, indent=2))
         else:
             print_plan(plan, cache, device, console)
         return 0

@@ -174,6 +174,10 @@ def check_plan(plan: Plan, datasets: Callable[[], dict[str, Any]] | None = None)
                                       f"experiment {exp.name!r}{hint}; nothing would score it")
 
 
+    if not plan.cells:
+        raise suite.error(("experiments",), "the suite plans no cells; nothing would run")
+
+
 def _tasks_of(opened: dict[str, Any], exp: Any, cfg: Any) -> tuple[str, ...]:
     from gesturebench.cache import content_key
 

@@ -1,29 +1,32 @@
 """The ``bridge-prompt-vit-b16`` and ``bridge-prompt-rn50`` encoders.
 
 A CLIP model that :meth:`BridgePromptEncoder.tune` prompt-tunes on a fold's tuning clips (both
-towers and a fusion module train); afterwards only the image tower is kept and it encodes
-frames one at a time exactly like the CLIP encoders (``feature: pre_proj|proj``). Before tuning
+towers and a fusion module train); afterwards both towers are kept (the fusion module is
+dropped): the image tower encodes frames one at a time exactly like the CLIP encoders
+(``feature: pre_proj|proj``), and the text tower embeds label texts
+(:meth:`BridgePromptEncoder.embed_texts`) with the prompt templates tuning used. Before tuning
 (or without it) it encodes with the base CLIP weights.
 
 ``config()`` lists every option (see :mod:`.options`); it describes the encoder, not its
 tuning run, so it is the same before and after :meth:`tune`. What changes is
 :meth:`weights_sha256`: after tuning (or :meth:`load_tuned`) it is the sha256 of the tuned
-image tower's tensors.
+towers' tensors.
 """
 
 from __future__ import annotations
 
 import hashlib
 import io
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 
 from gesturebench.cache import atomic_write_bytes
 from gesturebench.errors import GestureBenchError
-from gesturebench.interfaces import Encoder, EncoderSpec, TuningData
+from gesturebench.interfaces import Encoder, EncoderSpec, Gesture, LabelText, TuningData
 from gesturebench_clip.encoder import clip_weights_files
 from gesturebench_clip.models import (
     Arch,
@@ -38,7 +41,23 @@ from gesturebench_clip.models import (
 
 from .options import BridgePromptOptions
 
-TUNED_FORMAT = "gesturebench-bridge-prompt-image-tower/1"
+TUNED_FORMAT = "gesturebench-bridge-prompt-towers/2"
+#: the image tower alone, as written before the text tower was kept (it still loads)
+IMAGE_TOWER_FORMAT = "gesturebench-bridge-prompt-image-tower/1"
+
+
+def tuned_states(model: torch.nn.Module) -> tuple[dict[str, torch.Tensor],
+                                                  dict[str, torch.Tensor]]:
+    """The image tower's state and the rest of CLIP's (text tower, logit scale)."""
+    visual = {k: v.detach().cpu() for k, v in model.visual.state_dict().items()}
+    text = {k: v.detach().cpu() for k, v in model.state_dict().items()
+            if not k.startswith("visual.")}
+    return visual, text
+
+
+def towers_sha256(model: torch.nn.Module) -> str:
+    visual, text = tuned_states(model)
+    return state_sha256({**{f"visual.{k}": v for k, v in visual.items()}, **text})
 
 
 def state_sha256(state: dict[str, torch.Tensor]) -> str:
@@ -55,11 +74,8 @@ class BridgePromptEncoder(Encoder):
     """CLIP prompt-tuned with Bridge-Prompt, used as a frame encoder."""
 
     @classmethod
-    def tuning_mode(cls, options: Mapping[str, Any]) -> str:
-        return "bridge-prompt"
-
-    @classmethod
     def weights_files(cls, options: Mapping[str, Any]) -> list[tuple[Path, str]]:
+        """The local weights file ``options`` read, for ``run --dry-run`` to list."""
         return clip_weights_files(options)
 
     def __init__(self, arch: Arch, name: str, **options: Any) -> None:
@@ -81,6 +97,7 @@ class BridgePromptEncoder(Encoder):
             frames_per_clip=1, clip_stride=1, tuning="bridge-prompt",
             channels_last=not is_vit(self.model))
         self._tuned_sha: str | None = None
+        self._text_tuned = True  #: False after loading a tuned file without its text tower
         self.last_stats: dict[str, Any] | None = None
 
     def _freeze(self) -> None:
@@ -114,8 +131,28 @@ class BridgePromptEncoder(Encoder):
         return cfg
 
     def weights_sha256(self) -> str:
-        """Tuned image tower's tensors once tuned or loaded; else the base weights'."""
+        """Tuned towers' tensors once tuned or loaded; else the base weights'."""
         return self._tuned_sha or clip_weights_sha256(self.model)
+
+    def embed_texts(self, gestures: Sequence[Gesture], *,
+                    label_text: LabelText = "description") -> np.ndarray:
+        """Label texts through the (tuned) text tower, in the joint space: each written into
+        the templates of a clip's first action as tuning drew them (``prompts.py``), named as
+        tuning named them (``index_phrase``), the ensemble averaged and normalised."""
+        import open_clip
+
+        from gesturebench_clip.text import check_joint_space, embed_prompts, gesture_text
+
+        from .prompts import INTEGRATED_TEMPLATES, ORDINAL_ADVERBS, SEMANTIC_TEMPLATES
+
+        check_joint_space(self.spec.name, self.feature, is_vit(self.model))
+        if not self._text_tuned:
+            raise GestureBenchError(f"{self.spec.name}: these tuned weights were saved without "
+                                    "their text tower; tune again to embed label texts")
+        templates = [f"{ORDINAL_ADVERBS[0]}, {t}"
+                     for t in dict.fromkeys(SEMANTIC_TEMPLATES + INTEGRATED_TEMPLATES)]
+        texts = [gesture_text(g, label_text, self.options.index_phrase) for g in gestures]
+        return embed_prompts(self.model, open_clip.get_tokenizer(self.arch), texts, templates)
 
     # ---- tuning ----------------------------------------------------------------------------
 
@@ -143,17 +180,18 @@ class BridgePromptEncoder(Encoder):
             self._freeze()
             self.model.eval()
         del trainer  # fusion module, optimiser state: tuning-only
-        self._tuned_sha = state_sha256(self.model.visual.state_dict())
+        self._tuned_sha = towers_sha256(self.model)
+        self._text_tuned = True
         stats["tuning_users"] = self.options.tuning_users
         stats["weights_sha256"] = self._tuned_sha
         self.last_stats = stats
         return stats
 
     def save_tuned(self, path: Path) -> None:
-        """Write the image tower only (text tower and fusion are dropped), atomically."""
-        visual = {k: v.detach().cpu() for k, v in self.model.visual.state_dict().items()}
+        """Write both towers (the fusion module is dropped), atomically."""
+        visual, text = tuned_states(self.model)
         payload = {"format": TUNED_FORMAT, "arch": self.arch, "preset": self.options.preset,
-                   "visual": visual, "sha256": state_sha256(visual)}
+                   "visual": visual, "text": text, "sha256": towers_sha256(self.model)}
         buf = io.BytesIO()
         torch.save(payload, buf)
         atomic_write_bytes(Path(path), buf.getbuffer())  # type: ignore[arg-type]
@@ -164,20 +202,29 @@ class BridgePromptEncoder(Encoder):
             payload = torch.load(path, map_location="cpu", weights_only=True)
         except Exception as exc:
             raise GestureBenchError(f"{path}: cannot read tuned weights ({exc})") from None
-        if not isinstance(payload, dict) or payload.get("format") != TUNED_FORMAT:
-            raise GestureBenchError(f"{path}: not a Bridge-Prompt image tower file")
+        if not isinstance(payload, dict) or payload.get("format") not in (TUNED_FORMAT,
+                                                                          IMAGE_TOWER_FORMAT):
+            raise GestureBenchError(f"{path}: not a Bridge-Prompt tuned-towers file")
         if payload["arch"] != self.arch or payload["preset"] != self.options.preset:
             raise GestureBenchError(
                 f"{path}: tuned weights are for {payload['arch']} preset={payload['preset']}, "
                 f"this encoder is {self.arch} preset={self.options.preset}")
-        result = self.model.visual.load_state_dict(payload["visual"], strict=False)
+        has_text = payload["format"] == TUNED_FORMAT
+        state = {f"visual.{k}": v for k, v in payload["visual"].items()}
+        if has_text:
+            state.update(payload["text"])
+            result = self.model.load_state_dict(state, strict=False)
+        else:
+            result = self.model.visual.load_state_dict(payload["visual"], strict=False)
         if result.missing_keys or result.unexpected_keys:
-            raise GestureBenchError(f"{path}: image tower does not fit {self.arch} "
+            raise GestureBenchError(f"{path}: tuned weights do not fit {self.arch} "
                                     f"({len(result.missing_keys)} missing, "
                                     f"{len(result.unexpected_keys)} unexpected keys)")
         self._freeze()
         self.model.eval()
-        self._tuned_sha = state_sha256(self.model.visual.state_dict())
+        self._text_tuned = has_text
+        self._tuned_sha = towers_sha256(self.model) if has_text else \
+            state_sha256(self.model.visual.state_dict())
 
 
 def bridge_prompt_vit_b16(**options: Any) -> BridgePromptEncoder:

@@ -22,7 +22,7 @@ from typing import Any
 import torch
 from torch import nn
 
-#: Attributes of ``nn.MultiheadAttention`` that ``convert_weights`` casts.
+#: Attributes of ``nn.MultiheadAttention`` that ``convert_weights`` casts (on any module).
 _ATTENTION = ("in_proj_weight", "q_proj_weight", "k_proj_weight", "v_proj_weight",
               "in_proj_bias", "bias_k", "bias_v")
 #: Parameters cast wherever a module holds them under these names.
@@ -41,10 +41,9 @@ def fp16_parameters(model: nn.Module) -> list[nn.Parameter]:
         if isinstance(module, (nn.Conv1d, nn.Conv2d, nn.Linear)):
             add(module.weight)
             add(module.bias)
-        if isinstance(module, nn.MultiheadAttention):
-            for name in _ATTENTION:
-                add(getattr(module, name, None))
-        for name in _PROJECTIONS:
+        # nn.MultiheadAttention's projections, and those of attention modules that hold them
+        # under the same names (open_clip's own ``Attention``)
+        for name in _ATTENTION + _PROJECTIONS:
             add(getattr(module, name, None))
     return list(out.values())
 

@@ -7,6 +7,7 @@ context). Options (all keyword, all in :meth:`ClipEncoder.config` if they change
   ActionCLIP's Kinetics-400 checkpoint, the paper code's weights), a file path, or ``random``.
 - ``feature``: ``pre_proj`` (default; ViT-B/16 768-D CLS token after ``ln_post``, the paper's)
   or ``proj`` (512-D joint-space embedding). RN50 always gives its 1024-D attention-pool output.
+  In the joint space, :meth:`ClipEncoder.embed_texts` gives the label texts to match frames to.
 - ``preset``: ``tiny`` for tests and the demo (random weights, 64 px).
 - ``quick_gelu``: ``None`` infers (True for OpenAI weights, from a tag *or* a path).
 - ``cache_dir``: where tagged weights are looked for and downloaded to.
@@ -17,12 +18,14 @@ context). Options (all keyword, all in :meth:`ClipEncoder.config` if they change
 from __future__ import annotations
 
 import inspect
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from gesturebench.errors import GestureBenchError
-from gesturebench.interfaces import Encoder, EncoderSpec
+from gesturebench.interfaces import Encoder, EncoderSpec, Gesture, LabelText
 from gesturebench.weights import weights_kind
 from gesturebench_clip import actionclip
 from gesturebench_clip.models import (
@@ -43,14 +46,6 @@ if TYPE_CHECKING:  # pragma: no cover
 
 class ClipEncoder(Encoder):
     """A CLIP image tower as a frame encoder (``spec.frames_per_clip == 1``)."""
-
-    @classmethod
-    def tuning_mode(cls, options: Mapping[str, Any]) -> str:
-        return "none"  # plain CLIP is used as pretrained
-
-    @classmethod
-    def weights_files(cls, options: Mapping[str, Any]) -> list[tuple[Path, str]]:
-        return clip_weights_files(options)
 
     def __init__(self, arch: Arch, name: str, *, weights: str = "openai",
                  feature: str = "pre_proj", preset: str | None = None,
@@ -105,6 +100,17 @@ class ClipEncoder(Encoder):
     def weights_sha256(self) -> str:
         """sha256 of the loaded file; of ``random:<seed>`` for random init."""
         return clip_weights_sha256(self.model)
+
+    def embed_texts(self, gestures: Sequence[Gesture], *,
+                    label_text: LabelText = "description") -> np.ndarray:
+        """The label texts in the joint space (:mod:`gesturebench_clip.text`)."""
+        import open_clip
+
+        from gesturebench_clip.text import check_joint_space, embed_prompts, gesture_text
+
+        check_joint_space(self.spec.name, self.feature, is_vit(self.model))
+        texts = [gesture_text(g, label_text) for g in gestures]
+        return embed_prompts(self.model, open_clip.get_tokenizer(self.arch), texts)
 
 
 def clip_weights_files(options: Mapping[str, Any]) -> list[tuple[Path, str]]:

@@ -79,8 +79,45 @@ def downstream(stages: Sequence[Any], root: str) -> list[str]:
     return out
 
 
+def _task_in(spec: str, task: str) -> bool:
+    """Whether array task ``task`` is in an ``ArrayTaskId`` field (``3``, ``0-4``, ``1,3-5%2``)."""
+    for part in spec.split("%")[0].split(","):
+        lo, _, hi = part.partition("-")
+        if lo.isdigit() and (int(lo) <= int(task) <= int(hi or lo)):
+            return True
+    return False
+
+
+def scontrol_record(job_id: str) -> dict[str, str] | None:
+    """``scontrol show job`` of one job or array task as a dict (None if Slurm no longer
+    knows it). Tasks of an array that never started share one record with a range."""
+    main, _, task = job_id.partition("_")
+    for ask in ([job_id, main] if task else [job_id]):
+        try:
+            out = subprocess.run(["scontrol", "-o", "show", "job", ask], capture_output=True,
+                                 text=True, timeout=60)
+        except (OSError, subprocess.SubprocessError):
+            return None
+        if out.returncode != 0:
+            continue
+        records = [dict(part.split("=", 1) for part in line.split() if "=" in part)
+                   for line in out.stdout.splitlines() if line.strip()]
+        for record in records:
+            if not task or ask == job_id or _task_in(record.get("ArrayTaskId", ""), task):
+                return record
+        if len(records) == 1 and records[0].get("ArrayJobId") == main:
+            return records[0]  # an array cancelled before it started: one record for all
+    return None
+
+
 def _one_line(exc: BaseException) -> str:
-    lines = [ln.strip() for ln in str(exc).strip().splitlines() if ln.strip()]
+    """The line that says what went wrong: for a job that raised, the last line of its
+    traceback, which submitit's message wraps between dashed lines (log paths follow)."""
+    text = str(exc).strip()
+    parts = [p for p in text.split("-" * 22) if p.strip()]
+    if len(parts) >= 2 and "trace" in parts[0]:
+        text = parts[1]
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip() and set(ln.strip()) != {"-"}]
     return lines[-1] if lines else type(exc).__name__
 
 
@@ -182,20 +219,16 @@ class SlurmExecutor(Executor):
     @staticmethod
     def _final_state(job_id: str) -> str:
         """How a job that left the queue ended, from ``scontrol`` (or ``sacct``)."""
-        for cmd in (["scontrol", "-o", "show", "job", job_id],
-                    ["sacct", "-n", "-X", "-P", "-o", "State", "-j", job_id]):
-            try:
-                out = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
-            except (OSError, subprocess.SubprocessError):
-                continue
-            if out.returncode != 0 or not out.stdout.strip():
-                continue
-            first = out.stdout.split()
-            if cmd[0] == "sacct":
-                return first[0]
-            for part in first:  # one line per job; the one asked for comes first
-                if part.startswith("JobState="):
-                    return part.split("=", 1)[1]
+        record = scontrol_record(job_id)
+        if record and "JobState" in record:
+            return record["JobState"]
+        try:
+            out = subprocess.run(["sacct", "-n", "-X", "-P", "-o", "State", "-j", job_id],
+                                 capture_output=True, text=True, timeout=60)
+            if out.returncode == 0 and out.stdout.split():
+                return out.stdout.split()[0]
+        except (OSError, subprocess.SubprocessError):
+            pass
         return "UNKNOWN"
 
     def _cancel(self, job_ids: list[str]) -> None:

@@ -76,10 +76,6 @@ class PaperCodeEncoder(Encoder):
     CROP_SCALE: ClassVar[float]  #: read this much larger than input_size before cropping
 
     @classmethod
-    def tuning_mode(cls, options: Mapping[str, Any]) -> str:
-        return str(options.get("tuning", "supervised"))
-
-    @classmethod
     def weights_files(cls, options: Mapping[str, Any]) -> list[tuple[Path, str]]:
         """The file a real run reads its weights from (``--dry-run`` lists it)."""
         weights = str(options.get("weights", cls.OPTIONS.model_fields["weights"].default))

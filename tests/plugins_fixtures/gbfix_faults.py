@@ -18,6 +18,7 @@ class FaultHeadOptions(BaseModel):
 
 
 class FaultDatasetOptions(BaseModel):
+    root: str | None = Field(None, description="ignored")
     fail: Literal["bug", "permission", "module", "unicode"] = Field(
         "bug", description="what opening the dataset raises")
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -44,7 +45,7 @@ class FaultHead(Head):
             seed: int = 0, device: str = "cpu", progress: Any = None) -> dict[str, Any]:
         if self.fail == "fit":
             raise RuntimeError("the head blew up")  # FAULT-LINE
-        if self.fail == "oserror":
+        if self.fail == "oserror" or os.environ.get("GBFIX_HEAD_FAILS"):  # a passing fault
             raise PermissionError(13, "Permission denied", "/nowhere/head-scratch")
         x, y = np.concatenate(features), np.concatenate(labels)
         for c in range(self.num_classes):
@@ -73,7 +74,6 @@ def open_fault_dataset(root: str | None = None, fail: str = "bug", **_: Any) -> 
     if fail == "bug":
         return {}["videos"]  # FAULT-BUG
     if fail == "permission":
-        open("/proc/self/mem-gbfix-denied", "rb")  # noqa: SIM115 - FAULT-PERMISSION
         raise PermissionError(13, "Permission denied", str(root))  # FAULT-PERMISSION
     if fail == "module":
         import gbfix_no_such_package  # type: ignore[import-not-found]  # noqa: F401 FAULT-MODULE

@@ -42,6 +42,14 @@ def test_bad_options_are_one_line_errors() -> None:
         ColourHistogramEncoder(bins=1)
 
 
+def test_a_typo_in_a_suite_fails_validate_before_any_work(tiny_suite, capsys) -> None:
+    # The declared options model lets gesturebench check a suite without building anything.
+    suite = tiny_suite({"name": "colour-histogram", "binz": 4})
+    assert main(["validate", str(suite)]) == 2
+    assert "unknown encoder 'colour-histogram' option 'binz' (did you mean 'bins'?)" in \
+        capsys.readouterr().err
+
+
 def test_runs_in_a_suite_next_to_a_built_in_encoder(tiny_suite, tmp_path) -> None:
     # tiny_suite (a kit fixture) writes a suite on a tiny generated dataset.
     suite = tiny_suite("colour-histogram", {"name": "clip-vit-b16", "weights": "random",
