@@ -91,15 +91,16 @@ def blame(exc: BaseException) -> tuple[str | None, traceback.FrameSummary | None
     innermost: traceback.FrameSummary | None = None
     for link in _chain(exc):
         frames = _frames(link)
-        if frames and innermost is None:
-            innermost = frames[-1]
         for frame in reversed(frames):
             module = by_file.get(frame.filename) or ""
             top = module.split(".")[0]
             if top in packages:
                 return packages[top], frame
             if top == "gesturebench":
+                innermost = innermost or frame  # our line, not the library's inside it
                 break
+        if frames and innermost is None:
+            innermost = frames[-1]
     return getattr(exc, _PLUGIN, None), innermost
 
 
@@ -253,10 +254,10 @@ def check_writable(folder: Path, what: str) -> None:
     """Create ``folder`` if needed and write a probe file in it, so that an unwritable out
     folder or cache fails now, in one line, rather than after hours of computing."""
     folder = Path(folder).expanduser()
+    if folder.exists() and not folder.is_dir():
+        raise GestureBenchError(f"{what} {folder} is a file, not a folder")
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        if not folder.is_dir():
-            raise NotADirectoryError(errno.ENOTDIR, "not a folder", str(folder))
         fd, probe = tempfile.mkstemp(dir=folder, prefix=".gesturebench-probe-")
         try:
             os.write(fd, b"ok")
@@ -267,6 +268,27 @@ def check_writable(folder: Path, what: str) -> None:
         raise GestureBenchError(f"{what} {folder} is not writable: {message(exc)}") from None
 
 
-__all__ = ["DEBUG_ENV", "blame", "check_writable", "debug_enabled", "format_log",
+def check_tree_writable(root: Path, what: str, *, depth: int = 2) -> None:
+    """:func:`check_writable` of ``root``, then every folder below it up to ``depth`` levels
+    must be writable too (a read-only ``features/`` or shard folder of a cache would
+    otherwise fail the first write into it, after the compute that produced it)."""
+    check_writable(root, what)
+    level = [Path(root).expanduser()]
+    for _ in range(depth):
+        below = []
+        for folder in level:
+            try:
+                below.extend(p for p in folder.iterdir() if p.is_dir() and not p.is_symlink())
+            except OSError as exc:
+                raise GestureBenchError(f"{what} folder {folder} cannot be read: "
+                                        f"{message(exc)}") from None
+        for folder in below:
+            if not os.access(folder, os.W_OK | os.X_OK):
+                raise GestureBenchError(f"{what} folder {folder} is not writable: permission "
+                                        "denied")
+        level = below
+
+
+__all__ = ["DEBUG_ENV", "blame", "check_tree_writable", "check_writable", "debug_enabled", "format_log",
            "is_user_error", "log_exception", "log_of", "mark", "message", "one_line",
            "traceback_text", "write_log"]

@@ -22,7 +22,8 @@ class PluginOptions(BaseModel):
 
 
 def option_problems(model: type[BaseModel] | None, options: dict[str, Any],
-                    what: str) -> list[tuple[tuple[str | int, ...], str]]:
+                    what: str, plugin: str | None = None
+                    ) -> list[tuple[tuple[str | int, ...], str]]:
     """``[(path inside options, message)]`` for every bad option; empty when all are good.
 
     Unknown keys come first, each with the closest known option, because a misspelt key
@@ -31,9 +32,10 @@ def option_problems(model: type[BaseModel] | None, options: dict[str, Any],
     if model is None:
         return []
     known = sorted(model.model_fields)
+    by = f" (plugin {plugin!r})" if plugin else ""
     unknown = [k for k in options if k not in model.model_fields]
     problems: list[tuple[tuple[str | int, ...], str]] = [
-        ((k,), f"unknown {what} option {k!r}{did_you_mean(k, known)}; known: "
+        ((k,), f"unknown {what} option {k!r}{did_you_mean(k, known)}{by}; known: "
                f"{', '.join(known) or '(none)'}") for k in unknown]
     try:
         model.model_validate({k: v for k, v in options.items() if k not in unknown})
@@ -42,7 +44,7 @@ def option_problems(model: type[BaseModel] | None, options: dict[str, Any],
             loc = tuple(err["loc"])
             msg = err["msg"].removeprefix("Value error, ")
             problems.append((loc, f"{what} option {'.'.join(map(str, loc)) or '(options)'}: "
-                                  f"{msg}"))
+                                  f"{msg}{by}"))
     return problems
 
 

@@ -336,9 +336,9 @@ class PluginHost:
                     info.registered += 1
         return register
 
-    def _mark_broken(self, plugin: str, error: str) -> None:
+    def _mark_broken(self, plugin: str, error: str, *, keep_first: bool = False) -> None:
         for info in self.plugins:
-            if info.name == plugin:
+            if info.name == plugin and not (keep_first and info.error):
                 info.error = error
 
     def registry(self, kind: str) -> Registry[Any]:
@@ -363,21 +363,30 @@ class PluginHost:
                 f"{h}{did_you_mean(h, hookspecs.HOOKS)}" for h in info.unknown_hooks)
         return None
 
-    def describe(self) -> dict[str, Any]:
-        """The ``gesturebench plugins --json`` document."""
+    def describe(self, *, check: bool = False) -> dict[str, Any]:
+        """The ``gesturebench plugins --json`` document. With ``check``, every factory and
+        options model is imported too (no longer lazy), so a plugin whose factory string does
+        not resolve, or whose module fails to import, is listed as broken."""
         self._collect()
-        doc: dict[str, Any] = {"plugins": [
-            {"name": p.name, "version": p.version, "error": p.error,
-             "problem": self.problems(p)} for p in self.plugins]}
+        kinds: dict[str, list[dict[str, Any]]] = {}
         for kind in KINDS:
             rows = []
             for e in self.registries[kind]:
                 try:
+                    if check:
+                        e.resolve()
                     rows.append(e.describe())
                 except PluginError as exc:
                     rows.append({"name": e.name, "plugin": e.plugin, "summary": e.summary,
+                                 "label": e.label, "family": e.family, "tuning": None,
+                                 "capabilities": sorted(e.capabilities), "options": [],
                                  "error": str(exc)})
-            doc[kind] = rows
+                    self._mark_broken(e.plugin, str(exc), keep_first=True)
+            kinds[kind] = rows
+        doc: dict[str, Any] = {"plugins": [
+            {"name": p.name, "version": p.version, "error": p.error,
+             "problem": self.problems(p)} for p in self.plugins]}
+        doc.update(kinds)
         return doc
 
     def versions(self) -> dict[str, str | None]:

@@ -26,13 +26,14 @@ from gesturebench import __version__, create_executor, faults
 from gesturebench.cache import Cache, atomic_write_json, content_key
 from gesturebench.device import resolve_device
 from gesturebench.errors import GestureBenchError
-from gesturebench.faults import check_writable
+from gesturebench.faults import check_tree_writable, check_writable
 from gesturebench.plugins import host, registry
 from gesturebench.results import MANIFEST, environment_versions, result_path, slug, write_result
 from gesturebench.stages.guard import (
     LOGS_DIR,
     StageGuard,
     check_plan,
+    check_result_dirs,
     check_result_paths,
     dataset_warnings,
     log_path,
@@ -55,7 +56,7 @@ def plan_suite(path: str | Path, *, dry_run: bool = False, only: str | None = No
         if out is not None or cache is not None:
             check_writable(out or default_run_dir(suite), "out folder")
         if cache is not None:
-            check_writable(cache.root, "cache")
+            check_tree_writable(cache.root, "cache")
     resolved = "cpu" if dry_run and device is None else resolve_device(device or
                                                                         suite.config.device)
     plan = build_plan(suite, allow_catalogue=dry_run, device=resolved)
@@ -200,7 +201,7 @@ def run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str = "auto",
         raise GestureBenchError(f"{plan.suite.path}: the plan has no cells; nothing would run")
     check_writable(run_dir, "out folder")
     check_writable(run_dir / LOGS_DIR, "out folder")
-    check_writable(cache.root, "cache")
+    check_tree_writable(cache.root, "cache")
     try:
         return _run_plan(plan, run_dir=run_dir, cache=cache, device=device, executor=executor,
                          executor_options=executor_options, console=console, progress=progress,
@@ -227,6 +228,7 @@ def _run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str,
     in_process = "in-process" in registry("executors").get(name).capabilities
     worker = StageWorker(str(cache.root), device)
     check_result_paths(plan, run_dir)
+    check_result_dirs(plan, run_dir)
     log_dir = run_dir / LOGS_DIR
     guard = StageGuard(worker, str(cache.root), str(log_dir))
     notes = dataset_warnings({content_key(c): worker.dataset(c) for c in
@@ -342,7 +344,8 @@ def check_executor_options(name: str, options: dict[str, Any]) -> None:
     from gesturebench.options import option_problems
 
     entry = registry("executors").get(name)
-    problems = option_problems(entry.options_model(), options, f"executor {name!r}")
+    problems = option_problems(entry.options_model(), options, f"executor {name!r}",
+                               entry.plugin)
     if problems:
         raise GestureBenchError("\n".join(f"--executor-option {'.'.join(map(str, loc))}: {msg}"
                                           for loc, msg in problems))

@@ -538,7 +538,7 @@ def check_plugin_names(suite: Suite) -> None:
             problems.append(str(suite.error(name_at, str(exc))))
             return
         what = f"{kind[:-1]} {name!r}"
-        for loc, message in option_problems(model, options, what):
+        for loc, message in option_problems(model, options, what, found.plugin):
             problems.append(str(suite.error(at + loc, message)))
         for axis, values in (grid or {}).items():
             if model is not None and axis not in model.model_fields:
@@ -548,7 +548,7 @@ def check_plugin_names(suite: Suite) -> None:
                                     sorted(model.model_fields)))))
                 continue
             for j, value in enumerate(values):
-                for loc, message in option_problems(model, {axis: value}, what):
+                for loc, message in option_problems(model, {axis: value}, what, found.plugin):
                     problems.append(str(suite.error(at[:-1] + ("grid", axis, j) + loc[1:],
                                                     message)))
 

@@ -264,6 +264,7 @@ _LAZY_PROBE = r"""
 import importlib, json, sys
 module = importlib.import_module(sys.argv[1])
 registered = {}
+declared_models = []
 for kind in sys.argv[3].split(","):
     hook = getattr(module, "gesturebench_register_" + kind, None)
     if hook is None:
@@ -275,7 +276,14 @@ for kind in sys.argv[3].split(","):
         if not isinstance(factory, str) and not callable(factory):
             raise SystemExit("factory of %r is neither callable nor a string" % (name,))
         _names.append(name)
+        if isinstance(declared.get("options"), str):
+            declared_models.append(declared["options"])
     hook(register=register)
+for ref in declared_models:  # validate imports options models: they must be light too
+    mod, _, attr = ref.partition(":")
+    obj = importlib.import_module(mod)
+    for part in attr.split("."):
+        obj = getattr(obj, part)
 heavy = [m for m in sys.argv[2].split(",") if m in sys.modules]
 print(json.dumps({"registered": registered, "heavy": heavy}))
 """
@@ -284,8 +292,8 @@ print(json.dumps({"registered": registered, "heavy": heavy}))
 def check_plugin_is_lazy(module_name: str, *, heavy: Iterable[str] = HEAVY_MODULES,
                          timeout: float = 120.0) -> dict[str, list[str]]:
     """Import plugin module ``module_name`` in a fresh interpreter, call its
-    ``gesturebench_register_*`` hooks with a recording ``register``, and check that none of
-    ``heavy`` got imported. Returns the names registered per kind, e.g.
+    ``gesturebench_register_*`` hooks with a recording ``register``, import the options models
+    they declare (``validate`` does), and check that none of ``heavy`` got imported. Returns the names registered per kind, e.g.
     ``{"encoders": ["colour-histogram"]}``.
 
     The child process sees this process's ``sys.path``, so a plugin importable here is
@@ -308,8 +316,9 @@ def check_plugin_is_lazy(module_name: str, *, heavy: Iterable[str] = HEAVY_MODUL
     if not report["registered"]:
         _fail(what, "defines no gesturebench_register_<kind>s hook")
     if report["heavy"]:
-        _fail(what, f"importing it and running its hooks imported {', '.join(report['heavy'])}; "
-              "import heavy modules inside the factory (register a 'module:attr' string)")
+        _fail(what, f"importing it, running its hooks and loading its options models imported "
+              f"{', '.join(report['heavy'])}; import heavy modules inside the factory "
+              "(register a 'module:attr' string) and keep options models torch-free")
     return report["registered"]
 
 
@@ -529,21 +538,26 @@ def write_fixture(dataset: str, out: Path, **options: Any) -> Path:
 
 
 def write_tiny_suite(path: Path, encoders: Sequence[str | dict[str, Any]], *,
-                     dataset: dict[str, Any], protocol: str = "within-task",
+                     dataset: dict[str, Any], protocol: str | None = None,
                      folds: Sequence[str] = ("B",), head_epochs: int = 2,
                      name: str = "tiny") -> Path:
     """Write a one-experiment suite for ``encoders`` (names or ``{"name": ..., **options}``)
-    on ``dataset`` (a suite ``dataset:`` mapping) and return ``path``."""
+    on ``dataset`` (a suite ``dataset:`` mapping) and return ``path``. ``protocol`` defaults
+    to the one a plugin declares the default (within-task evaluation)."""
     import yaml
 
     from gesturebench.cache import atomic_write_text
+    from gesturebench.plugins import registry
+
+    if protocol is None:
+        protocol = next(e.name for e in registry("protocols") if "default" in e.capabilities)
 
     suite = {
         "name": name,
         "dataset": dict(dataset),
         "folds": list(folds),
         "seeds": [0],
-        "head": {"name": "mstcn++", "epochs": head_epochs},
+        "head": {"epochs": head_epochs},  # the head a plugin declares the default
         "extract": {"stride": 1},
         "experiments": [{"name": "encoders", "protocol": protocol,
                          "encoders": [e if isinstance(e, str) else dict(e) for e in encoders]}],
@@ -569,7 +583,11 @@ if pytest is not None:
         """A function ``tiny_suite(*encoders, protocol="within-task", ...)`` that writes a tiny
         suite on ``tiny_jigsaws_root`` (one task, fold ``B``, a 2-epoch head) and returns its
         path. Encoders are names or ``{"name": ..., **options}`` mappings."""
-        dataset = {"name": "jigsaws", "root": str(tiny_jigsaws_root), "tasks": ["Suturing"]}
+        from gesturebench.commands.data import generating_dataset
+
+        # read back by the dataset that generated it (the default generator's layout)
+        dataset = {"name": generating_dataset().name, "root": str(tiny_jigsaws_root),
+                   "tasks": ["Suturing"]}
 
         def make(*encoders: str | dict[str, Any], **options: Any) -> Path:
             if not encoders:

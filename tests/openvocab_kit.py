@@ -6,8 +6,9 @@ JIGSAWS-layout videos whose frames are filled with their gesture's colour (plus 
 ``colour-text`` encodes a frame as its mean colour's direction from grey, while its "text
 tower" maps a gesture's description to the direction of the colour that the videos give it.
 Frames and texts then meet in one space, as CLIP's do, without anyone learning anything.
-``geometry: scrambled`` maps each text to a random direction instead: the same features, no
-relation between image and text, so text matching must fall to chance.
+``geometry: scrambled`` maps each text to a random direction (drawn from the text and
+``seed``) instead: the same features, no relation between image and text, so text matching
+must fall to chance, on average over seeds (one draw can be lucky).
 
 Register it in a test with :func:`kit_host` (an in-process plugin on a fresh host). ``spy``
 is a head that records the labels its ``fit`` receives, for the no-leak test.
@@ -90,7 +91,7 @@ class ColourText(Encoder):
             if self.geometry == "aligned" and text in TEXT_COLOURS:
                 rows.append(self.basis @ (np.asarray(TEXT_COLOURS[text]) - 0.5))
             else:
-                rows.append(self.basis @ _random_unit(f"{self.seed}:{text}", 3))
+                rows.append(_random_unit(f"{self.seed}:{text}", self.dim))
         out = np.asarray(rows, dtype=np.float32)
         return out / np.linalg.norm(out, axis=1, keepdims=True)
 
@@ -159,10 +160,11 @@ def write_colour_jigsaws(root: Path, *, seed: int = 0, users: str = USERS, fps: 
     ids = list(COLOURS)
     for user in users:
         order: list[str] = []
-        while len(order) < repeats * len(ids):
-            g = str(rng.choice(ids))
-            if (not order or order[-1] != g) and order.count(g) < repeats:
-                order.append(g)
+        for _ in range(repeats):  # rounds of every gesture, shuffled, none twice in a row
+            round_ = [str(g) for g in rng.permutation(ids)]
+            if order and round_[0] == order[-1]:
+                round_.reverse()
+            order += round_
         frames = [LEAD_IN] * 4
         lines, start = [], len(frames)
         for g in order:

@@ -172,7 +172,9 @@ def test_a_bad_option_value_caught_only_when_the_object_is_built(outcome: Outcom
 # --------------------------------------------------------------------------------------------
 
 
-def test_a_misspelt_hook_is_listed_as_registering_nothing(host: PluginHost) -> None:
+def test_a_misspelt_hook_is_listed_as_registering_nothing(host: PluginHost,
+                                                         tiny_jigsaws_root: Path,
+                                                         tmp_path: Path) -> None:
     problem = ("registers nothing: it defines gesturebench_register_encoder (did you mean "
                "'gesturebench_register_encoders'?), which is no gesturebench hook")
     code, out = cli("plugins")
@@ -184,6 +186,13 @@ def test_a_misspelt_hook_is_listed_as_registering_nothing(host: PluginHost) -> N
     assert listed["misspelt_hook"]["problem"] == problem
     assert listed["good"]["problem"] is None
     assert "never-registered" not in {e["name"] for e in json.loads(out)["encoders"]}
+    # A suite naming what it meant to register fails validate in one line, before any work.
+    suite = tmp_path / "suite.yaml"
+    suite.write_text(SUITE.format(root=tiny_jigsaws_root).replace("- no-config",
+                                                                  "- never-registered"))
+    code, out = cli("validate", str(suite))
+    assert code == 2 and len(out.splitlines()) == 1
+    assert "unknown encoder 'never-registered'" in out
 
 
 def test_an_unknown_option_fails_validate_at_its_line(host: PluginHost, tiny_jigsaws_root: Path,
@@ -196,7 +205,7 @@ def test_an_unknown_option_fails_validate_at_its_line(host: PluginHost, tiny_jig
     assert code == 2
     assert out.splitlines() == [
         f"error: {suite}:{line}: experiments[0].encoders[5].binz: unknown encoder 'picky' "
-        "option 'binz' (did you mean 'bins'?); known: bins, dim, input_size"]
+        "option 'binz' (did you mean 'bins'?) (plugin 'wrong_option'); known: bins, dim, input_size"]
     code, out = cli("run", str(suite), "--out", str(tmp_path / "run"), "--cache",
                     str(tmp_path / "cache"), "--no-progress")
     assert code == 2 and len(out.splitlines()) == 1 and "'binz'" in out

@@ -4,7 +4,7 @@ any other, reached through the registry only."""
 from __future__ import annotations
 
 import ast
-import tomllib
+from importlib import metadata
 from pathlib import Path
 
 import pytest
@@ -22,8 +22,8 @@ CORE_WORDS = set(KINDS) | {"synthetic", "mstcn", "pytorchvideo"}
 
 
 def _builtin_names() -> set[str]:
-    project = tomllib.loads((ROOT / "pyproject.toml").read_text())
-    plugins = project["project"]["entry-points"]["gesturebench"]
+    plugins = {ep.name for ep in metadata.distribution("gesturebench").entry_points
+               if ep.group == "gesturebench"}
     host = PluginHost()
     names = set(plugins)
     for kind in KINDS:

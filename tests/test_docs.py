@@ -1,22 +1,29 @@
 """CONTRIBUTING.md keeps up with the code: every hook is documented where it is declared and in
-CONTRIBUTING.md, every hook has a ``test_hook_<name>`` test, and the tutorial's code blocks are
-the example plugin's files, line for line."""
+CONTRIBUTING.md, every hook has a ``test_hook_<name>`` test, every registration field, suite key
+and record field is documented, and the tutorials' code blocks are the example plugins' files,
+line for line."""
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import re
 import shlex
+import typing
 from pathlib import Path
 
 import pytest
+from pydantic import BaseModel
 
-from gesturebench import hookspecs
-from gesturebench.plugins import DISABLE_ENV
+from gesturebench import hookspecs, interfaces, suite
+from gesturebench.plugins import DISABLE_ENV, Entry
 
 ROOT = Path(__file__).resolve().parents[1]
 CONTRIBUTING = ROOT / "CONTRIBUTING.md"
-EXAMPLE = "examples/gesturebench-example-encoder"
+#: The example plugins that CONTRIBUTING.md's tutorials build, and the module each is about.
+EXAMPLES = {"examples/gesturebench-example-encoder": "gesturebench_example_encoder/encoder.py",
+            "examples/gesturebench-example-head": "gesturebench_example_head/head.py",
+            "examples/gesturebench-example-dataset": "gesturebench_example_dataset/dataset.py"}
 #: ``<!-- file: PATH -->`` right before a fenced block: the block is an excerpt of PATH
 _TAGGED_BLOCK = re.compile(r"<!-- file: (?P<path>\S+) -->\n```[\w-]*\n(?P<body>.*?)^```$",
                            re.M | re.S)
@@ -39,13 +46,14 @@ def contributing() -> str:
     return CONTRIBUTING.read_text()
 
 
-HOOKS = sorted(_hookspecs())
+HOOKS = sorted(hookspecs.HOOKS)
 
 
 def test_there_are_hooks() -> None:
     assert {"gesturebench_register_encoders", "gesturebench_register_heads",
             "gesturebench_register_datasets", "gesturebench_register_protocols",
             "gesturebench_register_executors"} <= set(HOOKS)
+    assert sorted(_hookspecs()) == HOOKS  # the list that typo detection uses is every hook
 
 
 @pytest.mark.parametrize("hook", HOOKS)
@@ -79,7 +87,87 @@ def test_hook_has_a_test(hook: str) -> None:
 
 
 # --------------------------------------------------------------------------------------------
-# The tutorial is the example, line for line
+# Every registration field, suite key and record field is documented
+# --------------------------------------------------------------------------------------------
+
+_HEADING = re.compile(r"^(#+) (.+)$", re.M)
+
+
+def _section(contributing: str, heading: str) -> str:
+    """The text under the one heading whose title is ``heading`` or ends with it, up to the next
+    heading of its level or above; code blocks are left out (their ``#`` lines are comments)."""
+    text = _FENCED_BLOCK.sub("", contributing)
+    found = [m for m in _HEADING.finditer(text) if m[2] == heading or m[2].endswith(heading)]
+    assert len(found) == 1, f"CONTRIBUTING.md needs one heading {heading!r}, has {len(found)}"
+    level = len(found[0][1])
+    after = [m.start() for m in _HEADING.finditer(text, found[0].end()) if len(m[1]) <= level]
+    return text[found[0].end():after[0] if after else len(text)]
+
+
+def _row(section: str, key: str) -> bool:
+    return re.search(rf"^\| `{re.escape(key)}` \|", section, re.M) is not None
+
+
+#: What a plugin may declare in ``register(...)``: every field of a registry entry but the two
+#: the core fills in.
+REGISTRATION_FIELDS = [f.name for f in dataclasses.fields(Entry) if f.name not in ("plugin",
+                                                                                    "kind")]
+
+
+@pytest.mark.parametrize("field", REGISTRATION_FIELDS)
+def test_registration_field_is_documented(field: str, contributing: str) -> None:
+    assert _row(_section(contributing, "Registration fields"), field), (
+        f"CONTRIBUTING.md → Registration fields needs a row for `{field}`: what it is and "
+        "what the core does with it")
+
+
+def _suite_models(model: type[BaseModel] = suite.SuiteConfig) -> set[type[BaseModel]]:
+    """The suite schema's models: SuiteConfig and every model its fields hold."""
+    found = {model}
+    todo = [info.annotation for info in model.model_fields.values()]
+    while todo:
+        annotation = todo.pop()
+        if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+            if annotation not in found:
+                found |= _suite_models(annotation)
+        else:
+            todo.extend(typing.get_args(annotation))
+    return found
+
+
+SUITE_KEYS = sorted((m.__name__, key) for m in _suite_models() for key in m.model_fields)
+
+
+def test_the_suite_schema_is_what_the_reference_covers() -> None:
+    assert {m.__name__ for m in _suite_models()} == {
+        "SuiteConfig", "ExperimentConfig", "DatasetConfig", "HeadConfig", "EncoderConfig",
+        "ExtractConfig", "ExecutorConfig"}
+
+
+@pytest.mark.parametrize(("model", "key"), SUITE_KEYS)
+def test_suite_key_is_documented(model: str, key: str, contributing: str) -> None:
+    assert _row(_section(contributing, f"(`{model}`)"), key), (
+        f"CONTRIBUTING.md → Suite reference → `{model}` needs a row for `{key}`")
+
+
+RECORDS = ["Video", "Fold", "Gesture", "Vocabulary", "Segment", "Clip", "TuningData",
+           "TuningPlan", "FoldPlan"]
+RECORD_FIELDS = sorted((name, f.name) for name in RECORDS
+                       for f in dataclasses.fields(getattr(interfaces, name)))
+
+
+@pytest.mark.parametrize(("record", "field"), RECORD_FIELDS)
+def test_record_field_is_documented(record: str, field: str, contributing: str) -> None:
+    assert f"`{field}`" in _section(contributing, f"`{record}`"), (
+        f"CONTRIBUTING.md → Records → `{record}` needs a line for `{field}`")
+
+
+def test_unlabeled_is_documented(contributing: str) -> None:
+    assert f"(`{interfaces.UNLABELED}`)" in _section(contributing, "`UNLABELED`")
+
+
+# --------------------------------------------------------------------------------------------
+# The tutorials are the examples, line for line
 # --------------------------------------------------------------------------------------------
 
 
@@ -91,16 +179,19 @@ def _excerpts(contributing: str) -> dict[str, list[str]]:
 
 
 def _example_files() -> list[str]:
-    base = ROOT / EXAMPLE
-    return sorted(p.relative_to(ROOT).as_posix() for p in base.rglob("*")
+    files = []
+    for example in EXAMPLES:
+        base = ROOT / example
+        files += [p.relative_to(ROOT).as_posix() for p in base.rglob("*")
                   if p.is_file() and p.suffix in {".py", ".toml", ".yaml"}
                   and not any(part.endswith((".egg-info", "__pycache__")) or part == "build"
-                              for part in p.relative_to(base).parts))
+                              for part in p.relative_to(base).parts)]
+    return sorted(files)
 
 
 def test_tutorial_shows_every_example_file(contributing: str) -> None:
     files = _example_files()
-    assert f"{EXAMPLE}/gesturebench_example_encoder/encoder.py" in files
+    assert {f"{example}/{module}" for example, module in EXAMPLES.items()} <= set(files)
     assert sorted(_excerpts(contributing)) == files
 
 

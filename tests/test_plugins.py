@@ -34,9 +34,9 @@ import contextlib, io, json, sys
 from gesturebench.cli import main
 out = io.StringIO()
 with contextlib.redirect_stdout(out):
-    code = main(["plugins", "--json"])
+    code = main(["plugins", "--json", *sys.argv[1].split()])
 print(json.dumps({"code": code, "doc": json.loads(out.getvalue()),
-                  "heavy": [m for m in sys.argv[1:] if m in sys.modules]}))
+                  "heavy": [m for m in sys.argv[2:] if m in sys.modules]}))
 """
 
 
@@ -50,7 +50,7 @@ def _child_env(**extra: str) -> dict[str, str]:
 
 @pytest.fixture(scope="module")
 def listing() -> dict[str, Any]:
-    proc = subprocess.run([sys.executable, "-c", _LIST_AND_REPORT, *HEAVY_MODULES],
+    proc = subprocess.run([sys.executable, "-c", _LIST_AND_REPORT, "--lazy", *HEAVY_MODULES],
                           capture_output=True, text=True, env=_child_env(), timeout=120,
                           check=False)
     assert proc.returncode == 0, proc.stderr
@@ -118,6 +118,25 @@ def test_broken_plugin_is_listed_with_its_error_and_the_others_load(
 def test_listing_plugins_imports_nothing_heavy(listing: dict[str, Any]) -> None:
     assert listing["doc"]["encoders"], "no encoders registered: the check would be vacuous"
     assert listing["heavy"] == []
+
+
+def test_checked_listing_reports_a_factory_that_does_not_resolve() -> None:
+    """Without --lazy, ``plugins`` imports every factory: one that cannot be imported marks
+    its plugin broken, in one line naming the plugin, the entry and the cause."""
+    def listing_with(path: str) -> dict[str, Any]:
+        env = _child_env(PYTHONPATH=path)
+        proc = subprocess.run([sys.executable, "-c", _LIST_AND_REPORT, ""], capture_output=True,
+                              text=True, env=env, timeout=300, check=False)
+        assert proc.returncode == 0, proc.stderr
+        doc = json.loads(proc.stdout.strip().splitlines()[-1])["doc"]
+        return {p["name"]: p for p in doc["plugins"]}
+
+    broken = listing_with(str(SITE))["fixture_good"]  # its factory module is not importable
+    assert broken["error"] == ("plugin 'fixture_good': encoder 'fixture-encoder': cannot load "
+                               "factory 'gbfix_objects:FixtureEncoder': ModuleNotFoundError: "
+                               "No module named 'gbfix_objects'")
+    fine = listing_with(os.pathsep.join([str(SITE), str(FIXTURES)]))["fixture_good"]
+    assert fine["error"] is None
 
 
 def test_disable_plugins_by_name(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -102,3 +102,21 @@ def test_cross_task_rejects_same_task(ds):
     with pytest.raises(GestureBenchError, match="equals"):
         create_protocol("cross-task").plan(ds, tasks=["Suturing"], folds=None, tunes=True,
                                            options={"source_task": "Suturing"})
+
+
+def test_keep_labels_needs_a_dataset_that_defines_it(ds):
+    """The fake dataset has no label numbering: a one-line error, never a traceback."""
+    with pytest.raises(GestureBenchError, match="does not define keep_labels"):
+        create_protocol("zero-shot").plan(ds, tasks=["Suturing"], folds=None, tunes=True,
+                                          options={"keep_labels": 6})
+    with pytest.raises(GestureBenchError, match="not both"):
+        create_protocol("zero-shot").plan(ds, tasks=["Suturing"], folds=None, tunes=True,
+                                          options={"keep_labels": 6, "gestures": "G1-G5"})
+
+
+def test_axis_text_writes_gesture_lists_back_as_ranges():
+    proto = create_protocol("zero-shot")
+    assert proto.axis_text("gestures", ["G1", "G2", "G3"]) == "G1-G3"
+    assert proto.axis_text("gestures", ["G3", "G7"]) == "G3+G7"
+    assert proto.axis_text("gestures", None) == "none"
+    assert proto.axis_text("keep_labels", 6) == "6"

@@ -84,6 +84,22 @@ def test_cells_and_result_documents(finished):
     assert all(c["status"] == "ok" for c in manifest["cells"])
 
 
+def test_results_hold_both_per_gesture_scores_for_every_gesture(finished):
+    """Frame-wise F1 (the paper's per-gesture numbers) beside the segmental F1@10, each a map
+    from every gesture of the task to a value in 0-100 (None: in no test frame and never
+    predicted)."""
+    _, _, run_dir, _ = finished
+    ds = create_dataset("synthetic", root="auto", users=3, trials=1, min_seconds=6,
+                        max_seconds=8, width=64, height=48)
+    for d in load_results(run_dir):
+        vocab = list(ds.vocabulary(d["cell"]["task"]).ids)
+        for key in ("per_gesture_frame_f1", "per_gesture_f1@10"):
+            scores = d["metrics"][key]
+            assert list(scores) == vocab, key
+            assert all(v is None or 0.0 <= v <= 100.0 for v in scores.values()), key
+        assert any(v is not None for v in d["metrics"]["per_gesture_frame_f1"].values())
+
+
 def test_split_hashes_and_unseen_gestures(finished):
     _, _, run_dir, _ = finished
     ds = create_dataset("synthetic", root="auto", users=3, trials=1, min_seconds=6,

@@ -136,6 +136,9 @@ def test_fold_users_never_tune_on_a_test_users_video(ds):
                 assert not users & test_users, (task, p.fold.name)
                 assert {ds.video(v).task for v in p.tuning.video_ids} == {
                     *TASKS, "Needle_Passing"}
+        for p in plans(ds, "cross-task", task):  # the source task's videos, same rule
+            test_users = {ds.video(v).user for v in p.fold.test}
+            assert not {ds.video(v).user for v in p.tuning.video_ids} & test_users
 
 
 def codes_tuning_set(root: Path, task: str, test_user: str) -> set[str]:

@@ -67,6 +67,8 @@ def _explain(cache: Cache, args: argparse.Namespace, console: Console) -> int:
 
 def run(args: argparse.Namespace) -> int:
     cache = Cache(args.cache)
+    if cache.root.exists() and not cache.root.is_dir():
+        raise GestureBenchError(f"cache {cache.root} is not a folder")
     console = Console()
     if args.action == "explain":
         return _explain(cache, args, console)

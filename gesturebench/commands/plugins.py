@@ -15,11 +15,13 @@ from gesturebench.plugins import KINDS, host
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("plugins", help="list plugins and what they register")
     p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.add_argument("--lazy", action="store_true",
+                   help="do not import the factories (faster; broken factories go unnoticed)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    doc = host().describe()
+    doc = host().describe(check=not args.lazy)
     if args.json:
         print(json.dumps(doc, indent=2))
         return 0

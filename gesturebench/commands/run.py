@@ -38,6 +38,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cache", type=Path, help="cache directory (default: $GESTUREBENCH_CACHE "
                    "or ~/.cache/gesturebench)")
     p.add_argument("--json", action="store_true", help="with --dry-run: print the plan as JSON")
+    p.add_argument("--estimate", nargs="?", const="a40", default=None, metavar="GPU_CLASS",
+                   help="with --dry-run: expected compute time per stage kind, on this "
+                        "machine (gesturebench calibrate) and on GPU_CLASS (default a40)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
 
@@ -58,10 +61,21 @@ def run(args: argparse.Namespace) -> int:
             doc = describe(plan, cache, device)
             doc["weights_files"] = [{"path": str(path), "note": note, "present": present}
                                     for path, note, present in weights_files(plan)]
+            if args.estimate:
+                from gesturebench.estimate import estimates_for
+
+                doc["estimate"] = [e.to_json() for e in estimates_for(plan, args.estimate)[0]]
             print(json.dumps(doc, indent=2))
         else:
             print_plan(plan, cache, device, console)
+            if args.estimate:
+                from gesturebench.estimate import estimates_for, print_estimate
+
+                estimates, notes = estimates_for(plan, args.estimate)
+                print_estimate(plan, estimates, console, notes)
         return 0
+    if args.estimate:
+        raise GestureBenchError("--estimate goes with --dry-run")
     run_dir = args.out or default_run_dir(suite)
     progress = not args.no_progress and not os.environ.get("GESTUREBENCH_NO_PROGRESS")
     return run_plan(plan, run_dir=run_dir, cache=cache, device=device,

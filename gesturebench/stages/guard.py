@@ -200,5 +200,15 @@ def check_result_paths(plan: Plan, run_dir: Path) -> None:
         seen[path] = cell.name
 
 
-__all__ = ["LOGS_DIR", "StageGuard", "check_plan", "check_result_paths", "dataset_warnings",
+def check_result_dirs(plan: Plan, run_dir: Path) -> None:
+    """Every cell's result folder is made and written to now, before any work: a read-only
+    folder in a reused run folder must not surface only when the first result is written."""
+    from gesturebench.faults import check_writable
+    from gesturebench.results import result_path
+
+    for folder in dict.fromkeys(result_path(run_dir, c.doc).parent for c in plan.cells):
+        check_writable(folder, "out folder")
+
+
+__all__ = ["LOGS_DIR", "StageGuard", "check_plan", "check_result_dirs", "check_result_paths", "dataset_warnings",
            "log_path", "open_datasets", "stage_plugin"]

@@ -136,9 +136,10 @@ class LoadedDataset(Dataset):
         assert self._videos is not None
         if video_id in self._videos:
             return self._videos[video_id]
-        for v in self.pool_videos():
-            if v.id == video_id:
-                return v
+        self.pool_videos()
+        assert self._pool is not None
+        if video_id in self._pool:
+            return self._pool[video_id]
         raise KeyError(f"{self.name}: no video {video_id!r}")
 
     def keep_labels(self, k: int) -> tuple[str, ...]:

@@ -26,6 +26,11 @@ TASK_GRAMMARS = {
 }
 USERS = "BCDEFGHI"
 TRIALS = 5
+#: frames of a catalogue video: the mean length the paper gives (its dataset table: JIGSAWS
+#: 9488 s in 103 videos at 30 fps, RARP-45 10526 s in 36 videos at 60 fps), so that
+#: ``--estimate`` can count a plan's frames without the data
+JIGSAWS_MEAN_FRAMES = round(9488 / 103 * 30)
+RARP45_MEAN_FRAMES = round(10526 / 36 * 60)
 
 
 class _Catalogue(Dataset):
@@ -87,8 +92,8 @@ def jigsaws_catalogue(tasks: Any = None, unlabeled: str = "drop", **_: Any) -> D
         raise DataError(f"jigsaws: unknown task {unknown[0]!r}; known: {', '.join(TASK_GRAMMARS)}")
     videos, pool, folds, vocabs = [], [], {}, {}
     for task in TASK_GRAMMARS:
-        vids = [Video(f"{task}_{u}{t:03d}", task, u, f"{t:03d}", Path("/catalogue"), 30.0, 0)
-                for u in USERS for t in range(1, TRIALS + 1)]
+        vids = [Video(f"{task}_{u}{t:03d}", task, u, f"{t:03d}", Path("/catalogue"), 30.0,
+                      JIGSAWS_MEAN_FRAMES) for u in USERS for t in range(1, TRIALS + 1)]
         vocabs[task] = jigsaws_vocabulary(TASK_GRAMMARS[task])
         if task not in wanted:
             pool += vids
@@ -104,7 +109,10 @@ def jigsaws_catalogue(tasks: Any = None, unlabeled: str = "drop", **_: Any) -> D
 def rarp45_catalogue(unlabeled: str = "drop", **_: Any) -> Dataset:
     train = [f"train_{i:02d}" for i in range(1, 27)]
     test = [f"test_{i:02d}" for i in range(1, 11)]
-    videos = [Video(v, "RARP", v, "1", Path("/catalogue"), 60.0, 0) for v in train + test]
+    videos = [Video(v, "RARP", v, "1", Path("/catalogue"), 60.0, RARP45_MEAN_FRAMES)
+              for v in train + test]
     folds = {"RARP": [Fold("official", "RARP", tuple(train), tuple(test), scheme="official")]}
-    return _Catalogue("rarp45", videos, folds, {"RARP": rarp45_vocabulary()}, unlabeled,
-                      tuple(rarp45_vocabulary().ids))
+    catalogue = _Catalogue("rarp45", videos, folds, {"RARP": rarp45_vocabulary()}, unlabeled,
+                           tuple(rarp45_vocabulary().ids))
+    catalogue.default_strides = (6, 15, 30)  # Rarp45Dataset.default_strides: tuning clips
+    return catalogue

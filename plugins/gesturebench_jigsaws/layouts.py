@@ -27,6 +27,7 @@ archives differ.
 
 from __future__ import annotations
 
+import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -74,9 +75,17 @@ def jigsaws_tasks_present(root: Path) -> tuple[str, ...]:
     return tuple(t for t in JIGSAWS_TASKS if (Path(root) / t / JIGSAWS_VIDEO_DIR).is_dir())
 
 
+def readable_folder(folder: Path) -> Path:
+    """``folder``, after checking it can be listed: a glob in a folder we may not read finds
+    nothing, which would then be reported as "no video" instead of "permission denied"."""
+    if folder.is_dir() and not os.access(folder, os.R_OK | os.X_OK):
+        raise DataError(f"{folder}: permission denied (the folder cannot be listed)")
+    return folder
+
+
 def find_jigsaws_videos(root: Path, task: str, capture: int) -> list[JigsawsFile]:
     """Every ``capture`` video of ``task``, sorted by id, with its (maybe missing) transcription."""
-    folder = Path(root) / task / JIGSAWS_VIDEO_DIR
+    folder = readable_folder(Path(root) / task / JIGSAWS_VIDEO_DIR)
     found = []
     for path in sorted(folder.glob(f"{task}_*_capture{capture}.avi")):
         m = JIGSAWS_VIDEO_NAME.match(path.name)
@@ -88,7 +97,8 @@ def find_jigsaws_videos(root: Path, task: str, capture: int) -> list[JigsawsFile
 
 
 def find_jigsaws_transcriptions(root: Path, task: str) -> list[Path]:
-    return sorted((Path(root) / task / JIGSAWS_TRANSCRIPTION_DIR).glob(f"{task}_*.txt"))
+    folder = readable_folder(Path(root) / task / JIGSAWS_TRANSCRIPTION_DIR)
+    return sorted(folder.glob(f"{task}_*.txt"))
 
 
 # ---- RARP-45 ---------------------------------------------------------------------------------
@@ -131,6 +141,8 @@ def find_rarp45_videos(root: Path) -> list[Rarp45File]:
     found: list[Rarp45File] = []
     seen: dict[str, Path] = {}
     for split, split_dir in rarp45_split_dirs(root).items():
+        for folder in (split_dir, *(p for p in split_dir.rglob("*") if p.is_dir())):
+            readable_folder(folder)
         for video in sorted(split_dir.rglob(RARP45_VIDEO_GLOB)):
             parts = video.relative_to(split_dir).parts
             if len(parts) > 1 and parts[0] in RARP45_SPLITS:

@@ -15,6 +15,7 @@ from gesturebench.hookspecs import hookimpl
 def gesturebench_register_protocols(register: Any) -> None:
     register("within-task", "gesturebench_protocols.protocols:WithinTask",
              options="gesturebench_protocols.options:WithinTaskOptions",
+             capabilities=("default",),  # the kit's tiny suites use it
              summary="tune and evaluate on the same task, LOUO folds (or the fixed split)")
     register("zero-shot", "gesturebench_protocols.protocols:ZeroShot",
              options="gesturebench_protocols.options:ZeroShotOptions",

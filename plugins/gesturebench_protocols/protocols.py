@@ -166,7 +166,11 @@ class ZeroShot(_Base):
                 k = check_keep_labels(options["keep_labels"])
             except ValueError as exc:
                 raise GestureBenchError(str(exc)) from None
-            return dataset.keep_labels(int(k))  # type: ignore[arg-type]
+            try:
+                return dataset.keep_labels(int(k))  # type: ignore[arg-type]
+            except NotImplementedError as exc:
+                raise GestureBenchError(f"zero-shot: {exc}; write the subset as gestures "
+                                        "(G1-G5, ...)") from None
         if not has_gestures:
             raise GestureBenchError("zero-shot needs a 'gestures' axis (none, all, G1-G5, ...) "
                                     "or a 'keep_labels' one")

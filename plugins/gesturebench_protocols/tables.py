@@ -204,7 +204,7 @@ def shared_axes_note(results: Sequence[Result], varying: set[str]) -> tuple[str,
     if not shared:
         return ()
     text = ", ".join(f"{k}={v}" for k, v in sorted(shared.items()))
-    return (f"Rows that set them: {text}.",)
+    return (f"Where set, these rows share: {text}.",)
 
 
 # ---- ordering ----------------------------------------------------------------------------

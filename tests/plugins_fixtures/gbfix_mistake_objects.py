@@ -1,4 +1,4 @@
-"""Encoders with an author's mistake in them (see ``gbfix_mistakes``)."""
+"""Encoders and heads with an author's mistake in them (see ``gbfix_mistakes``)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ from typing import Any
 
 import numpy as np
 import torch
-
 from gbfix_objects import CentroidHead, FixtureEncoder
+
 from gesturebench.errors import GestureBenchError
 from gesturebench.interfaces import Encoder, EncoderSpec, Head
 

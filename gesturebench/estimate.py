@@ -1,0 +1,355 @@
+"""How long a plan takes before it runs: the work of each stage, counted in frames from the
+plan's datasets (their catalogues on a machine without the data), divided by throughputs from
+a calibration file.
+
+The work of a stage, and the throughput that divides it:
+
+- **extract**: every frame of its videos is decoded (grabbed), the frames it encodes are also
+  converted and resized, spread over the decode workers; and each feature is one model input
+  (a frame, or a clip for a clip encoder). Decoding and the model overlap, so the stage takes
+  the longer of the two. Rates ``grab`` and ``decode`` (frames/s per worker) and
+  ``encode:<encoder>`` (inputs/s).
+- **tune**: the clip windows of its tuning videos, in window frames (each video gives
+  ``frames x sum(1/stride)`` per epoch, the sampling of :mod:`gesturebench.data.clips`),
+  times the epochs. Rate ``tune:<mode>:<encoder>`` (window frames/s per GPU), else
+  ``tune:<mode>``; a ``torchrun: N`` stage has N GPUs.
+- **fit**: training frames times epochs. Rate ``fit:<head>`` (frame-epochs/s).
+- **score**: test frames. Rate ``predict:<head>`` (frames/s).
+
+A calibration file is JSON: ``{"schema": 1, "device": ..., "workers": N, "rates": {KEY:
+{"value": ..., "unit": ..., "source": ...}}}``. ``gesturebench calibrate`` writes one for
+this machine (``$GESTUREBENCH_CALIBRATION``, default
+``~/.cache/gesturebench/calibration.json``); named GPU classes ship in
+``gesturebench/calibration/<name>.json``, each figure with its source.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from gesturebench.errors import GestureBenchError
+
+SCHEMA = 1
+CALIBRATION_ENV = "GESTUREBENCH_CALIBRATION"
+GPU_CLASSES_DIR = Path(__file__).parent / "calibration"
+__all__ = ["CALIBRATION_ENV", "Calibration", "Estimate", "calibration_path", "estimate_plan",
+           "estimates_for", "gpu_class", "gpu_classes", "load_calibration", "print_estimate",
+           "stage_work"]
+
+
+def calibration_path() -> Path:
+    """Where ``gesturebench calibrate`` writes this machine's file (and ``--estimate`` reads
+    it)."""
+    env = os.environ.get(CALIBRATION_ENV)
+    return Path(env).expanduser() if env else Path.home() / ".cache" / "gesturebench" / \
+        "calibration.json"
+
+
+@dataclass
+class Calibration:
+    """Throughputs of one machine (or GPU class)."""
+
+    name: str
+    device: str
+    workers: int
+    rates: dict[str, dict[str, Any]]
+    path: Path | None = None
+    notes: list[str] = field(default_factory=list)
+
+    def rate(self, *keys: str) -> tuple[float, str] | None:
+        """``(value, key)`` of the first of ``keys`` this calibration has."""
+        for key in keys:
+            entry = self.rates.get(key)
+            if entry and float(entry.get("value") or 0) > 0:
+                return float(entry["value"]), key
+        return None
+
+
+def load_calibration(path: Path | str, name: str | None = None) -> Calibration:
+    """Read a calibration file; a malformed one is a one-line error naming the file (and
+    line)."""
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise GestureBenchError(f"{path}: no calibration file (gesturebench calibrate writes "
+                                "one)") from None
+    except json.JSONDecodeError as exc:
+        raise GestureBenchError(f"{path}:{exc.lineno}: not JSON: {exc.msg}") from None
+    if not isinstance(doc, dict) or doc.get("schema") != SCHEMA or \
+            not isinstance(doc.get("rates"), dict):
+        raise GestureBenchError(f"{path}: not a calibration file of schema {SCHEMA} "
+                                "(needs \"schema\" and \"rates\")")
+    for key, entry in doc["rates"].items():
+        if not isinstance(entry, dict) or not isinstance(entry.get("value"), (int, float)):
+            raise GestureBenchError(f"{path}: rates.{key}: needs a numeric \"value\"")
+    return Calibration(name=name or str(doc.get("name") or path.stem),
+                       device=str(doc.get("device", "?")), workers=int(doc.get("workers", 1)),
+                       rates=doc["rates"], path=path, notes=list(doc.get("notes", [])))
+
+
+def gpu_classes() -> dict[str, Path]:
+    """The named GPU classes shipped with gesturebench."""
+    return {p.stem: p for p in sorted(GPU_CLASSES_DIR.glob("*.json"))}
+
+
+def gpu_class(name: str) -> Calibration:
+    known = gpu_classes()
+    key = name.strip().lower()
+    if key not in known:
+        raise GestureBenchError(f"unknown GPU class {name!r}; known: {', '.join(known) or 'none'}")
+    return load_calibration(known[key], key)
+
+
+# --------------------------------------------------------------------------------------------
+# Work per stage
+# --------------------------------------------------------------------------------------------
+
+
+class _Frames:
+    """Frames per video of the plan's datasets (opened once each, catalogues allowed)."""
+
+    def __init__(self, allow_catalogue: bool) -> None:
+        self.allow_catalogue = allow_catalogue
+        self.datasets: dict[str, Any] = {}
+        self.counts: dict[str, dict[str, int]] = {}
+
+    def dataset(self, cfg: dict[str, Any]) -> Any:
+        from gesturebench.cache import content_key
+        from gesturebench.stages.plan import open_dataset
+        from gesturebench.suite import DatasetConfig
+
+        key = content_key(cfg)
+        if key not in self.datasets:
+            self.datasets[key] = open_dataset(DatasetConfig.model_validate(cfg),
+                                              allow_catalogue=self.allow_catalogue)[0]
+        return self.datasets[key]
+
+    def __call__(self, cfg: dict[str, Any], video_ids: Any) -> list[int]:
+        from gesturebench.cache import content_key
+
+        ds = self.dataset(cfg)
+        key = content_key(cfg)
+        if key not in self.counts:
+            listed = getattr(ds, "pool_videos", ds.videos)()
+            self.counts[key] = {v.id: int(v.n_frames) for v in listed}
+        known = self.counts[key]
+        return [known[v] if v in known else int(ds.video(v).n_frames) for v in video_ids]
+
+
+def _options(kind: str, entry: dict[str, Any]) -> dict[str, Any]:
+    """A plugin entry's options (a suite entry less the suite's own keys), with the declared
+    defaults filled in."""
+    from gesturebench.options import resolved_options
+    from gesturebench.plugins import registry
+    from gesturebench.suite import EncoderConfig, HeadConfig
+
+    model = EncoderConfig if kind == "encoders" else HeadConfig
+    try:
+        options = model.model_validate(entry).options
+    except Exception:  # noqa: BLE001 - not a suite entry: take it as written
+        options = {k: v for k, v in entry.items() if k != "name"}
+    try:
+        return resolved_options(registry(kind).get(entry["name"]).options_model(), options)
+    except Exception:  # noqa: BLE001 - an undeclared or odd plugin: the options as written
+        return options
+
+
+def stage_work(plan: Any) -> dict[str, dict[str, Any]]:
+    """Per stage id: its kind, the names that pick its rates, and its work (see the module
+    docstring). Frames of a video are its real count, or its catalogue's mean length."""
+    from gesturebench.data.clips import DEFAULT_STRIDES
+
+    frames = _Frames(allow_catalogue=not plan.data_available)
+    out: dict[str, dict[str, Any]] = {}
+    for s in plan.stages.values():
+        w: dict[str, Any] = {"kind": s.kind, "gpu": bool(s.gpu), "gpus": 1}
+        try:
+            w.update(_work(s, frames, DEFAULT_STRIDES))
+        except (KeyError, TypeError, ValueError, AttributeError):  # a stage of a new shape
+            w["uncounted"] = True
+        out[s.id] = w
+    return out
+
+
+def _work(s: Any, frames: _Frames, default_strides: tuple[int, ...]) -> dict[str, Any]:
+    """The work of one stage (see the module docstring)."""
+    p = s.payload
+    if s.kind == "extract":
+        stride = int(p["extract"]["stride"])
+        per_input = int(_options("encoders", p["encoder"]).get("frames_per_clip") or 1)
+        counts = frames(p["dataset"], p["videos"])
+        outputs = sum(math.ceil(n / stride) for n in counts)
+        return {"encoder": p["encoder"]["name"], "frames": sum(counts), "inputs": outputs,
+                "converted": min(sum(counts), outputs * per_input),
+                "workers": p["extract"].get("workers")}
+    if s.kind == "tune":
+        options = _options("encoders", p["encoder"])
+        strides = options.get("strides") or getattr(frames.dataset(p["dataset"]),
+                                                    "default_strides", None) or default_strides
+        counts = frames(p["dataset"], p["plan"]["video_ids"])
+        epochs = float(options.get("epochs") or 1)
+        return {"encoder": p["encoder"]["name"], "mode": p.get("tuning") or "none",
+                "frames": sum(counts), "epochs": epochs,
+                "window_frames": sum(counts) * sum(1.0 / int(d) for d in strides) * epochs,
+                "gpus": int(p["encoder"].get("torchrun") or 1)}
+    if s.kind == "fit":
+        epochs = float(_options("heads", p["head"]).get("epochs") or 1)
+        train = sum(math.ceil(n / int(p["stride"])) for n in frames(p["dataset"], p["train"]))
+        return {"head": p["head"]["name"], "frames": train, "frame_epochs": train * epochs,
+                "epochs": epochs}
+    if s.kind == "score":
+        test = sum(math.ceil(n / int(p["stride"])) for n in frames(p["dataset"], p["test"]))
+        return {"head": p["head"]["name"], "frames": test}
+    return {"uncounted": True}
+
+
+def stage_seconds(work: dict[str, Any], cal: Calibration) -> tuple[float | None, str | None]:
+    """Seconds of one stage on ``cal``'s machine, or ``(None, the rate it lacks)``."""
+    kind = work["kind"]
+    if work.get("uncounted"):
+        return None, f"frames of a {kind} stage"
+    if kind == "extract":
+        model = cal.rate(f"encode:{work['encoder']}")
+        if model is None:
+            return None, f"encode:{work['encoder']}"
+        grab, decode = cal.rate("grab"), cal.rate("decode")
+        if decode is None:
+            return None, "decode"
+        workers = max(1, int(work.get("workers") or cal.workers or 1))
+        grab_s = work["frames"] / grab[0] if grab else 0.0
+        convert_s = work["converted"] * max(0.0, 1 / decode[0] - (1 / grab[0] if grab else 0))
+        return max((grab_s + convert_s) / workers, work["inputs"] / model[0]), None
+    if kind == "tune":
+        rate = cal.rate(f"tune:{work['mode']}:{work['encoder']}", f"tune:{work['mode']}")
+        if rate is None:
+            return None, f"tune:{work['mode']}:{work['encoder']}"
+        return work["window_frames"] / (rate[0] * work["gpus"]), None
+    if kind == "fit":
+        rate = cal.rate(f"fit:{work['head']}")
+        return (work["frame_epochs"] / rate[0], None) if rate else (None, f"fit:{work['head']}")
+    if kind != "score":
+        return None, f"a {kind} stage"
+    rate = cal.rate(f"predict:{work['head']}")
+    return (work["frames"] / rate[0], None) if rate else (None, f"predict:{work['head']}")
+
+
+@dataclass
+class Estimate:
+    """Hours per stage kind on one calibration, with and without stage sharing."""
+
+    calibration: Calibration
+    kinds: dict[str, dict[str, float]]  #: kind -> stages, hours, gpu_hours, unknown
+    hours: float
+    gpu_hours: float
+    unshared_hours: float
+    missing: list[str]
+
+    def to_json(self) -> dict[str, Any]:
+        return {"calibration": self.calibration.name, "device": self.calibration.device,
+                "file": str(self.calibration.path) if self.calibration.path else None,
+                "kinds": self.kinds, "hours": self.hours, "gpu_hours": self.gpu_hours,
+                "unshared_hours": self.unshared_hours, "missing_rates": self.missing}
+
+
+def estimate_plan(plan: Any, cal: Calibration,
+                  work: dict[str, dict[str, Any]] | None = None) -> Estimate:
+    """Hours of every stage kind of ``plan`` on ``cal``; ``unshared_hours`` is what the cells
+    would cost if each ran its own stages (no stage shared between cells)."""
+    work = work if work is not None else stage_work(plan)
+    seconds: dict[str, float] = {}
+    missing: dict[str, None] = {}
+    kinds: dict[str, dict[str, float]] = {}
+    for sid, w in work.items():
+        row = kinds.setdefault(w["kind"], {"stages": 0, "hours": 0.0, "gpu_hours": 0.0,
+                                           "unknown": 0})
+        row["stages"] += 1
+        s, lacking = stage_seconds(w, cal)
+        if s is None:
+            row["unknown"] += 1
+            missing[str(lacking)] = None
+            continue
+        seconds[sid] = s
+        row["hours"] += s / 3600
+        if w["gpu"]:
+            row["gpu_hours"] += s * w["gpus"] / 3600
+    unshared = 0.0
+    for cell in plan.cells:
+        up = cell.upstream
+        for sid in (up.get("tune"), up.get("extract"), up.get("fit"), cell.score):
+            if sid:
+                unshared += seconds.get(sid, 0.0)
+    return Estimate(cal, kinds, sum(r["hours"] for r in kinds.values()),
+                    sum(r["gpu_hours"] for r in kinds.values()), unshared / 3600, list(missing))
+
+
+def format_hours(hours: float) -> str:
+    if hours < 1 / 60:
+        return f"{hours * 3600:.0f} s"
+    if hours < 1:
+        return f"{hours * 60:.1f} min"
+    return f"{hours:,.1f} h"
+
+
+def estimates_for(plan: Any, gpu: str) -> tuple[list[Estimate], list[str]]:
+    """Estimates on this machine's calibration file (when there is one) and on the GPU class
+    ``gpu``; the notes say what is missing."""
+    work = stage_work(plan)
+    out, notes = [], []
+    path = calibration_path()
+    if path.is_file():
+        out.append(estimate_plan(plan, load_calibration(path, "this machine"), work))
+    else:
+        notes.append(f"no calibration of this machine at {path}: `gesturebench calibrate` "
+                     "writes it (a minute or two)")
+    out.append(estimate_plan(plan, gpu_class(gpu), work))
+    return out, notes
+
+
+def print_estimate(plan: Any, estimates: list[Estimate], console: Any,
+                   notes: list[str] | None = None) -> None:
+    """The ``--estimate`` tables: hours per stage kind on each calibration."""
+    from rich.markup import escape
+    from rich.table import Table
+
+    table = Table(title="expected compute time (--estimate)")
+    table.add_column("stage")
+    table.add_column("count", justify="right")
+    for est in estimates:
+        table.add_column(f"{est.calibration.name} ({est.calibration.device})", justify="right")
+        table.add_column("GPU-h", justify="right")
+    kinds = [k for k in ("tune", "extract", "fit", "score")
+             if any(k in e.kinds for e in estimates)]
+    for kind in kinds:
+        cells = []
+        for est in estimates:
+            row = est.kinds.get(kind, {})
+            hours = format_hours(row.get("hours", 0.0))
+            if row.get("unknown"):
+                hours += f" (+{int(row['unknown'])} unknown)"
+            cells += [hours, f"{row.get('gpu_hours', 0.0):,.1f}"]
+        count = int(next(e.kinds[kind]["stages"] for e in estimates if kind in e.kinds))
+        table.add_row(kind, str(count), *cells)
+    table.add_row("total", str(len(plan.stages)),
+                  *[c for e in estimates for c in (format_hours(e.hours), f"{e.gpu_hours:,.1f}")])
+    console.print(table)
+    for est in estimates:
+        name = est.calibration.name
+        saved = est.unshared_hours - est.hours
+        if est.unshared_hours > 0:
+            console.print(f"{escape(name)}: without stage sharing the cells would take "
+                          f"{format_hours(est.unshared_hours)}; sharing saves "
+                          f"{format_hours(saved)} ({100 * saved / est.unshared_hours:.0f} %)",
+                          highlight=False)
+        if est.missing:
+            console.print(f"[yellow]{escape(name)}: no rate for {escape(', '.join(est.missing))}"
+                          " (those stages are left out)[/yellow]", highlight=False)
+        for note in est.calibration.notes:
+            console.print(f"  {escape(name)}: {escape(note)}", highlight=False)
+    for note in notes or ():
+        console.print(f"[yellow]note: {escape(note)}[/yellow]", highlight=False)
