@@ -24,6 +24,8 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import random
+import subprocess
 import sys
 import tempfile
 import time
@@ -152,6 +154,216 @@ def naive_predict(head: Any, root: Path, ids: list[str], device: str) -> list[np
 
 
 # --------------------------------------------------------------------------------------------
+# The reference training loop's own structure (sj-li/MS-TCN2 main.py + model.Trainer), on
+# features exported by `gesturebench extract --format mstcn`
+# --------------------------------------------------------------------------------------------
+
+
+def export_fold(tmp: Path, args: argparse.Namespace, console: Console) -> tuple[Path, float]:
+    """Generate a JIGSAWS-layout dataset and export its features with the real command:
+    ``gesturebench extract ... --export DIR --format mstcn``. Returns the export and the
+    seconds the extraction took."""
+    data, out = tmp / "jigsaws", tmp / "mstcn"
+    seconds = args.frames / 30
+    gb = [sys.executable, "-m", "gesturebench"]
+    console.print(f"export: generating {args.export_users} users x {args.export_trials} "
+                  f"Suturing trials of ~{seconds:.0f} s at 30 fps ...")
+    subprocess.run([*gb, "data", "synth", str(data), "--quiet", "--set",
+                    f"users={args.export_users}", "--set", f"trials={args.export_trials}",
+                    "--set", "tasks=[Suturing]", "--set", "fps=30",
+                    "--set", f"min_seconds={0.75 * seconds:.1f}",
+                    "--set", f"max_seconds={1.25 * seconds:.1f}"], check=True)
+    console.print(f"export: gesturebench extract --encoder {args.export_encoder} "
+                  f"(preset tiny) --format mstcn ...")
+    t0 = time.perf_counter()
+    subprocess.run([*gb, "extract", "--encoder", args.export_encoder, "--weights", "random",
+                    "--option", "preset=tiny", "--dataset", "jigsaws", "--root", str(data),
+                    "--task", "Suturing", "--cache", str(tmp / "cache"), "--export", str(out),
+                    "--format", "mstcn", "--quiet"], check=True)
+    return out, time.perf_counter() - t0
+
+
+class ReferenceBatches:
+    """The reference batch generator's behaviour: a split's video list, shuffled with Python's
+    ``random``; each batch loads its videos' ``(D, T)`` features and ground-truth text from
+    disk, maps class names to ids and pads them into zero tensors, -100 targets and a mask."""
+
+    def __init__(self, num_classes: int, actions: dict[str, int], root: Path,
+                 sample_rate: int) -> None:
+        self.num_classes, self.actions, self.root = num_classes, actions, root
+        self.sample_rate = sample_rate
+        self.examples: list[str] = []
+        self.index = 0
+
+    def read_data(self, bundle: Path) -> None:
+        self.examples = bundle.read_text().split("\n")[:-1]
+        random.shuffle(self.examples)
+
+    def reset(self) -> None:
+        self.index = 0
+        random.shuffle(self.examples)
+
+    def has_next(self) -> bool:
+        return self.index < len(self.examples)
+
+    def next_batch(self, size: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        names = self.examples[self.index:self.index + size]
+        self.index += size
+        inputs, targets = [], []
+        for name in names:
+            features = np.load(self.root / "features" / f"{name.split('.')[0]}.npy")
+            lines = (self.root / "groundTruth" / name).read_text().split("\n")[:-1]
+            classes = np.array([self.actions[c] for c in lines[:features.shape[1]]])
+            inputs.append(features[:, ::self.sample_rate])
+            targets.append(classes[::self.sample_rate])
+        longest = max(len(t) for t in targets)
+        x = torch.zeros(len(inputs), inputs[0].shape[0], longest, dtype=torch.float)
+        y = torch.full((len(inputs), longest), -100, dtype=torch.long)
+        mask = torch.zeros(len(inputs), self.num_classes, longest, dtype=torch.float)
+        for i, (f, t) in enumerate(zip(inputs, targets, strict=True)):
+            x[i, :, :f.shape[1]] = torch.from_numpy(f)
+            y[i, :len(t)] = torch.from_numpy(t)
+            mask[i, :, :len(t)] = 1
+        return x, y, mask
+
+
+def reference_loss(predictions: torch.Tensor, target: torch.Tensor, mask: torch.Tensor,
+                   num_classes: int) -> torch.Tensor:
+    """Per stage: cross-entropy plus 0.15 x the clamped, masked smoothing MSE of neighbouring
+    log-probabilities, summed over the stages, written out as the reference trainer does."""
+    ce = torch.nn.CrossEntropyLoss(ignore_index=-100)
+    mse = torch.nn.MSELoss(reduction="none")
+    loss = torch.zeros((), device=predictions.device)
+    for p in predictions:
+        loss = loss + ce(p.transpose(2, 1).contiguous().view(-1, num_classes), target.view(-1))
+        smooth = mse(torch.log_softmax(p[:, :, 1:], dim=1),
+                     torch.log_softmax(p.detach()[:, :, :-1], dim=1))
+        loss = loss + 0.15 * torch.mean(torch.clamp(smooth, min=0, max=16) * mask[:, :, 1:])
+    return loss
+
+
+def reference_structure_run(head: Any, root: Path, split: str, epochs: int, lr: float,
+                            seed: int, device: str) -> dict[str, Any]:
+    """Train and predict as ``main.py --action train`` then ``--action predict`` do: seed
+    Python and torch, read ``mapping.txt``, train with a batch generator of size 1 and Adam,
+    save the model and optimiser every epoch, then load the last epoch's model from disk,
+    predict each test video from its ``.npy`` and write its recognition as text."""
+    random.seed(seed)
+    torch.manual_seed(seed)
+    actions = {line.split()[1]: int(line.split()[0])
+               for line in (root / "mapping.txt").read_text().split("\n")[:-1]}
+    num_classes = len(actions)
+    model_dir, results_dir = root / "models" / split, root / "results" / split
+    model_dir.mkdir(parents=True, exist_ok=True)
+    results_dir.mkdir(parents=True, exist_ok=True)
+    dev = torch.device(device)
+    head.reset_parameters()
+    t0 = time.perf_counter()
+    batches = ReferenceBatches(num_classes, actions, root, head.config()["sample_rate"])
+    batches.read_data(root / "splits" / f"train.split.{split}.bundle")
+    head.train()
+    head.to(dev)
+    optimizer = torch.optim.Adam(head.parameters(), lr=lr)
+    for epoch in range(epochs):
+        epoch_loss = correct = total = 0.0
+        while batches.has_next():
+            x, y, mask = batches.next_batch(1)
+            x, y, mask = x.to(dev), y.to(dev), mask.to(dev)
+            optimizer.zero_grad()
+            predictions = head(x)
+            loss = reference_loss(predictions, y, mask, num_classes)
+            epoch_loss += loss.item()
+            loss.backward()
+            optimizer.step()
+            predicted = torch.max(predictions[-1].data, 1)[1]
+            correct += ((predicted == y).float() * mask[:, 0, :].squeeze(1)).sum().item()
+            total += torch.sum(mask[:, 0, :]).item()
+        batches.reset()
+        torch.save(head.state_dict(), model_dir / f"epoch-{epoch + 1}.model")
+        torch.save(optimizer.state_dict(), model_dir / f"epoch-{epoch + 1}.opt")
+    fit_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    names = {v: k for k, v in actions.items()}
+    head.eval()
+    with torch.no_grad():
+        head.load_state_dict(torch.load(model_dir / f"epoch-{epochs}.model"))
+        for vid in (root / "splits" / f"test.split.{split}.bundle").read_text().split("\n")[:-1]:
+            features = np.load(root / "features" / f"{vid.split('.')[0]}.npy")
+            x = torch.tensor(features, dtype=torch.float).unsqueeze(0).to(dev)
+            predicted = torch.max(head(x)[-1].data, 1)[1].squeeze()
+            recognition = [names[int(c)] for c in predicted.tolist()]
+            (results_dir / vid.split(".")[0]).write_text(
+                "### Frame level recognition: ###\n" + " ".join(recognition))
+    return {"seconds": fit_s, "predict_seconds": time.perf_counter() - t0,
+            "actions": actions, "results": results_dir}
+
+
+def read_export(root: Path, split: str, actions: dict[str, int]
+                ) -> dict[str, tuple[list[np.ndarray], list[np.ndarray], list[str]]]:
+    """The exported fold as arrays: ``(T, D)`` features and label ids, per side."""
+    out = {}
+    for side in ("train", "test"):
+        ids = [v.split(".")[0] for v in
+               (root / "splits" / f"{side}.split.{split}.bundle").read_text().split("\n")[:-1]]
+        feats = [np.ascontiguousarray(np.load(root / "features" / f"{v}.npy").T) for v in ids]
+        labels = [np.array([actions[c] for c in
+                            (root / "groundTruth" / f"{v}.txt").read_text().split("\n")[:-1]],
+                           dtype=np.int64) for v in ids]
+        out[side] = (feats, labels, ids)
+    return out
+
+
+def export_rows(args: argparse.Namespace, console: Console) -> tuple[list[dict], dict]:
+    """The reference structure and gesturebench's fit, on the same exported features."""
+    with tempfile.TemporaryDirectory(prefix="gesturebench-head-export-") as tmp:
+        root, extract_s = export_fold(Path(tmp), args, console)
+        split = "Suturing.LOUO.B"
+        actions = {line.split()[1]: int(line.split()[0])
+                   for line in (root / "mapping.txt").read_text().split("\n")[:-1]}
+        fold = read_export(root, split, actions)
+        dim = fold["train"][0][0].shape[1]
+
+        def new_head(**extra: Any) -> Any:
+            return gesturebench.create_head("mstcn++", in_dim=dim, num_classes=len(actions),
+                                            epochs=args.epochs, **extra)
+
+        warm_up(new_head, (fold["train"][0][:2], fold["train"][1][:2]), args.device, False)
+        console.print(f"export: MS-TCN2 main.py structure, {len(fold['train'][0])} videos x "
+                      f"{args.epochs} epochs ...")
+        ref = new_head(kernels="reference")
+        wall, cpu = time.perf_counter(), time.process_time()
+        out = reference_structure_run(ref, root, split, args.epochs, 0.0005, args.seed,
+                                      args.device)
+        ref_timing = {"seconds": out["seconds"], "cpu_seconds": time.process_time() - cpu,
+                      "predict_seconds": out["predict_seconds"],
+                      "wall": time.perf_counter() - wall}
+        names = {v: k for k, v in actions.items()}
+        preds = []
+        for vid, y in zip(fold["test"][2], fold["test"][1], strict=True):
+            text = (out["results"] / vid).read_text().split("\n", 1)[1].split()
+            preds.append(np.array([actions[c] for c in text], dtype=np.int64)[:len(y)])
+        rows = [{"variant": "MS-TCN2 main.py structure (reference kernels, batch 1, files "
+                            "read every step, text results)", **ref_timing,
+                 "metrics": score(preds, fold["test"][1])}]
+        console.print("export: gesturebench fit (defaults) on the same features ...")
+        ours = new_head()
+        t0, c0 = time.perf_counter(), time.process_time()
+        ours.fit(fold["train"][0], fold["train"][1], seed=args.seed, device=args.device)
+        fit_s, fit_cpu = time.perf_counter() - t0, time.process_time() - c0
+        t0 = time.perf_counter()
+        predicted = ours.predict(fold["test"][0], device=args.device)
+        rows.append({"variant": "gesturebench fit (defaults: fused kernels, fold in memory)",
+                     "seconds": fit_s, "cpu_seconds": fit_cpu,
+                     "predict_seconds": time.perf_counter() - t0,
+                     "metrics": score(predicted, fold["test"][1])})
+        del names
+        info = {"extract_seconds": extract_s, "dim": dim, "classes": len(actions),
+                "train_videos": len(fold["train"][0]), "test_videos": len(fold["test"][0]),
+                "train_frames": sum(len(y) for y in fold["train"][1])}
+    return rows, info
+
+
+# --------------------------------------------------------------------------------------------
 # Runs
 # --------------------------------------------------------------------------------------------
 
@@ -190,6 +402,39 @@ def rounded(metrics: dict[str, float]) -> dict[str, float]:
     return {k: round(v, 2) for k, v in metrics.items()}
 
 
+def export_table(rows: list[dict], info: dict, args: argparse.Namespace) -> list[str]:
+    base, base_cpu = rows[0]["seconds"], rows[0]["cpu_seconds"]
+    lines = [
+        "## The reference training loop's structure, on exported features",
+        "",
+        f"A generated JIGSAWS-layout dataset ({args.export_users} users x "
+        f"{args.export_trials} Suturing trials of about {args.frames} frames at 30 fps), its "
+        f"features written by `gesturebench extract --encoder {args.export_encoder} --option "
+        f"preset=tiny --format mstcn` ({info['dim']}-D, {info['extract_seconds']:.1f} s), fold "
+        f"B: {info['train_videos']} training videos ({info['train_frames']} labelled frames), "
+        f"{info['test_videos']} test videos, {info['classes']} classes. The first row trains "
+        "with the structure of the public `sj-li/MS-TCN2` `main.py` (`--action train` then "
+        "`--action predict`): Python `random` shuffles the split list, a batch generator of "
+        "size 1 reads each video's `.npy` and ground-truth text at every step, Adam at 5e-4, "
+        "the model and optimiser saved every epoch, the last epoch's model loaded back from "
+        "disk to predict, recognitions written as text and read back to score. Its model is "
+        "gesturebench's MS-TCN++ with `kernels: reference` (`nn.Conv1d`, `nn.Dropout`); "
+        "the second row is gesturebench's default fit on the same exported arrays.",
+        "",
+        "| variant | fit wall s | CPU s | predict s | speed-up wall / CPU | Acc | Edit | "
+        "F1@10 / 25 / 50 |",
+        "|---|---:|---:|---:|---:|---:|---:|---|",
+    ]
+    for row in rows:
+        m = rounded(row["metrics"])
+        lines.append(f"| {row['variant']} | {row['seconds']:.1f} | {row['cpu_seconds']:.1f} | "
+                     f"{row['predict_seconds']:.2f} | {base / row['seconds']:.2f}x / "
+                     f"{base_cpu / row['cpu_seconds']:.2f}x | {m['acc']:.1f} | "
+                     f"{m['edit']:.1f} | {m['f1@10']:.1f} / {m['f1@25']:.1f} / "
+                     f"{m['f1@50']:.1f} |")
+    return lines + [""]
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--videos", type=int, default=30, help="videos in the fold")
@@ -200,10 +445,19 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--epochs", type=int, default=3)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
-    parser.add_argument("--variants", default="reference,bf16,seed",
+    parser.add_argument("--variants", default="reference,bf16,seed,mstcn2",
                         help="extra rows: reference (reference kernels), bf16 (autocast), "
                              "seed (defaults with the next seed), batch4 (batch size 4 with "
-                             "masks); empty for none")
+                             "masks), mstcn2 (the MS-TCN2 main.py training structure against "
+                             "gesturebench's fit, both on features written by `gesturebench "
+                             "extract --format mstcn`); empty for none")
+    parser.add_argument("--export-users", type=int, default=6,
+                        help="mstcn2: users of the generated dataset (5 trials each); fold B "
+                             "is tested")
+    parser.add_argument("--export-trials", type=int, default=5)
+    parser.add_argument("--export-encoder", default="clip-vit-b16",
+                        help="mstcn2: the encoder (tiny preset, random weights) whose features "
+                             "`gesturebench extract --format mstcn` exports")
     parser.add_argument("--repeats", type=int, default=2,
                         help="alternating runs of naive and gesturebench fp32 (fastest kept)")
     parser.add_argument("--threads", type=int, default=None,
@@ -282,6 +536,10 @@ def main(argv: list[str] | None = None) -> None:
         head = new_head(**extra_options)
         add_row(label, timed(lambda h=head, s=seed: h.fit(*train, seed=s,
                                                           device=args.device)), head)
+    export_lines: list[str] = []
+    if "mstcn2" in extra:
+        export, info = export_rows(args, console)
+        export_lines = export_table(export, info, args)
     load_after = os.getloadavg()
 
     base, base_cpu = rows[0]["seconds"], rows[0]["cpu_seconds"]
@@ -339,6 +597,7 @@ def main(argv: list[str] | None = None) -> None:
         f"at batch size 1 on this device. Speed-up of the default fit: {default_ratio:.2f}x "
         f"wall; the >= 5x target is {'met' if default_ratio >= 5 else 'not met'} here.",
         "",
+        *export_lines,
     ])
     atomic_write_text(args.out, doc)
     console.print(f"wrote {args.out}")

@@ -286,7 +286,13 @@ class Cache:
         """
         final = self.path(kind, key)
         scratch = self.root / "tmp" / f"{kind}-{key[:12]}-{uuid.uuid4().hex[:8]}"
-        scratch.mkdir(parents=True)
+        scratch.parent.mkdir(parents=True, exist_ok=True)
+        in_use = _hold(scratch)  # `cache gc` leaves a scratch folder alone while this lives
+        try:
+            scratch.mkdir()
+        except BaseException:
+            _release(scratch, in_use)
+            raise
         try:
             yield scratch
             files = {p.relative_to(scratch).as_posix(): file_sha256(p)
@@ -311,6 +317,7 @@ class Cache:
             self.stats[f"{kind}.write"] += 1
         finally:
             shutil.rmtree(scratch, ignore_errors=True)
+            _release(scratch, in_use)
 
     def discard(self, kind: str, key: str) -> None:
         path = self.path(kind, key)
@@ -339,6 +346,10 @@ class Cache:
                 if on_wait is not None:
                     on_wait(path)
                 fcntl.flock(fd, fcntl.LOCK_EX)
+            except OSError as exc:  # a filesystem without locks (some network mounts)
+                warnings.warn(f"{path.parent}: cannot lock ({exc.strerror}); two runs on this "
+                              "cache may compute the same stage", GestureBenchWarning,
+                              stacklevel=3)
             yield
         finally:
             os.close(fd)  # closing the descriptor releases the lock
@@ -357,6 +368,90 @@ class Cache:
         if entry is None:
             return None
         return np.load(entry / "array.npy", mmap_mode="r" if mmap else None, allow_pickle=False)
+
+
+# ---- scratch folders ---------------------------------------------------------------------------
+
+
+def _scratch_lock(scratch: Path) -> Path:
+    return scratch.with_name(scratch.name + ".lock")
+
+
+def _hold(scratch: Path) -> int | None:
+    """Lock ``<scratch>.lock`` for as long as the writer lives (the kernel drops it when the
+    process dies, so a killed writer's scratch folder is free for ``cache gc``)."""
+    if fcntl is None:  # pragma: no cover
+        return None
+    lock = _scratch_lock(scratch)
+    for _ in range(5):
+        try:
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666 & ~_UMASK)
+        except OSError:
+            return None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            if os.fstat(fd).st_ino == os.stat(lock).st_ino:
+                return fd  # locked, and still the file that gc looks at
+        except OSError:
+            pass
+        os.close(fd)  # removed by gc in between: take a fresh one
+    return None
+
+
+def _release(scratch: Path, fd: int | None) -> None:
+    with contextlib.suppress(OSError):
+        _scratch_lock(scratch).unlink()
+    if fd is not None:
+        os.close(fd)
+
+
+def scratch_in_use(scratch: Path) -> bool:
+    """Whether a live writer still holds ``scratch`` (a temporary folder under ``tmp/``)."""
+    lock = _scratch_lock(scratch)
+    if fcntl is None or not lock.exists():
+        return False
+    try:
+        fd = os.open(lock, os.O_RDONLY)
+    except OSError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    except OSError:
+        return False
+    finally:
+        os.close(fd)
+    return False
+
+
+def collect_scratch(cache: Cache) -> tuple[int, int]:
+    """Remove the scratch folders of writers that died (killed runs); leave the ones in use.
+    Returns (removed, still in use)."""
+    removed = busy = 0
+    tmp = cache.root / "tmp"
+    if not tmp.is_dir():
+        return 0, 0
+    for path in sorted(tmp.iterdir()):
+        if path.name.endswith(".lock"):
+            continue
+        if scratch_in_use(path):
+            busy += 1
+            continue
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path, ignore_errors=True)
+        else:
+            with contextlib.suppress(OSError):
+                path.unlink()
+        with contextlib.suppress(OSError):
+            _scratch_lock(path).unlink()
+        removed += 1
+    for lock in tmp.glob("*.lock"):  # a dead writer's lock left without its folder
+        scratch = lock.with_name(lock.name[:-len(".lock")])
+        if not scratch.exists() and not scratch_in_use(scratch):
+            with contextlib.suppress(OSError):
+                lock.unlink()
+    return removed, busy
 
 
 # ---- checking the whole cache -------------------------------------------------------------------

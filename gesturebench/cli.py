@@ -127,6 +127,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             with contextlib.suppress(OSError):
                 os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
             return 0
+        except SystemExit as exc:  # plugin code that exits must not pass for a finished command
+            failure = RuntimeError(f"sys.exit({exc.code!r}) called while running "
+                                   f"`{args.command}`")
+            return report_error(failure.with_traceback(exc.__traceback__), debug=debug,
+                                command=args.command)
         except Exception as exc:
             return report_error(exc, debug=debug, command=args.command)
 

@@ -12,7 +12,8 @@ The work of a stage, and the throughput that divides it:
 - **tune**: the clip windows of its tuning videos, in window frames (each video gives
   ``frames x sum(1/stride)`` per epoch, the sampling of :mod:`gesturebench.data.clips`),
   times the epochs. Rate ``tune:<mode>:<encoder>`` (window frames/s per GPU), else
-  ``tune:<mode>``; a ``torchrun: N`` stage has N GPUs.
+  ``tune:<mode>``, else ``train:<encoder>`` (a training step of the encoder's model, which
+  ``gesturebench calibrate`` measures); a ``torchrun: N`` stage has N GPUs.
 - **fit**: training frames times epochs. Rate ``fit:<head>`` (frame-epochs/s).
 - **score**: test frames. Rate ``predict:<head>`` (frames/s).
 
@@ -226,7 +227,8 @@ def stage_seconds(work: dict[str, Any], cal: Calibration) -> tuple[float | None,
         convert_s = work["converted"] * max(0.0, 1 / decode[0] - (1 / grab[0] if grab else 0))
         return max((grab_s + convert_s) / workers, work["inputs"] / model[0]), None
     if kind == "tune":
-        rate = cal.rate(f"tune:{work['mode']}:{work['encoder']}", f"tune:{work['mode']}")
+        rate = cal.rate(f"tune:{work['mode']}:{work['encoder']}", f"tune:{work['mode']}",
+                        f"train:{work['encoder']}")
         if rate is None:
             return None, f"tune:{work['mode']}:{work['encoder']}"
         return work["window_frames"] / (rate[0] * work["gpus"]), None

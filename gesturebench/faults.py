@@ -126,7 +126,10 @@ def message(exc: BaseException) -> str:
     elif isinstance(exc, KeyError) and not isinstance(exc, GestureBenchError) and exc.args:
         text = f"key {exc.args[0]!r}"
     else:
-        text = str(exc)
+        try:
+            text = str(exc)
+        except Exception:  # noqa: BLE001 - a broken __str__ must not hide the error
+            text = f"<{type(exc).__name__} whose message cannot be shown>"
     text = " ".join(text.split())
     if len(text) > _MAX_MESSAGE:
         text = text[:_MAX_MESSAGE - 3] + "..."

@@ -36,6 +36,7 @@ from gesturebench.stages.guard import (
     check_result_dirs,
     check_result_paths,
     dataset_warnings,
+    is_generated,
     log_path,
 )
 from gesturebench.stages.plan import CACHE_KIND, Cell, Plan, Stage, build_plan, describe
@@ -171,7 +172,7 @@ def _result_doc(plan: Plan, cell: Cell, cache: Cache, worker: StageWorker,
                     "extract_s": stage_seconds(cache, "extract", up["extract"]),
                     "fit_s": stage_seconds(cache, "fit", up["fit"]),
                     "score_s": stage_seconds(cache, "score", up["score"])},
-        "synthetic": bool(dataset.synthetic), "n_test_videos": len(fp.fold.test),
+        "synthetic": is_generated(dataset), "n_test_videos": len(fp.fold.test),
     }
     scores = None if error else read_score(cache, cell.score)
     if scores is None:

@@ -66,3 +66,21 @@ experiments:
     protocol: cross-task
     encoders: [{name: bridge-prompt-vit-b16, weights: random, preset: tiny, epochs: 2,
                 batch_size: 8, lr: 1.0e-4, fusion_lr: 1.0e-3, warmup_epochs: 0, label: BP-ViT}]
+
+  # Beyond the paper (suites/open-vocabulary.yaml, small): the encoder is tuned on the
+  # 5-gesture subset as above, the head sees those gestures' labels only and names the others
+  # by their label texts (text-match: no training), the tuned text tower embedding them. The
+  # random tiny towers cannot match frames to texts, so these numbers check the code path;
+  # the tests check text matching itself, on an encoder with a known image-to-text geometry.
+  # Suturing only, one tuning epoch: it adds about a minute.
+  - name: open-vocabulary
+    table: open-vocabulary
+    protocol: open-vocabulary
+    tasks: [Suturing]
+    head: {name: text-match}
+    encoders:
+      - {name: clip-vit-b16, weights: random, preset: tiny, feature: proj, label: CLIP-ViT}
+      - {name: bridge-prompt-rn50, weights: random, preset: tiny, epochs: 1, batch_size: 8,
+         lr: 1.0e-4, fusion_lr: 1.0e-3, warmup_epochs: 0, label: BP-ResNet50}
+    options: {tuning_tasks: all}
+    grid: {keep_labels: [6]}

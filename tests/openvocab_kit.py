@@ -125,6 +125,7 @@ class KitPlugin:
     def gesturebench_register_encoders(self, register: Any) -> None:
         register("colour-text", ColourText, capabilities=("text",),
                  summary="test kit: mean colour; a text table of the same directions")
+        register("colour", ColourText, summary="test kit: colour-text, not declared as text")
 
     @hookimpl
     def gesturebench_register_heads(self, register: Any) -> None:

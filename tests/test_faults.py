@@ -32,7 +32,7 @@ from gesturebench.cache import (
 from gesturebench.cli import main
 from gesturebench.errors import GestureBenchWarning
 from gesturebench.plugins import PluginHost
-from gesturebench.stages.guard import StageGuard
+from gesturebench.stages.guard import StageGuard, is_generated
 from gesturebench.stages.plan import Stage
 from gesturebench.testing import make_tiny_jigsaws
 
@@ -132,6 +132,16 @@ def test_a_stage_that_succeeds_later_drops_its_old_log(env, data_root, capsys, m
     monkeypatch.delenv("GBFIX_HEAD_FAILS")
     assert cli(capsys, "run", str(suite), "--out", "run")[0] == 0
     assert manifest(env / "run")["logs"] == {} and not (env / "run" / log).exists()
+
+
+def test_a_stage_that_calls_sys_exit_fails_only_its_cells(env, data_root, capsys):
+    suite = write_suite(env / "s.yaml", data_root, head="{name: fault-head, fail: exit}")
+    code, out, _ = cli(capsys, "run", str(suite), "--out", "run")
+    assert code == 1 and "called sys.exit(3)" in out
+    docs = [json.loads(p.read_text()) for p in (env / "run" / "results").rglob("result.json")]
+    assert len(docs) == 2 and all(d["status"] == "failed" for d in docs)
+    (log, *_) = manifest(env / "run")["logs"].values()
+    assert f'line {marked_line("FAULT-EXIT")}, in fit' in (env / "run" / log).read_text()
 
 
 @pytest.mark.parametrize("fail, code, expect", [
@@ -376,6 +386,10 @@ def test_unwritable_out_folder_or_cache_fails_before_any_work(env, data_root, ca
     code, _, err = cli(capsys, "run", str(suite), "--out", "run", "--cache", "a-file/cache")
     assert code == 2 and "cache a-file/cache is not writable" in err
     assert not (env / "cache").exists()  # nothing was computed, nothing generated
+    (env / "run" / "manifest.json").mkdir(parents=True)  # where the run's last write goes
+    code, _, err = cli(capsys, "run", str(suite), "--out", "run")
+    assert code == 2 and "manifest.json is a folder" in err
+    assert not (env / "cache" / "features").exists()
     if os.geteuid() != 0:  # root writes anywhere
         (env / "ro").mkdir(mode=0o555)
         code, _, err = cli(capsys, "run", str(suite), "--out", "ro/run")
@@ -456,16 +470,51 @@ def test_a_killed_process_releases_its_stage_lock(tmp_path):
         holder.wait()
 
 
+def test_cache_gc_removes_a_killed_writers_scratch_but_not_a_live_one(tmp_path):
+    from gesturebench.cache import collect_scratch
+
+    killed = subprocess.Popen(
+        [sys.executable, "-c", "import time; from gesturebench.cache import Cache; "
+         f"w = Cache({str(tmp_path)!r}).writer('heads', 'k' * 64); d = w.__enter__(); "
+         "(d / 'half.pt').write_bytes(b'x'); print('writing', flush=True); time.sleep(60)"],
+        stdout=subprocess.PIPE, text=True)
+    try:
+        assert killed.stdout.readline().strip() == "writing"
+        with Cache(tmp_path).writer("heads", "l" * 64) as live:
+            (live / "part.pt").write_bytes(b"y")
+            assert collect_scratch(Cache(tmp_path)) == (0, 2)  # both writers are alive
+            killed.send_signal(signal.SIGKILL)
+            killed.wait()
+            assert collect_scratch(Cache(tmp_path)) == (1, 1)
+            assert live.is_dir()
+        assert Cache(tmp_path).exists("heads", "l" * 64)
+        assert list((tmp_path / "tmp").iterdir()) == []
+    finally:
+        killed.kill()
+        killed.wait()
+
+
 # ---- generated data ---------------------------------------------------------------------------
 
 
 def test_generated_data_is_synthetic_whatever_loader_reads_it(env, data_root, capsys):
     assert create_dataset("jigsaws", root=data_root, tasks=["Suturing"]).synthetic
-    real = env / "real"
-    shutil.copytree(data_root, real)
-    (real / "synthetic.json").unlink()
-    assert not create_dataset("jigsaws", root=real, tasks=["Suturing"]).synthetic
+    copied = env / "copied"  # a task folder copied into a root of its own stays generated
+    shutil.copytree(data_root / "Suturing", copied / "Suturing")
+    assert create_dataset("jigsaws", root=copied, tasks=["Suturing"]).synthetic
+    for marker in copied.rglob("synthetic.json"):
+        marker.unlink()  # what real data looks like
+    assert not create_dataset("jigsaws", root=copied, tasks=["Suturing"]).synthetic
     suite = write_suite(env / "s.yaml", data_root, folds="[B]")
     assert cli(capsys, "run", str(suite), "--out", "run")[0] == 0
     docs = [json.loads(p.read_text()) for p in (env / "run" / "results").rglob("result.json")]
     assert docs and all(d["synthetic"] is True for d in docs)
+
+    class ForgetfulLoader:  # a third-party loader that knows nothing of the marker
+        synthetic = False
+
+        def videos(self) -> list:
+            return create_dataset("jigsaws", root=data_root, tasks=["Suturing"]).videos()
+
+    assert is_generated(ForgetfulLoader())
+    assert not is_generated(create_dataset("jigsaws", root=copied, tasks=["Suturing"]))

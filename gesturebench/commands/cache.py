@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import argparse
 import functools
-import shutil
 from pathlib import Path
 
 from rich.console import Console
 from rich.table import Table
 
-from gesturebench.cache import MANIFEST, RESERVED, Cache, verify_cache
+from gesturebench.cache import MANIFEST, RESERVED, Cache, collect_scratch, verify_cache
 from gesturebench.errors import GestureBenchError
 
 
@@ -103,12 +102,8 @@ def run(args: argparse.Namespace) -> int:
             line += "; the next run recomputes what was removed"
         say(line)
         return 0
-    # gc: scratch directories of interrupted writes
-    removed = 0
-    tmp = cache.root / "tmp"
-    if tmp.exists():
-        for p in tmp.iterdir():
-            shutil.rmtree(p, ignore_errors=True)
-            removed += 1
-    console.print(f"removed {removed} unfinished scratch entries")
+    # gc: scratch directories of interrupted writes (never those of a write in progress)
+    removed, busy = collect_scratch(cache)
+    console.print(f"removed {removed} unfinished scratch entries"
+                  + (f"; {busy} in use by a running process, left alone" if busy else ""))
     return 0

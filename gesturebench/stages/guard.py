@@ -11,6 +11,7 @@ traceback goes to ``RUN_DIR/logs/<stage-key>.log``, which the error line then na
 from __future__ import annotations
 
 import contextlib
+import json
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -81,18 +82,28 @@ class StageGuard:
                     warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always", GestureBenchWarning)
                 result = self.work(stage)
-        except (KeyboardInterrupt, SystemExit):
+        except KeyboardInterrupt:
             raise
+        except SystemExit as exc:  # stage code that calls sys.exit() must not end the run
+            failure = RuntimeError(f"the stage's code called sys.exit({exc.code!r})")
+            failure.__cause__ = exc
+            self._fail(stage, failure, log, exc.__traceback__)
+            raise failure from exc
         except BaseException as exc:
-            faults.mark(exc, plugin=stage_plugin(stage))
-            faults.write_log(log, exc, {"stage": stage.label, "kind": stage.kind,
-                                        "key": stage.id})
+            self._fail(stage, exc, log)
             raise
         finally:
             self._replay(stage, caught)
         with contextlib.suppress(OSError):
             log.unlink(missing_ok=True)  # an old failure's log would be a false story now
         return result
+
+    @staticmethod
+    def _fail(stage: Stage, exc: BaseException, log: Path, tb: Any = None) -> None:
+        if tb is not None and exc.__traceback__ is None:
+            exc = exc.with_traceback(tb)
+        faults.mark(exc, plugin=stage_plugin(stage))
+        faults.write_log(log, exc, {"stage": stage.label, "kind": stage.kind, "key": stage.id})
 
     def _replay(self, stage: Stage, caught: list[warnings.WarningMessage]) -> None:
         for w in caught:
@@ -186,6 +197,34 @@ def _tasks_of(opened: dict[str, Any], exp: Any, cfg: Any) -> tuple[str, ...]:
     return tuple(getattr(ds, "tasks", ()) or ())
 
 
+#: the file a data generator leaves in the folders it writes (its root, each task folder)
+GENERATED_MARKER = "synthetic.json"
+
+
+def _marked(folder: Path) -> bool:
+    try:
+        doc = json.loads((folder / GENERATED_MARKER).read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(doc, dict) and "params" in doc
+
+
+def is_generated(dataset: Any) -> bool:
+    """Whether results on ``dataset`` must be marked synthetic: it says so, or a generator's
+    marker lies in its root or beside its videos (up to three folders up), whichever loader
+    read them."""
+    if getattr(dataset, "synthetic", False):
+        return True
+    folders: set[Path] = set()
+    root = getattr(dataset, "root", None)
+    if isinstance(root, (str, Path)):
+        folders.add(Path(root))
+    with contextlib.suppress(Exception):
+        for video in dataset.videos():
+            folders.update(Path(video.path).parents[:4])
+    return any(_marked(f) for f in folders)
+
+
 def check_result_paths(plan: Plan, run_dir: Path) -> None:
     """Two cells must never share a result file (one would silently overwrite the other)."""
     from gesturebench.results import result_path
@@ -204,10 +243,14 @@ def check_result_dirs(plan: Plan, run_dir: Path) -> None:
     """Every cell's result folder is made and written to now, before any work: a read-only
     folder in a reused run folder must not surface only when the first result is written."""
     from gesturebench.faults import check_writable
-    from gesturebench.results import result_path
+    from gesturebench.results import MANIFEST, result_path
 
-    for folder in dict.fromkeys(result_path(run_dir, c.doc).parent for c in plan.cells):
+    files = [result_path(run_dir, c.doc) for c in plan.cells] + [Path(run_dir) / MANIFEST]
+    for folder in dict.fromkeys(f.parent for f in files):
         check_writable(folder, "out folder")
+    for file in files:  # a folder where a file goes would fail the write at the very end
+        if file.is_dir():
+            raise GestureBenchError(f"{file} is a folder; the run writes a file there")
 
 
 __all__ = ["LOGS_DIR", "StageGuard", "check_plan", "check_result_dirs", "check_result_paths", "dataset_warnings",

@@ -31,9 +31,9 @@ class LocalExecutor(Executor):
             else:
                 try:
                     work(stage)
-                except (KeyboardInterrupt, SystemExit):
+                except KeyboardInterrupt:
                     raise
-                except Exception as exc:  # a failing cell must not stop the suite
+                except (Exception, SystemExit) as exc:  # a failing cell must not stop the suite
                     if faults.log_of(exc) is None and not isinstance(exc, GestureBenchError):
                         faults.log_exception(exc, header={"stage": getattr(stage, "label", "")})
                     failed[stage.id] = faults.one_line(exc)

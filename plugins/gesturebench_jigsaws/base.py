@@ -68,13 +68,23 @@ GENERATED_MARKER = "synthetic.json"
 
 
 def is_generated(root: Path) -> bool:
-    """Whether ``root`` holds generated data (the generator's marker file is there), so that
-    results on it are marked synthetic whichever loader reads it."""
+    """Whether ``root`` holds generated data: the generator's marker file is in it or in one
+    of its folders (each task folder has one), so that results on it are marked synthetic
+    whichever loader reads it, also when task folders were copied into another root."""
+    def marked(folder: Path) -> bool:
+        try:
+            doc = json.loads((folder / GENERATED_MARKER).read_text())
+        except (OSError, ValueError):
+            return False
+        return isinstance(doc, dict) and "params" in doc
+
+    root = Path(root)
+    if marked(root):
+        return True
     try:
-        doc = json.loads((Path(root) / GENERATED_MARKER).read_text())
-    except (OSError, ValueError):
+        return any(marked(d) for d in root.iterdir() if d.is_dir())
+    except OSError:
         return False
-    return isinstance(doc, dict) and "params" in doc
 
 
 class LoadedDataset(Dataset):

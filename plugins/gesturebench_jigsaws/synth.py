@@ -634,6 +634,9 @@ def write_tree(dest: Path, params: SynthParams, *, progress: bool = False) -> di
         if bar is not None:
             bar.stop()
     (dest / "synthetic.json").write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
+    for task in params.tasks:  # a task folder copied on its own stays marked as generated
+        (dest / task / "synthetic.json").write_text(json.dumps(
+            {"params": summary["params"], "task": task}, indent=2, sort_keys=True) + "\n")
     return summary
 
 

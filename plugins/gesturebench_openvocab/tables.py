@@ -63,7 +63,13 @@ def row_key(r: Result) -> str:
     return f"{r.condition}|{r.head}|{json.dumps(_head_options(r), sort_keys=True)}"
 
 
+#: datasets whose label 0 is a class of its own ("Other"), so that the paper counts a
+#: ``keep_labels: K`` subset as K gestures (its Table 7); elsewhere K - 1 gestures are kept
+COUNT_CUT_OFF = ("rarp45",)
+
+
 def subset_text(r: Result) -> str:
+    """``5 gestures`` as the paper's rows say it (``no`` / ``all gestures`` too)."""
     value = r.axes.get("gestures")
     if "gestures" not in r.axes:
         return "all gestures"
@@ -72,6 +78,8 @@ def subset_text(r: Result) -> str:
     if value == "all":
         return "all gestures"
     n = len(value) if isinstance(value, (list, tuple)) else 0
+    if r.dataset in COUNT_CUT_OFF and r.axes.get("keep_labels") is not None:
+        n = int(r.axes["keep_labels"])
     return f"{n} gesture" + ("" if n == 1 else "s")
 
 

@@ -14,7 +14,7 @@ class FaultEncoderOptions(BaseModel):
 
 
 class FaultHeadOptions(BaseModel):
-    fail: Literal["none", "fit", "oserror"] = Field("none", description="where to raise")
+    fail: Literal["none", "fit", "oserror", "exit"] = Field("none", description="how to fail")
 
 
 class FaultDatasetOptions(BaseModel):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import os
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -45,6 +46,8 @@ class FaultHead(Head):
             seed: int = 0, device: str = "cpu", progress: Any = None) -> dict[str, Any]:
         if self.fail == "fit":
             raise RuntimeError("the head blew up")  # FAULT-LINE
+        if self.fail == "exit":
+            sys.exit(3)  # FAULT-EXIT
         if self.fail == "oserror" or os.environ.get("GBFIX_HEAD_FAILS"):  # a passing fault
             raise PermissionError(13, "Permission denied", "/nowhere/head-scratch")
         x, y = np.concatenate(features), np.concatenate(labels)

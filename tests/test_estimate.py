@@ -1,0 +1,156 @@
+"""``run --dry-run --estimate`` and ``gesturebench calibrate``: work counted from the plan's
+frames, divided by throughputs from a calibration file."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from gesturebench.cli import main
+from gesturebench.errors import GestureBenchError
+from gesturebench.estimate import (
+    Calibration,
+    estimate_plan,
+    gpu_class,
+    load_calibration,
+    stage_seconds,
+    stage_work,
+)
+from gesturebench.runner import plan_suite
+from gesturebench.testing import write_tiny_suite
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture
+def no_calibration(tmp_path, monkeypatch) -> Path:
+    path = tmp_path / "calibration.json"
+    monkeypatch.setenv("GESTUREBENCH_CALIBRATION", str(path))
+    return path
+
+
+def test_paper_estimate_needs_no_data_or_weights(no_calibration, monkeypatch, capsys) -> None:
+    monkeypatch.delenv("JIGSAWS_ROOT", raising=False)
+    monkeypatch.delenv("RARP45_ROOT", raising=False)
+    suite = ROOT / "suites" / "paper.yaml"
+    assert main(["run", str(suite), "--dry-run", "--estimate", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    (a40,) = doc["estimate"]  # no calibration of this machine: the GPU class only
+    assert a40["calibration"] == "a40" and not a40["missing_rates"]
+    kinds = a40["kinds"]
+    assert set(kinds) == {"tune", "extract", "fit", "score"}
+    assert all(kinds[k]["stages"] == doc["stages"][k] for k in kinds)
+    assert kinds["tune"]["hours"] > kinds["fit"]["hours"] > kinds["extract"]["hours"] > 0
+    assert a40["unshared_hours"] > a40["hours"] > 0
+    assert main(["run", str(suite), "--dry-run", "--estimate"]) == 0
+    out = capsys.readouterr().out
+    assert "expected compute time" in out and "sharing saves" in out
+    assert "gesturebench calibrate" in out  # says how to get this machine's column
+
+
+def test_paper_tuning_stage_takes_the_papers_8_hours_on_2_a40s(no_calibration) -> None:
+    _, plan = plan_suite(ROOT / "suites" / "paper.yaml", dry_run=True)
+    work = stage_work(plan)
+    a40 = gpu_class("a40")
+    tunes = [w for sid, w in work.items() if w["kind"] == "tune" and w["mode"] == "bridge-prompt"
+             and plan.stages[sid].payload["dataset"]["name"] == "jigsaws"
+             and w["frames"] == max(v["frames"] for v in work.values() if v["kind"] == "tune"
+                                    and v.get("epochs") == 50 and v["frames"] < 300_000)]
+    assert tunes
+    seconds, _ = stage_seconds(tunes[0], a40)
+    assert seconds / 3600 == pytest.approx(16.0, rel=1e-3)  # 8 h on 2 GPUs = 16 GPU-hours
+    fits = [w for w in work.values() if w["kind"] == "fit" and w["epochs"] == 100
+            and w["frames"] == 35 * 2763]
+    assert fits and stage_seconds(fits[0], a40)[0] == pytest.approx(300, rel=1e-3)
+
+
+@pytest.fixture
+def tiny_plan(tmp_path, tiny_jigsaws_root):
+    suite = write_tiny_suite(tmp_path / "suite.yaml",
+                             [{"name": "clip-vit-b16", "weights": "random", "preset": "tiny"}],
+                             dataset={"name": "jigsaws", "root": str(tiny_jigsaws_root),
+                                      "tasks": ["Suturing"]}, folds=("B", "C"), head_epochs=3)
+    return plan_suite(suite, device="cpu")[1]
+
+
+def test_work_is_counted_from_the_real_frames(tiny_plan) -> None:
+    from gesturebench import create_dataset
+
+    work = stage_work(tiny_plan)
+    stage = next(s for s in tiny_plan.stages.values() if s.kind == "extract")
+    ds = create_dataset("jigsaws", root=stage.payload["dataset"]["root"], tasks=["Suturing"])
+    n = {v.id: v.n_frames for v in ds.videos()}
+    assert work[stage.id]["frames"] == sum(n[v] for v in stage.payload["videos"]) > 0
+    for s in tiny_plan.stages.values():
+        if s.kind == "fit":
+            assert work[s.id]["frame_epochs"] == 3 * sum(n[v] for v in s.payload["train"])
+        if s.kind == "score":
+            assert work[s.id]["frames"] == sum(n[v] for v in s.payload["test"])
+
+
+def test_estimate_divides_work_by_the_calibrated_rates(tiny_plan) -> None:
+    rates = {"grab": 1000.0, "decode": 250.0, "encode:clip-vit-b16": 50.0,
+             "fit:mstcn++": 2000.0, "predict:mstcn++": 10_000.0}
+    cal = Calibration("test", "cpu", 2, {k: {"value": v} for k, v in rates.items()})
+    work = stage_work(tiny_plan)
+    est = estimate_plan(tiny_plan, cal, work)
+    want: dict[str, float] = {}
+    for w in work.values():
+        if w["kind"] == "extract":
+            decode = (w["frames"] / 1000 + w["converted"] * (1 / 250 - 1 / 1000)) / 2
+            s = max(decode, w["inputs"] / 50)
+        elif w["kind"] == "fit":
+            s = w["frame_epochs"] / 2000
+        else:
+            s = w["frames"] / 10_000
+        want[w["kind"]] = want.get(w["kind"], 0.0) + s
+    for kind, seconds in want.items():
+        assert est.kinds[kind]["hours"] * 3600 == pytest.approx(seconds)
+    assert est.hours * 3600 == pytest.approx(sum(want.values()))
+    # two folds share one extraction: without sharing each cell would extract again
+    extract_s = want["extract"]
+    assert est.unshared_hours * 3600 == pytest.approx(sum(want.values()) + extract_s)
+    slow = Calibration("slow", "cpu", 2, {**cal.rates, "encode:clip-vit-b16": {"value": 5.0}})
+    assert estimate_plan(tiny_plan, slow, work).kinds["extract"]["hours"] > \
+        est.kinds["extract"]["hours"]
+    missing = Calibration("none", "cpu", 1, {"decode": {"value": 100.0}})
+    partial = estimate_plan(tiny_plan, missing, work)
+    assert "encode:clip-vit-b16" in partial.missing and partial.kinds["fit"]["unknown"] == 2
+
+
+def test_bad_calibration_files_are_one_line_errors(tmp_path) -> None:
+    bad = tmp_path / "cal.json"
+    bad.write_text('{"schema": 1,\n "rates": {"decode": }}')
+    with pytest.raises(GestureBenchError, match=r"cal\.json:2: not JSON"):
+        load_calibration(bad)
+    bad.write_text(json.dumps({"schema": 1, "rates": {"decode": {"value": "fast"}}}))
+    with pytest.raises(GestureBenchError, match=r"rates\.decode: needs a numeric"):
+        load_calibration(bad)
+    with pytest.raises(GestureBenchError, match="unknown GPU class 'h900'; known: a40"):
+        gpu_class("h900")
+
+
+def test_calibrate_writes_a_file_the_estimate_reads(tmp_path, tiny_jigsaws_root,
+                                                    monkeypatch, capsys) -> None:
+    suite = write_tiny_suite(tmp_path / "suite.yaml",
+                             [{"name": "clip-vit-b16", "weights": "random", "preset": "tiny"}],
+                             dataset={"name": "jigsaws", "root": str(tiny_jigsaws_root),
+                                      "tasks": ["Suturing"]}, head_epochs=1)
+    out = tmp_path / "cal.json"
+    assert main(["calibrate", str(suite), "--device", "cpu", "--seconds", "0.05",
+                 "--encoder-option", "preset=tiny", "--out", str(out)]) == 0
+    cal = load_calibration(out)
+    assert cal.device == "cpu" and cal.workers >= 1
+    for key in ("grab", "decode", "encode:clip-vit-b16", "train:clip-vit-b16",
+                "fit:mstcn++", "predict:mstcn++"):
+        assert cal.rates[key]["value"] > 0, key
+    assert cal.rates["grab"]["value"] > cal.rates["decode"]["value"]  # grab is part of decode
+    monkeypatch.setenv("GESTUREBENCH_CALIBRATION", str(out))
+    capsys.readouterr()
+    assert main(["run", str(suite), "--dry-run", "--estimate", "--json"]) == 0
+    mine, a40 = json.loads(capsys.readouterr().out)["estimate"]
+    assert mine["calibration"] == "this machine" and not mine["missing_rates"]
+    assert mine["hours"] > 0 and a40["calibration"] == "a40"
+    assert main(["run", str(suite), "--estimate"]) == 2  # only with --dry-run
