@@ -14,5 +14,10 @@ FIG=bench/figures
 # a short window: a GPU model outruns single-stream decoding, so end-to-end runs are long
 "$PY" bench/extract.py --device cuda --precision bf16 --repeats 3 --window 2 \
     --out "$FIG/extract-cuda.md"
+# parallel decoding: the full-size encoders fed by 1, 4 and 8 decoder processes
+"$PY" bench/extract.py --device cuda --precision bf16 --workers 1 4 8 --preset full \
+    --repeats 3 --out "$FIG/extract-workers-cuda.md"
 "$PY" bench/bridge_prompt.py --device cuda --vision full --amp bf16 --out "$FIG/bridge_prompt-cuda.md"
-echo "figures: $FIG/*-cuda.md"
+# this GPU's throughputs, for `gesturebench run SUITE --dry-run --estimate`
+"$PY" -m gesturebench calibrate --device cuda --out "$FIG/calibration-cuda.json"
+echo "figures: $FIG/*-cuda.md, $FIG/calibration-cuda.json"

@@ -151,12 +151,12 @@ def test_a_wrong_architecture_fails_in_one_line_naming_the_first_bad_key(tmp_pat
 
 
 def test_dry_run_names_the_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    from gesturebench_bridge_prompt.encoder import BridgePromptEncoder
-    from gesturebench_clip.encoder import ClipEncoder
+    from gesturebench.plugins import registry
 
     monkeypatch.setenv("GESTUREBENCH_WEIGHTS", str(tmp_path))
-    want = [(tmp_path / "actionclip" / "vit-b-16-32f.pt",)]
-    for cls in (ClipEncoder, BridgePromptEncoder):
-        files = cls.weights_files({"weights": "actionclip-k400"})
+    want = [(str(tmp_path / "actionclip" / "vit-b-16-32f.pt"),)]
+    for name in ("clip-vit-b16", "bridge-prompt-vit-b16"):  # declared at registration
+        entry = registry("encoders").get(name)
+        files = entry.needed_files({"weights": "actionclip-k400"})
         assert [f[:1] for f in files] == want and "ActionCLIP" in files[0][1]
-        assert cls.weights_files({"weights": "random"}) == []
+        assert entry.needed_files({"weights": "random"}) == []

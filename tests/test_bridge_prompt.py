@@ -416,7 +416,7 @@ def test_a_few_steps_lower_the_loss():
     assert after < before - 0.05, (before, after)
 
 
-def test_tune_reports_stats_and_saves_only_the_image_tower(tmp_path):
+def test_tune_reports_stats_and_saves_both_towers_not_the_fusion(tmp_path):
     from rich.progress import Progress
 
     data, _ = make_data()
@@ -434,8 +434,11 @@ def test_tune_reports_stats_and_saves_only_the_image_tower(tmp_path):
 
     enc.save_tuned(tmp_path / "tuned.pt")
     saved = torch.load(tmp_path / "tuned.pt", weights_only=True)
-    assert set(saved) == {"format", "arch", "preset", "visual", "sha256"}
-    assert set(saved["visual"]) == set(enc.model.visual.state_dict())  # no text, no fusion
+    assert set(saved) == {"format", "arch", "preset", "visual", "text", "sha256"}
+    assert set(saved["visual"]) == set(enc.model.visual.state_dict())
+    # the tuned text tower is kept (label texts for text matching); the fusion module is not
+    assert set(saved["text"]) == {k for k in enc.model.state_dict() if not k.startswith(
+        "visual.")}
     fresh = tiny_encoder()
     fresh.load_tuned(tmp_path / "tuned.pt")
     x = torch.randn(3, 3, 64, 64)

@@ -468,6 +468,16 @@ def test_open_vocabulary_suite_plans_every_cell_without_data(monkeypatch):
     assert stages == {"tune", "extract", "fit", "score"}
     labels = " ".join(v["label"] for v in info["key_inputs"].values())
     assert "fit text-match" in labels and "fit gzsl" in labels and "fit mstcn++" in labels
+    # the paper's head and the open-vocabulary heads share one tuning; the fits differ, and
+    # the restriction to the seen gestures is part of the open-vocabulary fit's key
+    stages = {c["cell"].split("/")[0]: c["stages"] for c in info["cells"]
+              if "/BP-ViT/gestures=G1-G5/" in c["cell"] and "/Suturing/B/" in c["cell"]}
+    gzsl, supervised = stages["jigsaws-gzsl"], stages["jigsaws-supervised"]
+    assert gzsl["tune"] == supervised["tune"] is not None
+    assert gzsl["fit"] != supervised["fit"]
+    fit_inputs = info["key_inputs"][gzsl["fit"]]["inputs"]
+    assert fit_inputs["head_gestures"] == ["G1", "G2", "G3", "G4", "G5"]
+    assert "head_gestures" not in info["key_inputs"][supervised["fit"]]["inputs"]
 
 
 def test_demo_has_an_open_vocabulary_experiment():
@@ -518,3 +528,11 @@ experiments:
     err = capsys.readouterr().err
     assert f"{suite}:3:" in err and "'epochs'" in err
     assert f"{suite}:7:" in err and "viterbi" in err
+
+
+def test_the_plugin_registers_lazily():
+    from gesturebench.testing import check_plugin_is_lazy
+
+    assert check_plugin_is_lazy("gesturebench_openvocab") == {
+        "heads": ["text-match", "gzsl"], "protocols": ["open-vocabulary"],
+        "tables": ["open-vocabulary"]}

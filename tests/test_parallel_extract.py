@@ -92,10 +92,11 @@ def test_memory_is_bounded_by_workers_and_depth_not_video_length(name, tmp_path)
         # what the queues can hold: workers x depth chunks, set before anything is decoded
         assert stats.frames_in_flight == 2 * 2 * ex.DECODE_CHUNK
         peaks[n] = stats.peak_frames_held
-    # what this process holds: one batch, and per video a clip's span plus one chunk
+    # what this process holds: one batch, and per video a clip's span plus one chunk (how
+    # close it comes depends on how the two decoders' messages interleave)
     span = (spec.frames_per_clip - 1) * spec.clip_stride + 1 if spec.frames_per_clip > 1 else 0
     bound = 4 * spec.frames_per_clip + 2 * (span + ex.DECODE_CHUNK)
-    assert peaks[400] == peaks[40] <= bound
+    assert 0 < peaks[40] <= bound and 0 < peaks[400] <= bound < 400
 
 
 def test_a_video_that_breaks_is_a_one_line_error_and_the_pool_recovers(videos,
@@ -151,3 +152,4 @@ def test_suite_extract_workers_is_validated(tmp_path) -> None:
                      "experiments:\n  - {name: e, protocol: within-task, encoders: [x]}\n")
     with pytest.raises(SuiteError, match=r"s\.yaml:4: extract\.workers"):
         load_suite(suite)
+

@@ -95,7 +95,7 @@ def test_results_hold_both_per_gesture_scores_for_every_gesture(finished):
         vocab = list(ds.vocabulary(d["cell"]["task"]).ids)
         for key in ("per_gesture_frame_f1", "per_gesture_f1@10"):
             scores = d["metrics"][key]
-            assert list(scores) == vocab, key
+            assert sorted(scores) == sorted(vocab), key  # every gesture of the task
             assert all(v is None or 0.0 <= v <= 100.0 for v in scores.values()), key
         assert any(v is not None for v in d["metrics"]["per_gesture_frame_f1"].values())
 

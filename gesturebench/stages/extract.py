@@ -26,6 +26,7 @@ import os
 import queue
 import signal
 import threading
+import time
 from collections.abc import Iterator, Sequence
 from dataclasses import astuple, dataclass
 from typing import TYPE_CHECKING, Any
@@ -224,6 +225,11 @@ def decoder_main() -> None:
     import sys
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    _POLICY = os.environ.get("GB_DECODER_POLICY", "")  # EXPERIMENT, to be removed
+    if _POLICY == "idle":
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+    elif _POLICY:
+        os.nice(int(_POLICY))
     out = os.fdopen(os.dup(1), "wb")
     os.dup2(2, 1)  # nothing printed by a library may corrupt the message stream
     stdin = sys.stdin.buffer

@@ -202,7 +202,7 @@ GESTURE_LOOK: dict[str, tuple[float, float]] = {
 }
 IDLE_LOOK = (0.8, 0.0)
 #: grey levels that tension ±1 adds to the tissue
-TENSION_LEVELS = 40.0
+TENSION_LEVELS = 70.0
 
 
 def _p(x: float, y: float) -> np.ndarray:
