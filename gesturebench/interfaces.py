@@ -155,6 +155,11 @@ class Dataset(abc.ABC):
 
     #: dataset name as registered (``jigsaws``, ``rarp45``, ...)
     name: str = ""
+    #: where subclasses collect :attr:`warnings` (a list they append to)
+    _warnings: Sequence[str] = ()
+    #: the folder the data was read from (``None`` for a catalogue); a generator's marker
+    #: file there marks results synthetic whatever loader read them
+    root: Path | None = None
     #: True for generated data; results carry it so reports can mark synthetic numbers.
     synthetic: bool = False
     #: What the head does with :data:`UNLABELED` frames: ``drop`` them (the paper) or treat
@@ -188,7 +193,7 @@ class Dataset(abc.ABC):
     @property
     def warnings(self) -> list[str]:
         """Human-readable notes about skipped videos, clamped frames and the like."""
-        return list(getattr(self, "_warnings", []))
+        return list(self._warnings)
 
     def video(self, video_id: str) -> Video:
         for v in self.videos():
@@ -314,6 +319,12 @@ class Encoder(abc.ABC):
         """The torch module that :meth:`encode` runs (moved to devices, switched to eval)."""
         raise NotImplementedError
 
+    def encode_video(self, video: Video, *, stride: int = 1) -> np.ndarray:
+        """Only for encoders registered with the capability ``no-pixels`` (kinematics, ...):
+        the ``(ceil(n_frames / stride), feature_dim)`` features of ``video`` from the
+        encoder's own per-video signal, aligned to ``video.n_frames``. Nothing is decoded."""
+        raise NotImplementedError(f"{self.spec.name} reads pixels: it has no encode_video")
+
     def weights_sha256(self) -> str:
         """sha256 of the weights file, or a stable description for random/tagged weights."""
         return hashlib.sha256(self.spec.weights.encode()).hexdigest()
@@ -378,6 +389,9 @@ class Head(abc.ABC):
     epochs: a head must never select a model on the test videos.
     """
 
+    #: the resolved hyper-parameters that :meth:`config` reports (subclasses set it)
+    _config: Mapping[str, Any] = {}
+
     @abc.abstractmethod
     def fit(self, features: Sequence[np.ndarray], labels: Sequence[np.ndarray], *,
             seed: int = 0, device: str = "cpu", progress: Any = None) -> dict[str, Any]:
@@ -398,7 +412,7 @@ class Head(abc.ABC):
 
     def config(self) -> dict[str, Any]:
         """Hyper-parameters that key the fit stage."""
-        return dict(getattr(self, "_config", {}))
+        return dict(self._config)
 
     def use_label_texts(self, texts: LabelTexts) -> None:
         """Receive the classes' label-text embeddings; only heads registered with the
@@ -457,6 +471,8 @@ class FoldPlan:
 class Protocol(abc.ABC):
     """Says, per fold, what the encoder is tuned on and what the head is trained and tested on."""
 
+    #: the registered name, reported by :meth:`config`
+    name: str = ""
     #: axis names this protocol accepts in a suite's ``grid`` / options
     axes: tuple[str, ...] = ()
 
@@ -478,7 +494,7 @@ class Protocol(abc.ABC):
         return str(value)
 
     def config(self) -> dict[str, Any]:
-        return {"name": getattr(self, "name", type(self).__name__)}
+        return {"name": self.name or type(self).__name__}
 
 
 # --------------------------------------------------------------------------------------------

@@ -148,7 +148,7 @@ def export_mstcn(out: Path, dataset: Dataset, videos: list[Video],
                  features: dict[str, np.ndarray], *, stride: int, tasks: list[str]) -> None:
     """Write the MS-TCN layout (see the module docstring)."""
     out = Path(out)
-    unlabeled = getattr(dataset, "unlabeled", "drop")
+    unlabeled = dataset.unlabeled
     names_by_task = {t: mstcn_names(dataset.vocabulary(t), unlabeled) for t in tasks}
     distinct = {tuple(n) for n in names_by_task.values()}
     if len(distinct) > 1:

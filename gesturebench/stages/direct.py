@@ -1,9 +1,9 @@
 """Features from encoders that read no pixels (robot kinematics, event streams, ...).
 
-Such an encoder implements ``encode_video(video, *, stride) -> (ceil(n_frames / stride), D)``
-and reads its own per-video signal, aligned to the frames that the dataset reports
-(``video.n_frames``); the extract stage then decodes nothing. Every other encoder goes
-through :func:`gesturebench.stages.extract.extract_videos`.
+Such an encoder is registered with the capability ``no-pixels`` and implements
+:meth:`gesturebench.interfaces.Encoder.encode_video`, reading its own per-video signal aligned
+to the frames that the dataset reports (``video.n_frames``); the extract stage then decodes
+nothing. Every other encoder goes through :func:`gesturebench.stages.extract.extract_videos`.
 """
 
 from __future__ import annotations
@@ -17,15 +17,20 @@ import numpy as np
 from gesturebench.errors import GestureBenchError
 from gesturebench.interfaces import Video
 
-
-def reads_pixels(encoder: Any) -> bool:
-    return not callable(getattr(encoder, "encode_video", None))
+NO_PIXELS = "no-pixels"
 
 
-def encoder_features(encoder: Any, videos: Sequence[Video], *, stride: int = 1,
+def reads_pixels(name: str) -> bool:
+    """Whether encoder ``name`` is fed decoded frames (its plugin declares otherwise)."""
+    from gesturebench.plugins import registry
+
+    return NO_PIXELS not in registry("encoders").get(name).capabilities
+
+
+def encoder_features(encoder: Any, videos: Sequence[Video], *, name: str, stride: int = 1,
                      **extract: Any) -> Iterator[tuple[Video, np.ndarray]]:
     """``(video, features)`` for each video, as ``extract_videos`` gives them."""
-    if reads_pixels(encoder):
+    if reads_pixels(name):
         from gesturebench.stages.extract import extract_videos
 
         yield from extract_videos(encoder, videos, stride=stride, **extract)

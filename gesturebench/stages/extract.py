@@ -26,7 +26,6 @@ import os
 import queue
 import signal
 import threading
-import time
 from collections.abc import Iterator, Sequence
 from dataclasses import astuple, dataclass
 from typing import TYPE_CHECKING, Any

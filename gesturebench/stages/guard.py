@@ -138,7 +138,7 @@ def dataset_warnings(datasets: dict[str, Any]) -> list[str]:
     seen: dict[str, None] = {}
     for ds in datasets.values():
         with contextlib.suppress(Exception):
-            for line in getattr(ds, "warnings", ()) or ():
+            for line in ds.warnings:
                 seen.setdefault(str(line), None)
     return list(seen)
 
@@ -194,7 +194,7 @@ def _tasks_of(opened: dict[str, Any], exp: Any, cfg: Any) -> tuple[str, ...]:
 
     dcfg = exp.dataset or cfg.dataset
     ds = opened.get(content_key(dcfg.model_dump()))
-    return tuple(getattr(ds, "tasks", ()) or ())
+    return tuple(ds.tasks) if ds is not None else ()
 
 
 #: the file a data generator leaves in the folders it writes (its root, each task folder)
@@ -213,10 +213,10 @@ def is_generated(dataset: Any) -> bool:
     """Whether results on ``dataset`` must be marked synthetic: it says so, or a generator's
     marker lies in its root or beside its videos (up to three folders up), whichever loader
     read them."""
-    if getattr(dataset, "synthetic", False):
+    if dataset.synthetic:
         return True
     folders: set[Path] = set()
-    root = getattr(dataset, "root", None)
+    root = dataset.root
     if isinstance(root, (str, Path)):
         folders.add(Path(root))
     with contextlib.suppress(Exception):

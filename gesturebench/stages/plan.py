@@ -312,7 +312,7 @@ def _check_folds(suite: Suite, ei: int, exp: Any, dataset: Dataset, tasks: list[
     for j, name in enumerate(folds):
         if name not in known:
             # a fold whose videos were all skipped (no transcription, ...) is no typo: say why
-            skipped = [w for w in getattr(dataset, "warnings", ()) if "skipped" in w][:3]
+            skipped = [w for w in dataset.warnings if "skipped" in w][:3]
             why = f"; the dataset skipped videos ({'; '.join(skipped)})" if skipped else ""
             raise suite.error(at + (j,), f"unknown fold {name!r}{did_you_mean(name, known)}; "
                                          f"known: {', '.join(known)}{why}")

@@ -156,7 +156,8 @@ class StageWorker:
             # complete, so a killed stage keeps the videos it finished.
             workers = ex.get("workers") or default_workers(self.device)
             for video, array in encoder_features(
-                    encoder, [dataset.video(v) for v in todo], stride=ex["stride"],
+                    encoder, [dataset.video(v) for v in todo], name=p["encoder"]["name"],
+                    stride=ex["stride"],
                     batch_size=ex["batch_size"], device=self.device,
                     precision=ex["precision"], workers=workers, progress=self.progress,
                     stats=stats):
