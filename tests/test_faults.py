@@ -512,6 +512,7 @@ def test_generated_data_is_synthetic_whatever_loader_reads_it(env, data_root, ca
 
     class ForgetfulLoader:  # a third-party loader that knows nothing of the marker
         synthetic = False
+        root = None  # the Dataset interface's default: no root told
 
         def videos(self) -> list:
             return create_dataset("jigsaws", root=data_root, tasks=["Suturing"]).videos()
