@@ -155,6 +155,8 @@ class Dataset(abc.ABC):
 
     #: dataset name as registered (``jigsaws``, ``rarp45``, ...)
     name: str = ""
+    #: frame strides that tuning clips are sampled at (the paper's code: 4, 8, 16 at 30 fps)
+    default_strides: tuple[int, ...] = (4, 8, 16)
     #: where subclasses collect :attr:`warnings` (a list they append to)
     _warnings: Sequence[str] = ()
     #: the folder the data was read from (``None`` for a catalogue); a generator's marker
@@ -194,6 +196,11 @@ class Dataset(abc.ABC):
     def warnings(self) -> list[str]:
         """Human-readable notes about skipped videos, clamped frames and the like."""
         return list(self._warnings)
+
+    def load(self, *, progress: bool = False) -> Any:
+        """Read every video's metadata now rather than on first use (``data inspect`` calls
+        it, with a progress bar on a real dataset, where frame counting takes a while)."""
+        return None
 
     def video(self, video_id: str) -> Video:
         for v in self.videos():
@@ -302,6 +309,9 @@ class Encoder(abc.ABC):
     """
 
     spec: EncoderSpec
+    #: frames (or clips) per forward pass this encoder prefers; ``None``: the suite's
+    #: ``extract.batch_size`` decides. Speed only, never part of the features' key.
+    batch_size: int | None = None
 
     @abc.abstractmethod
     def encode(self, batch: torch.Tensor) -> torch.Tensor:

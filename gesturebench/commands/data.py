@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import inspect
 import json
 from pathlib import Path
 from typing import Any
@@ -134,9 +133,7 @@ def run_inspect(args: argparse.Namespace) -> int:
 
     options = _parse_options(args.options)
     dataset = create_dataset(args.dataset, root=args.root, **options)
-    load = getattr(dataset, "load", None)
-    if callable(load) and "progress" in inspect.signature(load).parameters:
-        load(progress=not args.json)  # frame counting can take a while on a real dataset
+    dataset.load(progress=not args.json)  # frame counting can take a while on a real dataset
     doc = inspect_document(dataset, args.scheme)
     if args.json:
         print(json.dumps(doc, indent=2))

@@ -143,8 +143,7 @@ def make_tuning_data(dataset: Dataset, plan: TuningPlan, *, frames: int = 16,
             labels = table[labels]  # UNLABELED (-1) picks the last entry
         labels_by_video[v.id] = labels
     keep = {full.index(g) for g in vocabulary.ids}
-    strides = tuple(strides if strides is not None
-                    else getattr(dataset, "default_strides", DEFAULT_STRIDES))
+    strides = tuple(strides if strides is not None else dataset.default_strides)
     clips = sample_clips(labels_by_video, frames=frames, strides=strides, keep=keep)
     paths = {v.id: v.path for v in videos}
 
