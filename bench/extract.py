@@ -36,6 +36,7 @@ import argparse
 import contextlib
 import datetime
 import json
+import multiprocessing
 import os
 import statistics
 import subprocess
@@ -212,6 +213,20 @@ def parallel_run(encoder, videos: list, workers: int, device: str, precision: st
     return frames / (time.perf_counter() - t0), stats.__dict__
 
 
+def _decode_alone(args: tuple[str, int]) -> int:
+    from gesturebench.data.video import iter_frames
+
+    return sum(1 for _ in iter_frames(args[0], size=args[1]))
+
+
+def bare_decode_rate(paths: list[Path], workers: int, size: int, pool: object) -> float:
+    """Frames/s of ``workers`` bare decoders (processes, no model) on ``paths`` at once: how
+    much parallel decoding the machine has to give right now."""
+    t0 = time.perf_counter()
+    frames = sum(pool.map(_decode_alone, [(str(p), size) for p in paths], chunksize=1))
+    return frames / (time.perf_counter() - t0)
+
+
 def child_tree_rss(name: str, options: str, paths: str, n_frames: int, workers: int) -> None:
     """Fresh process: extract ``paths`` with ``workers`` decoders; print JSON with the peak
     RSS of the process tree (model process + decoders)."""
@@ -259,22 +274,29 @@ def main_workers(args: argparse.Namespace) -> int:
             parallel_run(enc, videos[:w], w, device, precision)
         runs: dict[int, list[float]] = {w: [] for w in args.workers}
         ratios: dict[int, list[float]] = {w: [] for w in args.workers}
+        bare: dict[int, list[float]] = {w: [] for w in args.workers}
         for _ in range(args.repeats):  # alternate, so that drifting load hits every count
-            rates = {}
+            rates, alone = {}, {}
             for w in args.workers:
                 rates[w], stats = parallel_run(enc, videos, w, device, precision)
                 runs[w].append(rates[w])
+                with multiprocessing.get_context("spawn").Pool(w) as pool:
+                    pool.map(_decode_alone, [(str(paths[0]), 8)])  # start-up, not timed
+                    alone[w] = bare_decode_rate(paths[:max(w, 1)] * (len(paths) // w or 1),
+                                                w, enc.spec.input_size, pool)
             for w in args.workers:
                 ratios[w].append(rates[w] / rates[args.workers[0]])
+                bare[w].append(alone[w] / alone[args.workers[0]])
         row = {"encoder": name, "preset": preset, "batch": int(enc.batch_size),
                "input": enc.spec.input_size, "fpc": enc.spec.frames_per_clip,
                "rates": {w: statistics.median(r) for w, r in runs.items()},
                "runs": runs, "ratio": {w: statistics.median(r) for w, r in ratios.items()},
-               "ratios": ratios}
+               "ratios": ratios, "bare": {w: statistics.median(r) for w, r in bare.items()},
+               "threads": stats["model_threads"]}
         rows.append(row)
         print(f"{name} ({preset}): " + "; ".join(
-            f"{w} workers {row['rates'][w]:.0f} frames/s (x{row['ratio'][w]:.2f})"
-            for w in args.workers), flush=True)
+            f"{w} workers {row['rates'][w]:.0f} frames/s (x{row['ratio'][w]:.2f}; bare "
+            f"decoders x{row['bare'][w]:.2f})" for w in args.workers), flush=True)
         del enc
     rss_rows = []
     if args.rss_frames:
@@ -286,7 +308,7 @@ def main_workers(args: argparse.Namespace) -> int:
                    ",".join(map(str, rss_paths)), str(n), str(w)]
             r = json.loads(subprocess.run(cmd, capture_output=True, text=True, check=True)
                            .stdout.strip().splitlines()[-1])
-            rss_rows.append({"frames": n, "workers": w, **r})
+            rss_rows.append({**r, "frames": n, "workers": w})
             print(f"RSS, {w} workers x {n} frames: peak {r['peak'] / 2**20:.0f} MiB "
                   f"(baseline {r['base'] / 2**20:.0f} MiB)", flush=True)
     total = time.perf_counter() - started
@@ -305,19 +327,25 @@ def main_workers(args: argparse.Namespace) -> int:
         f"`{preset}`. {args.repeats} rounds, worker counts alternating; medians. Total "
         f"{total:.0f} s.",
         "",
-        "| encoder | input | batch | " + " | ".join(f"{w} workers frames/s" for w in
-                                                    args.workers)
-        + " | " + " | ".join(f"ratio {w}/{args.workers[0]} (each round)"
-                             for w in args.workers[1:]) + " |",
-        "|---|---|---|" + "---|" * (2 * len(args.workers) - 1),
+        "- *bare decoders*: in each round, the same videos decoded by as many processes with "
+        "no model and nothing else (their frames/s ratio): how much parallel decoding the "
+        "machine had to give at that moment. On a shared machine it is below the worker "
+        "count, and it bounds the pipeline's ratio.",
+        "",
+        "| encoder | input | batch | model threads | " + " | ".join(
+            f"{w} workers frames/s" for w in args.workers)
+        + " | " + " | ".join(f"ratio {w}/{args.workers[0]} (each round) | bare decoders "
+                             f"{w}/{args.workers[0]}" for w in args.workers[1:]) + " |",
+        "|---|---|---|---|" + "---|" * (len(args.workers) + 2 * (len(args.workers) - 1)),
     ]
     for r in rows:
         shape = f"{r['fpc']}x{r['input']}²" if r["fpc"] > 1 else f"{r['input']}²"
         lines.append(f"| {r['encoder']} ({r['preset']}) | {shape} | {r['batch']} | "
+                     f"{r['threads']} | "
                      + " | ".join(f"{r['rates'][w]:.0f}" for w in args.workers) + " | "
                      + " | ".join(f"**{r['ratio'][w]:.2f}** ("
-                                  + ", ".join(f"{x:.2f}" for x in r["ratios"][w]) + ")"
-                                  for w in args.workers[1:]) + " |")
+                                  + ", ".join(f"{x:.2f}" for x in r["ratios"][w])
+                                  + f") | {r['bare'][w]:.2f}" for w in args.workers[1:]) + " |")
     if rss_rows:
         lines += ["", "Peak RSS of the process tree (model process + decoders; fresh process, "
                   "320x240 videos, one per worker):", "",

@@ -143,18 +143,36 @@ class _Frames:
         return [known[v] if v in known else int(ds.video(v).n_frames) for v in video_ids]
 
 
-def _options(kind: str, entry: dict[str, Any]) -> dict[str, Any]:
-    """A plugin entry's options (a suite entry less the suite's own keys), with the declared
-    defaults filled in."""
-    from gesturebench.options import resolved_options
-    from gesturebench.plugins import registry
+#: options that never change a model's speed per frame (``epochs`` multiplies the work instead)
+NOT_SPEED = frozenset({"weights", "cache_dir", "epochs", "seed"})
+
+
+def variant(name: str, options: dict[str, Any]) -> str:
+    """``name``, or ``name[digest]`` of the options (as a suite writes them) that may change
+    its speed: what ``calibrate SUITE`` measured, looked up before the plain name."""
+    from gesturebench.cache import content_key
+
+    rest = {k: v for k, v in sorted(options.items()) if k not in NOT_SPEED}
+    return f"{name}[{content_key(rest)[:10]}]" if rest else name
+
+
+def entry_options(kind: str, entry: dict[str, Any]) -> dict[str, Any]:
+    """The plugin options of a suite entry (``encoders`` or ``heads``), as written."""
     from gesturebench.suite import EncoderConfig, HeadConfig
 
     model = EncoderConfig if kind == "encoders" else HeadConfig
     try:
-        options = model.model_validate(entry).options
+        return model.model_validate(entry).options
     except Exception:  # noqa: BLE001 - not a suite entry: take it as written
-        options = {k: v for k, v in entry.items() if k != "name"}
+        return {k: v for k, v in entry.items() if k != "name"}
+
+
+def _options(kind: str, entry: dict[str, Any]) -> dict[str, Any]:
+    """A suite entry's plugin options with the declared defaults filled in."""
+    from gesturebench.options import resolved_options
+    from gesturebench.plugins import registry
+
+    options = entry_options(kind, entry)
     try:
         return resolved_options(registry(kind).get(entry["name"]).options_model(), options)
     except Exception:  # noqa: BLE001 - an undeclared or odd plugin: the options as written
@@ -187,6 +205,8 @@ def _work(s: Any, frames: _Frames, default_strides: tuple[int, ...]) -> dict[str
         counts = frames(p["dataset"], p["videos"])
         outputs = sum(math.ceil(n / stride) for n in counts)
         return {"encoder": p["encoder"]["name"], "frames": sum(counts), "inputs": outputs,
+                "variant": variant(p["encoder"]["name"], entry_options("encoders",
+                                                                       p["encoder"])),
                 "converted": min(sum(counts), outputs * per_input),
                 "workers": p["extract"].get("workers")}
     if s.kind == "tune":
@@ -196,6 +216,8 @@ def _work(s: Any, frames: _Frames, default_strides: tuple[int, ...]) -> dict[str
         counts = frames(p["dataset"], p["plan"]["video_ids"])
         epochs = float(options.get("epochs") or 1)
         return {"encoder": p["encoder"]["name"], "mode": p.get("tuning") or "none",
+                "variant": variant(p["encoder"]["name"], entry_options("encoders",
+                                                                       p["encoder"])),
                 "frames": sum(counts), "epochs": epochs,
                 "window_frames": sum(counts) * sum(1.0 / int(d) for d in strides) * epochs,
                 "gpus": int(p["encoder"].get("torchrun") or 1)}
@@ -203,10 +225,12 @@ def _work(s: Any, frames: _Frames, default_strides: tuple[int, ...]) -> dict[str
         epochs = float(_options("heads", p["head"]).get("epochs") or 1)
         train = sum(math.ceil(n / int(p["stride"])) for n in frames(p["dataset"], p["train"]))
         return {"head": p["head"]["name"], "frames": train, "frame_epochs": train * epochs,
-                "epochs": epochs}
+                "epochs": epochs,
+                "variant": variant(p["head"]["name"], entry_options("heads", p["head"]))}
     if s.kind == "score":
         test = sum(math.ceil(n / int(p["stride"])) for n in frames(p["dataset"], p["test"]))
-        return {"head": p["head"]["name"], "frames": test}
+        return {"head": p["head"]["name"], "frames": test,
+                "variant": variant(p["head"]["name"], entry_options("heads", p["head"]))}
     return {"uncounted": True}
 
 
@@ -216,7 +240,7 @@ def stage_seconds(work: dict[str, Any], cal: Calibration) -> tuple[float | None,
     if work.get("uncounted"):
         return None, f"frames of a {kind} stage"
     if kind == "extract":
-        model = cal.rate(f"encode:{work['encoder']}")
+        model = cal.rate(f"encode:{work['variant']}", f"encode:{work['encoder']}")
         if model is None:
             return None, f"encode:{work['encoder']}"
         grab, decode = cal.rate("grab"), cal.rate("decode")
@@ -228,16 +252,16 @@ def stage_seconds(work: dict[str, Any], cal: Calibration) -> tuple[float | None,
         return max((grab_s + convert_s) / workers, work["inputs"] / model[0]), None
     if kind == "tune":
         rate = cal.rate(f"tune:{work['mode']}:{work['encoder']}", f"tune:{work['mode']}",
-                        f"train:{work['encoder']}")
+                        f"train:{work['variant']}", f"train:{work['encoder']}")
         if rate is None:
             return None, f"tune:{work['mode']}:{work['encoder']}"
         return work["window_frames"] / (rate[0] * work["gpus"]), None
     if kind == "fit":
-        rate = cal.rate(f"fit:{work['head']}")
+        rate = cal.rate(f"fit:{work['variant']}", f"fit:{work['head']}")
         return (work["frame_epochs"] / rate[0], None) if rate else (None, f"fit:{work['head']}")
     if kind != "score":
         return None, f"a {kind} stage"
-    rate = cal.rate(f"predict:{work['head']}")
+    rate = cal.rate(f"predict:{work['variant']}", f"predict:{work['head']}")
     return (work["frames"] / rate[0], None) if rate else (None, f"predict:{work['head']}")
 
 
@@ -351,7 +375,12 @@ def print_estimate(plan: Any, estimates: list[Estimate], console: Any,
         if est.missing:
             console.print(f"[yellow]{escape(name)}: no rate for {escape(', '.join(est.missing))}"
                           " (those stages are left out)[/yellow]", highlight=False)
-        for note in est.calibration.notes:
+        notes_here = [n for n in est.calibration.notes if not n.startswith("skipped ")]
+        skipped = len(est.calibration.notes) - len(notes_here)
+        for note in notes_here:
             console.print(f"  {escape(name)}: {escape(note)}", highlight=False)
+        if skipped:
+            console.print(f"  {escape(name)}: {skipped} models could not be measured (see "
+                          f"{escape(str(est.calibration.path))})", highlight=False)
     for note in notes or ():
         console.print(f"[yellow]note: {escape(note)}[/yellow]", highlight=False)

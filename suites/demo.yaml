@@ -16,8 +16,8 @@
 name: demo
 description: every code path of the paper suite, on synthetic data (numbers are synthetic)
 dataset: {name: synthetic, root: auto, seed: 0, tasks: [Knot_Tying, Suturing],
-          extra_tasks: [Needle_Passing], users: 6, trials: 2, min_seconds: 16,
-          max_seconds: 26}
+          extra_tasks: [Needle_Passing], users: 5, trials: 2, min_seconds: 14,
+          max_seconds: 22}
 folds: [B, C]
 seeds: [0]
 head: {name: mstcn++, epochs: 10, lr: 0.005, num_f_maps: 16, num_layers_pg: 6,

@@ -18,10 +18,10 @@ ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
 
 def small_demo(tmp_path):
     """suites/demo.yaml with its encoders, head and tuning as they are, on less data: four
-    users, one trial each, one fold."""
+    users, shorter videos, one fold."""
     suite = yaml.safe_load((ROOT / "suites" / "demo.yaml").read_text())
     suite["name"] = "small-demo"
-    suite["dataset"].update(users=4, trials=1, min_seconds=18, max_seconds=24,
+    suite["dataset"].update(users=4, trials=2, min_seconds=14, max_seconds=20,
                             cache_root=str(tmp_path / "cache"))
     suite["folds"] = ["B"]
     suite["experiments"] = [e for e in suite["experiments"]

@@ -17,6 +17,7 @@ from gesturebench.estimate import (
     load_calibration,
     stage_seconds,
     stage_work,
+    variant,
 )
 from gesturebench.runner import plan_suite
 from gesturebench.testing import write_tiny_suite
@@ -143,8 +144,10 @@ def test_calibrate_writes_a_file_the_estimate_reads(tmp_path, tiny_jigsaws_root,
                  "--encoder-option", "preset=tiny", "--out", str(out)]) == 0
     cal = load_calibration(out)
     assert cal.device == "cpu" and cal.workers >= 1
-    for key in ("grab", "decode", "encode:clip-vit-b16", "train:clip-vit-b16",
-                "fit:mstcn++", "predict:mstcn++"):
+    tiny = variant("clip-vit-b16", {"preset": "tiny"})  # the suite's entry, as measured
+    assert tiny.startswith("clip-vit-b16[") and variant("mstcn++", {"epochs": 1}) == "mstcn++"
+    for key in ("grab", "decode", f"encode:{tiny}", f"train:{tiny}", "fit:mstcn++",
+                "predict:mstcn++"):
         assert cal.rates[key]["value"] > 0, key
     assert cal.rates["grab"]["value"] > cal.rates["decode"]["value"]  # grab is part of decode
     monkeypatch.setenv("GESTUREBENCH_CALIBRATION", str(out))

@@ -153,3 +153,20 @@ def test_suite_extract_workers_is_validated(tmp_path) -> None:
     with pytest.raises(SuiteError, match=r"s\.yaml:4: extract\.workers"):
         load_suite(suite)
 
+
+
+def test_a_small_model_runs_on_one_thread_beside_the_decoders(videos) -> None:
+    import torch
+
+    from gesturebench.stages.extract import SMALL_MODEL_PARAMETERS, model_threads
+
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(2)
+        big = torch.nn.Linear(SMALL_MODEL_PARAMETERS // 1000, 1000)
+        assert model_threads(big, "cpu") == 2 and model_threads(big, "cuda") == 2
+        assert model_threads(tiny("clip-rn50").module, "cpu") == 1
+        _, stats = run(tiny("clip-rn50"), videos[:2], workers=2, precision="fp32")
+        assert stats.model_threads == 1 and torch.get_num_threads() == 2  # restored
+    finally:
+        torch.set_num_threads(before)

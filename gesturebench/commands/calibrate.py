@@ -37,8 +37,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seconds", type=float, default=1.0,
                    help="timed seconds per measurement (default 1)")
     p.add_argument("--encoder-option", action="append", default=[], metavar="K=V",
-                   help="an option for every encoder (YAML value), e.g. preset=tiny for a "
-                        "quick look; the figures are then those of that variant")
+                   help="an option for every encoder (YAML value), e.g. preset=tiny: the "
+                        "figures are then those of that variant, and serve suite entries "
+                        "written with it")
     p.add_argument("--out", type=Path, default=None,
                    help="calibration file (default $GESTUREBENCH_CALIBRATION or "
                         "~/.cache/gesturebench/calibration.json)")
@@ -85,7 +86,8 @@ def measure_decode(seconds: float) -> dict[str, float]:
 
 
 def measure_encoder(name: str, device: str, precision: str, seconds: float,
-                    options: dict[str, Any] | None = None) -> dict[str, tuple[float, str]]:
+                    options: dict[str, Any] | None = None, key: str | None = None
+                    ) -> dict[str, tuple[float, str]]:
     """``encode:<name>`` and ``train:<name>``: a training step of its model, in window
     frames/s (each frame of a 16-frame window through a frame encoder, as prompt tuning
     does; one clip per window through a clip encoder, as supervised tuning does)."""
@@ -121,7 +123,8 @@ def measure_encoder(name: str, device: str, precision: str, seconds: float,
             enc.encode(x)
         sync()
 
-    out = {f"encode:{name}": (bs / _timed(infer, seconds), f"measured, batch {bs}, "
+    key = key or name
+    out = {f"encode:{key}": (bs / _timed(infer, seconds), f"measured, batch {bs}, "
                                                            f"{precision}")}
     # tuning trains the model: every weight takes a gradient (frozen ones too, for the figure)
     frozen = [p for p in module.parameters() if not p.requires_grad]
@@ -142,10 +145,10 @@ def measure_encoder(name: str, device: str, precision: str, seconds: float,
         frames = bs * (WINDOW if spec.frames_per_clip > 1 else 1)
         how = ("one clip per 16-frame window" if spec.frames_per_clip > 1 else
                "each window frame; a text tower or fusion module is not counted")
-        out[f"train:{name}"] = (frames / per_step, f"measured forward+backward of the model, "
+        out[f"train:{key}"] = (frames / per_step, f"measured forward+backward of the model, "
                                                    f"batch {bs}, {how}")
     except (RuntimeError, TypeError, AttributeError) as exc:  # no training figure, then
-        out[f"skip:train:{name}"] = (0.0, str(exc).splitlines()[0] if str(exc) else "failed")
+        out[f"skip:train:{key}"] = (0.0, str(exc).splitlines()[0] if str(exc) else "failed")
     finally:
         for p in frozen:
             p.requires_grad_(False)
@@ -153,8 +156,9 @@ def measure_encoder(name: str, device: str, precision: str, seconds: float,
     return out
 
 
-def measure_head(name: str, device: str, seconds: float) -> dict[str, tuple[float, str]]:
-    """``fit:<name>`` (frame-epochs/s) and ``predict:<name>`` (frames/s)."""
+def measure_head(name: str, device: str, seconds: float, options: dict[str, Any] | None = None,
+                 key: str | None = None) -> dict[str, tuple[float, str]]:
+    """``fit:<key>`` (frame-epochs/s) and ``predict:<key>`` (frames/s)."""
     import numpy as np
 
     from gesturebench import create_head
@@ -164,36 +168,44 @@ def measure_head(name: str, device: str, seconds: float) -> dict[str, tuple[floa
     labels = [np.repeat(np.arange(10), -(-len(f) // 10))[:len(f)].astype(np.int64)
               for f in feats]
     frames = sum(len(f) for f in feats)
+    options = {k: v for k, v in (options or {}).items() if k != "epochs"}
     try:
-        head = create_head(name, in_dim=768, num_classes=10, epochs=1)
+        head = create_head(name, in_dim=768, num_classes=10, **options, epochs=1)
     except GestureBenchError:  # a head without epochs (or that needs more): its defaults
-        head = create_head(name, in_dim=768, num_classes=10)
+        head = create_head(name, in_dim=768, num_classes=10, **options)
+    key = key or name
     fit = _timed(lambda: head.fit(feats, labels, seed=0, device=device, progress=None),
                  seconds / 2, warm_up=False)  # a fit is long: its first epoch is the figure
     predict = _timed(lambda: head.predict(feats, device=device), seconds / 2)
-    return {f"fit:{name}": (frames / fit, "measured, 1 epoch on 2 videos x ~500 frames x "
-                                          "768-D, the head's default size"),
-            f"predict:{name}": (frames / predict, "measured on the same videos")}
+    return {f"fit:{key}": (frames / fit, "measured, 1 epoch on 2 videos x ~500 frames x "
+                                         "768-D"),
+            f"predict:{key}": (frames / predict, "measured on the same videos")}
 
 
-def _wanted(suite: str | None) -> tuple[list[str], list[str]]:
+def _wanted(suite: str | None) -> tuple[list[tuple[str, dict[str, Any]]],
+                                        list[tuple[str, dict[str, Any]]]]:
+    """``(name, options)`` of the encoders and heads to measure: as the suite writes them, or
+    every installed one with its defaults."""
     from gesturebench.plugins import registry
 
     if suite is None:
-        return registry("encoders").names(), registry("heads").names()
+        return ([(n, {}) for n in registry("encoders").names()],
+                [(n, {}) for n in registry("heads").names()])
+    from gesturebench.estimate import variant
     from gesturebench.suite import combine_parts, encoder_entries, load_suite
 
     s = load_suite(suite, strict_env=False)
-    encoders: dict[str, None] = {}
-    heads: dict[str, None] = {s.config.head.name: None}
+    encoders: dict[str, tuple[str, dict[str, Any]]] = {}
+    heads: dict[str, tuple[str, dict[str, Any]]] = {}
+    for entry in [s.config.head] + [e.head for _, e in s.experiments() if e.head]:
+        heads.setdefault(variant(entry.name, entry.options), (entry.name, entry.options))
     for _, exp in s.experiments():
         for entry in encoder_entries(exp):
             for part in combine_parts(entry) or [entry]:
                 if part.name:
-                    encoders[part.name] = None
-        if exp.head is not None:
-            heads[exp.head.name] = None
-    return list(encoders), list(heads)
+                    encoders.setdefault(variant(part.name, part.options),
+                                        (part.name, part.options))
+    return list(encoders.values()), list(heads.values())
 
 
 def run(args: argparse.Namespace) -> int:
@@ -204,7 +216,7 @@ def run(args: argparse.Namespace) -> int:
 
     from gesturebench.cache import atomic_write_json
     from gesturebench.device import resolve_device, resolve_precision
-    from gesturebench.estimate import SCHEMA, calibration_path
+    from gesturebench.estimate import SCHEMA, calibration_path, variant
     from gesturebench.stages.extract import default_workers
 
     if args.seconds <= 0:
@@ -238,19 +250,22 @@ def run(args: argparse.Namespace) -> int:
     with console.status("decoding") as status:
         keep({k: (v, "measured: synthetic 640x480 MJPG") for k, v in
               measure_decode(args.seconds).items()}, units)
-        for name in encoders:
+        for name, written in encoders:
             status.update(f"encoder {name}")
             try:
-                keep(measure_encoder(name, device, precision, args.seconds, options), units)
+                chosen = {**written, **options}
+                keep(measure_encoder(name, device, precision, args.seconds, chosen,
+                                     variant(name, chosen)), units)
             except Exception as exc:  # noqa: BLE001 - one encoder must not stop the rest
                 skipped.append(f"encoder {name}: {str(exc).splitlines()[0] if str(exc) else exc}")
             finally:
                 if device.startswith("cuda"):
                     torch.cuda.empty_cache()
-        for name in heads:
+        for name, written in heads:
             status.update(f"head {name}")
             try:
-                keep(measure_head(name, device, args.seconds), units)
+                keep(measure_head(name, device, args.seconds, written, variant(name, written)),
+                     units)
             except Exception as exc:  # noqa: BLE001
                 skipped.append(f"head {name}: {str(exc).splitlines()[0] if str(exc) else exc}")
     machine = (torch.cuda.get_device_name(0) if device.startswith("cuda") else

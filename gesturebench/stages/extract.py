@@ -224,11 +224,6 @@ def decoder_main() -> None:
     import sys
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
-    _POLICY = os.environ.get("GB_DECODER_POLICY", "")  # EXPERIMENT, to be removed
-    if _POLICY == "idle":
-        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
-    elif _POLICY:
-        os.nice(int(_POLICY))
     out = os.fdopen(os.dup(1), "wb")
     os.dup2(2, 1)  # nothing printed by a library may corrupt the message stream
     stdin = sys.stdin.buffer
@@ -462,6 +457,7 @@ class ExtractStats:
     padded: int = 0  #: rows added to fill the last batch
     frames_decoded: int = 0
     peak_frames_held: int = 0
+    model_threads: int = 0  #: torch threads the model ran with (:func:`model_threads`)
 
     @property
     def frames_in_flight(self) -> int:
@@ -485,6 +481,28 @@ class _Pending:
         self.done = 0  #: rows whose features are computed
         self.task: Any = None  #: its line in a progress display
         self.shown = 0  #: rows the progress display has been told about
+
+
+#: on a CPU, a model with fewer parameters than this runs on one thread while decoders run
+SMALL_MODEL_PARAMETERS = 10_000_000
+
+
+def model_threads(module: Any, device: str) -> int:
+    """The torch threads an encoder gets while decoders share the CPU.
+
+    A small model waits for frames most of the time, and when it runs, a decoder that took one
+    of its threads' cores stalls the others at the next OpenMP barrier: a tiny encoder beside
+    two decoders ran over twice as slow on two threads as on one. A large model keeps every
+    thread. The choice depends only on the model and the machine, never on the number
+    of decoders or on timing, because the thread count can change a kernel's rounding.
+    """
+    import torch
+
+    threads = torch.get_num_threads()
+    if device.split(":", 1)[0] != "cpu" or threads == 1:
+        return threads
+    params = sum(p.numel() for p in module.parameters())
+    return 1 if params < SMALL_MODEL_PARAMETERS else threads
 
 
 class _Model:
@@ -587,7 +605,11 @@ def extract_videos(encoder: Encoder, videos: Sequence[Video], *, stride: int = 1
     stats.workers, stats.depth, stats.batch_size = n_workers, depth, bs
     if not pending:
         return
+    import torch
+
     model = _Model(encoder, dev, prec, bs)
+    threads = torch.get_num_threads()
+    stats.model_threads = model_threads(model.module, dev)
     call = next(_CALLS)
     tasks = [_Task(call, k, str(p.video.path), p.video.n_frames, stride, spec.frames_per_clip,
                    spec.clip_stride, spec.input_size, DECODE_CHUNK)
@@ -615,6 +637,7 @@ def extract_videos(encoder: Encoder, videos: Sequence[Video], *, stride: int = 1
 
     messages = _decoders(n_workers, depth).run(tasks)
     try:
+        torch.set_num_threads(stats.model_threads)
         with contextlib.closing(messages):
             for kind, _, index, ids, frames in messages:
                 p = pending[index]
@@ -652,6 +675,7 @@ def extract_videos(encoder: Encoder, videos: Sequence[Video], *, stride: int = 1
         if model.owners:
             yield from finish(model.run(stats))
     finally:
+        torch.set_num_threads(threads)
         if progress is not None:
             for p in pending:
                 if p.task is not None:
