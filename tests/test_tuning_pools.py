@@ -24,6 +24,7 @@ from gesturebench.errors import GestureBenchError
 from gesturebench.interfaces import UNLABELED
 from gesturebench_jigsaws.catalogue import jigsaws_catalogue, rarp45_catalogue
 
+ROOT = Path(__file__).resolve().parents[1]
 TASKS = ["Knot_Tying", "Suturing"]
 G1_5 = tuple(f"G{i}" for i in range(1, 6))
 G1_10 = tuple(f"G{i}" for i in range(1, 11))
@@ -222,3 +223,31 @@ def test_dry_run_lists_each_cells_stage_keys_and_shared_tuning(tmp_path, root):
         target["warnings"][0]
     text = dry_run(tmp_path, root, "target", json_out=False)
     assert "shared tune stages" in text and "tune on the same data" in text
+
+
+def test_paper_suite_tunes_knot_tying_subsets_on_four_data_sets_per_fold(tmp_path, root, ds,
+                                                                        monkeypatch, capsys):
+    """suites/paper.yaml itself, on the three-task fixture: its Table 3 subsets (keep_labels 6
+    and 11, descriptions and indices) plan four tune stages per Knot Tying fold, and the four
+    tuning sets those stages would train on hash differently."""
+    from gesturebench.suite import grid_points, load_suite
+
+    monkeypatch.setenv("JIGSAWS_ROOT", str(root))
+    monkeypatch.setenv("GESTUREBENCH_OFFLINE", "1")
+    paper = ROOT / "suites" / "paper.yaml"
+    assert main(["run", str(paper), "--dry-run", "--json", "--only", "table3-gesture-subsets",
+                 "--cache", str(tmp_path / "c")]) == 0
+    cells = json.loads(capsys.readouterr().out)["cells"]
+    tunes: dict[str, set[str]] = {}
+    for cell in cells:
+        if "/Knot_Tying/" in cell["cell"]:
+            tunes.setdefault(cell["cell"].split("/")[-2], set()).add(cell["stages"]["tune"])
+    assert {fold: len(keys) for fold, keys in tunes.items()} == dict.fromkeys("BCDE", 4)
+    exp = next(e for _, e in load_suite(paper, strict_env=False).experiments()
+               if e.name == "table3-gesture-subsets")
+    hashes: dict[str, set[str]] = {}
+    for point in grid_points(exp):
+        for p in plans(ds, exp.protocol, "Knot_Tying", **point):
+            data = make_tuning_data(ds, p.tuning, size=8, strides=(4,))
+            hashes.setdefault(p.fold.name, set()).add(tuning_set_hash(data))
+    assert {fold: len(h) for fold, h in hashes.items()} == dict.fromkeys("BCDE", 4)

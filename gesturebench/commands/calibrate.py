@@ -86,11 +86,12 @@ def measure_decode(seconds: float) -> dict[str, float]:
 
 
 def measure_encoder(name: str, device: str, precision: str, seconds: float,
-                    options: dict[str, Any] | None = None, key: str | None = None
-                    ) -> dict[str, tuple[float, str]]:
-    """``encode:<name>`` and ``train:<name>``: a training step of its model, in window
-    frames/s (each frame of a 16-frame window through a frame encoder, as prompt tuning
-    does; one clip per window through a clip encoder, as supervised tuning does)."""
+                    options: dict[str, Any] | None = None, key: str | None = None,
+                    batch_size: int | None = None) -> dict[str, tuple[float, str]]:
+    """``encode:<key>`` (inputs/s at the extraction batch size) and ``train:<key>``: a
+    training step of its model, in window frames/s (each frame of a 16-frame window through
+    a frame encoder, as prompt tuning does; one clip per window through a clip encoder, as
+    supervised tuning does)."""
     import torch
 
     from gesturebench import create_encoder
@@ -98,25 +99,34 @@ def measure_encoder(name: str, device: str, precision: str, seconds: float,
     from gesturebench.stages.extract import _channels_last
 
     try:
-        enc = create_encoder(name, **{"weights": "random", **(options or {})})
+        # random weights always: speed does not depend on them, and nothing is downloaded
+        enc = create_encoder(name, **{**(options or {}), "weights": "random"})
     except GestureBenchError:  # an encoder without weights (or options) to choose
         enc = create_encoder(name)
     spec = enc.spec
-    cpu = device == "cpu"  # small batches: a CPU must get through every model in a minute
-    bs = max(1, min(int(getattr(enc, "batch_size", None) or 32), 4 if cpu else 256))
-    if spec.frames_per_clip > 1:
-        bs = max(1, min(bs, 1 if cpu else 32))
+    clip = spec.frames_per_clip > 1
+    cpu = device == "cpu"  # a CPU must get through every model in a minute or two
+    # batches as extraction has them (autocast casts the weights at every call, which small
+    # batches would pay far more often), capped on a CPU
+    bs = int(batch_size or getattr(enc, "batch_size", None) or 64)
+    bs = max(1, min(bs, (8 if clip else 64) if cpu else 256))
+    train_bs = max(1, min(bs, (2 if clip else 16) if cpu else (8 if clip else 192)))
     side = spec.input_size
-    shape = ((bs, 3, spec.frames_per_clip, side, side) if spec.frames_per_clip > 1
-             else (bs, 3, side, side))
     module = enc.module.to(device).eval()
-    x = torch.randn(*shape, device=device)
-    if spec.channels_last:
-        fmt = _channels_last(module)
+    fmt = _channels_last(module) if spec.channels_last else None
+    if fmt is not None:
         module.to(memory_format=fmt)
-        x = x.contiguous(memory_format=torch.channels_last_3d if x.dim() == 5
-                         else torch.channels_last)
+
+    def batch(n: int) -> torch.Tensor:
+        shape = (n, 3, spec.frames_per_clip, side, side) if clip else (n, 3, side, side)
+        x = torch.randn(*shape, device=device)
+        if fmt is not None:
+            x = x.contiguous(memory_format=torch.channels_last_3d if clip
+                             else torch.channels_last)
+        return x
+
     sync = _sync(device)
+    x = batch(bs)
 
     def infer() -> None:
         with torch.inference_mode(), autocast(device, precision):
@@ -124,29 +134,32 @@ def measure_encoder(name: str, device: str, precision: str, seconds: float,
         sync()
 
     key = key or name
-    out = {f"encode:{key}": (bs / _timed(infer, seconds), f"measured, batch {bs}, "
-                                                           f"{precision}")}
+    out = {f"encode:{key}": (bs / _timed(infer, seconds, minimum=2),
+                             f"measured, batch {bs}, {precision}")}
     # tuning trains the model: every weight takes a gradient (frozen ones too, for the figure)
     frozen = [p for p in module.parameters() if not p.requires_grad]
     for p in frozen:
         p.requires_grad_(True)
     module.train()
+    xt = batch(train_bs)
 
     def train() -> None:
         module.zero_grad(set_to_none=True)
         with torch.enable_grad(), autocast(device, precision):
-            y = module(x)
+            y = enc.encode(xt)
+            if not y.requires_grad:  # an encode() that detaches: its model directly
+                y = module(xt)
         y = y[0] if isinstance(y, (tuple, list)) else y
         y.float().pow(2).mean().backward()
         sync()
 
     try:
         per_step = _timed(train, seconds)
-        frames = bs * (WINDOW if spec.frames_per_clip > 1 else 1)
-        how = ("one clip per 16-frame window" if spec.frames_per_clip > 1 else
+        frames = train_bs * (WINDOW if clip else 1)
+        how = ("one clip per 16-frame window" if clip else
                "each window frame; a text tower or fusion module is not counted")
         out[f"train:{key}"] = (frames / per_step, f"measured forward+backward of the model, "
-                                                   f"batch {bs}, {how}")
+                                                   f"batch {train_bs}, {how}")
     except (RuntimeError, TypeError, AttributeError) as exc:  # no training figure, then
         out[f"skip:train:{key}"] = (0.0, str(exc).splitlines()[0] if str(exc) else "failed")
     finally:
@@ -183,14 +196,14 @@ def measure_head(name: str, device: str, seconds: float, options: dict[str, Any]
 
 
 def _wanted(suite: str | None) -> tuple[list[tuple[str, dict[str, Any]]],
-                                        list[tuple[str, dict[str, Any]]]]:
-    """``(name, options)`` of the encoders and heads to measure: as the suite writes them, or
-    every installed one with its defaults."""
+                                        list[tuple[str, dict[str, Any]]], int | None]:
+    """``(name, options)`` of the encoders and heads to measure, as the suite writes them (or
+    every installed one with its defaults), and the suite's extraction batch size."""
     from gesturebench.plugins import registry
 
     if suite is None:
         return ([(n, {}) for n in registry("encoders").names()],
-                [(n, {}) for n in registry("heads").names()])
+                [(n, {}) for n in registry("heads").names()], None)
     from gesturebench.estimate import variant
     from gesturebench.suite import combine_parts, encoder_entries, load_suite
 
@@ -205,7 +218,7 @@ def _wanted(suite: str | None) -> tuple[list[tuple[str, dict[str, Any]]],
                 if part.name:
                     encoders.setdefault(variant(part.name, part.options),
                                         (part.name, part.options))
-    return list(encoders.values()), list(heads.values())
+    return list(encoders.values()), list(heads.values()), s.config.extract.batch_size
 
 
 def run(args: argparse.Namespace) -> int:
@@ -230,7 +243,7 @@ def run(args: argparse.Namespace) -> int:
     device = resolve_device(args.device)
     precision = resolve_precision(device, "auto")
     console = Console(stderr=True)
-    encoders, heads = _wanted(args.suite)
+    encoders, heads, batch_size = _wanted(args.suite)
     rates: dict[str, dict[str, Any]] = {}
     skipped: list[str] = []
     t0 = time.perf_counter()
@@ -255,7 +268,7 @@ def run(args: argparse.Namespace) -> int:
             try:
                 chosen = {**written, **options}
                 keep(measure_encoder(name, device, precision, args.seconds, chosen,
-                                     variant(name, chosen)), units)
+                                     variant(name, chosen), batch_size), units)
             except Exception as exc:  # noqa: BLE001 - one encoder must not stop the rest
                 skipped.append(f"encoder {name}: {str(exc).splitlines()[0] if str(exc) else exc}")
             finally:
