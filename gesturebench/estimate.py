@@ -348,7 +348,9 @@ def print_estimate(plan: Any, estimates: list[Estimate], console: Any,
     table.add_column("count", justify="right")
     for est in estimates:
         table.add_column(f"{est.calibration.name} ({est.calibration.device})", justify="right")
-        table.add_column("GPU-h", justify="right")
+        # the hours of the stages a GPU machine runs on its GPUs (all of them, on a CPU)
+        table.add_column("GPU-stage h" if est.calibration.device == "cpu" else "GPU-h",
+                         justify="right")
     kinds = [k for k in ("tune", "extract", "fit", "score")
              if any(k in e.kinds for e in estimates)]
     for kind in kinds:

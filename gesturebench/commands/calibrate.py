@@ -134,7 +134,7 @@ def measure_encoder(name: str, device: str, precision: str, seconds: float,
         sync()
 
     key = key or name
-    out = {f"encode:{key}": (bs / _timed(infer, seconds, minimum=2),
+    out = {f"encode:{key}": (bs / _timed(infer, seconds),
                              f"measured, batch {bs}, {precision}")}
     # tuning trains the model: every weight takes a gradient (frozen ones too, for the figure)
     frozen = [p for p in module.parameters() if not p.requires_grad]
