@@ -137,7 +137,7 @@ class _Frames:
         ds = self.dataset(cfg)
         key = content_key(cfg)
         if key not in self.counts:
-            listed = getattr(ds, "pool_videos", ds.videos)()
+            listed = ds.pool_videos()
             self.counts[key] = {v.id: int(v.n_frames) for v in listed}
         known = self.counts[key]
         return [known[v] if v in known else int(ds.video(v).n_frames) for v in video_ids]
@@ -211,8 +211,8 @@ def _work(s: Any, frames: _Frames, default_strides: tuple[int, ...]) -> dict[str
                 "workers": p["extract"].get("workers")}
     if s.kind == "tune":
         options = _options("encoders", p["encoder"])
-        strides = options.get("strides") or getattr(frames.dataset(p["dataset"]),
-                                                    "default_strides", None) or default_strides
+        strides = (options.get("strides") or frames.dataset(p["dataset"]).default_strides
+                   or default_strides)
         counts = frames(p["dataset"], p["plan"]["video_ids"])
         epochs = float(options.get("epochs") or 1)
         return {"encoder": p["encoder"]["name"], "mode": p.get("tuning") or "none",

@@ -108,7 +108,7 @@ def measure_encoder(name: str, device: str, precision: str, seconds: float,
     cpu = device == "cpu"  # a CPU must get through every model in a minute or two
     # batches as extraction has them (autocast casts the weights at every call, which small
     # batches would pay far more often), capped on a CPU
-    bs = int(batch_size or getattr(enc, "batch_size", None) or 64)
+    bs = int(batch_size or enc.batch_size or 64)
     bs = max(1, min(bs, (8 if clip else 64) if cpu else 256))
     train_bs = max(1, min(bs, (2 if clip else 16) if cpu else (8 if clip else 192)))
     side = spec.input_size

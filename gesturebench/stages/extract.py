@@ -592,7 +592,7 @@ def extract_videos(encoder: Encoder, videos: Sequence[Video], *, stride: int = 1
     spec = encoder.spec
     dev = resolve_device(device)
     prec = resolve_precision(dev, precision)
-    bs = int(batch_size or getattr(encoder, "batch_size", None) or 64)
+    bs = int(batch_size or encoder.batch_size or 64)
     if depth < 1:
         raise GestureBenchError(f"extract depth must be >= 1, got {depth}")
     pending = [_Pending(v, spec, stride) for v in videos]
