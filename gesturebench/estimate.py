@@ -332,7 +332,7 @@ def estimates_for(plan: Any, gpu: str) -> tuple[list[Estimate], list[str]]:
         out.append(estimate_plan(plan, load_calibration(path, "this machine"), work))
     else:
         notes.append(f"no calibration of this machine at {path}: `gesturebench calibrate` "
-                     "writes it (a minute or two)")
+                     "writes it (a few minutes)")
     out.append(estimate_plan(plan, gpu_class(gpu), work))
     return out, notes
 

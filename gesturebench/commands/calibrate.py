@@ -1,10 +1,10 @@
 """``gesturebench calibrate``: measure this machine's throughputs for ``run --estimate``.
 
-In a minute or two it times, on the chosen device: decoding (a synthetic 640x480 video, per
-decode worker), each encoder's model (full size, random weights: frames or clips per second),
-a training step of each encoder that tunes (forward and backward of its model: window frames
-per second), and each head's fit and prediction (frame-epochs and frames per second). A
-suite limits it to the encoders and heads the suite names. Everything goes to one JSON file
+In a few minutes (less on a GPU) it times, on the chosen device: decoding (a synthetic 640x480
+video, per decode worker), each encoder's model (full size, random weights: frames or clips
+per second), a training step of its model (forward and backward: window frames per second),
+and each head's fit and prediction (frame-epochs and frames per second). A suite limits it to
+the encoders and heads the suite names, as it writes them. Everything goes to one JSON file
 (:func:`gesturebench.estimate.calibration_path`), which ``run SUITE --dry-run --estimate``
 reads.
 """
@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import os
 import platform
 import tempfile
 import time
@@ -105,12 +106,12 @@ def measure_encoder(name: str, device: str, precision: str, seconds: float,
         enc = create_encoder(name)
     spec = enc.spec
     clip = spec.frames_per_clip > 1
-    cpu = device == "cpu"  # a CPU must get through every model in a minute or two
+    cpu = device == "cpu"  # a CPU must get through every model in a few minutes
     # batches as extraction has them (autocast casts the weights at every call, which small
     # batches would pay far more often), capped on a CPU
     bs = int(batch_size or enc.batch_size or 64)
-    bs = max(1, min(bs, (8 if clip else 64) if cpu else 256))
-    train_bs = max(1, min(bs, (2 if clip else 16) if cpu else (8 if clip else 192)))
+    bs = max(1, min(bs, (4 if clip else 32) if cpu else 256))
+    train_bs = max(1, min(bs, (1 if clip else 8) if cpu else (8 if clip else 192)))
     side = spec.input_size
     module = enc.module.to(device).eval()
     fmt = _channels_last(module) if spec.channels_last else None
@@ -247,6 +248,7 @@ def run(args: argparse.Namespace) -> int:
     rates: dict[str, dict[str, Any]] = {}
     skipped: list[str] = []
     t0 = time.perf_counter()
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
 
     def keep(found: dict[str, tuple[float, str]], unit: dict[str, str]) -> None:
         for key, (value, source) in found.items():
@@ -289,8 +291,11 @@ def run(args: argparse.Namespace) -> int:
            "gesturebench": __version__, "torch": torch.__version__,
            "torch_threads": torch.get_num_threads(), "seconds": time.perf_counter() - t0,
            "encoder_options": options,
+           "load_average": [load, os.getloadavg()[0] if load is not None else None],
            "notes": [f"measured by gesturebench calibrate on {machine} ({device})"
-                     + (f" with encoder options {options}" if options else "")]
+                     + (f" with encoder options {options}" if options else "")
+                     + (f", load average {load:.1f} at the start (other work on the machine "
+                        "slows every figure)" if load is not None else "")]
                     + [f"skipped {s}" for s in skipped],
            "rates": rates}
     out = args.out or calibration_path()

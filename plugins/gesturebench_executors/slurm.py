@@ -29,6 +29,8 @@ JOBS_FILE = "gesturebench-jobs.jsonl"
 #: seconds a job may be gone from the queue before its missing result counts as a failure
 #: (a shared filesystem can show the result file late)
 RESULT_GRACE_S = 20.0
+#: seconds ``squeue`` may fail in a row before the jobs still out are given up (failed)
+SILENCE_S = 600.0
 
 
 def _levels(stages: Sequence[Any]) -> list[list[Any]]:
@@ -205,15 +207,17 @@ class SlurmExecutor(Executor):
         self._watch(todo, job_of, failed, by_id, on_done)
         return failed
 
-    def _queued(self) -> set[str] | None:
-        """Job ids (array tasks one by one) that Slurm still has pending or running."""
+    def _queued(self) -> set[str] | str:
+        """Job ids (array tasks one by one) that Slurm still has pending or running, or why
+        ``squeue`` did not say."""
         try:
             out = subprocess.run(["squeue", "-h", "-r", "-u", getpass.getuser(), "-o", "%i"],
                                  capture_output=True, text=True, timeout=60)
-        except (OSError, subprocess.SubprocessError):
-            return None
-        if out.returncode != 0:
-            return None  # the controller is busy: ask again later
+        except (OSError, subprocess.SubprocessError) as exc:
+            return f"squeue: {exc}"
+        if out.returncode != 0:  # the controller may be busy: ask again later
+            lines = [ln for ln in out.stderr.splitlines() if ln.strip()]
+            return lines[-1].strip() if lines else f"squeue exited with {out.returncode}"
         return {line.strip() for line in out.stdout.splitlines() if line.strip()}
 
     @staticmethod
@@ -239,8 +243,17 @@ class SlurmExecutor(Executor):
                by_id: dict[str, Any], on_done: Callable[[Any, str | None], None] | None) -> None:
         waiting = {s.id: job_of[s.id] for s in stages if s.id in job_of}
         gone_since: dict[str, float] = {}
+        silent_since: float | None = None
         while waiting:
             queued = self._queued()
+            if isinstance(queued, str):
+                silent_since = silent_since or time.monotonic()
+                if time.monotonic() - silent_since > SILENCE_S:
+                    self._give_up(waiting, failed, by_id, on_done, queued)
+                    return
+                queued = None
+            else:
+                silent_since = None
             for sid, job in list(waiting.items()):
                 if sid not in waiting:
                     continue  # cancelled below, with an upstream failure
@@ -268,6 +281,17 @@ class SlurmExecutor(Executor):
                     self._skip_downstream(stages, sid, waiting, failed, by_id, on_done)
             if waiting:
                 time.sleep(self.poll)
+
+    def _give_up(self, waiting: dict[str, Any], failed: dict[str, str], by_id: dict[str, Any],
+                 on_done: Callable[[Any, str | None], None] | None, why: str) -> None:
+        """Slurm has not answered for :data:`SILENCE_S`: the stages still out fail (a rerun
+        resumes; jobs that do finish meanwhile leave their results in the cache)."""
+        for sid, job in list(waiting.items()):
+            del waiting[sid]
+            failed[sid] = (f"job {job.job_id}: Slurm did not answer for {SILENCE_S:.0f} s "
+                           f"({why})")
+            if on_done is not None:
+                on_done(by_id[sid], failed[sid])
 
     def _skip_downstream(self, stages: list[Any], sid: str, waiting: dict[str, Any],
                          failed: dict[str, str], by_id: dict[str, Any],

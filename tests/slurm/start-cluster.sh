@@ -7,13 +7,15 @@
 #     sudo tests/slurm/start-cluster.sh      # prints the cluster's state when it is up
 #     sudo tests/slurm/stop-cluster.sh
 #
-# State (configuration, spool, logs, pid files, what was started) lives in $GB_SLURM_STATE
+# State (configuration, spool, logs, pid files, what was started and by whom: $GB_SLURM_OWNER,
+# default "manual") lives in $GB_SLURM_STATE
 # (default /var/tmp/gesturebench-slurm). The configuration goes to /etc/slurm/slurm.conf unless
 # a slurm.conf that this script did not write is there; then clients need
 # SLURM_CONF=$GB_SLURM_STATE/slurm.conf, which the last line printed says.
 set -euo pipefail
 
 STATE=${GB_SLURM_STATE:-/var/tmp/gesturebench-slurm}
+OWNER=${GB_SLURM_OWNER:-manual}   # recorded with each daemon started; stop-cluster.sh reads it
 MARK="# written by gesturebench tests/slurm/start-cluster.sh"
 
 say() { echo "start-cluster.sh: $*"; }
@@ -46,7 +48,7 @@ if ! munge -n 2>/dev/null | unmunge >/dev/null 2>&1; then
     chown munge:munge /etc/munge/munge.key
     chmod 0400 /etc/munge/munge.key
     runuser -u munge -- /usr/sbin/munged
-    touch "$STATE/run/started-munged"
+    echo "$OWNER" > "$STATE/run/started-munged"
     for _ in $(seq 50); do munge -n 2>/dev/null | unmunge >/dev/null 2>&1 && break; sleep 0.1; done
     munge -n | unmunge >/dev/null || die "munged does not answer"
     say "munged started"
@@ -102,12 +104,12 @@ running() { [ -s "$1" ] && kill -0 "$(cat "$1")" 2>/dev/null; }
 
 if ! running "$STATE/run/slurmctld.pid"; then
     slurmctld -f "$conf"
-    touch "$STATE/run/started-slurmctld"
+    echo "$OWNER" > "$STATE/run/started-slurmctld"
     say "slurmctld started"
 fi
 if ! running "$STATE/run/slurmd.pid"; then
     slurmd -f "$conf"
-    touch "$STATE/run/started-slurmd"
+    echo "$OWNER" > "$STATE/run/started-slurmd"
     say "slurmd started"
 fi
 
