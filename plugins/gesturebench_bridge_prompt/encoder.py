@@ -141,18 +141,14 @@ class BridgePromptEncoder(Encoder):
         tuning named them (``index_phrase``), the ensemble averaged and normalised."""
         import open_clip
 
-        from gesturebench_clip.text import check_joint_space, embed_prompts, gesture_text
-
-        from .prompts import INTEGRATED_TEMPLATES, ORDINAL_ADVERBS, SEMANTIC_TEMPLATES
+        from gesturebench_clip.text import TEMPLATES, check_joint_space, embed_prompts, gesture_text
 
         check_joint_space(self.spec.name, self.feature, is_vit(self.model))
         if not self._text_tuned:
             raise GestureBenchError(f"{self.spec.name}: these tuned weights were saved without "
                                     "their text tower; tune again to embed label texts")
-        templates = [f"{ORDINAL_ADVERBS[0]}, {t}"
-                     for t in dict.fromkeys(SEMANTIC_TEMPLATES + INTEGRATED_TEMPLATES)]
         texts = [gesture_text(g, label_text, self.options.index_phrase) for g in gestures]
-        return embed_prompts(self.model, open_clip.get_tokenizer(self.arch), texts, templates)
+        return embed_prompts(self.model, open_clip.get_tokenizer(self.arch), texts, TEMPLATES)
 
     # ---- tuning ----------------------------------------------------------------------------
 

@@ -48,6 +48,7 @@ from typing import Literal
 
 from gesturebench.errors import DataError, GestureBenchError
 from gesturebench.interfaces import UNLABELED, LabelText, Vocabulary
+from gesturebench_clip.text import INTEGRATED_TEMPLATES, SEMANTIC_TEMPLATES
 
 #: Roles of an unlabeled run in a label sequence (gesture runs are their label value).
 LEAD_IN = "lead_in"
@@ -66,35 +67,6 @@ COUNT_WORDS = ("no", "only one", "two", "three", "four", "five", "six", "seven",
                "nine", "ten")
 #: The most actions per clip the wording supports.
 MAX_ACT_LIMIT = len(ORDINALS)
-
-SEMANTIC_TEMPLATES = (
-    "the person is {}.",
-    "the person is performing the action of {}.",
-    "the character is {}.",
-    "he or she is {}.",
-    "the action {} is being played.",
-    "it is the action of {}.",
-    "the human is {}.",
-    "the person is working on {}.",
-    "the scene is {}.",
-    "the person is focusing on {}.",
-    "the person is completing the action of {}.",
-    "the step is {}",  # no full stop, as in the code
-    "the action is {}.",
-    "the action step is {}.",
-)
-
-INTEGRATED_TEMPLATES = (
-    "the person is {}.",
-    "the character is {}.",
-    "he or she is {}.",
-    "the human is {}.",
-    "the scene is {}.",
-    "{} is being done.",
-    "the step is {}.",
-    "the action is {}.",
-    "the action step is {}.",
-)
 
 #: The Bridge-Prompt code's wording for unlabeled lead-in and tail runs.
 BRIDGE_PROMPT_SIL = {LEAD_IN: "waiting and preparing", TAIL: "finishing and waiting"}

@@ -25,9 +25,9 @@ from gesturebench.interfaces import Gesture, LabelText
 if TYPE_CHECKING:  # pragma: no cover
     import torch
 
-#: Bridge-Prompt's semantic then integrated templates (each once), after a first action's
-#: "Firstly, ".
-TEMPLATES: tuple[str, ...] = tuple("Firstly, " + t for t in (
+#: Bridge-Prompt's one-action prompt templates: the semantic ones, then the integrated ones.
+#: Bridge-Prompt's tuning draws from these; text matching averages over them.
+SEMANTIC_TEMPLATES = (
     "the person is {}.",
     "the person is performing the action of {}.",
     "the character is {}.",
@@ -39,12 +39,24 @@ TEMPLATES: tuple[str, ...] = tuple("Firstly, " + t for t in (
     "the scene is {}.",
     "the person is focusing on {}.",
     "the person is completing the action of {}.",
-    "the step is {}",
+    "the step is {}",  # no full stop, as in the code
     "the action is {}.",
     "the action step is {}.",
+)
+INTEGRATED_TEMPLATES = (
+    "the person is {}.",
+    "the character is {}.",
+    "he or she is {}.",
+    "the human is {}.",
+    "the scene is {}.",
     "{} is being done.",
     "the step is {}.",
-))
+    "the action is {}.",
+    "the action step is {}.",
+)
+#: Each template once, after a first action's "Firstly, ".
+TEMPLATES: tuple[str, ...] = tuple(
+    "Firstly, " + t for t in dict.fromkeys(SEMANTIC_TEMPLATES + INTEGRATED_TEMPLATES))
 
 
 def gesture_text(gesture: Gesture, label_text: LabelText, index_phrase: str = "gesture") -> str:
