@@ -17,13 +17,12 @@ import sys
 import warnings
 from collections.abc import Iterator, Sequence
 
-from rich.console import Console
-
 from gesturebench import __version__, faults
 from gesturebench.commands import COMMAND_MODULES
+from gesturebench.console import make_console
 from gesturebench.errors import GestureBenchError, GestureBenchWarning
 
-err_console = Console(stderr=True, highlight=False, soft_wrap=True)
+err_console = make_console(stderr=True, highlight=False, soft_wrap=True)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -128,6 +127,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
             return 0
         except SystemExit as exc:  # plugin code that exits must not pass for a finished command
+            if isinstance(exc.__context__, BrokenPipeError):  # rich's own answer to `| head`
+                return 0
             failure = RuntimeError(f"sys.exit({exc.code!r}) called while running "
                                    f"`{args.command}`")
             return report_error(failure.with_traceback(exc.__traceback__), debug=debug,

@@ -54,3 +54,27 @@ def resolved_options(model: type[BaseModel] | None, options: dict[str, Any]) -> 
     if model is None:
         return dict(options)
     return model.model_validate(options).model_dump(mode="json")
+
+
+#: The ``json_schema_extra`` key with which an option declares that it is a precision, and for
+#: which kind of work (:data:`gesturebench.bf16check.WORKS`): the core then refuses an explicit
+#: ``bf16`` at plan time, at its file:line, where this machine computes that work wrongly.
+PRECISION_OF = "precision_of"
+
+
+def precision_option(default: Any, work: str, description: str) -> Any:
+    """A pydantic ``Field`` for a precision option of ``work`` (``inference``, ``training``,
+    ``training-3d``); its value ``"bf16"`` is the explicit request that the core checks."""
+    from pydantic import Field
+
+    return Field(default, description=description, json_schema_extra={PRECISION_OF: work})
+
+
+def precision_fields(model: type[BaseModel] | None) -> dict[str, str]:
+    """``{option: work}`` for the options of ``model`` declared by :func:`precision_option`."""
+    out: dict[str, str] = {}
+    for name, info in (model.model_fields.items() if model is not None else ()):
+        extra = info.json_schema_extra
+        if isinstance(extra, dict) and isinstance(extra.get(PRECISION_OF), str):
+            out[name] = str(extra[PRECISION_OF])
+    return out

@@ -95,6 +95,8 @@ class ResultDoc(_Doc):
     timings: dict[str, float] = Field(default_factory=dict)
     synthetic: bool = False
     n_test_videos: int | None = None
+    #: the device, the CPU, the precisions used and what bf16 may be used for here
+    numerics: dict[str, Any] = Field(default_factory=dict)
     metrics: MetricsDoc | None = None  #: ``None`` for a failed cell
 
     def to_json(self) -> dict[str, Any]:

@@ -24,7 +24,8 @@ from rich.table import Table
 
 from gesturebench import __version__, create_executor, faults
 from gesturebench.cache import Cache, atomic_write_json, content_key
-from gesturebench.device import resolve_device
+from gesturebench.console import make_console
+from gesturebench.device import numerics_record, resolve_device
 from gesturebench.errors import GestureBenchError
 from gesturebench.faults import check_tree_writable, check_writable
 from gesturebench.plugins import host, registry
@@ -33,6 +34,7 @@ from gesturebench.stages.guard import (
     LOGS_DIR,
     StageGuard,
     check_plan,
+    check_precisions,
     check_result_dirs,
     check_result_paths,
     dataset_warnings,
@@ -60,6 +62,7 @@ def plan_suite(path: str | Path, *, dry_run: bool = False, only: str | None = No
             check_tree_writable(cache.root, "cache")
     resolved = "cpu" if dry_run and device is None else resolve_device(device or
                                                                         suite.config.device)
+    check_precisions(suite, resolved)
     plan = build_plan(suite, allow_catalogue=dry_run, device=resolved)
     check_plan(plan)
     return suite, plan.select(only)
@@ -173,6 +176,9 @@ def _result_doc(plan: Plan, cell: Cell, cache: Cache, worker: StageWorker,
                     "fit_s": stage_seconds(cache, "fit", up["fit"]),
                     "score_s": stage_seconds(cache, "score", up["score"])},
         "synthetic": is_generated(dataset), "n_test_videos": len(fp.fold.test),
+        "numerics": {**numerics_record(worker.device),
+                     "extract": extract_stage.payload["extract"].get("precision"),
+                     "tune": ((tuned or {}).get("stats") or {}).get("precision")},
     }
     scores = None if error else read_score(cache, cell.score)
     if scores is None:
@@ -196,7 +202,7 @@ def run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str = "auto",
     leaves its traceback in ``run_dir/logs/<stage-key>.log`` (``debug``, default
     ``$GESTUREBENCH_DEBUG``: also printed); any other unexpected error leaves
     ``run_dir/logs/run.log``."""
-    console = console or Console()
+    console = console or make_console()
     run_dir = Path(run_dir)
     if not plan.cells:
         raise GestureBenchError(f"{plan.suite.path}: the plan has no cells; nothing would run")

@@ -594,6 +594,51 @@ def check_plugin_names(suite: Suite) -> None:
         raise SuiteError("\n".join(dict.fromkeys(problems)))
 
 
+def bf16_requests(suite: Suite) -> list[tuple[Path_, str]]:
+    """``(path, work)`` of every explicit ``bf16`` in the suite: ``extract.precision``
+    (inference) and the plugin options declared as precisions
+    (:func:`gesturebench.options.precision_option`), so that the planner can refuse, at its
+    file:line, a bf16 that this machine computes wrongly."""
+    from gesturebench.options import precision_fields
+    from gesturebench.plugins import registry
+
+    out: list[tuple[Path_, str]] = []
+
+    def declared(kind: str, name: str | None, options: dict[str, Any], at: Path_) -> None:
+        reg = registry(kind)
+        if name is None or name not in reg:
+            return
+        try:
+            model = reg.get(name).options_model()
+        except GestureBenchError:
+            return
+        for option, work in precision_fields(model).items():
+            value = options.get(option, model.model_fields[option].default)
+            if value == "bf16":
+                out.append((at + (option,), work))
+
+    cfg = suite.config
+    if cfg.extract.precision == "bf16":
+        out.append((("extract", "precision"), "inference"))
+    declared("heads", cfg.head.name, cfg.head.options, ("head",))
+    for i, exp in suite.experiments():
+        at_exp: Path_ = ("experiments", i)
+        if exp.extract is not None and exp.extract.precision == "bf16":
+            out.append((at_exp + ("extract", "precision"), "inference"))
+        if exp.head:
+            declared("heads", exp.head.name, exp.head.options, at_exp + ("head",))
+        for j, enc in enumerate(exp.encoders):
+            at: Path_ = at_exp + ("encoders", j)
+            if isinstance(enc, str):
+                declared("encoders", enc, {}, at)
+            elif enc.combine is not None:
+                for k, part in enumerate(combine_parts(enc)):
+                    declared("encoders", part.name, part.options, at + ("combine", k))
+            else:
+                declared("encoders", enc.name, enc.options, at)
+    return out
+
+
 def fold_problems(suite: Suite) -> list[str]:
     """Fold names that the dataset's catalogue does not know (checked without the data)."""
     out = []

@@ -3,6 +3,7 @@ identical to one decoder's, memory bounded by workers x depth."""
 
 from __future__ import annotations
 
+import contextlib
 import functools
 from pathlib import Path
 
@@ -120,8 +121,35 @@ def test_a_bad_encoder_output_stops_the_decoders(videos) -> None:
 
     with pytest.raises(GestureBenchError, match="encode returned"):
         run(Wrong(), videos, workers=2)
-    pool = ex._POOL
-    assert pool is None or not pool.alive() or all(p.poll() is None for p in pool.procs)
+    assert decoders_running() == []
+
+
+def decoders_running() -> list[int]:
+    """Pids of this process's decoder children that are still running."""
+    import psutil
+
+    out = []
+    for child in psutil.Process().children(recursive=True):
+        with contextlib.suppress(psutil.NoSuchProcess, psutil.AccessDenied):
+            if child.status() != psutil.STATUS_ZOMBIE and any(
+                    "decoder_main" in part for part in child.cmdline()):
+                out.append(child.pid)
+    return out
+
+
+def test_no_decoder_process_outlives_its_extraction(videos, tmp_path) -> None:
+    enc = tiny("clip-rn50")
+    run(enc, videos[:2], batch_size=4, precision="fp32", workers=2)
+    assert decoders_running() == []  # a finished extraction
+    broken = make_video(tmp_path, "broken", 10, claimed=25)
+    with pytest.raises(DataError):
+        run(enc, [videos[0], broken], batch_size=4, precision="fp32", workers=2)
+    assert decoders_running() == []  # one that failed on its data
+    stream = ex.extract_videos(enc, videos, batch_size=4, precision="fp32", workers=2)
+    next(stream)
+    assert decoders_running()  # while it runs, its decoders do
+    stream.close()
+    assert decoders_running() == []  # one abandoned half-way
 
 
 def test_empty_videos_and_more_workers_than_videos(videos, tmp_path) -> None:

@@ -2,4 +2,4 @@
 parser to a handler ``(args) -> int`` (exit code). ``cli.py`` lists the modules."""
 
 COMMAND_MODULES = ("plugins", "validate", "run", "report", "data", "extract", "cache",
-                   "calibrate")
+                   "calibrate", "doctor")

@@ -10,6 +10,7 @@ from rich.console import Console
 from rich.table import Table
 
 from gesturebench.cache import MANIFEST, RESERVED, Cache, collect_scratch, verify_cache
+from gesturebench.console import make_console
 from gesturebench.errors import GestureBenchError
 
 
@@ -68,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     cache = Cache(args.cache)
     if cache.root.exists() and not cache.root.is_dir():
         raise GestureBenchError(f"cache {cache.root} is not a folder")
-    console = Console()
+    console = make_console()
     if args.action == "explain":
         return _explain(cache, args, console)
     if args.key is not None:

@@ -224,11 +224,11 @@ def _wanted(suite: str | None) -> tuple[list[tuple[str, dict[str, Any]]],
 
 def run(args: argparse.Namespace) -> int:
     import torch
-    from rich.console import Console
     from rich.markup import escape
     from rich.table import Table
 
     from gesturebench.cache import atomic_write_json
+    from gesturebench.console import make_console
     from gesturebench.device import resolve_device, resolve_precision
     from gesturebench.estimate import SCHEMA, calibration_path, variant
     from gesturebench.stages.extract import default_workers
@@ -243,7 +243,7 @@ def run(args: argparse.Namespace) -> int:
         options[key.strip()] = yaml.safe_load(value)
     device = resolve_device(args.device)
     precision = resolve_precision(device, "auto")
-    console = Console(stderr=True)
+    console = make_console(stderr=True)
     encoders, heads, batch_size = _wanted(args.suite)
     rates: dict[str, dict[str, Any]] = {}
     skipped: list[str] = []
@@ -305,7 +305,7 @@ def run(args: argparse.Namespace) -> int:
         table.add_column(col, justify="right" if col == "value" else "left")
     for key, entry in rates.items():
         table.add_row(key, f"{entry['value']:,.1f}", entry["unit"])
-    Console().print(table)
+    make_console().print(table)
     for line in skipped:
         console.print(f"[yellow]skipped[/yellow] {escape(line)}", highlight=False)
     console.print(f"wrote {out} ({doc['seconds']:.0f} s)", highlight=False)

@@ -143,11 +143,12 @@ def run_inspect(args: argparse.Namespace) -> int:
 
 
 def _print_summary(doc: dict[str, Any]) -> None:
-    from rich.console import Console
     from rich.table import Table
     from rich.text import Text
 
-    console = Console()
+    from gesturebench.console import make_console
+
+    console = make_console()
     title = doc["dataset"] + (" - generated data, not real surgery" if doc["synthetic"] else "")
     table = Table(title=title)
     for col in ("task", "videos", "users", "minutes", "gestures", "folds"):

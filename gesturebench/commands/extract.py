@@ -63,9 +63,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rich.console import Console
-
     from gesturebench import create_dataset, create_encoder
+    from gesturebench.console import make_console
     from gesturebench.device import resolve_device, resolve_precision
     from gesturebench.stages.extract import FeatureStore, encoder_key, extraction_progress
 
@@ -85,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
     precision = resolve_precision(device, args.precision)
     store = FeatureStore(Cache(args.cache))
     key = encoder_key(encoder)
-    console = Console(stderr=True, soft_wrap=True)
+    console = make_console(stderr=True, soft_wrap=True)
     features: dict[str, np.ndarray] = {}
     with extraction_progress(console=console, disable=args.quiet, transient=False) as progress:
         overall = progress.add_task(f"{args.encoder} on {len(videos)} videos",

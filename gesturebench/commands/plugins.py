@@ -5,10 +5,10 @@ from __future__ import annotations
 import argparse
 import json
 
-from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
+from gesturebench.console import make_console
 from gesturebench.plugins import KINDS, host
 
 
@@ -25,7 +25,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(doc, indent=2))
         return 0
-    console = Console()
+    console = make_console()
     table = Table(title="plugins")
     for col in ("plugin", "version", "status"):
         table.add_column(col)

@@ -15,6 +15,7 @@ from pathlib import Path
 from rich.console import Console
 
 from gesturebench.cache import atomic_write_text
+from gesturebench.console import make_console
 from gesturebench.errors import GestureBenchError
 from gesturebench.plugins import unknown_message
 from gesturebench.report import (
@@ -125,7 +126,7 @@ def run(args: argparse.Namespace) -> int:
         raise GestureBenchError(f"--decimals {args.decimals}: use 0 to 6")
     if args.compare is not None and args.reference is not None:
         raise GestureBenchError("--compare and --reference: choose one")
-    err = Console(stderr=True, highlight=False, soft_wrap=True)
+    err = make_console(stderr=True, highlight=False, soft_wrap=True)
     layouts = registered_layouts()
     references = _reference_values(layouts, args.reference)
 

@@ -7,9 +7,8 @@ import json
 import os
 from pathlib import Path
 
-from rich.console import Console
-
 from gesturebench.cache import Cache
+from gesturebench.console import make_console
 from gesturebench.errors import GestureBenchError
 from gesturebench.runner import default_run_dir, plan_suite, print_plan, run_plan
 
@@ -52,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
     if args.only and not plan.cells:
         raise GestureBenchError(f"--only {args.only!r} matches no cell")
     device = plan.device
-    console = Console()
+    console = make_console()
     if args.dry_run:
         if args.json:
             from gesturebench.runner import weights_files

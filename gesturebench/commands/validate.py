@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from rich.console import Console
-
+from gesturebench.console import make_console
 from gesturebench.suite import load_suite
 
 
@@ -17,7 +16,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     suite = load_suite(args.suite, strict_env=False)
-    console = Console(highlight=False)
+    console = make_console(highlight=False)
     n = len(suite.config.experiments)
     console.print(f"{args.suite}: ok ({n} experiment{'s' if n != 1 else ''})", markup=False)
     for var, line in suite.unresolved_env:

@@ -281,13 +281,17 @@ class _ThreadDecoder:
                     q.get_nowait()
             thread.join()
 
+    def close(self, kill: bool = False) -> None:
+        """Nothing to stop: the thread ends with its :meth:`run`."""
+
 
 class _ProcessPool:
     """``workers`` decoder processes, each given one whole video at a time (the next goes to
     whichever finishes first). A reader thread per process moves its messages into one queue
     of ``workers x depth`` messages; when that is full the readers wait and the decoders
-    block on their pipes, which bounds the decoded frames in flight. Kept between calls:
-    starting processes costs more than a short video takes to decode."""
+    block on their pipes, which bounds the decoded frames in flight. One pool serves one
+    extraction (every video of a stage) and is closed when it ends, on errors too, so no
+    decoder process outlives its extraction."""
 
     def __init__(self, workers: int, depth: int) -> None:
         import subprocess
@@ -310,6 +314,7 @@ class _ProcessPool:
         for t in self.readers:
             t.start()
         self.broken = False
+        _LIVE.add(self)
 
     def _read(self, k: int) -> None:
         import pickle
@@ -370,12 +375,9 @@ class _ProcessPool:
             if not clean:
                 self.close(kill=True)  # tasks may be in flight: never reuse this pool
 
-    def alive(self) -> bool:
-        return (not self.broken and os.getpid() == self.owner
-                and all(p.poll() is None for p in self.procs))
-
     def close(self, kill: bool = False) -> None:
         """Stop the decoders: idle ones exit on EOF; busy ones (``kill``) are killed."""
+        _LIVE.discard(self)
         self.broken = True
         self.stop.set()
         if os.getpid() != self.owner:
@@ -397,30 +399,23 @@ class _ProcessPool:
             t.join(timeout=1.0)
 
 
-_POOL: _ProcessPool | None = None
+#: pools whose processes are running (closed at exit, whatever left them open)
+_LIVE: set[_ProcessPool] = set()
 _CALLS = itertools.count()
 
 
 def _decoders(workers: int, depth: int) -> _ThreadDecoder | _ProcessPool:
-    """The decoder(s) for a call: a thread for one worker, else the kept process pool."""
-    global _POOL
+    """The decoder(s) of one extraction: a thread for one worker, else a process pool that
+    the extraction closes when it ends."""
     if workers <= 1:
         return _ThreadDecoder(depth)
-    if _POOL is not None and (not _POOL.alive() or (_POOL.workers, _POOL.depth)
-                              != (workers, depth)):
-        _POOL.close()
-        _POOL = None
-    if _POOL is None:
-        _POOL = _ProcessPool(workers, depth)
-    return _POOL
+    return _ProcessPool(workers, depth)
 
 
 @atexit.register
-def _close_pool() -> None:
-    global _POOL
-    if _POOL is not None:
-        _POOL.close()
-        _POOL = None
+def _close_pools() -> None:
+    for pool in list(_LIVE):
+        pool.close(kill=True)
 
 
 def default_workers(device: str = "cpu") -> int:
@@ -635,7 +630,8 @@ def extract_videos(encoder: Encoder, videos: Sequence[Video], *, stride: int = 1
                         f"at precision {prec}; try precision=fp32")
                 yield p.video, p.out
 
-    messages = _decoders(n_workers, depth).run(tasks)
+    decoders = _decoders(n_workers, depth)
+    messages = decoders.run(tasks)
     try:
         torch.set_num_threads(stats.model_threads)
         with contextlib.closing(messages):
@@ -676,6 +672,7 @@ def extract_videos(encoder: Encoder, videos: Sequence[Video], *, stride: int = 1
             yield from finish(model.run(stats))
     finally:
         torch.set_num_threads(threads)
+        decoders.close()  # no decoder process outlives its extraction
         if progress is not None:
             for p in pending:
                 if p.task is not None:

@@ -22,6 +22,7 @@ from gesturebench import faults
 from gesturebench.cache import Cache
 from gesturebench.errors import GestureBenchError, GestureBenchWarning
 from gesturebench.stages.plan import CACHE_KIND, Plan, Stage
+from gesturebench.suite import Suite, SuiteError, bf16_requests
 
 LOGS_DIR = "logs"
 
@@ -141,6 +142,23 @@ def dataset_warnings(datasets: dict[str, Any]) -> list[str]:
             for line in ds.warnings:
                 seen.setdefault(str(line), None)
     return list(seen)
+
+
+def check_precisions(suite: Suite, device: str) -> None:
+    """Refuse every explicit ``bf16`` of the suite that ``device`` computes wrongly for its
+    work (the self-test of :mod:`gesturebench.bf16check`), all at once, at their file:line:
+    a benchmark must never train on corrupted memory, nor find out hours into a run."""
+    from gesturebench.device import bf16_correct
+
+    problems = []
+    for path, work in bf16_requests(suite):
+        verdict = bf16_correct(device, work)
+        if not verdict.ok:
+            problems.append(str(suite.error(path, f"bf16 refused for {work} on {device}: "
+                                            f"{verdict.reason} on this machine; use fp32 or "
+                                            "auto (gesturebench doctor shows the self-test)")))
+    if problems:
+        raise SuiteError("\n".join(problems))
 
 
 def check_plan(plan: Plan, datasets: Callable[[], dict[str, Any]] | None = None) -> None:

@@ -14,7 +14,7 @@ from typing import Any
 from pydantic import Field, create_model, model_validator
 
 from gesturebench.errors import GestureBenchError
-from gesturebench.options import PluginOptions
+from gesturebench.options import PluginOptions, precision_option
 
 from . import options as _options
 from .options import BridgePromptOptions
@@ -37,7 +37,8 @@ def _fields() -> dict[str, Any]:
         if f.name == "extra":
             continue
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
-        out[f.name] = (hints[f.name], Field(default))
+        out[f.name] = (hints[f.name], precision_option(default, "training", "tuning autocast")
+                       if f.name == "amp" else Field(default))
     return out
 
 

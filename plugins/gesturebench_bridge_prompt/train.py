@@ -36,7 +36,7 @@ import torch
 from torch import nn
 
 from gesturebench.cache import content_key, load_checkpoint, write_checkpoint
-from gesturebench.device import bf16_supported
+from gesturebench.device import resolve_precision
 from gesturebench.errors import GestureBenchError
 from gesturebench.interfaces import TuningData
 
@@ -114,15 +114,15 @@ def param_groups(clip: nn.Module, fusion: nn.Module, opts: BridgePromptOptions
 
 
 def amp_dtype(mode: str, device: torch.device, numerics: str = "mixed") -> torch.dtype | None:
-    """bf16 for ``auto`` where the device computes it fast; ``None`` = full precision; fp16
-    whatever ``mode`` says when the weights are fp16 (the paper code's forward)."""
+    """bf16 for ``auto`` where the device computes training fast and correctly; ``None`` =
+    full precision; fp16 whatever ``mode`` says when the weights are fp16 (the paper code's
+    forward). An explicit ``bf16`` that this machine computes wrongly is refused."""
     if numerics == "fp16-weights":
         return torch.float16
     if mode == "off":
         return None
-    if mode == "bf16":
-        return torch.bfloat16
-    return torch.bfloat16 if bf16_supported(str(device)) else None
+    chosen = resolve_precision(str(device), "bf16" if mode == "bf16" else "auto", "training")
+    return torch.bfloat16 if chosen == "bf16" else None
 
 
 def autocast(device: torch.device, dtype: torch.dtype | None) -> contextlib.AbstractContextManager:

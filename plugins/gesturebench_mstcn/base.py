@@ -23,6 +23,7 @@ import torch
 from torch import nn
 
 from gesturebench.cache import atomic_write_bytes
+from gesturebench.device import resolve_precision
 from gesturebench.errors import DataError, GestureBenchError
 from gesturebench.interfaces import Head, iter_batches
 from gesturebench.plugins import unknown_message
@@ -172,6 +173,7 @@ class TemporalHead(nn.Module, Head):
 
     def _autocast(self, device: torch.device) -> contextlib.AbstractContextManager[Any]:
         if self._config["precision"] == "bf16":
+            resolve_precision(str(device), "bf16", "training")  # refused where it is wrong
             return torch.autocast(device.type, dtype=torch.bfloat16)
         return contextlib.nullcontext()
 

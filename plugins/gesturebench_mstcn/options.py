@@ -11,7 +11,7 @@ from typing import Literal
 
 from pydantic import Field
 
-from gesturebench.options import PluginOptions
+from gesturebench.options import PluginOptions, precision_option
 
 
 class TrainingOptions(PluginOptions):
@@ -22,7 +22,8 @@ class TrainingOptions(PluginOptions):
     sample_rate: int | None = Field(None, ge=1, description="keep every n-th feature frame")
     lambda_smooth: float | None = Field(None, ge=0, description="weight of the T-MSE loss")
     clamp: float | None = Field(None, gt=0, description="clamp of the T-MSE log-ratio")
-    precision: Literal["fp32", "bf16"] | None = Field(None, description="autocast of the head")
+    precision: Literal["fp32", "bf16"] | None = precision_option(None, "training",
+                                                                 "autocast of the head")
     kernels: Literal["fused", "reference"] | None = Field(
         None, description="fused kernels or plain nn.Conv1d (same maths)")
 

@@ -13,7 +13,7 @@ from typing import Any, Literal
 
 from pydantic import Field
 
-from gesturebench.options import PluginOptions
+from gesturebench.options import PluginOptions, precision_option
 
 
 class PaperCodeOptions(PluginOptions):
@@ -57,8 +57,9 @@ class PaperCodeOptions(PluginOptions):
         False, description="unlabeled frames are class 0 (16 classes on JIGSAWS, 3D-ResNet "
                            "code); else they are left out of the loss")
     checkpoint_every: int = Field(50, ge=1, description="steps between resume checkpoints")
-    tune_precision: Literal["auto", "fp32", "bf16"] = Field("auto",
-                                                            description="tuning autocast")
+    tune_precision: Literal["auto", "fp32", "bf16"] = precision_option(
+        "auto", "training-3d", "tuning autocast (auto: bf16 only where this machine's bf16 3D "
+        "convolutions pass the self-test)")
 
 
 class InceptionI3dOptions(PaperCodeOptions):

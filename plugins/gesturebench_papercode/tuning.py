@@ -41,7 +41,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from gesturebench.cache import load_checkpoint, write_checkpoint
-from gesturebench.device import autocast
+from gesturebench.device import autocast, resolve_precision
 from gesturebench.errors import GestureBenchError
 from gesturebench.interfaces import UNLABELED, Clip, TuningData
 from gesturebench_pytorchvideo.tuning import TuneInput, clip_tensor
@@ -232,7 +232,7 @@ def step_tune(net: nn.Module, logits: Callable[[torch.Tensor], torch.Tensor], da
                 x = x.to(device)
                 if spec.channels_last:
                     x = x.contiguous(memory_format=torch.channels_last_3d)
-                with autocast(device, recipe.precision):
+                with autocast(device, recipe.precision, work="training-3d"):
                     loss = recipe_loss(logits, x, y, num_classes, recipe)
                 (loss * scale).backward()
                 total += float(loss.detach()) * scale
@@ -247,4 +247,5 @@ def step_tune(net: nn.Module, logits: Callable[[torch.Tensor], torch.Tensor], da
     net.eval()
     return {"steps": step, "resumed_from_step": resumed, "losses": losses,
             "clips": len(clips), "skipped_clips": skipped, "num_classes": num_classes,
-            "batches_per_epoch": per_epoch, "recipe": asdict(recipe)}
+            "batches_per_epoch": per_epoch, "recipe": asdict(recipe),
+            "precision": resolve_precision(str(device), recipe.precision, "training-3d")}

@@ -6,7 +6,7 @@ from typing import Any, Literal
 
 from pydantic import Field
 
-from gesturebench.options import PluginOptions
+from gesturebench.options import PluginOptions, precision_option
 
 
 class VideoResNetOptions(PluginOptions):
@@ -28,7 +28,9 @@ class VideoResNetOptions(PluginOptions):
     weight_decay: float = Field(1e-7, ge=0, description="SGD weight decay")
     tune_batch_size: int = Field(8, ge=1, description="clips per tuning step")
     lr_milestones: tuple[int, ...] = Field((300, 1000), description="steps where lr drops 10x")
-    tune_precision: Literal["auto", "fp32", "bf16"] = Field("auto", description="tuning autocast")
+    tune_precision: Literal["auto", "fp32", "bf16"] = precision_option(
+        "auto", "training-3d", "tuning autocast (auto: bf16 only where this machine's bf16 3D "
+        "convolutions pass the self-test)")
 
 
 def tuning_mode(options: dict[str, Any]) -> str:

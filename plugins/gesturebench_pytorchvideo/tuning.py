@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from gesturebench.cache import load_checkpoint, write_checkpoint
-from gesturebench.device import autocast
+from gesturebench.device import autocast, resolve_precision
 from gesturebench.errors import GestureBenchError
 from gesturebench.interfaces import UNLABELED, Clip, TuningData
 
@@ -190,7 +190,7 @@ def supervised_tune(net: Any, features: Any, feature_dim: int, data: TuningData,
             if spec.channels_last:
                 x = x.contiguous(memory_format=torch.channels_last_3d)
             y = torch.tensor([label for _, label in chosen], device=device)
-            with autocast(device, config.precision):
+            with autocast(device, config.precision, work="training-3d"):
                 logits = classifier(features(net, x))
             loss = loss_fn(logits.float(), y)
             opt.zero_grad(set_to_none=True)
@@ -211,5 +211,6 @@ def supervised_tune(net: Any, features: Any, feature_dim: int, data: TuningData,
     classifier.eval()
     stats = {"epochs": config.epochs, "resumed_from_epoch": start, "steps": steps,
              "losses": losses, "clips": len(items), "skipped_clips": skipped,
-             "num_classes": num_classes, "config": asdict(config)}
+             "num_classes": num_classes, "config": asdict(config),
+             "precision": resolve_precision(str(device), config.precision, "training-3d")}
     return classifier, stats
