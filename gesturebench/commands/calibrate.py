@@ -96,7 +96,7 @@ def measure_encoder(name: str, device: str, precision: str, seconds: float,
     import torch
 
     from gesturebench import create_encoder
-    from gesturebench.device import autocast
+    from gesturebench.device import autocast, resolve_precision
     from gesturebench.stages.extract import _channels_last
 
     try:
@@ -143,10 +143,13 @@ def measure_encoder(name: str, device: str, precision: str, seconds: float,
         p.requires_grad_(True)
     module.train()
     xt = batch(train_bs)
+    # training a clip encoder runs 3D convolutions backward: bf16 only where that is correct
+    work = "training-3d" if clip else "training"
+    train_precision = resolve_precision(device, "fp32" if precision == "fp32" else "auto", work)
 
     def train() -> None:
         module.zero_grad(set_to_none=True)
-        with torch.enable_grad(), autocast(device, precision):
+        with torch.enable_grad(), autocast(device, train_precision, work):
             y = enc.encode(xt)
             if not y.requires_grad:  # an encode() that detaches: its model directly
                 y = module(xt)
@@ -160,7 +163,8 @@ def measure_encoder(name: str, device: str, precision: str, seconds: float,
         how = ("one clip per 16-frame window" if clip else
                "each window frame; a text tower or fusion module is not counted")
         out[f"train:{key}"] = (frames / per_step, f"measured forward+backward of the model, "
-                                                   f"batch {train_bs}, {how}")
+                                                   f"batch {train_bs}, {how}, "
+                                                   f"{train_precision}")
     except (RuntimeError, TypeError, AttributeError) as exc:  # no training figure, then
         out[f"skip:train:{key}"] = (0.0, str(exc).splitlines()[0] if str(exc) else "failed")
     finally:
@@ -229,7 +233,7 @@ def run(args: argparse.Namespace) -> int:
 
     from gesturebench.cache import atomic_write_json
     from gesturebench.console import make_console
-    from gesturebench.device import resolve_device, resolve_precision
+    from gesturebench.device import numerics_record, resolve_device, resolve_precision
     from gesturebench.estimate import SCHEMA, calibration_path, variant
     from gesturebench.stages.extract import default_workers
 
@@ -286,7 +290,8 @@ def run(args: argparse.Namespace) -> int:
     machine = (torch.cuda.get_device_name(0) if device.startswith("cuda") else
                f"{platform.processor() or platform.machine()} CPU")
     doc = {"schema": SCHEMA, "name": "this machine", "device": device, "machine": machine,
-           "precision": precision, "workers": default_workers(device),
+           "precision": precision, "numerics": numerics_record(device),
+           "workers": default_workers(device),
            "date": datetime.datetime.now().isoformat(timespec="seconds"),
            "gesturebench": __version__, "torch": torch.__version__,
            "torch_threads": torch.get_num_threads(), "seconds": time.perf_counter() - t0,
@@ -300,7 +305,9 @@ def run(args: argparse.Namespace) -> int:
            "rates": rates}
     out = args.out or calibration_path()
     atomic_write_json(out, doc)
-    table = Table(title=f"calibration of {machine} ({device}, {precision})")
+    table = Table(title=f"calibration of {machine} ({device}, {precision}; auto: "
+                        + ", ".join(f"{w} {v['auto']}" for w, v in
+                                    doc["numerics"]["bf16"].items()) + ")")
     for col in ("rate", "value", "unit"):
         table.add_column(col, justify="right" if col == "value" else "left")
     for key, entry in rates.items():
