@@ -92,12 +92,25 @@ def test_vocabularies(ds):
     g = {x.id: x for x in full.gestures}
     assert g["G3"].description == "pushing needle through tissue"
     assert g["G3"].index_text == "Gesture 3" and g["G3"].text("index") == "Gesture 3"
-    assert g["G14"].description == g["G1"].description  # as printed in the paper's Table 6
+    # JIGSAWS' G14, as the paper code's MS-TCN mapping.txt line "13 reaching_for_suture_with_right_hand"
+    assert g["G14"].description == "reaching for suture with right hand"
+    assert g["G14"].description != g["G1"].description
     assert full.lead_in == "Waiting and preparing for the surgery"
     assert full.tail == "Finishing the surgery"
     assert ds.vocabulary("Suturing").lead_in == full.lead_in
     with pytest.raises(GestureBenchError, match="no task"):
         ds.vocabulary("Peg_Transfer")
+
+
+def test_g14_paper_reproduces_table_6s_copied_line(tree, tmp_path):
+    """``g14_text: paper``: Table 6 printed G1's text for G14, so the two share one text."""
+    ds = JigsawsDataset(tree, g14_text="paper", cache_root=tmp_path)
+    g = {x.id: x for x in ds.full_vocabulary().gestures}
+    assert g["G14"].description == g["G1"].description == "reaching for needle with right hand"
+    assert g["G14"].index_text == "Gesture 14"
+    assert ds.config()["g14_text"] == "paper"
+    with pytest.raises(GestureBenchError, match="g14_text"):
+        JigsawsDataset(tree, g14_text="typo", cache_root=tmp_path)
 
 
 def test_louo_folds(ds):

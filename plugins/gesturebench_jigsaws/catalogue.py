@@ -83,7 +83,8 @@ class _Catalogue(Dataset):
         return {"name": self.name, "catalogue": True}
 
 
-def jigsaws_catalogue(tasks: Any = None, unlabeled: str = "drop", **_: Any) -> Dataset:
+def jigsaws_catalogue(tasks: Any = None, unlabeled: str = "drop", g14_text: str = "jigsaws",
+                      **_: Any) -> Dataset:
     """Served ``tasks`` (default: all three); the others are in the tuning pool, as a
     release on disk would have them."""
     wanted = as_name_list(tasks) or list(TASK_GRAMMARS)
@@ -94,7 +95,7 @@ def jigsaws_catalogue(tasks: Any = None, unlabeled: str = "drop", **_: Any) -> D
     for task in TASK_GRAMMARS:
         vids = [Video(f"{task}_{u}{t:03d}", task, u, f"{t:03d}", Path("/catalogue"), 30.0,
                       JIGSAWS_MEAN_FRAMES) for u in USERS for t in range(1, TRIALS + 1)]
-        vocabs[task] = jigsaws_vocabulary(TASK_GRAMMARS[task])
+        vocabs[task] = jigsaws_vocabulary(TASK_GRAMMARS[task], g14_text)
         if task not in wanted:
             pool += vids
             continue

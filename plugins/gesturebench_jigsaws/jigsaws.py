@@ -26,7 +26,7 @@ from .base import (
     reject_unknown_options,
 )
 from .catalogue import jigsaws_catalogue
-from .gestures import JIGSAWS_DESCRIPTIONS, jigsaws_vocabulary
+from .gestures import G14_TEXTS, JIGSAWS_DESCRIPTIONS, jigsaws_vocabulary
 from .transcripts import (
     LabelledSegment,
     fit_to_frames,
@@ -48,19 +48,26 @@ class JigsawsDataset(LoadedDataset):
     before the head) or ``class`` (kept as one extra class). ``tolerance``: how many frames a
     transcription may run past the decodable end before it is an error rather than clamped.
     ``cache_root``: where frame counts are cached (default: the gesturebench cache).
+    ``g14_text``: ``jigsaws`` (G14 is "reaching for suture with right hand") or ``paper`` (the
+    paper's Table 6, which copied G1's text; see :mod:`gesturebench_jigsaws.gestures`).
     """
 
     name = "jigsaws"
     default_strides = (4, 8, 16)
     #: a data-free stand-in with the standard folds, for planning without the data
     catalogue = staticmethod(jigsaws_catalogue)
-    OPTIONS = ("root", "tasks", "capture", "unlabeled", "tolerance", "cache_root")
+    OPTIONS = ("root", "tasks", "capture", "unlabeled", "tolerance", "cache_root", "g14_text")
 
     def __init__(self, root: Path | str, tasks: Any = None, capture: int = 1,
                  unlabeled: str = "drop", tolerance: int = 5,
-                 cache_root: Path | str | None = None, **unknown: Any) -> None:
+                 cache_root: Path | str | None = None, g14_text: str = "jigsaws",
+                 **unknown: Any) -> None:
         reject_unknown_options(self.name, unknown, self.OPTIONS)
         super().__init__(Path(root), cache_root)
+        if g14_text not in G14_TEXTS:
+            raise GestureBenchError(f"{self.name}: g14_text must be {'|'.join(G14_TEXTS)}, "
+                                    f"got {g14_text!r}")
+        self.g14_text = g14_text
         if not self.root.is_dir():
             raise DataError(f"{self.name}: root {self.root} is not a directory")
         self.capture = check_int(self.name, "capture", capture, minimum=1)
@@ -157,7 +164,8 @@ class JigsawsDataset(LoadedDataset):
         for task in sorted({v.task for v in videos.values()}):
             used = {s.label for vid, segs in segments.items() if videos[vid].task == task
                     for s in segs}
-            self._vocabularies[task] = jigsaws_vocabulary(sorted(used, key=gesture_number))
+            self._vocabularies[task] = jigsaws_vocabulary(sorted(used, key=gesture_number),
+                                                          self.g14_text)
         for vid, video in videos.items():
             vocab = self._vocabularies[video.task]
             index = {g: vocab.index(g) for g in vocab.ids}
@@ -192,7 +200,7 @@ class JigsawsDataset(LoadedDataset):
 
     def full_vocabulary(self) -> Vocabulary:
         """All 15 JIGSAWS gestures (the paper code's MS-TCN++ label space)."""
-        return jigsaws_vocabulary()
+        return jigsaws_vocabulary(g14_text=self.g14_text)
 
     def gesture_ids(self) -> tuple[str, ...]:
         """G1..G15: a transcription's ``Gn`` is label number ``n``; 0 is unlabeled."""
@@ -240,7 +248,7 @@ class JigsawsDataset(LoadedDataset):
             h.update(b"\0")
         doc = {"name": self.name, "tasks": list(self.tasks), "capture": self.capture,
                "unlabeled": self.unlabeled, "tolerance": self.tolerance,
-               "transcripts": h.hexdigest()}
+               "g14_text": self.g14_text, "transcripts": h.hexdigest()}
         extra = [t for t in self._present if t not in self._requested]
         if extra:  # the tuning pool's labels too, from the files (no frame counting)
             pool = hashlib.sha256()

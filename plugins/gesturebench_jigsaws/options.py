@@ -19,9 +19,15 @@ class _Common(PluginOptions):
     cache_root: str | None = Field(None, description="where parsed label files are cached")
 
 
+G14Text = Literal["jigsaws", "paper"]
+G14_DESCRIPTION = ("jigsaws: G14 is 'reaching for suture with right hand'; paper: Table 6's "
+                   "copy of G1's text")
+
+
 class JigsawsOptions(_Common):
     tasks: Names = Field(None, description="Suturing, Knot_Tying, Needle_Passing (all present)")
     capture: Literal[1, 2] = Field(1, description="camera: 1 (left) or 2 (right)")
+    g14_text: G14Text = Field("jigsaws", description=G14_DESCRIPTION)
 
 
 class Rarp45Options(_Common):
@@ -43,4 +49,5 @@ class SyntheticOptions(_Common):
     height: int = Field(120, ge=16, description="frame height")
     codec: str = Field("MJPG", description="FOURCC of the written videos")
     capture: Literal[1, 2] = Field(1, description="camera the loader reads")
+    g14_text: G14Text = Field("jigsaws", description=G14_DESCRIPTION)
     progress: bool = Field(False, description="show generation progress")

@@ -31,14 +31,14 @@ class SyntheticDataset(JigsawsDataset):
     ``extra_tasks`` (generated too, but only read for tuning pools, as Needle Passing is when
     a suite evaluates Knot Tying and Suturing), ``trials``, ``min_seconds``, ``max_seconds``,
     ``fps``, ``width``, ``height``, ``codec``. Loader options as for ``jigsaws``: ``capture``,
-    ``unlabeled``, ``tolerance``, ``cache_root``.
+    ``unlabeled``, ``tolerance``, ``cache_root``, ``g14_text``.
     """
 
     name = "synthetic"
     synthetic = True
     OPTIONS = ("root", "seed", "users", "tasks", "extra_tasks", "trials", "min_seconds",
                "max_seconds", "fps", "width", "height", "codec", "capture", "unlabeled",
-               "tolerance", "cache_root", "progress")
+               "tolerance", "cache_root", "progress", "g14_text")
     #: the generator's options (``gesturebench data synth --set KEY=VALUE``)
     GENERATOR_OPTIONS = ("seed", "users", "tasks", "extra_tasks", "trials", "min_seconds",
                          "max_seconds", "fps", "width", "height", "codec")
@@ -49,7 +49,7 @@ class SyntheticDataset(JigsawsDataset):
                  fps: float = 10.0, width: int = 160, height: int = 120, codec: str = "MJPG",
                  capture: int = 1, unlabeled: str = "drop", tolerance: int = 5,
                  cache_root: Path | str | None = None, progress: bool = False,
-                 **unknown: Any) -> None:
+                 g14_text: str = "jigsaws", **unknown: Any) -> None:
         reject_unknown_options(self.name, unknown, self.OPTIONS)
         served = tuple(as_name_list(tasks) or ())
         self.params = synth_params(self.name, seed=seed, users=users, tasks=tasks,
@@ -67,7 +67,8 @@ class SyntheticDataset(JigsawsDataset):
             else:
                 notes = self._check_existing(resolved)
         super().__init__(resolved, tasks=list(served or self.params.tasks), capture=capture,
-                         unlabeled=unlabeled, tolerance=tolerance, cache_root=cache_root)
+                         unlabeled=unlabeled, tolerance=tolerance, cache_root=cache_root,
+                         g14_text=g14_text)
         self._notes = notes
 
     @classmethod
