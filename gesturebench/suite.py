@@ -402,6 +402,7 @@ def load_checked(config: SuiteConfig, path: Path, lines: dict[Path_, int], raw: 
     suite = Suite(config, path, lines, raw, unresolved)
     _fill_defaults(suite)
     _check_grid(suite)
+    _check_contradictions(suite)
     if check_plugins:
         check_plugin_names(suite)
     return suite
@@ -499,6 +500,39 @@ def _default(reg: Any, suite: Suite, at: Path_) -> str:
         raise suite.error(at, f"name a {reg.kind[:-1]}: installed plugins declare "
                               f"{len(names)} defaults ({', '.join(names) or 'none'})")
     return names[0]
+
+
+#: Protocol options an encoder entry may set for its own cells (the planner hands them to the
+#: protocol): ``tuning_users: paper`` on one encoder runs the code's leak for that row only.
+ENCODER_PROTOCOL_OPTIONS = ("tuning_users",)
+
+
+def _check_contradictions(suite: Suite) -> None:
+    """An option set on an encoder entry and, differently, on its experiment (``options`` or a
+    ``grid`` value) is a contradiction: the planner would have to drop one value silently."""
+    problems = []
+    for i, exp in suite.experiments():
+        for j, enc in enumerate(exp.encoders):
+            if isinstance(enc, str) or enc.combine is not None:
+                continue
+            for key in ENCODER_PROTOCOL_OPTIONS:
+                if key not in enc.options:
+                    continue
+                mine = enc.options[key]
+                theirs: list[tuple[Path_, Any]] = []
+                if key in exp.options:
+                    theirs.append((("experiments", i, "options", key), exp.options[key]))
+                theirs += [(("experiments", i, "grid", key, k), v)
+                           for k, v in enumerate(exp.grid.get(key, ()))]
+                for at, value in theirs:
+                    if value != mine:
+                        problems.append(str(suite.error(
+                            ("experiments", i, "encoders", j, key),
+                            f"{key}: {mine} contradicts the experiment's {key}: {value} "
+                            f"({suite.where(at)}); set it in one place")))
+                        break
+    if problems:
+        raise SuiteError("\n".join(problems))
 
 
 def _check_grid(suite: Suite) -> None:

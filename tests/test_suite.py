@@ -156,3 +156,35 @@ def test_shipped_suites_validate(name, monkeypatch):
     monkeypatch.delenv("JIGSAWS_ROOT", raising=False)
     monkeypatch.delenv("RARP45_ROOT", raising=False)
     assert main(["validate", str(ROOT / "suites" / name)]) == 0
+
+
+CONTRADICTION = """\
+name: t
+dataset: {name: synthetic, root: auto}
+experiments:
+  - name: zs
+    protocol: zero-shot
+    options: {tuning_users: fold}
+    encoders:
+      - {name: bridge-prompt-vit-b16, tuning_users: paper}
+"""
+
+
+def test_an_encoder_option_contradicting_its_experiment_is_rejected_at_its_line(tmp_path):
+    p = write(tmp_path, CONTRADICTION)
+    with pytest.raises(SuiteError) as err:
+        load_suite(p)
+    msg = str(err.value)
+    assert msg.startswith(f"{p}:8: experiments[0].encoders[0].tuning_users: tuning_users: "
+                          f"paper contradicts the experiment's tuning_users: fold ({p}:6)")
+    proc = subprocess.run([sys.executable, "-m", "gesturebench", "validate", str(p)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2 and "contradicts" in proc.stderr
+    grid = CONTRADICTION.replace("options: {tuning_users: fold}",
+                                 "grid: {tuning_users: [paper, fold]}")
+    with pytest.raises(SuiteError, match=r":8: .*contradicts .*tuning_users: fold"):
+        load_suite(write(tmp_path, grid))
+    # the same value in both places, or the encoder's alone, is no contradiction
+    load_suite(write(tmp_path, CONTRADICTION.replace("{tuning_users: fold}",
+                                                     "{tuning_users: paper}")))
+    load_suite(write(tmp_path, CONTRADICTION.replace("    options: {tuning_users: fold}\n", "")))

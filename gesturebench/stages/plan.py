@@ -30,6 +30,7 @@ from gesturebench.errors import GestureBenchError
 from gesturebench.interfaces import Dataset, FoldPlan, Protocol
 from gesturebench.plugins import registry
 from gesturebench.suite import (
+    ENCODER_PROTOCOL_OPTIONS,
     DatasetConfig,
     EncoderConfig,
     ExtractConfig,
@@ -284,8 +285,9 @@ def build_plan(suite: Suite, *, allow_catalogue: bool = False, device: str = "cp
                 else:
                     info = encoder_for(entry, build)
                 options = dict(point)
-                if "tuning_users" in entry.options:  # an encoder may ask for the paper's leak
-                    options.setdefault("tuning_users", entry.options["tuning_users"])
+                for key in ENCODER_PROTOCOL_OPTIONS:  # e.g. one encoder asks for the code's leak
+                    if key in entry.options:  # validate rejected a different experiment value
+                        options[key] = entry.options[key]
                 try:
                     fold_plans = protocol.plan(dataset, tasks=tasks, folds=folds,
                                                tunes=info.mode != "none", options=options)
