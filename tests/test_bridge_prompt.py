@@ -143,8 +143,11 @@ def test_fixed_prompt_strings_description():
         "Secondly, the person is reaching for needle with right hand. "
         "Thirdly, the action step is pushing needle through tissue. "
         "Fourthly, he or she is Finishing the surgery.")
-    assert p.keys == ("Waiting and preparing for the surgery", DESCRIPTIONS[0], DESCRIPTIONS[2],
-                      "Finishing the surgery", None, None)
+    assert p.keys == (UNLABELED, 0, 2, UNLABELED, None, None)  # label ids, as the code's
+    by_text = PromptBuilder(VOCAB, VOCAB, max_act=6, positives="text")
+    assert by_text.build(slots, random.Random(0)).keys == (
+        "Waiting and preparing for the surgery", DESCRIPTIONS[0], DESCRIPTIONS[2],
+        "Finishing the surgery", None, None)
     assert p.n_actions == 4
 
 

@@ -1,14 +1,20 @@
 """Bridge-Prompt training augmentation on clip tensors (torchvision.transforms.v2 functional).
 
 In the reference's order: one multi-scale crop for the whole clip (scales 1/.875/.75/.66 of the
-shorter side, width and height chosen at most one scale apart, placed on a fixed 13-point grid)
-resized to the input size; a horizontal flip of the whole clip with p=0.5; colour jitter
-(brightness .4, contrast .4, saturation .2, hue .1, random order) with p=0.8, drawn anew for every
-frame (``jitter_per="frame"``, the reference) or once per clip; grayscale with p=0.2 per clip.
+shorter side, a size within 3 px of the input size taken as the input size, width and height
+chosen at most one scale apart, placed on a fixed 13-point grid) resized to the input size; a
+horizontal flip of the whole clip with p=0.5; colour jitter (brightness .4, contrast .4,
+saturation .2, hue .1, random order) with p=0.8; grayscale with p=0.2 per clip.
 
-The crop works on the square that ``TuningData.read_clip`` decodes (shorter side resized to
-``read_size``, centre crop), where the reference cropped the whole 640x480 frame; the scales
-and grid are the same, relative to that square.
+Colour jitter, as the code's ``GroupRandomColorJitter`` does it: switched on once per clip
+(``jitter_per="clip"``, one draw against p), then a new ``ColorJitter`` draw -- order and
+factors -- for every frame (``jitter_factors="frame"``). ``jitter_per="frame"`` switches it
+per frame instead; ``jitter_factors="clip"`` shares one draw among the clip's frames.
+
+The crop works on what ``TuningData.read_clip`` decodes: by default (``crop_area="square"``)
+the centre square, shorter side resized to ``read_size``; the scales and grid are the same,
+relative to that square. ``crop_area="frame"`` reads the whole frame at its own resolution
+and crops that, as the code cropped the whole 640x480 frame (slower: full frames decoded).
 
 The flip is on by default because the paper's code flips, but note that it swaps the left and
 right hands while the gesture text (e.g. "pulling suture with left hand") still names the
@@ -42,8 +48,12 @@ class AugmentConfig:
     hflip_p: float = 0.5
     jitter: tuple[float, float, float, float] = (0.4, 0.4, 0.2, 0.1)
     jitter_p: float = 0.8
-    jitter_per: Literal["frame", "clip"] = "frame"
+    jitter_per: Literal["clip", "frame"] = "clip"  #: when jitter is switched on
+    jitter_factors: Literal["frame", "clip"] = "frame"  #: who draws new factors
     grayscale_p: float = 0.2
+
+#: The code's snap: a crop side this close to the input size is taken as the input size.
+SNAP_PX = 3
 
 
 def _uniform(gen: torch.Generator, low: float, high: float) -> float:
@@ -58,6 +68,7 @@ def _crop_box(h: int, w: int, cfg: AugmentConfig, gen: torch.Generator
               ) -> tuple[int, int, int, int]:
     base = min(h, w)
     sizes = [max(1, int(base * s)) for s in cfg.scales]
+    sizes = [cfg.size if abs(x - cfg.size) < SNAP_PX else x for x in sizes]
     pairs = [(cw, ch) for i, ch in enumerate(sizes) for j, cw in enumerate(sizes)
              if abs(i - j) <= cfg.max_distort]
     cw, ch = pairs[int(torch.randint(len(pairs), (), generator=gen))]
@@ -129,6 +140,14 @@ def color_jitter(x: torch.Tensor, order: torch.Tensor, factors: torch.Tensor) ->
     return x
 
 
+def jitter_schedule(n: int, cfg: AugmentConfig, gen: torch.Generator) -> torch.Tensor:
+    """(n,) bool: which of a clip's ``n`` frames are colour-jittered. ``jitter_per="clip"``:
+    all or none, one draw against ``jitter_p`` (the code); ``"frame"``: one draw per frame."""
+    if cfg.jitter_per == "clip":
+        return torch.full((n,), _chance(gen, cfg.jitter_p))
+    return torch.rand(n, generator=gen) < cfg.jitter_p
+
+
 def augment_clip(frames: torch.Tensor, cfg: AugmentConfig, gen: torch.Generator) -> torch.Tensor:
     """``frames``: (T, H, W, 3) uint8 on any device -> (T, 3, size, size) float in [0, 1].
 
@@ -142,12 +161,11 @@ def augment_clip(frames: torch.Tensor, cfg: AugmentConfig, gen: torch.Generator)
         x = TF.horizontal_flip(x)
     if cfg.jitter_p > 0:
         n = x.shape[0]
-        if cfg.jitter_per == "clip":
-            active = torch.full((n,), _chance(gen, cfg.jitter_p))
+        active = jitter_schedule(n, cfg, gen)
+        if cfg.jitter_factors == "clip":
             order, factors = _jitter_params(cfg, gen, 1)
             order, factors = order.expand(n, 4), factors.expand(n, 4)
         else:
-            active = torch.rand(n, generator=gen) < cfg.jitter_p
             order, factors = _jitter_params(cfg, gen, n)
         rows = active.nonzero().squeeze(1)
         if rows.numel():

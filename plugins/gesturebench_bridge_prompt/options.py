@@ -19,7 +19,10 @@ _CHOICES = {
     "overflow": ("drop", "split"),
     "sil_text": ("paper", "bridge-prompt"),
     "index_phrase": ("gesture", "bare"),
-    "jitter_per": ("frame", "clip"),
+    "positives": ("label", "text"),
+    "jitter_per": ("clip", "frame"),
+    "jitter_factors": ("frame", "clip"),
+    "crop_area": ("square", "frame"),
     "amp": ("auto", "bf16", "off"),
     "tuning_users": ("fold", "paper"),
     "numerics": ("mixed", "fp16-weights"),
@@ -53,6 +56,7 @@ class BridgePromptOptions:
     sil_text: str = "paper"
     gap_text: str | None = None  #: unlabeled runs mid-clip; None: see prompts.py
     index_phrase: str = "gesture"
+    positives: str = "label"  #: loss positives by label id (the code) or by slot text
     target_sharpness: float = 10.0
     # fusion module
     fusion_layers: int | None = None  #: 6 (tiny: 2)
@@ -61,10 +65,12 @@ class BridgePromptOptions:
     fusion_dropout: float = 0.1
     # augmentation
     read_size: int | None = None  #: decode size before the multi-scale crop (input x 8/7)
+    crop_area: str = "square"  #: "square": the read_size centre square; "frame": whole frame
     scales: tuple[float, ...] = (1.0, 0.875, 0.75, 0.66)
     hflip: bool = True  #: swaps the hands the text names -- see augment.py
     jitter_p: float = 0.8
-    jitter_per: str = "frame"
+    jitter_per: str = "clip"  #: jitter switched on once per clip (the code) or per frame
+    jitter_factors: str = "frame"  #: new factors every frame (the code) or one set per clip
     grayscale_p: float = 0.2
     # execution
     amp: str = "auto"  #: bf16 autocast where the hardware has it

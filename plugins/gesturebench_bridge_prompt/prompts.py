@@ -12,14 +12,17 @@ ordinal slot (at most ``max_act``); the four prompt kinds are made from it:
   (empty slots are left out, and so is the count sentence, as in the code's active version).
 
 Templates are drawn independently for every clip and slot from a ``random.Random`` the caller
-seeds, so a step's prompts are reproducible. The long "step" template ends with a full stop
-like the others (the short one has none, as in the code). A prompt longer than CLIP's 77-token
-context (an integrated prompt of six long gesture names) is cut by the tokenizer, which keeps
-the end-of-text token.
+seeds, so a step's prompts are reproducible. Both "step" templates, the short and the long,
+have no full stop, as in the code ("Secondly, the step is positioning needle Thirdly, ...").
+A prompt longer than CLIP's 77-token context (an integrated prompt of six long gesture names)
+is cut by the tokenizer, which keeps the end-of-text token.
 
-The loss compares clips by :attr:`ClipPrompts.keys` -- the label text each slot names -- so two
-clips are positives for a slot when the text names the same thing there, whatever template was
-drawn; empty slots match each other.
+The loss compares clips by :attr:`ClipPrompts.keys`, whatever template was drawn; empty slots
+match each other. ``positives="label"`` (the default, the code's ``gen_label`` on label ids)
+keys a slot by its label value, and every unlabeled run -- lead-in, gap or tail -- by one
+shared id, as the code gave them all label 0; two gestures with one text (G1 and G14 under
+``g14_text: paper``) stay apart. ``positives="text"`` keys a slot by the text it names, so
+lead-in, gap and tail are three different things and gestures sharing a text are positives.
 
 Unlabeled runs (JIGSAWS lead-in, tail and gaps) are named by their place in the clip: the first
 slot is the lead-in, the last slot the tail (a clip that is one unlabeled run counts as
@@ -58,6 +61,9 @@ Slot = int | str
 
 SilText = Literal["paper", "bridge-prompt"]
 IndexPhrase = Literal["gesture", "bare"]
+Positives = Literal["label", "text"]
+#: The key every unlabeled run has under ``positives="label"`` (the code's label 0, "SIL").
+UNLABELED_KEY = UNLABELED
 
 ORDINALS = ("first", "second", "third", "fourth", "fifth", "sixth", "seventh", "eighth",
             "ninth", "tenth")
@@ -122,7 +128,9 @@ class ClipPrompts:
     count: str
     semantic: tuple[str, ...]  #: one per slot, ``max_act`` long
     integrated: str
-    keys: tuple[str | None, ...]  #: per slot: the label text named there, ``None`` if empty
+    #: per slot: its label value (``positives="label"``) or the text named there (``"text"``),
+    #: ``None`` if empty
+    keys: tuple[int | str | None, ...]
     n_actions: int
 
 
@@ -137,7 +145,7 @@ class PromptBuilder:
     def __init__(self, vocabulary: Vocabulary, full_vocabulary: Vocabulary, *,
                  label_text: LabelText = "description", max_act: int = 6,
                  sil_text: SilText = "paper", gap_text: str | None = None,
-                 index_phrase: IndexPhrase = "gesture") -> None:
+                 index_phrase: IndexPhrase = "gesture", positives: Positives = "label") -> None:
         if not 1 <= max_act <= MAX_ACT_LIMIT:
             raise GestureBenchError(f"max_act must be 1..{MAX_ACT_LIMIT}, got {max_act}")
         if label_text not in ("description", "index"):
@@ -146,6 +154,9 @@ class PromptBuilder:
             raise GestureBenchError(f"sil_text must be paper|bridge-prompt, got {sil_text!r}")
         if index_phrase not in ("gesture", "bare"):
             raise GestureBenchError(f"index_phrase must be gesture|bare, got {index_phrase!r}")
+        if positives not in ("label", "text"):
+            raise GestureBenchError(f"positives must be label|text, got {positives!r}")
+        self.positives = positives
         self.vocabulary = vocabulary
         self.full_vocabulary = full_vocabulary
         self.label_text = label_text
@@ -209,6 +220,8 @@ class PromptBuilder:
             f"{ORDINAL_ADVERBS[k]}, "
             + INTEGRATED_TEMPLATES[rng.randrange(len(INTEGRATED_TEMPLATES))].format(text)
             for k, text in enumerate(texts))
-        keys = tuple(texts) + (None,) * (self.max_act - len(texts))
+        named: tuple[int | str, ...] = tuple(texts) if self.positives == "text" else tuple(
+            UNLABELED_KEY if isinstance(slot, str) else int(slot) for slot in slots)
+        keys = named + (None,) * (self.max_act - len(texts))
         return ClipPrompts(count=count_prompt(len(texts)), semantic=tuple(semantic),
                            integrated=integrated, keys=keys, n_actions=len(texts))

@@ -197,16 +197,28 @@ class SampleLoader:
         self.mean, self.std = tuple(mean), tuple(std)
         self.aug = AugmentConfig(size=input_size, scales=tuple(opts.scales), hflip=opts.hflip,
                                  jitter_p=opts.jitter_p, jitter_per=opts.jitter_per,  # type: ignore[arg-type]
+                                 jitter_factors=opts.jitter_factors,  # type: ignore[arg-type]
                                  grayscale_p=opts.grayscale_p)
+        #: what read_clip decodes: the read_size square, or whole frames (``crop_area: frame``)
+        self.read_size = None if opts.crop_area == "frame" else opts.read_size
+        self._frame_shape: tuple[int, ...] | None = None
 
     def read(self, sample_id: int) -> torch.Tensor:
-        """(frames, read_size, read_size, 3) uint8 of one sample."""
+        """(frames, read_size, read_size, 3) uint8 of one sample (``crop_area: frame``:
+        (frames, H, W, 3), every video of one resolution so that a batch stacks)."""
         sample = self.samples[sample_id]
-        raw = np.asarray(self.data.read_clip(sample.clip, self.opts.read_size))
-        expected = (len(sample.clip.frames), self.opts.read_size, self.opts.read_size, 3)
+        raw = np.asarray(self.data.read_clip(sample.clip, self.read_size))
+        n = len(sample.clip.frames)
+        if self.read_size is not None:
+            expected: tuple[int, ...] = (n, self.read_size, self.read_size, 3)
+        else:
+            expected = (n, *(self._frame_shape or raw.shape[1:]))
         if raw.shape != expected or raw.dtype != np.uint8:
+            what = "" if self.read_size is not None else \
+                " (crop_area: frame needs every tuning video at one resolution)"
             raise GestureBenchError(f"read_clip returned {raw.dtype}{raw.shape} for a clip of "
-                                    f"{sample.clip.video_id}; expected uint8{expected}")
+                                    f"{sample.clip.video_id}; expected uint8{expected}{what}")
+        self._frame_shape = tuple(raw.shape[1:])
         return torch.from_numpy(np.ascontiguousarray(raw))[list(sample.index)]
 
     def augment(self, raw: torch.Tensor, sample_ids: Sequence[int], epoch: int) -> torch.Tensor:
@@ -286,7 +298,8 @@ class BridgePromptTrainer:
                                      label_text=data.label_text, max_act=opts.max_act,
                                      sil_text=opts.sil_text,  # type: ignore[arg-type]
                                      gap_text=opts.gap_text,
-                                     index_phrase=opts.index_phrase)  # type: ignore[arg-type]
+                                     index_phrase=opts.index_phrase,  # type: ignore[arg-type]
+                                     positives=opts.positives)  # type: ignore[arg-type]
         self.tokens = PromptTokens(tokenizer, getattr(clip, "context_length", 77))
         self.loader = SampleLoader(data, self.samples, opts, input_size, mean, std, self.seed)
         self.amp = amp_dtype(opts.amp, self.device, opts.numerics)

@@ -50,7 +50,7 @@ INTEGRATED_TEMPLATES = (
     "the human is {}.",
     "the scene is {}.",
     "{} is being done.",
-    "the step is {}.",
+    "the step is {}",  # no full stop, as in the code
     "the action is {}.",
     "the action step is {}.",
 )
