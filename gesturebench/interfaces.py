@@ -264,9 +264,16 @@ class EncoderSpec:
     clip_stride: int = 1
     tuning: str = "none"  #: ``none``, ``bridge-prompt`` or ``supervised``
     channels_last: bool = False  #: a CNN that runs faster in channels_last memory format
+    #: how a frame becomes the ``input_size`` square: ``resize`` (shorter side resized, centre
+    #: crop) or ``native`` (the centre square at the video's own resolution, scaled up only
+    #: when the shorter side is under ``input_size + 2``: the I3D code's input)
+    frame_crop: str = "resize"
 
     def to_json(self) -> dict[str, Any]:
-        return asdict(self)
+        out = asdict(self)
+        if out["frame_crop"] == "resize":  # as every spec was before the field: keys unchanged
+            del out["frame_crop"]
+        return out
 
 
 @dataclass(frozen=True)
@@ -284,7 +291,8 @@ class TuningData:
     """Everything a tuning stage may see: the tuning videos only, never a fold's test users.
 
     ``clips`` are already restricted to the gesture subset; ``read_clip`` decodes one clip to a
-    ``(T, H, W, 3)`` uint8 RGB array at ``size`` (shorter side resized, centre crop).
+    ``(T, H, W, 3)`` uint8 RGB array at ``size`` (shorter side resized, centre crop), or with
+    ``size=None`` to whole frames at the video's own resolution.
     """
 
     dataset: str
@@ -295,7 +303,7 @@ class TuningData:
     label_text: LabelText
     video_ids: tuple[str, ...]
     split_hash: str  #: hash of the tuning videos (train) against the fold's held-out videos
-    read_clip: Any = field(repr=False, default=None)  #: Callable[[Clip, int], np.ndarray]
+    read_clip: Any = field(repr=False, default=None)  #: Callable[[Clip, int | None], np.ndarray]
     seed: int = 0
     meta: dict[str, Any] = field(default_factory=dict)
 

@@ -183,6 +183,11 @@ def _check_spec(encoder: Encoder, name: str) -> None:
             _fail(name, f"spec.{field_name} must be a tuple of 3 finite floats, got {value!r}")
     if not all(v > 0 for v in spec.std):
         _fail(name, f"spec.std must be positive, got {spec.std!r}")
+    from gesturebench.data.video import FRAME_CROPS
+
+    if spec.frame_crop not in FRAME_CROPS:
+        _fail(name, f"spec.frame_crop must be one of {', '.join(FRAME_CROPS)}, got "
+              f"{spec.frame_crop!r}")
     # The tuning phase is the plugin's own word ("none" means untuned); the registry entry
     # declares it, so the kit only checks that the spec names one.
     if not isinstance(spec.tuning, str) or not spec.tuning.strip():

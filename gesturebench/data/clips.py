@@ -110,7 +110,8 @@ def make_tuning_data(dataset: Dataset, plan: TuningPlan, *, frames: int = 16,
     ``full_vocabulary``: the task's vocabulary, or, when the tuning videos span several tasks
     (``tuning_tasks: all``), the union of those tasks' vocabularies. A subset's gestures are
     selected from every pooled video (:func:`compact_timeline`).
-    ``read_clip(clip, size=size)`` decodes a clip with :func:`read_frames`.
+    ``read_clip(clip, size=size)`` decodes a clip with :func:`read_frames` (``size=None``:
+    whole frames at the video's resolution).
     """
     leaked = sorted(set(plan.video_ids) & set(plan.held_out))
     if leaked:
@@ -147,7 +148,7 @@ def make_tuning_data(dataset: Dataset, plan: TuningPlan, *, frames: int = 16,
     clips = sample_clips(labels_by_video, frames=frames, strides=strides, keep=keep)
     paths = {v.id: v.path for v in videos}
 
-    def read_clip(clip: Clip, size: int = size) -> np.ndarray:
+    def read_clip(clip: Clip, size: int | None = size) -> np.ndarray:
         return read_frames(paths[clip.video_id], clip.frames, size)
 
     meta: dict[str, Any] = {"frames": frames, "strides": list(strides), "size": size,

@@ -28,7 +28,8 @@ import numpy as np
 from gesturebench.errors import DataError
 
 __all__ = ["VideoDecodeError", "VideoInfo", "cached_frame_count", "count_frames", "iter_frame_batches", "iter_frames",
-           "prefetch", "probe", "read_frames", "resize_crop", "video_fingerprint"]
+           "native_crop", "prefetch", "probe", "read_frames", "resize_crop", "scale_up",
+           "video_fingerprint"]
 
 T = TypeVar("T")
 
@@ -169,11 +170,50 @@ def resize_crop(frame: np.ndarray, size: int) -> np.ndarray:
     return np.ascontiguousarray(square, dtype=np.uint8)
 
 
-def _to_rgb(bgr: np.ndarray, size: int | None) -> np.ndarray:
+#: How a frame becomes the encoder's square (``EncoderSpec.frame_crop``).
+FRAME_CROPS = ("resize", "native")
+#: ``native``: a frame whose shorter side is under ``size + NATIVE_MARGIN`` is first scaled up
+#: to it (the I3D code's "at least 226 for a 224 crop").
+NATIVE_MARGIN = 2
+
+
+def scale_up(frame: np.ndarray, least: int) -> np.ndarray:
+    """``frame`` (H, W, ...) with both sides scaled by one factor until the shorter is
+    ``least`` (bilinear), or unchanged when it already is at least that."""
+    h, w = frame.shape[:2]
+    if min(h, w) >= least:
+        return frame
+    scale = least / min(h, w)
+    return cv2.resize(frame, (max(least, round(w * scale)), max(least, round(h * scale))),
+                      interpolation=cv2.INTER_LINEAR)
+
+
+def native_crop(frame: np.ndarray, size: int) -> np.ndarray:
+    """The centre ``size × size`` of the frame at its own resolution (no resampling), as the
+    I3D code's ``CenterCrop(224)``; a frame whose shorter side is under ``size + 2`` is first
+    scaled up, both sides by one factor, until it is ``size + 2`` (bilinear, as the code)."""
+    if size <= 0:
+        raise ValueError(f"size must be positive, got {size}")
+    frame = scale_up(frame, size + NATIVE_MARGIN)
+    h, w = frame.shape[:2]
+    top, left = (h - size) // 2, (w - size) // 2
+    return np.ascontiguousarray(frame[top:top + size, left:left + size], dtype=np.uint8)
+
+
+def crop_frame(frame: np.ndarray, size: int, crop: str = "resize") -> np.ndarray:
+    """``resize`` (:func:`resize_crop`) or ``native`` (:func:`native_crop`)."""
+    if crop == "native":
+        return native_crop(frame, size)
+    if crop != "resize":
+        raise ValueError(f"crop must be one of {', '.join(FRAME_CROPS)}, got {crop!r}")
+    return resize_crop(frame, size)
+
+
+def _to_rgb(bgr: np.ndarray, size: int | None, crop: str = "resize") -> np.ndarray:
     if bgr.ndim == 2:
         bgr = cv2.cvtColor(bgr, cv2.COLOR_GRAY2BGR)
     if size is not None:
-        bgr = resize_crop(bgr, size)
+        bgr = crop_frame(bgr, size, crop)
     return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
 
 
@@ -229,29 +269,34 @@ def _iter_raw(path: Path | str, indices: Sequence[int] | None,
 
 
 def iter_frames(path: Path | str, *, indices: Sequence[int] | None = None, stride: int = 1,
-                size: int | None = None) -> Iterator[tuple[int, np.ndarray]]:
+                size: int | None = None, crop: str = "resize"
+                ) -> Iterator[tuple[int, np.ndarray]]:
     """Yield ``(frame_index, (H, W, 3) uint8 RGB)`` in increasing frame order.
 
     ``indices`` (sorted; duplicates yield the frame once per occurrence) or else every
     ``stride``-th frame from 0 to the end. ``size`` resizes and centre-crops each frame with
-    :func:`resize_crop`. Raises :class:`VideoDecodeError` if the file will not open, or ends
+    :func:`resize_crop` (``crop="native"``: :func:`native_crop`). Raises :class:`VideoDecodeError` if the file will not open, or ends
     or breaks before a wanted index. Memory does not depend on the video's length.
     """
     for i, bgr in _iter_raw(path, indices, stride):
-        yield i, _to_rgb(bgr, size)
+        yield i, _to_rgb(bgr, size, crop)
 
 
-def read_frames(path: Path | str, indices: Sequence[int], size: int) -> np.ndarray:
+def read_frames(path: Path | str, indices: Sequence[int], size: int | None) -> np.ndarray:
     """Decode ``indices`` (any order, duplicates allowed) to ``(len(indices), size, size, 3)``
-    uint8 RGB, in the order given. For short clips: the result is held in memory."""
+    uint8 RGB, in the order given; ``size=None``: whole frames at the video's resolution,
+    ``(len(indices), H, W, 3)``. For short clips: the result is held in memory."""
     idx = np.asarray(indices, dtype=np.int64).reshape(-1)
-    out = np.empty((idx.size, size, size, 3), dtype=np.uint8)
     if idx.size == 0:
-        return out
+        return np.empty((0, size or 0, size or 0, 3), dtype=np.uint8)
     order = np.argsort(idx, kind="stable")
+    out: np.ndarray | None = None
     for slot, (_, frame) in zip(order, iter_frames(path, indices=idx[order].tolist(), size=size),
                                 strict=True):
+        if out is None:
+            out = np.empty((idx.size, *frame.shape), dtype=np.uint8)
         out[slot] = frame
+    assert out is not None
     return out
 
 

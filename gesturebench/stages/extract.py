@@ -169,6 +169,7 @@ class _Task:
     clip_stride: int
     size: int
     chunk: int
+    crop: str = "resize"  #: ``EncoderSpec.frame_crop``
 
 
 def _needed_frames(task: _Task) -> np.ndarray:
@@ -185,7 +186,7 @@ def _decode(task: _Task) -> Iterator[tuple[np.ndarray, np.ndarray]]:
     ids: list[int] = []
     buf = np.empty((task.chunk, task.size, task.size, 3), dtype=np.uint8)
     for i, frame in iter_frames(task.path, indices=_needed_frames(task).tolist(),
-                                size=task.size):
+                                size=task.size, crop=task.crop):
         buf[len(ids)] = frame
         ids.append(i)
         if len(ids) == task.chunk:
@@ -612,7 +613,7 @@ def extract_videos(encoder: Encoder, videos: Sequence[Video], *, stride: int = 1
     stats.model_threads = model_threads(model.module, dev)
     call = next(_CALLS)
     tasks = [_Task(call, k, str(p.video.path), p.video.n_frames, stride, spec.frames_per_clip,
-                   spec.clip_stride, spec.input_size, DECODE_CHUNK)
+                   spec.clip_stride, spec.input_size, DECODE_CHUNK, spec.frame_crop)
              for k, p in enumerate(pending)]
     per_input = spec.frames_per_clip
 

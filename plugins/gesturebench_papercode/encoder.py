@@ -116,9 +116,14 @@ class PaperCodeEncoder(Encoder):
             weights=str(opts.weights),
             frames_per_clip=self.frames_per_clip if window else 1,
             clip_stride=self.clip_stride if window else 1,
-            tuning=opts.tuning, channels_last=bool(opts.channels_last))
+            tuning=opts.tuning, channels_last=bool(opts.channels_last),
+            frame_crop=self.frame_crop())
 
     # ---- what subclasses provide ---------------------------------------------------------
+
+    def frame_crop(self) -> str:
+        """How the core crops frames for :meth:`encode` (``EncoderSpec.frame_crop``)."""
+        return "resize"
 
     def build(self, tiny: bool) -> nn.Module:
         raise NotImplementedError
@@ -197,7 +202,8 @@ class PaperCodeEncoder(Encoder):
                           weight_decay=o.weight_decay,
                           lr_milestones=tuple(int(m) for m in o.lr_milestones), loss=o.loss,
                           background_class=o.background_class, augment=self.AUGMENT,
-                          checkpoint_every=o.checkpoint_every, precision=o.tune_precision)
+                          crop=self.frame_crop(), checkpoint_every=o.checkpoint_every,
+                          precision=o.tune_precision)
 
     def tune(self, data: TuningData, workdir: Path, *, device: str = "cpu",
              progress: Any = None) -> dict[str, Any]:
@@ -241,7 +247,13 @@ class InceptionI3dEncoder(PaperCodeEncoder):
     TAGS = (W.I3D_TAG,)
     MEAN_STD = MINUS_ONE_TO_ONE
     AUGMENT = "crop-flip"
-    CROP_SCALE = 226 / 224  #: the code: shorter side at least 226, random 224 crop
+    #: ``crop: resize`` only: the centre square, shorter side resized to 226, then a random 224
+    #: crop. The code never resizes a 640x480 frame: it crops 224 at native resolution and
+    #: scales up only a frame whose shorter side is under 226 (``crop: native``, the default).
+    CROP_SCALE = 226 / 224
+
+    def frame_crop(self) -> str:
+        return str(self.opts.crop)
 
     def build(self, tiny: bool) -> nn.Module:
         return InceptionI3d(width=TINY_WIDTH if tiny else 1.0)

@@ -67,6 +67,11 @@ class InceptionI3dOptions(PaperCodeOptions):
     weights: str = Field("rgb-imagenet", description="random, rgb-imagenet "
                          "($GESTUREBENCH_WEIGHTS/i3d/rgb_imagenet.pt, pytorch-i3d's file) or a "
                          "file path in that state-dict layout")
+    crop: Literal["native", "resize"] = Field(
+        "native", description="native: 224 crops of the frame at its own resolution (random "
+                              "in tuning, centred in extraction), scaled up only when the "
+                              "shorter side is under 226, as the code; resize: the shorter "
+                              "side resized first (a wider field of view)")
 
 
 class Resnet3dOptions(PaperCodeOptions):

@@ -41,6 +41,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from gesturebench.cache import load_checkpoint, write_checkpoint
+from gesturebench.data.video import NATIVE_MARGIN, scale_up
 from gesturebench.device import autocast
 from gesturebench.errors import GestureBenchError
 from gesturebench.interfaces import UNLABELED, Clip, TuningData
@@ -64,6 +65,9 @@ class StepRecipe:
     loss: str = "bce"
     background_class: bool = False
     augment: str = "crop-flip"  #: "crop-flip" (I3D code) or "bridge-prompt" (3D-ResNet code)
+    #: "crop-flip" reads: "native" (the whole frame at its resolution, as the I3D code) or
+    #: "resize" (the shorter side resized to input_size x crop_scale, centre square)
+    crop: str = "resize"
     checkpoint_every: int = 50
     precision: str = "auto"
 
@@ -112,9 +116,14 @@ def batch_inputs(clips: Sequence[Clip], data: TuningData, spec: TuneInput, recip
                  rng: np.random.Generator) -> tuple[torch.Tensor, torch.Tensor]:
     """``(N, 3, F, S, S)`` augmented clips and their ``(N, F)`` frame targets."""
     read_size = max(spec.input_size, int(round(spec.input_size * spec.crop_scale)))
+    native = recipe.augment == "crop-flip" and recipe.crop == "native"
     xs, ys = [], []
     for clip in clips:
-        frames = np.asarray(data.read_clip(clip, read_size))
+        if native:  # the I3D code: a random input_size crop anywhere in the whole frame
+            least = spec.input_size + NATIVE_MARGIN
+            frames = np.stack([scale_up(f, least) for f in np.asarray(data.read_clip(clip, None))])
+        else:
+            frames = np.asarray(data.read_clip(clip, read_size))
         pick = _pick(frames.shape[0], spec.frames_per_clip)
         if recipe.augment == "bridge-prompt":
             from gesturebench_bridge_prompt.augment import AugmentConfig, augment_clip, normalize

@@ -1,0 +1,205 @@
+"""The paper's code, down to the details: each test pins a value read off that code's behaviour
+(mx-ethan-rao/Robotic_Gesture_Tools and the Bridge-Prompt code it builds on)."""
+
+from __future__ import annotations
+
+import random
+
+import numpy as np
+import pytest
+import torch
+
+from gesturebench.data.video import native_crop, resize_crop
+from gesturebench.interfaces import UNLABELED, Clip, Gesture, TuningData, Vocabulary
+from gesturebench_bridge_prompt import augment as aug
+from gesturebench_bridge_prompt.loss import same_label
+from gesturebench_bridge_prompt.prompts import PromptBuilder, assign_roles, label_sequence
+from gesturebench_clip.text import INTEGRATED_TEMPLATES
+from gesturebench_jigsaws.gestures import jigsaws_vocabulary
+
+
+class Picks(random.Random):
+    """An RNG whose ``randrange`` returns a given sequence (to pin template choices)."""
+
+    def __init__(self, picks: list[int]) -> None:
+        super().__init__(0)
+        self.picks = list(picks)
+
+    def randrange(self, n: int, *args, **kwargs) -> int:  # type: ignore[override]
+        return self.picks.pop(0) % n
+
+
+VOCAB = Vocabulary((Gesture("G1", "reaching for needle with right hand", "Gesture 1"),
+                    Gesture("G2", "positioning needle", "Gesture 2")),
+                   lead_in="Waiting and preparing for the surgery", tail="Finishing the surgery")
+
+
+# ---- texts ---------------------------------------------------------------------------------
+
+
+def test_integrated_step_template_has_no_full_stop_and_its_tokens_are_the_codes():
+    # text_long_temp[6] of the code's text_prompt.py is f"the step is {{}}" (no full stop)
+    assert INTEGRATED_TEMPLATES[6] == "the step is {}"
+    builder = PromptBuilder(VOCAB, VOCAB, max_act=2)
+    p = builder.build((1,), Picks([0, 6]))  # semantic template 0, integrated template 6
+    assert p.integrated == "Firstly, the step is positioning needle"
+    open_clip = pytest.importorskip("open_clip")
+    tokens = open_clip.get_tokenizer("ViT-B-16")([p.integrated])[0]
+    # clip.tokenize of the code's sentence: no "." (269) before the end-of-text token
+    assert tokens[:11].tolist() == [49406, 6853, 597, 267, 518, 3348, 533, 30657, 19886, 49407, 0]
+
+
+def test_g14_is_jigsaws_text_unless_the_paper_is_asked_for():
+    full = {g.id: g.description for g in jigsaws_vocabulary().gestures}
+    assert full["G14"] == "reaching for suture with right hand"  # MS-TCN2/mapping.txt, line 13
+    paper = {g.id: g.description for g in jigsaws_vocabulary(g14_text="paper").gestures}
+    assert paper["G14"] == paper["G1"] == "reaching for needle with right hand"
+
+
+# ---- loss positives ------------------------------------------------------------------------
+
+
+def _slots(labels: list[int]) -> tuple:
+    return assign_roles(label_sequence(labels))
+
+
+def test_lead_in_gap_and_tail_are_one_label_for_the_loss_as_in_the_code():
+    u = UNLABELED
+    a = _slots([u, 0, u, 1, u])  # lead-in, G1, gap, G2, tail
+    b = _slots([u, 0, u])  # lead-in, G1, tail
+    c = _slots([u, 0, u, 1])  # lead-in, G1, gap, G2
+    by_label = PromptBuilder(VOCAB, VOCAB, max_act=5)
+    keys = [by_label.build(s, random.Random(0)).keys for s in (a, b, c)]
+    # the code: list_id rows [0,1,0,2,0], [0,1,0,-1,-1], [0,1,0,2,-1] (SIL = 0, empty = -1);
+    # gen_label(list_id[:, 2]) is all ones: the gap of a and c and the tail of b are positives
+    assert same_label([k[2] for k in keys]).tolist() == [[1, 1, 1], [1, 1, 1], [1, 1, 1]]
+    # slot 4: a's tail (0) against the empty slots (-1) of b and c
+    assert same_label([k[4] for k in keys]).tolist() == [[1, 0, 0], [0, 1, 1], [0, 1, 1]]
+    # gen_label_4list compares the whole rows: all three differ
+    assert same_label([tuple(k) for k in keys]).tolist() == np.eye(3).tolist()
+
+    by_text = PromptBuilder(VOCAB, VOCAB, max_act=5, positives="text")
+    text_keys = [by_text.build(s, random.Random(0)).keys for s in (a, b, c)]
+    # by text the gap ("SIL") and the tail ("Finishing the surgery") are different things
+    assert same_label([k[2] for k in text_keys]).tolist() == [[1, 0, 1], [0, 1, 0], [1, 0, 1]]
+
+
+def test_g1_and_g14_sharing_a_text_are_positives_only_by_text():
+    vocab = jigsaws_vocabulary(["G1", "G14"], g14_text="paper")
+    by_label = PromptBuilder(vocab, vocab, max_act=1)
+    by_text = PromptBuilder(vocab, vocab, max_act=1, positives="text")
+    g1, g14 = (0,), (1,)
+    assert same_label([by_label.build(s, random.Random(0)).keys[0]
+                       for s in (g1, g14)]).tolist() == [[1, 0], [0, 1]]
+    assert same_label([by_text.build(s, random.Random(0)).keys[0]
+                       for s in (g1, g14)]).tolist() == [[1, 1], [1, 1]]
+
+
+# ---- augmentation --------------------------------------------------------------------------
+
+
+def test_colour_jitter_is_switched_on_per_clip_with_new_factors_every_frame():
+    cfg = aug.AugmentConfig(size=16)  # the defaults: the code's GroupRandomColorJitter
+    assert (cfg.jitter_per, cfg.jitter_factors, cfg.jitter_p) == ("clip", "frame", 0.8)
+    on = []
+    for seed in range(400):
+        schedule = aug.jitter_schedule(8, cfg, torch.Generator().manual_seed(seed))
+        assert schedule.all() or not schedule.any()  # one random() < 0.8 per clip
+        on.append(bool(schedule.all()))
+    assert 0.74 < np.mean(on) < 0.86
+    per_frame = aug.AugmentConfig(size=16, jitter_per="frame")
+    partial = [aug.jitter_schedule(8, per_frame, torch.Generator().manual_seed(s))
+               for s in range(50)]
+    assert any(0 < int(s.sum()) < 8 for s in partial)
+
+    # a clip of 8 identical frames, jitter certain: each frame gets its own ColorJitter draw
+    frames = torch.full((8, 16, 16, 3), 128, dtype=torch.uint8)
+    frames[..., 0] = 200
+    cfg = aug.AugmentConfig(size=16, scales=(1.0,), hflip=False, jitter_p=1.0, grayscale_p=0.0)
+    out = aug.augment_clip(frames, cfg, torch.Generator().manual_seed(0))
+    assert len({tuple(out[t, :, 0, 0].tolist()) for t in range(8)}) == 8
+    shared = aug.AugmentConfig(size=16, scales=(1.0,), hflip=False, jitter_p=1.0,
+                               grayscale_p=0.0, jitter_factors="clip")
+    out = aug.augment_clip(frames, shared, torch.Generator().manual_seed(0))
+    assert len({tuple(out[t, :, 0, 0].tolist()) for t in range(8)}) == 1
+
+
+def test_multi_scale_crop_sizes_follow_the_code_on_a_full_frame():
+    # GroupMultiScaleCrop on 640x480 for input 224: int(480 * s) for 1, .875, .75, .66
+    cfg = aug.AugmentConfig(size=224)
+    sizes = set()
+    for seed in range(300):
+        top, left, ch, cw = aug._crop_box(480, 640, cfg, torch.Generator().manual_seed(seed))
+        sizes |= {ch, cw}
+        assert top + ch <= 480 and left + cw <= 640
+    assert sizes == {480, 420, 360, 316}
+    # on the 256 square the 0.875 crop (224) is the input size; 0.66 gives 168, snapped no more
+    sizes = {aug._crop_box(256, 256, cfg, torch.Generator().manual_seed(s))[2] for s in range(300)}
+    assert sizes == {256, 224, 192, 168}
+    near = aug.AugmentConfig(size=170)  # int(256 * .66) = 168 is within 3 px: taken as 170
+    assert 170 in {aug._crop_box(256, 256, near, torch.Generator().manual_seed(s))[2]
+                   for s in range(300)}
+
+
+# ---- the I3D input -------------------------------------------------------------------------
+
+
+def coded_frame(h: int, w: int) -> np.ndarray:
+    """Each pixel says where it is: R = x mod 256, G = y, B = x // 256."""
+    y, x = np.mgrid[0:h, 0:w]
+    return np.stack([x % 256, y % 256, x // 256], axis=-1).astype(np.uint8)
+
+
+def test_i3d_native_crop_sees_the_centre_224_of_a_640x480_frame():
+    frame = coded_frame(480, 640)
+    out = native_crop(frame, 224)
+    # the code's videotransforms.CenterCrop(224): rows 128..351, columns 208..431, unresampled
+    assert out.shape == (224, 224, 3)
+    assert np.array_equal(out, frame[128:352, 208:432])
+    x = out[..., 0].astype(int) + 256 * out[..., 2].astype(int)
+    assert (x.min(), x.max()) == (208, 431)
+    # resize (``crop: resize``) shows the whole 480 px height: about twice the field of view
+    wide = resize_crop(frame, 226)
+    xs = wide[..., 0].astype(int) + 256 * wide[..., 2].astype(int)
+    assert xs.min() < 85 and xs.max() > 555
+
+
+def test_native_crop_scales_up_only_a_frame_under_226():
+    small = coded_frame(150, 200)  # shorter side 150 < 226: scaled by 226/150 first
+    out = native_crop(small, 224)
+    assert out.shape == (224, 224, 3)
+    big = coded_frame(226, 300)  # 226 is enough: cropped as it is
+    assert np.array_equal(native_crop(big, 224), big[1:225, 38:262])
+
+
+def test_i3d_encoder_defaults_to_the_native_crop_in_extraction_and_tuning(tmp_path):
+    import gesturebench
+    from gesturebench_papercode.tuning import StepRecipe, batch_inputs
+    from gesturebench_pytorchvideo.tuning import TuneInput
+
+    enc = gesturebench.create_encoder("i3d-inception", weights="random", preset="tiny")
+    assert enc.spec.frame_crop == "native" and enc.recipe().crop == "native"
+    assert "frame_crop" in enc.spec.to_json()
+    old = gesturebench.create_encoder("i3d-inception", weights="random", preset="tiny",
+                                      crop="resize")
+    assert old.spec.frame_crop == "resize" and "frame_crop" not in old.spec.to_json()
+
+    frame = coded_frame(120, 160)
+    asked: list = []
+
+    def read_clip(clip: Clip, size: int | None) -> np.ndarray:
+        asked.append(size)
+        return np.stack([frame] * len(clip.frames))
+
+    clip = Clip("v", tuple(range(4)), (0, 0, 1, 1), 1)
+    data = TuningData("d", "t", VOCAB, VOCAB, [clip], "description", ("v",), "0" * 64,
+                      read_clip)
+    spec = TuneInput(frames_per_clip=4, input_size=64, mean=(0.0,) * 3, std=(1.0,) * 3)
+    x, _ = batch_inputs([clip], data, spec, StepRecipe(crop="native"),
+                        np.random.default_rng(0))
+    assert asked == [None]  # whole frames, at their own resolution
+    pixels = (x[0, :, 0] * 255).round().to(torch.int64).permute(1, 2, 0).numpy()
+    xs = pixels[..., 0] + 256 * pixels[..., 2]
+    # a 64 px window of the 160 px frame, unresampled (perhaps mirrored by the flip)
+    assert sorted(set(np.abs(np.diff(xs[0])).tolist())) == [1]
+    assert xs.max() - xs.min() == 63 and (pixels[..., 1].max() - pixels[..., 1].min()) == 63
