@@ -211,6 +211,15 @@ class Dataset(abc.ABC):
     def segments(self, video: Video) -> list[Segment]:
         return labels_to_segments(self.labels(video), self.vocabulary(video.task))
 
+    def full_vocabulary(self) -> Vocabulary:
+        """The dataset's whole label space over every task (JIGSAWS: all 15 gestures, the
+        paper code's MS-TCN++ classes, G7 included though no transcription uses it); a
+        suite's ``scoring: {classes: dataset}`` sizes the head by it. Default: the union of
+        the tasks' vocabularies, in natural id order."""
+        from gesturebench.data.clips import union_vocabulary
+
+        return union_vocabulary(self, sorted({v.task for v in self.pool_videos()}))
+
     def config(self) -> dict[str, Any]:
         """What identifies this dataset instance in cache keys (never its root path alone)."""
         return {"name": self.name}

@@ -5,7 +5,9 @@ The definitions follow the MS-TCN evaluation (``notes/mstcn_metrics.md`` §3) wi
 traps settled (§6):
 
 * **Segments** are runs of identical consecutive labels, half-open ``[start, end)``, with the
-  *fixed* end index: a video's last segment ends at ``len(labels)``, not ``len - 1``.
+  *fixed* end index: a video's last segment ends at ``len(labels)``, not ``len - 1``
+  (``segment_end="last-frame"`` keeps the paper code's MS-TCN2 ``eval.py``, whose last
+  segment ends at ``len - 1``: a 1-frame final segment has IoU 0/0 there and never matches).
   Segments whose label is in ``ignore`` are dropped *after* run-length encoding, so
   ``A A bg A`` gives two ``A`` segments, not one.
 * **Accuracy** counts correct frames over scored frames. Frames whose *target* is in
@@ -27,7 +29,8 @@ Poolings (§6.3):
 Edge cases, defined so that no metric is ever NaN or raises: **when there is nothing to score
 on either side, the score is 100** (an empty prediction matches an empty target exactly).
 That covers videos with no scored frames (accuracy), two empty segment lists (edit), F1 with
-no TP, FP or FN, and an empty list of videos. A non-empty prediction against an empty target
+no TP, FP or FN, and an empty list of videos. ``empty=0`` scores them 0 instead, as the
+paper's code does for F1 (``nan_to_num`` of 0/0; its edit would be NaN, its accuracy raise). A non-empty prediction against an empty target
 (or the reverse) scores 0 on edit and F1. A prediction whose length differs from its target
 raises :class:`ValueError` naming the video: the caller must cut or pad deliberately.
 """
@@ -40,6 +43,9 @@ from typing import Literal
 import numpy as np
 
 Pooling = Literal["pooled", "per_video"]
+#: Where a video's last segment ends: ``len`` (``exclusive``) or ``len - 1`` (``last-frame``).
+SegmentEnd = Literal["exclusive", "last-frame"]
+SEGMENT_ENDS: tuple[str, ...] = ("exclusive", "last-frame")
 #: Overlap thresholds reported by :func:`score`, as (key, k).
 THRESHOLDS: tuple[tuple[str, float], ...] = (("f1@10", 0.10), ("f1@25", 0.25), ("f1@50", 0.50))
 METRIC_KEYS: tuple[str, ...] = ("acc", "edit", *(key for key, _ in THRESHOLDS))
@@ -93,9 +99,9 @@ def _check_k(k: float) -> float:
     return float(k)
 
 
-def _ratio(numerator: float, denominator: float) -> float:
-    """``100 * numerator / denominator``, 100 when there is nothing to score."""
-    return 100.0 if denominator == 0 else 100.0 * numerator / denominator
+def _ratio(numerator: float, denominator: float, empty: float = 100.0) -> float:
+    """``100 * numerator / denominator``, ``empty`` when there is nothing to score."""
+    return float(empty) if denominator == 0 else 100.0 * numerator / denominator
 
 
 # --------------------------------------------------------------------------------------------
@@ -104,18 +110,21 @@ def _ratio(numerator: float, denominator: float) -> float:
 
 
 def segments(labels: Sequence[int] | np.ndarray,
-             ignore: Collection[int] | int | None = None) -> list[SegmentTuple]:
+             ignore: Collection[int] | int | None = None,
+             segment_end: SegmentEnd = "exclusive") -> list[SegmentTuple]:
     """Run-length encode ``labels`` into ``(start, end, label)`` with ``end`` exclusive.
 
     Runs labelled in ``ignore`` are dropped after encoding (they still split their
-    neighbours).
+    neighbours). ``segment_end="last-frame"``: the last run ends at ``len - 1``, as MS-TCN2.
     """
+    if segment_end not in SEGMENT_ENDS:
+        raise ValueError(f"unknown segment_end {segment_end!r}; known: {', '.join(SEGMENT_ENDS)}")
     array = _as_labels(labels, "labels")
     if array.size == 0:
         return []
     change = np.flatnonzero(array[1:] != array[:-1]) + 1
     starts = np.concatenate(([0], change))
-    ends = np.concatenate((change, [array.size]))
+    ends = np.concatenate((change, [array.size - (segment_end == "last-frame")]))
     drop = _ignore_set(ignore)
     return [(int(s), int(e), int(array[s])) for s, e in zip(starts, ends, strict=True)
             if int(array[s]) not in drop]
@@ -148,12 +157,12 @@ def levenshtein(a: Sequence[int], b: Sequence[int]) -> int:
     return int(row[-1])
 
 
-def edit_from_segments(predicted: Sequence[SegmentTuple], target: Sequence[SegmentTuple]
-                       ) -> float:
-    """Edit score in percent of two segment lists; 100 when both are empty."""
+def edit_from_segments(predicted: Sequence[SegmentTuple], target: Sequence[SegmentTuple],
+                       empty: float = 100.0) -> float:
+    """Edit score in percent of two segment lists; ``empty`` (100) when both are empty."""
     n = max(len(predicted), len(target))
     if n == 0:
-        return 100.0
+        return float(empty)
     distance = levenshtein([s[2] for s in predicted], [s[2] for s in target])
     return (1.0 - distance / n) * 100.0
 
@@ -177,9 +186,13 @@ def f1_counts_from_segments(predicted: Sequence[SegmentTuple], target: Sequence[
     # which never reaches k > 0).
     inter = np.minimum(p[:, None, 1], t[None, :, 1]) - np.maximum(p[:, None, 0], t[None, :, 0])
     union = np.maximum(p[:, None, 1], t[None, :, 1]) - np.minimum(p[:, None, 0], t[None, :, 0])
-    iou = np.where(p[:, None, 2] == t[None, :, 2], inter / union, 0.0)
+    # union is 0 only for two 1-frame final segments under segment_end="last-frame": NaN, as
+    # in MS-TCN2, which argmax picks and no threshold passes (a false positive)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        iou = np.where(p[:, None, 2] == t[None, :, 2], inter / union, 0.0)
     best = np.argmax(iou, axis=1)
-    hits = iou[np.arange(len(p)), best] >= k
+    with np.errstate(invalid="ignore"):
+        hits = iou[np.arange(len(p)), best] >= k
     # In prediction order, the first qualifying prediction on a target segment takes it; any
     # later one whose best target is already taken is a false positive.
     tp = np.unique(best[hits]).size
@@ -193,10 +206,11 @@ def f1_counts(prediction: np.ndarray, target: np.ndarray, k: float,
     return f1_counts_from_segments(segments(p, ignore), segments(t, ignore), k)
 
 
-def f1_from_counts(tp: int, fp: int, fn: int) -> float:
-    """F1 in percent; 100 with no TP, FP or FN (nothing to find, nothing claimed)."""
+def f1_from_counts(tp: int, fp: int, fn: int, empty: float = 100.0) -> float:
+    """F1 in percent; ``empty`` (100) with no TP, FP or FN (nothing to find, nothing claimed;
+    the code's ``nan_to_num`` of 0/0 gives 0)."""
     if tp + fp + fn == 0:
-        return 100.0
+        return float(empty)
     return 100.0 * 2 * tp / (2 * tp + fp + fn)
 
 
@@ -207,12 +221,13 @@ def f1_from_counts(tp: int, fp: int, fn: int) -> float:
 
 def score(predictions: Sequence[np.ndarray], targets: Sequence[np.ndarray],
           pooling: Pooling = "pooled",
-          ignore: Collection[int] | int | None = None) -> dict[str, float]:
+          ignore: Collection[int] | int | None = None, *,
+          segment_end: SegmentEnd = "exclusive", empty: float = 100.0) -> dict[str, float]:
     """Acc, Edit and F1@{10,25,50} of one split, in percent, under ``pooling``.
 
     ``predictions[i]`` and ``targets[i]`` are the 1-D integer label arrays of video ``i`` and
     must have the same length. ``ignore`` holds label values (background) whose segments and
-    target frames are not scored.
+    target frames are not scored. ``segment_end`` and ``empty``: see the module doc.
     """
     if pooling not in ("pooled", "per_video"):
         raise ValueError(f"unknown pooling {pooling!r}; known: pooled, per_video")
@@ -224,24 +239,25 @@ def score(predictions: Sequence[np.ndarray], targets: Sequence[np.ndarray],
     for p, t in pairs:
         c, n = accuracy_counts(p, t, drop)
         correct, scored = correct + c, scored + n
-        per_video["acc"].append(_ratio(c, n))
-        p_seg, t_seg = segments(p, drop), segments(t, drop)
-        per_video["edit"].append(edit_from_segments(p_seg, t_seg))
+        per_video["acc"].append(_ratio(c, n, empty))
+        p_seg, t_seg = segments(p, drop, segment_end), segments(t, drop, segment_end)
+        per_video["edit"].append(edit_from_segments(p_seg, t_seg, empty))
         for key, k in THRESHOLDS:
             counts = f1_counts_from_segments(p_seg, t_seg, k)
             summed[key] += counts
-            per_video[key].append(f1_from_counts(*counts))
+            per_video[key].append(f1_from_counts(*counts, empty=empty))
     if pooling == "per_video":
-        return {key: _mean(values) for key, values in per_video.items()}
-    result = {"acc": _ratio(correct, scored), "edit": _mean(per_video["edit"])}
-    result.update({key: f1_from_counts(*(int(v) for v in counts))
+        return {key: _mean(values, empty) for key, values in per_video.items()}
+    result = {"acc": _ratio(correct, scored, empty), "edit": _mean(per_video["edit"], empty)}
+    result.update({key: f1_from_counts(*(int(v) for v in counts), empty=empty)
                    for key, counts in summed.items()})
     return result
 
 
 def per_class_f1(predictions: Sequence[np.ndarray], targets: Sequence[np.ndarray],
                  k: float = 0.10, classes: Iterable[int] | None = None,
-                 ignore: Collection[int] | int | None = None) -> dict[int, float]:
+                 ignore: Collection[int] | int | None = None, *,
+                 segment_end: SegmentEnd = "exclusive") -> dict[int, float]:
     """F1@k per class, in percent, from TP/FP/FN of that class summed over videos.
 
     For class ``c`` only the segments labelled ``c`` take part (on both sides); segment
@@ -252,7 +268,8 @@ def per_class_f1(predictions: Sequence[np.ndarray], targets: Sequence[np.ndarray
     k = _check_k(k)
     pairs = _pairs(predictions, targets)
     drop = _ignore_set(ignore)
-    encoded = [(segments(p, drop), segments(t, drop)) for p, t in pairs]
+    encoded = [(segments(p, drop, segment_end), segments(t, drop, segment_end))
+               for p, t in pairs]
     present = {s[2] for p_seg, t_seg in encoded for s in (*p_seg, *t_seg)}
     wanted = sorted(present) if classes is None else sorted({int(c) for c in classes})
     result: dict[int, float] = {}
@@ -295,5 +312,5 @@ def per_class_frame_f1(predictions: Sequence[np.ndarray], targets: Sequence[np.n
             for c, (tp, fp, fn) in frame_f1_counts(predictions, targets, classes).items()}
 
 
-def _mean(values: Sequence[float]) -> float:
-    return float(np.mean(values)) if len(values) else 100.0
+def _mean(values: Sequence[float], empty: float = 100.0) -> float:
+    return float(np.mean(values)) if len(values) else float(empty)

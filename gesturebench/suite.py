@@ -110,6 +110,23 @@ class ExecutorConfig(_Open):
     name: str | None = None  # type: ignore[assignment]
 
 
+class ScoringConfig(_Strict):
+    """How a cell's head is sized and its predictions scored. The defaults are the settled
+    definitions (``gesturebench.metrics``); the paper's code used ``classes: dataset`` (its
+    MS-TCN++ has the dataset's 15 JIGSAWS classes on every task), ``segment_end:
+    last-frame`` (MS-TCN2's ``eval.py`` ends the last segment at ``len - 1``) and ``empty:
+    0`` (its F1 is ``nan_to_num(0/0)`` when there is nothing to score)."""
+
+    #: the head's classes: the task's gestures, or the dataset's whole label space
+    classes: Literal["task", "dataset"] = "task"
+    segment_end: Literal["exclusive", "last-frame"] = "exclusive"
+    empty: Literal[100, 0] = 100  #: the score of a metric with nothing to score
+
+    def changed(self) -> dict[str, Any]:
+        """The settings that differ from the defaults (only these enter stage keys)."""
+        return self.model_dump(exclude_defaults=True)
+
+
 FoldsSpec = Literal["all"] | list[str]
 
 
@@ -124,6 +141,7 @@ class ExperimentConfig(_Strict):
     tasks: list[str] | None = None
     head: HeadConfig | None = None
     extract: ExtractConfig | None = None
+    scoring: ScoringConfig | None = None
     seeds: list[int] | None = None
     folds: FoldsSpec | None = None
 
@@ -150,6 +168,7 @@ class SuiteConfig(_Strict):
     seeds: list[int] = Field(default_factory=lambda: [0])
     head: HeadConfig = Field(default_factory=HeadConfig)
     extract: ExtractConfig = Field(default_factory=ExtractConfig)
+    scoring: ScoringConfig = Field(default_factory=ScoringConfig)
     executor: ExecutorConfig = Field(default_factory=ExecutorConfig)
     device: Literal["auto", "cpu", "cuda"] = "auto"
     experiments: list[ExperimentConfig]

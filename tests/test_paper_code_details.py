@@ -203,3 +203,79 @@ def test_i3d_encoder_defaults_to_the_native_crop_in_extraction_and_tuning(tmp_pa
     # a 64 px window of the 160 px frame, unresampled (perhaps mirrored by the flip)
     assert sorted(set(np.abs(np.diff(xs[0])).tolist())) == [1]
     assert xs.max() - xs.min() == 63 and (pixels[..., 1].max() - pixels[..., 1].min()) == 63
+
+
+# ---- metrics -------------------------------------------------------------------------------
+
+
+def test_segment_end_last_frame_is_ms_tcn2s_end_index():
+    from gesturebench.metrics import f1_counts_from_segments, score, segments
+
+    target = np.array([1, 1, 1, 2, 2, 3])
+    # MS-TCN2 get_labels_start_end_time: labels [1, 2, 3], starts [0, 3, 5], ends [3, 5, 5]
+    assert segments(target, segment_end="last-frame") == [(0, 3, 1), (3, 5, 2), (5, 5, 3)]
+    assert segments(target)[-1] == (5, 6, 3)
+    # its f_score on a perfect prediction: the final 1-frame segment has IoU 0/0 (NaN), so
+    # tp 2, fp 1, fn 1 and F1 = 4 / 6
+    code = segments(target, segment_end="last-frame")
+    assert f1_counts_from_segments(code, code, 0.1) == (2, 1, 1)
+    got = score([target], [target], segment_end="last-frame")
+    assert got["f1@10"] == pytest.approx(200 / 3) and got["edit"] == 100.0
+    assert score([target], [target])["f1@10"] == 100.0
+
+
+def test_empty_cases_score_0_as_the_codes_nan_to_num_when_asked():
+    from gesturebench.metrics import score
+
+    background = np.zeros(4, dtype=np.int64)
+    default = score([background], [background], ignore={0})
+    code = score([background], [background], ignore={0}, empty=0)
+    assert default == {"acc": 100.0, "edit": 100.0, "f1@10": 100.0, "f1@25": 100.0,
+                       "f1@50": 100.0}
+    assert code == {"acc": 0.0, "edit": 0.0, "f1@10": 0.0, "f1@25": 0.0, "f1@50": 0.0}
+
+
+def test_class_count_dataset_is_the_codes_15_jigsaws_classes():
+    from gesturebench.stages.work import StageWorker
+    from gesturebench.suite import ScoringConfig
+    from gesturebench_jigsaws.catalogue import jigsaws_catalogue
+
+    catalogue = jigsaws_catalogue()
+    vocab, task = StageWorker._n_classes(catalogue, "Suturing")
+    assert (len(vocab), task) == (10, 10)  # the task's gestures (the default)
+    # MS-TCN2/mapping.txt: 15 classes on every task, G7 included though no task uses it
+    _, dataset = StageWorker._n_classes(catalogue, "Suturing", "dataset")
+    assert dataset == 15
+    assert ScoringConfig().changed() == {}
+    assert ScoringConfig(classes="dataset", segment_end="last-frame", empty=0).changed() == {
+        "classes": "dataset", "segment_end": "last-frame", "empty": 0}
+
+
+def test_scoring_settings_reach_the_fit_and_score_stages_and_only_then_their_keys(tmp_path):
+    from gesturebench.stages.plan import build_plan
+    from gesturebench.suite import load_suite
+
+    text = """\
+name: t
+dataset: {name: jigsaws, tasks: [Suturing]}
+folds: [B]
+experiments:
+  - name: a
+    protocol: within-task
+    encoders: [{name: clip-rn50, weights: random}]
+"""
+    plain = tmp_path / "plain.yaml"
+    plain.write_text(text)
+    code = tmp_path / "code.yaml"
+    code.write_text(text + "    scoring: {classes: dataset, segment_end: last-frame, empty: 0}\n")
+
+    def stages(path):
+        plan = build_plan(load_suite(path), allow_catalogue=True, build_encoders=False)
+        return {s.kind: s for s in plan.stages.values()}
+
+    a, b = stages(plain), stages(code)
+    assert "scoring" not in a["score"].inputs and "classes" not in a["fit"].inputs
+    assert b["score"].inputs["scoring"] == {"classes": "dataset", "segment_end": "last-frame",
+                                            "empty": 0}
+    assert b["fit"].inputs["classes"] == "dataset" and b["score"].payload["scoring"]
+    assert a["extract"].id == b["extract"].id and a["fit"].id != b["fit"].id

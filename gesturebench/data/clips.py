@@ -77,7 +77,7 @@ def compact_timeline(labels: np.ndarray, keep: Collection[int] | None) -> np.nda
     return np.flatnonzero(np.isin(labels, np.array(sorted(set(keep)) + [UNLABELED])))
 
 
-def _union_vocabulary(dataset: Dataset, tasks: Sequence[str]) -> Vocabulary:
+def union_vocabulary(dataset: Dataset, tasks: Sequence[str]) -> Vocabulary:
     """The gestures of several tasks, in natural id order (for pools that mix tasks)."""
     by_id = {}
     for task in tasks:
@@ -122,7 +122,7 @@ def make_tuning_data(dataset: Dataset, plan: TuningPlan, *, frames: int = 16,
     videos = [dataset.video(v) for v in sorted(set(plan.video_ids))]
     tasks = [plan.task] + sorted({v.task for v in videos} - {plan.task})
     own = dataset.vocabulary(plan.task)
-    full = own if len(tasks) == 1 else _union_vocabulary(dataset, tasks)
+    full = own if len(tasks) == 1 else union_vocabulary(dataset, tasks)
 
     absent: list[str] = []
     if plan.gestures is None:

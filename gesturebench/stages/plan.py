@@ -257,6 +257,7 @@ def build_plan(suite: Suite, *, allow_catalogue: bool = False, device: str = "cp
         build = videos.available if build_all is None else build_all
         head: HeadConfig = exp.head or cfg.head
         extract: ExtractConfig = exp.extract or cfg.extract
+        scoring = (exp.scoring or cfg.scoring).changed()
         seeds = exp.seeds if exp.seeds is not None else cfg.seeds
         folds_spec = exp.folds if exp.folds is not None else cfg.folds
         folds = None if folds_spec == "all" else list(folds_spec)
@@ -300,7 +301,7 @@ def build_plan(suite: Suite, *, allow_catalogue: bool = False, device: str = "cp
                         _add_cell(plan, _CellSpec(
                             exp.name, exp.table, exp.protocol, entry, display, info, head,
                             head_ident, extract, dcfg, dataset, videos, fp, seed, protocol,
-                            resolve_precision(device, extract.precision)))
+                            resolve_precision(device, extract.precision), scoring=scoring))
     return plan
 
 
@@ -341,6 +342,8 @@ class _CellSpec:
     #: the label texts the extract stage embeds for a ``label-texts`` head (``None``: none)
     texts: dict[str, Any] | None = None
     texts_error: str | None = None  #: why the head's label texts cannot be made
+    #: the suite's ``scoring`` settings that differ from the defaults (in fit/score keys)
+    scoring: dict[str, Any] = dataclasses.field(default_factory=dict)
 
 
 #: The capabilities that link a head to its encoder: a head that matches frames to label
@@ -456,6 +459,8 @@ def _add_cell(plan: Plan, c: _CellSpec) -> None:
                                                "label_text": c.texts["label_text"]}
     if texts_id is not None:
         fit_inputs["texts"] = texts_id
+    if "classes" in c.scoring:  # the head's size; only when not the default
+        fit_inputs["classes"] = c.scoring["classes"]
     reads_texts = HEAD_TEXTS in (registry("heads").get(c.head.name).capabilities
                                  if c.head.name in registry("heads") else ())
     fit_id = stage_key("fit", fit_inputs)
@@ -465,16 +470,19 @@ def _add_cell(plan: Plan, c: _CellSpec) -> None:
                     "train": list(fp.fold.train),
                     "features": {v: features[v] for v in fp.fold.train},
                     "stride": ex.stride, "seed": seed, "head_gestures": head_gestures,
-                    "label_texts": reads_texts, "texts": texts_ref}, inputs=fit_inputs,
+                    "label_texts": reads_texts, "texts": texts_ref,
+                    "scoring": c.scoring}, inputs=fit_inputs,
                    error=c.head_identity.get("error") or c.texts_error))
     score_inputs = {"fit": fit_id, "test": {v: labelled[v] for v in fp.fold.test}}
+    if c.scoring:  # only when not the defaults: the keys of other cells stay as they were
+        score_inputs["scoring"] = c.scoring
     score_id = stage_key("score", score_inputs)
     plan.add(Stage(score_id, "score", (fit_id, extract_id), f"score {fp.name} ({c.display})",
                    {"dataset": dataset_cfg, "task": fp.task, "test": list(fp.fold.test),
                     "fit": fit_id, "head": c.head.model_dump(),
                     "features": {v: features[v] for v in fp.fold.test},
                     "stride": ex.stride, "head_gestures": head_gestures,
-                    "label_texts": reads_texts, "texts": texts_ref},
+                    "label_texts": reads_texts, "texts": texts_ref, "scoring": c.scoring},
                    gpu=False, inputs=score_inputs))
     # the axes as the protocol resolved them (a gesture range as its ids), written back by it
     cell_axes = {k: list(v) if isinstance(v, tuple) else v for k, v in fp.axes.items()}

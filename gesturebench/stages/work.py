@@ -207,9 +207,18 @@ class StageWorker:
         return create_head(cfg.pop("name"), in_dim=in_dim, num_classes=n_classes, **cfg)
 
     @staticmethod
-    def _n_classes(dataset: Dataset, task: str) -> tuple[Vocabulary, int]:
+    def _n_classes(dataset: Dataset, task: str, classes: str = "task"
+                   ) -> tuple[Vocabulary, int]:
+        """The task's vocabulary and the head's class count: the task's gestures (and the
+        unlabeled class), or at least the dataset's whole label space (``scoring: {classes:
+        dataset}``, the paper code's 15 JIGSAWS classes; the classes past the task's are
+        never a target)."""
         vocab = dataset.vocabulary(task)
-        return vocab, len(vocab) + (1 if dataset.unlabeled == "class" else 0)
+        n = len(vocab) + (1 if dataset.unlabeled == "class" else 0)
+        if classes == "dataset":
+            n = max(n, len(dataset.full_vocabulary()) + (1 if dataset.unlabeled == "class"
+                                                           else 0))
+        return vocab, n
 
     @staticmethod
     def _visible(vocab: Vocabulary, head_gestures: list[str] | None) -> set[int] | None:
@@ -242,8 +251,13 @@ class StageWorker:
         p = stage.payload
         t0 = time.perf_counter()
         dataset = self.dataset(p["dataset"])
-        vocab, n_classes = self._n_classes(dataset, p["task"])
+        scoring = p.get("scoring") or {}
+        vocab, n_classes = self._n_classes(dataset, p["task"], scoring.get("classes", "task"))
         reads_texts = bool(p.get("label_texts"))
+        if reads_texts and scoring.get("classes", "task") != "task":
+            raise GestureBenchError(f"{stage.label}: scoring classes: dataset sizes a head by "
+                                    "the dataset's labels; a head matching label texts has "
+                                    "one class per text of the task")
         # Labels of gestures outside head_gestures are unlabeled for the head; a head that
         # reads label texts gets whole videos (those frames UNLABELED), the others only the
         # frames whose label they may see.
@@ -271,7 +285,9 @@ class StageWorker:
         p = stage.payload
         t0 = time.perf_counter()
         dataset = self.dataset(p["dataset"])
-        vocab, n_classes = self._n_classes(dataset, p["task"])
+        scoring = p.get("scoring") or {}
+        vocab, n_classes = self._n_classes(dataset, p["task"], scoring.get("classes", "task"))
+        end, empty = scoring.get("segment_end", "exclusive"), scoring.get("empty", 100)
         fit_entry = cache.get("heads", p["fit"])
         if fit_entry is None:
             raise GestureBenchError(f"head {p['fit'][:12]} is missing")
@@ -284,14 +300,17 @@ class StageWorker:
             head.use_label_texts(self._label_texts(cache, p, vocab, n_classes))
         head.load(fit_entry / "head.pt")
         preds = head.predict(feats, device=self.device)
-        names = list(vocab.ids) + (["unlabeled"] if n_classes > len(vocab) else [])
+        names = list(vocab.ids) + (["unlabeled"] if dataset.unlabeled == "class" else [])
         # Both per-gesture scores, for every gesture of the task (None: the gesture is in
         # neither the fold's test frames nor the predictions): the segmental F1@10, and the
         # frame-wise F1 that the paper's per-gesture tables print.
-        segmental = metrics.per_class_f1(preds, labels, k=0.10, classes=range(n_classes))
-        frame = metrics.per_class_frame_f1(preds, labels, classes=range(n_classes))
-        doc = {"pooled": metrics.score(preds, labels, pooling="pooled"),
-               "per_video": metrics.score(preds, labels, pooling="per_video"),
+        segmental = metrics.per_class_f1(preds, labels, k=0.10, classes=range(len(names)),
+                                         segment_end=end)
+        frame = metrics.per_class_frame_f1(preds, labels, classes=range(len(names)))
+        doc = {"pooled": metrics.score(preds, labels, pooling="pooled", segment_end=end,
+                                       empty=empty),
+               "per_video": metrics.score(preds, labels, pooling="per_video",
+                                          segment_end=end, empty=empty),
                "per_gesture_f1@10": {g: segmental.get(c) for c, g in enumerate(names)},
                "per_gesture_frame_f1": {g: frame[c] for c, g in enumerate(names)},
                "videos": ids, "seconds": time.perf_counter() - t0}

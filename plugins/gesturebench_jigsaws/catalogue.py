@@ -38,14 +38,15 @@ class _Catalogue(Dataset):
 
     def __init__(self, name: str, videos: list[Video], folds: dict[str, list[Fold]],
                  vocabularies: dict[str, Vocabulary], unlabeled: str,
-                 gesture_ids: tuple[str, ...], pool: list[Video] | None = None) -> None:
+                 full: Vocabulary, pool: list[Video] | None = None) -> None:
         self.name = name
         self._videos = sorted(videos, key=lambda v: v.id)
         self._pool = sorted(pool or [], key=lambda v: v.id)
         self._folds = folds
         self._vocabularies = vocabularies
         self.unlabeled = unlabeled
-        self._gesture_ids = gesture_ids
+        self._full = full
+        self._gesture_ids = full.ids
 
     @property
     def tasks(self) -> tuple[str, ...]:
@@ -56,6 +57,9 @@ class _Catalogue(Dataset):
 
     def pool_videos(self) -> list[Video]:
         return sorted(self._videos + self._pool, key=lambda v: v.id)
+
+    def full_vocabulary(self) -> Vocabulary:
+        return self._full
 
     def video(self, video_id: str) -> Video:
         for v in self.pool_videos():
@@ -104,7 +108,7 @@ def jigsaws_catalogue(tasks: Any = None, unlabeled: str = "drop", g14_text: str 
                             tuple(v.id for v in vids if v.user == u)) for u in USERS]
     folds = {t: folds[t] for t in wanted if t in folds}
     return _Catalogue("jigsaws", videos, folds, vocabs, unlabeled,
-                      tuple(jigsaws_vocabulary().ids), pool)
+                      jigsaws_vocabulary(g14_text=g14_text), pool)
 
 
 def rarp45_catalogue(unlabeled: str = "drop", **_: Any) -> Dataset:
@@ -114,6 +118,6 @@ def rarp45_catalogue(unlabeled: str = "drop", **_: Any) -> Dataset:
               for v in train + test]
     folds = {"RARP": [Fold("official", "RARP", tuple(train), tuple(test), scheme="official")]}
     catalogue = _Catalogue("rarp45", videos, folds, {"RARP": rarp45_vocabulary()}, unlabeled,
-                           tuple(rarp45_vocabulary().ids))
+                           rarp45_vocabulary())
     catalogue.default_strides = (6, 15, 30)  # Rarp45Dataset.default_strides: tuning clips
     return catalogue
