@@ -27,8 +27,10 @@ from gesturebench.weights import weights_kind
 
 #: Bump a stage's version when a code change changes what it produces.
 #: tune 2 / fit 3 / score 2: keys from content (this module); extract 3: the same, and
-#: resize_crop crops before it shrinks (2).
-STAGE_VERSIONS = {"tune": 2, "extract": 3, "fit": 3, "score": 2}
+#: resize_crop crops before it shrinks (2). tune 3 / extract 4: the paper code's details
+#: (G14's JIGSAWS text, Bridge-Prompt positives by label id, "the step is {}" without a full
+#: stop, jitter switched per clip, I3D's native-resolution crop).
+STAGE_VERSIONS = {"tune": 3, "extract": 4, "fit": 3, "score": 2}
 #: Bump when a change in the extract stage's code changes the features an encoder produces.
 EXTRACTOR_VERSION = 3
 
@@ -88,8 +90,9 @@ def features_key(encoder: str, video: str, stride: int, *, n_frames: int | None 
     return content_key(features_inputs(encoder, video, stride, n_frames, precision))
 
 
-#: Bump when the way label texts are handed to ``embed_texts`` changes.
-TEXTS_VERSION = 1
+#: Bump when the way label texts are handed to ``embed_texts`` changes (2: the templates lost
+#: "the step is {}." with a full stop, which the code never had).
+TEXTS_VERSION = 2
 
 
 def texts_inputs(encoder: str, gestures: list[list[str]], label_text: str) -> dict[str, Any]:
