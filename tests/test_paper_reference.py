@@ -165,3 +165,21 @@ def test_reference_cli(capsys) -> None:
     assert "RARP45 G3" in out and "RARP G3" in out     # differently: its own columns stay
     assert main(["report", str(RUN_A), "--reference", "papr"]) == 2
     assert "did you mean 'paper'" in capsys.readouterr().err
+
+
+def test_reference_notes_the_papers_own_inconsistencies(capsys) -> None:
+    values = published_values()
+    (g3,) = [v for v in values if (v.table, v.row, v.gesture) == ("table7", "6 gestures", "G3")]
+    assert g3.value == 88.85 and "G3 = 88.85" in g3.note and "seen" in g3.note
+    assert all("39 Suturing, 36 Knot Tying, 28 Needle Passing" in v.note
+               for v in values if v.task in ("Suturing", "Knot_Tying"))
+    assert not any(v.note for v in values if v.table == "table2")
+    assert main(["report", str(RUN_A), "--reference", "paper", "--format", "markdown",
+                 "--table", "7"]) == 0
+    out = capsys.readouterr().out
+    assert "Table 7 prints G3 = 88.85" in out and "40 per task" not in out
+    assert main(["report", str(RUN_A), "--reference", "paper", "--format", "markdown",
+                 "--table", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "103 trials (39 Suturing, 36 Knot Tying, 28 Needle Passing" in out
+    assert out.count("5 trials per user, 40 per task") == 1

@@ -47,6 +47,9 @@ class ReferenceValue:
     metric: str | None  #: ``acc``, ``f1@10``, ...; ``None`` for a per-gesture column
     gesture: str | None
     value: float
+    #: a caveat the publication itself calls for (a value it contradicts elsewhere, ...),
+    #: printed among the notes of the table it is shown in
+    note: str = ""
 
     def matches(self, column: Column) -> bool:
         if column.task != self.task:

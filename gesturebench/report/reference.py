@@ -5,7 +5,8 @@ published row (``label [NAME]``) and a Δ row, run − published of the displaye
 whose magnitude exceeds the run's std over folds is flagged (‡); a cell from one fold has no
 std, so it is never flagged. Every published value is shown: a published row or table that
 the run lacks appears with the run's side empty. Rows are matched by label, so a layout that
-publishes values labels its rows the way the publication does.
+publishes values labels its rows the way the publication does. A published value's ``note``
+(the publication contradicting itself, ...) is printed among the table's notes.
 """
 
 from __future__ import annotations
@@ -63,14 +64,15 @@ def reference_table(table: Table | None, values: Sequence[ReferenceValue], name:
                         meta={**meta, "run": "delta"}, role="delta"))
     note = (f"Per row: this run (mean ± std over folds), {name} (the published value) and "
             f"Δ = run − {name} of the displayed values.")
+    caveats = tuple(dict.fromkeys(v.note for v in values if v.note))
     if table is None:
         number = table_id.removeprefix("table")
         return Table(id=table_id, title=f"Table {number} as published ({name}); this run has "
                      "no results for it", columns=tuple(columns), rows=tuple(rows),
                      number=number if number != table_id else None, bold_best=False,
-                     notes=(note,))
+                     notes=(note, *caveats))
     return replace(table, title=f"{table.title}: this run vs {name}", columns=tuple(columns),
-                   rows=tuple(rows), bold_best=False, notes=(*table.notes, note))
+                   rows=tuple(rows), bold_best=False, notes=(*table.notes, note, *caveats))
 
 
 def with_reference(tables: Sequence[Table], values: Sequence[ReferenceValue],

@@ -96,6 +96,21 @@ QUOTED_ROWS: dict[str, dict[str, str]] = {
                        "and F1@10 given; not computed by this run."},
 }
 PUBLISHED_FILE = "published.csv"
+#: Where the paper contradicts itself, per (table, row, column) of ``published.csv``.
+PUBLISHED_NOTES: dict[tuple[str, str, str], str] = {
+    ("7", "6 gestures", "RARP/G3"): (
+        "Table 7 prints G3 = 88.85 in its \"6 gestures\" row, although G3 is among the "
+        "gestures tuned on under either reading of that subset (the code's keep_labels 6: "
+        "Other and G1-G5; or G1-G6): the run shows it as seen (–), and no run can have an "
+        "unseen score for it."),
+}
+#: The paper's JIGSAWS figures are over the release's trials; a data-free plan is not.
+JIGSAWS_TRIALS_NOTE = (
+    "The paper's JIGSAWS numbers are over the release's 103 trials (39 Suturing, 36 Knot "
+    "Tying, 28 Needle Passing: its dataset table); gesturebench's data-free catalogue (for "
+    "--dry-run and --estimate) assumes 5 trials per user, 40 per task, so its fold sizes and "
+    "frame counts are not the data's.")
+JIGSAWS_TASKS = ("Suturing", "Knot_Tying", "Needle_Passing")
 
 
 # ---- published values --------------------------------------------------------------------
@@ -108,9 +123,12 @@ def published_values() -> list[ReferenceValue]:
     for rec in csv.DictReader(io.StringIO(text)):
         task, _, part = rec["column"].partition("/")
         is_metric = part in METRICS
+        note = PUBLISHED_NOTES.get((rec["table"], rec["row"], rec["column"]), "")
+        if not note and task in JIGSAWS_TASKS:
+            note = JIGSAWS_TRIALS_NOTE
         out.append(ReferenceValue(f"table{rec['table']}", rec["row"], task,
                                   part if is_metric else None, None if is_metric else part,
-                                  float(rec["value"])))
+                                  float(rec["value"]), note))
     return out
 
 
