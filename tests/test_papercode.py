@@ -414,10 +414,20 @@ def test_both_run_end_to_end_in_a_suite(tmp_path: Path) -> None:
 def test_paper_code_suite_has_every_table_of_the_paper_suite() -> None:
     paper = yaml.safe_load((ROOT / "suites" / "paper.yaml").read_text())
     code = yaml.safe_load((ROOT / "suites" / "paper-code.yaml").read_text())
+    def readings(e: dict) -> list[dict]:  # the ActionCLIP reading of the weights question
+        return [enc for enc in e["encoders"] if not enc.get("label", "").endswith("(OpenAI)")]
+
     def shape(e: dict) -> tuple:
         options = {**e.get("options", {}), "tuning_users": "paper"} if e.get("options") else {}
         return (e["name"], e["table"], e["protocol"], e.get("grid"), e.get("dataset"),
-                len(e["encoders"]), options)
+                len(readings(e)), options)
+
+    for e in code["experiments"][:2]:  # Tables 1 and 2: the OpenAI reading too
+        by_label = {enc["label"]: enc for enc in e["encoders"]}
+        for label in ("CLIP-ViT", "BP-ViT"):
+            openai = by_label[f"{label} (OpenAI)"]
+            assert openai["weights"] == "openai"
+            assert {**openai, "weights": "actionclip-k400", "label": label} == by_label[label]
 
     assert [shape(e) for e in code["experiments"]] == [shape(e) for e in paper["experiments"]]
     assert all(e["options"]["tuning_users"] == "paper" for e in code["experiments"]
@@ -426,7 +436,7 @@ def test_paper_code_suite_has_every_table_of_the_paper_suite() -> None:
     names = {enc["name"] for enc in encoders}
     assert {"r3d-50", "i3d-inception"} <= names and not {"i3d-r50", "resnet3d"} & names
     for enc in encoders:
-        if enc["name"].endswith("vit-b16"):
+        if enc["name"].endswith("vit-b16") and not enc["label"].endswith("(OpenAI)"):
             assert enc["weights"] == "actionclip-k400"
         if enc["name"].startswith("bridge-prompt"):
             assert enc["numerics"] == "fp16-weights"
