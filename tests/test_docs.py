@@ -141,7 +141,7 @@ SUITE_KEYS = sorted((m.__name__, key) for m in _suite_models() for key in m.mode
 def test_the_suite_schema_is_what_the_reference_covers() -> None:
     assert {m.__name__ for m in _suite_models()} == {
         "SuiteConfig", "ExperimentConfig", "DatasetConfig", "HeadConfig", "EncoderConfig",
-        "ExtractConfig", "ExecutorConfig"}
+        "ExtractConfig", "ExecutorConfig", "ScoringConfig"}
 
 
 @pytest.mark.parametrize(("model", "key"), SUITE_KEYS)
