@@ -279,3 +279,31 @@ experiments:
                                             "empty": 0}
     assert b["fit"].inputs["classes"] == "dataset" and b["score"].payload["scoring"]
     assert a["extract"].id == b["extract"].id and a["fit"].id != b["fit"].id
+
+
+def test_bridge_prompt_crop_area_frame_reads_whole_frames():
+    from gesturebench_bridge_prompt.options import BridgePromptOptions
+    from gesturebench_bridge_prompt.samples import make_samples
+    from gesturebench_bridge_prompt.train import SampleLoader
+
+    frame = coded_frame(48, 64)
+    asked: list = []
+
+    def read_clip(clip: Clip, size: int | None) -> np.ndarray:
+        asked.append(size)
+        if size is None:
+            return np.stack([frame] * len(clip.frames))
+        return np.stack([resize_crop(frame, size)] * len(clip.frames))
+
+    clip = Clip("v", tuple(range(4)), (0, 0, 1, 1), 1)
+    data = TuningData("d", "t", VOCAB, VOCAB, [clip], "description", ("v",), "0" * 64,
+                      read_clip)
+    samples = make_samples([clip], VOCAB, VOCAB, frames=4, max_act=3).samples
+    for area, want in (("frame", (4, 48, 64, 3)), ("square", (4, 37, 37, 3))):
+        opts = BridgePromptOptions(crop_area=area).resolve(embed_dim=8, text_width=8,
+                                                           input_size=32)
+        loader = SampleLoader(data, samples, opts, 32, (0.0,) * 3, (1.0,) * 3, seed=0)
+        raw = loader.read(0)
+        assert tuple(raw.shape) == want
+        assert tuple(loader.augment(raw[None], [0], 0).shape) == (1, 4, 3, 32, 32)
+    assert asked == [None, 37]
