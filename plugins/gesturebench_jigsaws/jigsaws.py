@@ -248,7 +248,9 @@ class JigsawsDataset(LoadedDataset):
             h.update(b"\0")
         doc = {"name": self.name, "tasks": list(self.tasks), "capture": self.capture,
                "unlabeled": self.unlabeled, "tolerance": self.tolerance,
-               "g14_text": self.g14_text, "transcripts": h.hexdigest()}
+               "transcripts": h.hexdigest()}
+        if self.g14_text != "jigsaws":  # only then: what reads no text keeps its keys
+            doc["g14_text"] = self.g14_text
         extra = [t for t in self._present if t not in self._requested]
         if extra:  # the tuning pool's labels too, from the files (no frame counting)
             pool = hashlib.sha256()
