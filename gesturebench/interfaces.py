@@ -211,6 +211,15 @@ class Dataset(abc.ABC):
     def segments(self, video: Video) -> list[Segment]:
         return labels_to_segments(self.labels(video), self.vocabulary(video.task))
 
+    def full_vocabulary(self) -> Vocabulary:
+        """The dataset's whole label space over every task (JIGSAWS: all 15 gestures, the
+        paper code's MS-TCN++ classes, G7 included though no transcription uses it); a
+        suite's ``scoring: {classes: dataset}`` sizes the head by it. Default: the union of
+        the tasks' vocabularies, in natural id order."""
+        from gesturebench.data.clips import union_vocabulary
+
+        return union_vocabulary(self, sorted({v.task for v in self.pool_videos()}))
+
     def config(self) -> dict[str, Any]:
         """What identifies this dataset instance in cache keys (never its root path alone)."""
         return {"name": self.name}
@@ -264,9 +273,16 @@ class EncoderSpec:
     clip_stride: int = 1
     tuning: str = "none"  #: ``none``, ``bridge-prompt`` or ``supervised``
     channels_last: bool = False  #: a CNN that runs faster in channels_last memory format
+    #: how a frame becomes the ``input_size`` square: ``resize`` (shorter side resized, centre
+    #: crop) or ``native`` (the centre square at the video's own resolution, scaled up only
+    #: when the shorter side is under ``input_size + 2``: the I3D code's input)
+    frame_crop: str = "resize"
 
     def to_json(self) -> dict[str, Any]:
-        return asdict(self)
+        out = asdict(self)
+        if out["frame_crop"] == "resize":  # as every spec was before the field: keys unchanged
+            del out["frame_crop"]
+        return out
 
 
 @dataclass(frozen=True)
@@ -284,7 +300,8 @@ class TuningData:
     """Everything a tuning stage may see: the tuning videos only, never a fold's test users.
 
     ``clips`` are already restricted to the gesture subset; ``read_clip`` decodes one clip to a
-    ``(T, H, W, 3)`` uint8 RGB array at ``size`` (shorter side resized, centre crop).
+    ``(T, H, W, 3)`` uint8 RGB array at ``size`` (shorter side resized, centre crop), or with
+    ``size=None`` to whole frames at the video's own resolution.
     """
 
     dataset: str
@@ -295,7 +312,7 @@ class TuningData:
     label_text: LabelText
     video_ids: tuple[str, ...]
     split_hash: str  #: hash of the tuning videos (train) against the fold's held-out videos
-    read_clip: Any = field(repr=False, default=None)  #: Callable[[Clip, int], np.ndarray]
+    read_clip: Any = field(repr=False, default=None)  #: Callable[[Clip, int | None], np.ndarray]
     seed: int = 0
     meta: dict[str, Any] = field(default_factory=dict)
 

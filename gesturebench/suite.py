@@ -110,6 +110,23 @@ class ExecutorConfig(_Open):
     name: str | None = None  # type: ignore[assignment]
 
 
+class ScoringConfig(_Strict):
+    """How a cell's head is sized and its predictions scored. The defaults are the settled
+    definitions (``gesturebench.metrics``); the paper's code used ``classes: dataset`` (its
+    MS-TCN++ has the dataset's 15 JIGSAWS classes on every task), ``segment_end:
+    last-frame`` (MS-TCN2's ``eval.py`` ends the last segment at ``len - 1``) and ``empty:
+    0`` (its F1 is ``nan_to_num(0/0)`` when there is nothing to score)."""
+
+    #: the head's classes: the task's gestures, or the dataset's whole label space
+    classes: Literal["task", "dataset"] = "task"
+    segment_end: Literal["exclusive", "last-frame"] = "exclusive"
+    empty: Literal[100, 0] = 100  #: the score of a metric with nothing to score
+
+    def changed(self) -> dict[str, Any]:
+        """The settings that differ from the defaults (only these enter stage keys)."""
+        return self.model_dump(exclude_defaults=True)
+
+
 FoldsSpec = Literal["all"] | list[str]
 
 
@@ -124,6 +141,7 @@ class ExperimentConfig(_Strict):
     tasks: list[str] | None = None
     head: HeadConfig | None = None
     extract: ExtractConfig | None = None
+    scoring: ScoringConfig | None = None
     seeds: list[int] | None = None
     folds: FoldsSpec | None = None
 
@@ -150,6 +168,7 @@ class SuiteConfig(_Strict):
     seeds: list[int] = Field(default_factory=lambda: [0])
     head: HeadConfig = Field(default_factory=HeadConfig)
     extract: ExtractConfig = Field(default_factory=ExtractConfig)
+    scoring: ScoringConfig = Field(default_factory=ScoringConfig)
     executor: ExecutorConfig = Field(default_factory=ExecutorConfig)
     device: Literal["auto", "cpu", "cuda"] = "auto"
     experiments: list[ExperimentConfig]
@@ -402,6 +421,7 @@ def load_checked(config: SuiteConfig, path: Path, lines: dict[Path_, int], raw: 
     suite = Suite(config, path, lines, raw, unresolved)
     _fill_defaults(suite)
     _check_grid(suite)
+    _check_contradictions(suite)
     if check_plugins:
         check_plugin_names(suite)
     return suite
@@ -499,6 +519,39 @@ def _default(reg: Any, suite: Suite, at: Path_) -> str:
         raise suite.error(at, f"name a {reg.kind[:-1]}: installed plugins declare "
                               f"{len(names)} defaults ({', '.join(names) or 'none'})")
     return names[0]
+
+
+#: Protocol options an encoder entry may set for its own cells (the planner hands them to the
+#: protocol): ``tuning_users: paper`` on one encoder runs the code's leak for that row only.
+ENCODER_PROTOCOL_OPTIONS = ("tuning_users",)
+
+
+def _check_contradictions(suite: Suite) -> None:
+    """An option set on an encoder entry and, differently, on its experiment (``options`` or a
+    ``grid`` value) is a contradiction: the planner would have to drop one value silently."""
+    problems = []
+    for i, exp in suite.experiments():
+        for j, enc in enumerate(exp.encoders):
+            if isinstance(enc, str) or enc.combine is not None:
+                continue
+            for key in ENCODER_PROTOCOL_OPTIONS:
+                if key not in enc.options:
+                    continue
+                mine = enc.options[key]
+                theirs: list[tuple[Path_, Any]] = []
+                if key in exp.options:
+                    theirs.append((("experiments", i, "options", key), exp.options[key]))
+                theirs += [(("experiments", i, "grid", key, k), v)
+                           for k, v in enumerate(exp.grid.get(key, ()))]
+                for at, value in theirs:
+                    if value != mine:
+                        problems.append(str(suite.error(
+                            ("experiments", i, "encoders", j, key),
+                            f"{key}: {mine} contradicts the experiment's {key}: {value} "
+                            f"({suite.where(at)}); set it in one place")))
+                        break
+    if problems:
+        raise SuiteError("\n".join(problems))
 
 
 def _check_grid(suite: Suite) -> None:

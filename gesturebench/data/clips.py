@@ -77,7 +77,7 @@ def compact_timeline(labels: np.ndarray, keep: Collection[int] | None) -> np.nda
     return np.flatnonzero(np.isin(labels, np.array(sorted(set(keep)) + [UNLABELED])))
 
 
-def _union_vocabulary(dataset: Dataset, tasks: Sequence[str]) -> Vocabulary:
+def union_vocabulary(dataset: Dataset, tasks: Sequence[str]) -> Vocabulary:
     """The gestures of several tasks, in natural id order (for pools that mix tasks)."""
     by_id = {}
     for task in tasks:
@@ -110,7 +110,8 @@ def make_tuning_data(dataset: Dataset, plan: TuningPlan, *, frames: int = 16,
     ``full_vocabulary``: the task's vocabulary, or, when the tuning videos span several tasks
     (``tuning_tasks: all``), the union of those tasks' vocabularies. A subset's gestures are
     selected from every pooled video (:func:`compact_timeline`).
-    ``read_clip(clip, size=size)`` decodes a clip with :func:`read_frames`.
+    ``read_clip(clip, size=size)`` decodes a clip with :func:`read_frames` (``size=None``:
+    whole frames at the video's resolution).
     """
     leaked = sorted(set(plan.video_ids) & set(plan.held_out))
     if leaked:
@@ -121,7 +122,7 @@ def make_tuning_data(dataset: Dataset, plan: TuningPlan, *, frames: int = 16,
     videos = [dataset.video(v) for v in sorted(set(plan.video_ids))]
     tasks = [plan.task] + sorted({v.task for v in videos} - {plan.task})
     own = dataset.vocabulary(plan.task)
-    full = own if len(tasks) == 1 else _union_vocabulary(dataset, tasks)
+    full = own if len(tasks) == 1 else union_vocabulary(dataset, tasks)
 
     absent: list[str] = []
     if plan.gestures is None:
@@ -147,7 +148,7 @@ def make_tuning_data(dataset: Dataset, plan: TuningPlan, *, frames: int = 16,
     clips = sample_clips(labels_by_video, frames=frames, strides=strides, keep=keep)
     paths = {v.id: v.path for v in videos}
 
-    def read_clip(clip: Clip, size: int = size) -> np.ndarray:
+    def read_clip(clip: Clip, size: int | None = size) -> np.ndarray:
         return read_frames(paths[clip.video_id], clip.frames, size)
 
     meta: dict[str, Any] = {"frames": frames, "strides": list(strides), "size": size,
