@@ -390,6 +390,8 @@ class LabelTexts:
     ids: tuple[str, ...]  #: class ids (gesture ids; ``unlabeled`` for the extra class)
     seen: tuple[bool, ...]
     label_text: LabelText = "description"
+    #: the texts themselves, one per class (empty where the caller did not give them)
+    texts: tuple[str, ...] = ()
 
 
 class Head(abc.ABC):
@@ -427,11 +429,17 @@ class Head(abc.ABC):
     def use_label_texts(self, texts: LabelTexts) -> None:
         """Receive the classes' label-text embeddings; only heads registered with the
         capability ``"label-texts"`` are called, before :meth:`fit` and before :meth:`load`.
-        Such a head's :meth:`fit` gets each training video whole: frames whose label it may
-        not see (unlabeled frames, gestures outside :attr:`FoldPlan.head_gestures`) carry
-        :data:`UNLABELED`, so it may read them unlabeled (to calibrate, say), never their
-        gesture. :meth:`predict` gets what every head gets."""
+        Its :meth:`fit` gets what every head gets: the frames whose label it may see, and
+        nothing of the others (unlabeled frames, gestures outside
+        :attr:`FoldPlan.head_gestures`), not even where they were, so nothing it learns can
+        depend on an unseen gesture's frames."""
         raise NotImplementedError(f"{type(self).__name__} does not read label texts")
+
+    def use_video_users(self, users: Sequence[str]) -> None:
+        """Receive the user of each training video, in :meth:`fit`'s order (to hold a user
+        out of a calibration, say); only heads registered with the capability
+        ``"video-users"`` are called, before :meth:`fit`."""
+        raise NotImplementedError(f"{type(self).__name__} does not read video users")
 
     @classmethod
     def check_options(cls, options: dict[str, Any]) -> None:

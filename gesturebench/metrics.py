@@ -295,5 +295,27 @@ def per_class_frame_f1(predictions: Sequence[np.ndarray], targets: Sequence[np.n
             for c, (tp, fp, fn) in frame_f1_counts(predictions, targets, classes).items()}
 
 
+def per_class_recall(predictions: Sequence[np.ndarray], targets: Sequence[np.ndarray],
+                     classes: Iterable[int]) -> dict[int, float | None]:
+    """Frame recall per class, in percent, over all frames of a split: ``TP / (TP + FN)``.
+    A class with no true frame has no recall (``None``)."""
+    return {c: (None if tp + fn == 0 else 100.0 * tp / (tp + fn))
+            for c, (tp, _, fn) in frame_f1_counts(predictions, targets, classes).items()}
+
+
+def seen_unseen_harmonic(recall: dict[str, float | None], seen: Iterable[str],
+                         unseen: Iterable[str]) -> dict[str, float | None]:
+    """Generalised zero-shot's standard numbers from per-class recall (percent): S, the mean
+    per-class recall over the seen classes with a true frame, U the same over the unseen
+    ones, and their harmonic mean H = 2SU / (S + U) (``None`` where a side has no class)."""
+    def mean(ids: Iterable[str]) -> float | None:
+        values = [recall[g] for g in ids if recall.get(g) is not None]
+        return float(np.mean(values)) if values else None
+
+    s, u = mean(seen), mean(unseen)
+    h = None if s is None or u is None else (0.0 if s + u == 0 else 2 * s * u / (s + u))
+    return {"S": s, "U": u, "H": h}
+
+
 def _mean(values: Sequence[float]) -> float:
     return float(np.mean(values)) if len(values) else 100.0

@@ -22,7 +22,7 @@ from rich.progress import (
 )
 from rich.table import Table
 
-from gesturebench import __version__, create_executor, faults
+from gesturebench import __version__, create_executor, faults, metrics
 from gesturebench.cache import Cache, atomic_write_json, content_key
 from gesturebench.device import resolve_device
 from gesturebench.errors import GestureBenchError
@@ -182,7 +182,11 @@ def _result_doc(plan: Plan, cell: Cell, cache: Cache, worker: StageWorker,
     else:
         doc["metrics"] = {k: scores.get(k, {}) for k in ("pooled", "per_video",
                                                          "per_gesture_f1@10",
-                                                         "per_gesture_frame_f1")}
+                                                         "per_gesture_frame_f1",
+                                                         "per_gesture_recall")}
+        if fp.unseen:  # generalised zero-shot's S, U and H, from the per-class recall
+            doc["metrics"]["gzsl"] = metrics.seen_unseen_harmonic(
+                scores.get("per_gesture_recall", {}), doc["gestures"]["seen"], fp.unseen)
     return doc
 
 

@@ -22,7 +22,7 @@ from gesturebench import create_dataset, create_head, create_protocol
 from gesturebench.cache import Cache
 from gesturebench.cli import main
 from gesturebench.data.clips import make_tuning_data
-from gesturebench.errors import GestureBenchError
+from gesturebench.errors import DataError, GestureBenchError, GestureBenchWarning
 from gesturebench.interfaces import UNLABELED, Gesture, LabelTexts, TuningPlan
 from gesturebench.results import load_results
 from gesturebench.runner import plan_suite, run_plan
@@ -33,7 +33,7 @@ from gesturebench_openvocab.decode import (
     segment_lengths,
     viterbi,
 )
-from gesturebench_openvocab.heads import calibrate
+from gesturebench_openvocab.heads import stacked_gamma
 from tests.fakes import FakeDataset
 from tests.openvocab_kit import COLOURS, kit_host, write_colour_jigsaws
 
@@ -158,28 +158,66 @@ def test_text_match_state_round_trips_and_checks_its_texts(tmp_path):
         create_head("text-match", in_dim=7, num_classes=3).use_label_texts(_texts(3, 5))
 
 
-def test_calibration_balances_seen_and_other_frames():
+def test_stacking_constant_balances_seen_and_unseen_recall():
     rng = np.random.default_rng(3)
-    seen = np.r_[np.ones(500, bool), np.zeros(500, bool)]
-    margins = np.where(seen, rng.normal(-1, 0.5, 1000), rng.normal(1, 0.5, 1000))
-    gamma, stats = calibrate(margins, seen)
-    assert -0.5 < gamma < 0.5 and stats["harmonic"] > 0.9
-    assert calibrate(margins, np.ones(1000, bool))[1]["calibrated"] is False
+    truth = np.repeat([0, 1, 2, 3], 250)  # 0, 1 seen; 2, 3 unseen
+    unseen = truth >= 2
+    margins = np.where(unseen, rng.normal(1, 0.5, 1000), rng.normal(-1, 0.5, 1000))
+    gamma, found = stacked_gamma(margins, np.where(unseen, truth, 2), np.where(unseen, 0, truth),
+                                 truth, seen=[0, 1], unseen=[2, 3])
+    assert -0.5 < gamma < 0.5 and found["H"] > 90
+    assert found["H"] == pytest.approx(2 * found["S"] * found["U"] / (found["S"] + found["U"]))
 
 
-def test_gzsl_refuses_a_label_of_an_unseen_gesture():
-    rng = np.random.default_rng(4)
-    feats, labels = _videos(rng, 3, 5, count=2)
-    head = create_head("gzsl", in_dim=5, num_classes=3,
+def _gzsl(n_classes: int, dim: int, seen: tuple[bool, ...]):
+    head = create_head("gzsl", in_dim=dim, num_classes=n_classes,
                        seen_head={"name": "linear", "epochs": 1})
-    head.use_label_texts(_texts(3, 5, seen=(True, True, False)))
+    head.use_label_texts(_texts(n_classes, dim, seen=seen))
+    return head
+
+
+def test_gzsl_refuses_a_label_of_an_unseen_gesture_and_calibrates_on_a_held_out_user():
+    rng = np.random.default_rng(4)
+    feats, labels = _videos(rng, 5, 6, count=4)
+    head = _gzsl(5, 6, (True, True, True, False, False))
     with pytest.raises(Exception, match="unseen gesture"):
         head.fit(feats, labels)
-    visible = [np.where(y == 2, UNLABELED, y) for y in labels]
-    stats = head.fit(feats, visible)
-    assert stats["labels_given"] == [0, 1] and stats["calibration"]["calibrated"]
+    visible = [np.where(y >= 3, UNLABELED, y) for y in labels]
+    kept = [(f[y != UNLABELED], y[y != UNLABELED]) for f, y in zip(feats, visible, strict=True)]
+    head.use_video_users(["A", "A", "B", "B"])
+    stats = head.fit([f for f, _ in kept], [y for _, y in kept])
+    calibration = stats["calibration"]
+    assert stats["labels_given"] == [0, 1, 2] and calibration["calibrated"]
+    (split,) = calibration["splits"]
+    assert split["held_out_user"] in ("A", "B") and len(split["pseudo_unseen"]) == 1
+    assert set(split["pseudo_unseen"]) <= {"G1", "G2", "G3"}  # never a real unseen one
     preds = np.concatenate(head.predict(feats))
-    assert (preds == 2).any()  # the unseen gesture is named, by its text
+    assert (preds == 3).any() and (preds == 4).any()  # the unseen gestures, by their texts
+
+
+def test_gzsl_without_an_unseen_gesture_skips_calibration_and_says_so(recwarn):
+    rng = np.random.default_rng(5)
+    feats, labels = _videos(rng, 3, 5, count=2)
+    head = _gzsl(3, 5, (True, True, True))
+    with pytest.warns(GestureBenchWarning, match="no unseen gesture"):
+        stats = head.fit(feats, labels)
+    assert stats["gamma"] is None and stats["calibration"]["calibrated"] is False
+    assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]
+    inner = head.inner.predict(feats)
+    assert all(np.array_equal(a, b) for a, b in zip(head.predict(feats), inner, strict=True))
+
+
+@pytest.mark.parametrize("name", ["text-match", "gzsl"])
+def test_text_heads_refuse_empty_and_shared_label_texts(name):
+    options = {"seen_head": {"name": "linear", "epochs": 1}} if name == "gzsl" else {}
+    head = create_head(name, in_dim=4, num_classes=3, **options)
+    emb = np.eye(3, 4, dtype=np.float32)
+    ids = ("G1", "G2", "G3")
+    with pytest.raises(DataError, match=r"empty label text for G2$|empty label text for G2 "):
+        head.use_label_texts(LabelTexts(emb, ids, (True,) * 3, texts=("a", " ", "c")))
+    with pytest.raises(DataError, match="G1 and G3 share the label text 'cut'"):
+        head.use_label_texts(LabelTexts(emb, ids, (True,) * 3, texts=("cut", "b", "Cut ")))
+    head.use_label_texts(LabelTexts(emb, ids, (True,) * 3, texts=("a", "b", "c")))
 
 
 # ---- the protocol ---------------------------------------------------------------------------

@@ -344,6 +344,8 @@ class _CellSpec:
 #: The capabilities that link a head to its encoder: a head that matches frames to label
 #: texts, and an encoder that embeds texts in its features' space.
 HEAD_TEXTS, ENCODER_TEXTS = "label-texts", "text"
+#: A head that reads which user each training video is of (to hold one out, say).
+HEAD_USERS = "video-users"
 
 
 def _label_texts_spec(c: _CellSpec) -> tuple[dict[str, Any] | None, str | None]:
@@ -454,8 +456,9 @@ def _add_cell(plan: Plan, c: _CellSpec) -> None:
                                                "label_text": c.texts["label_text"]}
     if texts_id is not None:
         fit_inputs["texts"] = texts_id
-    reads_texts = HEAD_TEXTS in (registry("heads").get(c.head.name).capabilities
-                                 if c.head.name in registry("heads") else ())
+    head_capabilities = (registry("heads").get(c.head.name).capabilities
+                         if c.head.name in registry("heads") else frozenset())
+    reads_texts = HEAD_TEXTS in head_capabilities
     fit_id = stage_key("fit", fit_inputs)
     plan.add(Stage(fit_id, "fit", (extract_id,),
                    f"fit {c.head.name} on {c.display} features, {fp.name} seed {seed}",
@@ -463,7 +466,8 @@ def _add_cell(plan: Plan, c: _CellSpec) -> None:
                     "train": list(fp.fold.train),
                     "features": {v: features[v] for v in fp.fold.train},
                     "stride": ex.stride, "seed": seed, "head_gestures": head_gestures,
-                    "label_texts": reads_texts, "texts": texts_ref}, inputs=fit_inputs,
+                    "label_texts": reads_texts, "texts": texts_ref,
+                    "video_users": HEAD_USERS in head_capabilities}, inputs=fit_inputs,
                    error=c.head_identity.get("error") or c.texts_error))
     score_inputs = {"fit": fit_id, "test": {v: labelled[v] for v in fp.fold.test}}
     score_id = stage_key("score", score_inputs)

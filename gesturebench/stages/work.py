@@ -38,12 +38,17 @@ def head_labels(labels: np.ndarray, policy: str, n_classes: int) -> np.ndarray:
     return labels
 
 
-def visible_labels(labels: np.ndarray, visible: Collection[int] | None) -> np.ndarray:
-    """The labels a head may see: those of gestures outside ``visible`` (label values)
-    become :data:`UNLABELED`, as if nobody had annotated them (``None``: all are visible)."""
+def visible_labels(labels: np.ndarray, visible: Collection[int] | None, policy: str,
+                   n_classes: int) -> np.ndarray:
+    """The head labels a head may see (:func:`head_labels`): frames of gestures outside
+    ``visible`` (label values; ``None``: all are visible) become :data:`UNLABELED` and are
+    never fitted on, whatever the unlabeled policy (under ``class`` they do not join the
+    unlabeled class: that would tell the head where they are)."""
+    out = head_labels(labels, policy, n_classes)
     if visible is None:
-        return labels
-    return np.where(np.isin(labels, np.fromiter(visible, dtype=np.int64)), labels, UNLABELED)
+        return out
+    hidden = (labels != UNLABELED) & ~np.isin(labels, np.fromiter(visible, dtype=np.int64))
+    return np.where(hidden, UNLABELED, out)
 
 
 @dataclass
@@ -180,11 +185,10 @@ class StageWorker:
             pass
 
     def _load(self, cache: Cache, dataset: Dataset, keys: dict[str, str], stride: int,
-              n_classes: int, *, visible: Collection[int] | None = None, whole: bool = False
+              n_classes: int, *, visible: Collection[int] | None = None
               ) -> tuple[list[np.ndarray], list[np.ndarray], list[str]]:
         """Features and head labels per video: only the frames with a label the head may
-        see (``visible``: label values; ``None``: all), or (``whole``) every frame, the
-        others :data:`UNLABELED`."""
+        see (``visible``: label values; ``None``: all)."""
         feats, labels, ids = [], [], []
         for vid, key in keys.items():
             array = cache.get_array("features", key)
@@ -193,14 +197,24 @@ class StageWorker:
             y = dataset.labels(dataset.video(vid))[::stride]
             if len(y) != len(array):
                 raise GestureBenchError(f"{vid}: {len(array)} features for {len(y)} labels")
-            y = head_labels(visible_labels(y, visible), dataset.unlabeled, n_classes)
-            keep = np.ones(len(y), dtype=bool) if whole else y != UNLABELED
+            y = visible_labels(y, visible, dataset.unlabeled, n_classes)
+            keep = y != UNLABELED
             if not keep.any():
                 continue
             feats.append(np.asarray(array[keep], dtype=np.float32))
             labels.append(y[keep].astype(np.int64))
             ids.append(vid)
         return feats, labels, ids
+
+    @staticmethod
+    def _feature_dim(cache: Cache, keys: dict[str, str]) -> int:
+        """The features' width, read from the first training video's features."""
+        for vid, key in keys.items():
+            array = cache.get_array("features", key)
+            if array is None:
+                raise GestureBenchError(f"features of {vid} ({key[:12]}) are missing or damaged")
+            return int(array.shape[1])
+        raise GestureBenchError("no training videos")
 
     def _head(self, payload: dict[str, Any], in_dim: int, n_classes: int) -> Any:
         cfg = dict(payload["head"])
@@ -235,8 +249,12 @@ class StageWorker:
                                     f"{array.shape[0]} rows for {n_classes} classes")
         visible = p.get("head_gestures")
         seen = tuple(visible is None or g in visible or g == "unlabeled" for g in ids)
+        words = [g.text(ref["label_text"]) for g in vocab.gestures]
+        if n_classes > len(vocab):
+            words.append(Gesture("unlabeled", vocab.lead_in or "unlabeled", "Gesture 0")
+                         .text(ref["label_text"]))  # as the plan embeds it
         return LabelTexts(np.asarray(array, dtype=np.float32), tuple(ids), seen,
-                          ref["label_text"])
+                          ref["label_text"], tuple(words))
 
     def _fit(self, stage: Stage, cache: Cache) -> None:
         p = stage.payload
@@ -244,21 +262,23 @@ class StageWorker:
         dataset = self.dataset(p["dataset"])
         vocab, n_classes = self._n_classes(dataset, p["task"])
         reads_texts = bool(p.get("label_texts"))
-        # Labels of gestures outside head_gestures are unlabeled for the head; a head that
-        # reads label texts gets whole videos (those frames UNLABELED), the others only the
-        # frames whose label they may see.
+        # Labels of gestures outside head_gestures are unlabeled for the head, and every head
+        # (text-matching ones too) gets only the frames whose label it may see: nothing of
+        # an unseen gesture's frames, not even where they are, reaches a fit.
         feats, labels, ids = self._load(cache, dataset, p["features"], p["stride"], len(vocab),
-                                        visible=self._visible(vocab, p.get("head_gestures")),
-                                        whole=reads_texts)
-        if not feats:
+                                        visible=self._visible(vocab, p.get("head_gestures")))
+        if not feats and not reads_texts:  # text matching can be fitted on nothing
             raise GestureBenchError(f"{stage.label}: no labelled training frames")
-        head = self._head(p, feats[0].shape[1], n_classes)
+        in_dim = int(feats[0].shape[1]) if feats else self._feature_dim(cache, p["features"])
+        head = self._head(p, in_dim, n_classes)
         if reads_texts:
             head.use_label_texts(self._label_texts(cache, p, vocab, n_classes))
+        if p.get("video_users"):
+            head.use_video_users([dataset.video(v).user for v in ids])
         stats = head.fit(feats, labels, seed=p["seed"], device=self.device,
                          progress=self.progress) or {}
         shown = sorted({int(v) for y in labels for v in np.unique(y) if v != UNLABELED})
-        meta = {"stats": stats, "train": ids, "in_dim": int(feats[0].shape[1]),
+        meta = {"stats": stats, "train": ids, "in_dim": in_dim,
                 "num_classes": n_classes, "head_gestures": p.get("head_gestures"),
                 "labels_given": shown, "seconds": time.perf_counter() - t0}
         refs = [("features", k) for k in p["features"].values()]
@@ -290,10 +310,12 @@ class StageWorker:
         # frame-wise F1 that the paper's per-gesture tables print.
         segmental = metrics.per_class_f1(preds, labels, k=0.10, classes=range(n_classes))
         frame = metrics.per_class_frame_f1(preds, labels, classes=range(n_classes))
+        recall = metrics.per_class_recall(preds, labels, classes=range(n_classes))
         doc = {"pooled": metrics.score(preds, labels, pooling="pooled"),
                "per_video": metrics.score(preds, labels, pooling="per_video"),
                "per_gesture_f1@10": {g: segmental.get(c) for c, g in enumerate(names)},
                "per_gesture_frame_f1": {g: frame[c] for c, g in enumerate(names)},
+               "per_gesture_recall": {g: recall[c] for c, g in enumerate(names)},
                "videos": ids, "seconds": time.perf_counter() - t0}
         with cache.writer("scores", stage.id, doc, refs=[("heads", p["fit"])] + [
                 ("features", k) for k in p["features"].values()]) as d:

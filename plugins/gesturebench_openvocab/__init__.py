@@ -16,6 +16,8 @@ __version__ = "0.1.0"
 
 #: what a head declares when it needs the classes' label-text embeddings
 LABEL_TEXTS = "label-texts"
+#: what a head declares when it reads which user each training video is of
+VIDEO_USERS = "video-users"
 
 
 @hookimpl
@@ -27,9 +29,9 @@ def gesturebench_register_heads(register: Any) -> None:
                      "training); decode: argmax | smooth | viterbi (duration prior)")
     register("gzsl", "gesturebench_openvocab.heads:GzslHead", label="GZSL",
              options="gesturebench_openvocab.options:GzslOptions", family="open-vocabulary",
-             capabilities=(LABEL_TEXTS,),
+             capabilities=(LABEL_TEXTS, VIDEO_USERS),
              summary="a supervised head (MS-TCN++) for the seen gestures, text matching for "
-                     "the unseen ones, by calibrated stacking on the training users")
+                     "the unseen ones, by calibrated stacking on a held-out training user")
 
 
 @hookimpl

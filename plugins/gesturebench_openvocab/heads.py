@@ -13,9 +13,17 @@ segments, for the duration prior and the smoothing window.
 head (MS-TCN++ by default) is trained on the seen gestures' labels only; a frame goes to an
 unseen gesture (the most similar unseen text) when its best unseen text score beats its best
 seen one by more than a constant γ, and otherwise keeps the supervised head's label. γ is
-chosen on the training users, who carry labels of the seen gestures only: it balances
-(harmonic mean) keeping their seen-labelled frames with the seen gestures and sending their
-other frames (unlabeled, or of gestures nobody labelled) to the unseen ones.
+chosen, as calibrated stacking prescribes, on held-out data within the seen gestures: one
+training user is held out, the seen gestures are split into pseudo-seen and pseudo-unseen
+ones, a copy of the supervised head is trained on the other users' pseudo-seen labels, and γ
+maximises the harmonic mean of the held-out user's per-class recall on the pseudo-seen and
+the pseudo-unseen gestures under the stacked decision. No frame of a real unseen gesture (nor
+where one was) takes part: the fit stage gives every head only the frames it may see. One
+limit stays: the encoder was tuned on every seen gesture, the pseudo-unseen ones too, so the
+pseudo-unseen texts are easier than the real unseen ones.
+
+Both heads refuse label texts that are empty or shared by two classes (a class whose text
+another has can never be predicted).
 """
 
 from __future__ import annotations
@@ -24,6 +32,7 @@ import hashlib
 import io
 import json
 import tempfile
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -31,20 +40,37 @@ from typing import Any
 import numpy as np
 
 from gesturebench.cache import atomic_write_bytes
-from gesturebench.errors import DataError, GestureBenchError
+from gesturebench.errors import DataError, GestureBenchError, GestureBenchWarning
 from gesturebench.interfaces import UNLABELED, Head, LabelTexts
 
 from .decode import DurationPrior, decode, duration_prior, log_posteriors, moving_average
 from .options import GzslOptions, TextMatchOptions
 
 TEXT_MATCH_FORMAT = "gesturebench-text-match/1"
-GZSL_FORMAT = "gesturebench-gzsl/1"
+GZSL_FORMAT = "gesturebench-gzsl/2"
 
 
 def _texts_sha256(texts: LabelTexts) -> str:
     h = hashlib.sha256(np.ascontiguousarray(texts.embeddings, dtype=np.float32).tobytes())
     h.update(json.dumps([list(texts.ids), list(texts.seen)]).encode())
     return h.hexdigest()
+
+
+def label_text_problem(ids: Sequence[str], texts: Sequence[str]) -> str | None:
+    """Why these classes' label texts cannot be told apart (empty, or one text for two
+    classes), naming the gestures; ``None`` when they can."""
+    empty = [g for g, t in zip(ids, texts, strict=True) if not str(t).strip()]
+    if empty:
+        return f"empty label text for {', '.join(empty)}"
+    by_text: dict[str, list[str]] = {}
+    for g, t in zip(ids, texts, strict=True):
+        by_text.setdefault(" ".join(str(t).lower().split()), []).append(g)
+    shared = [gs for gs in by_text.values() if len(gs) > 1]
+    if shared:
+        return "; ".join(f"{' and '.join(gs)} share the label text {t!r}"
+                         for t, gs in by_text.items() if len(gs) > 1) + \
+            " (one of them could never be predicted)"
+    return None
 
 
 def _prior_of(doc: dict[str, Any]) -> DurationPrior:
@@ -73,6 +99,10 @@ class _TextHead(Head):
                 f"{self.name}: label texts are {emb.shape[1]}-D and frame features "
                 f"{self.in_dim}-D: they are not in one space (CLIP-like encoders: feature: "
                 "proj)")
+        if texts.texts:
+            problem = label_text_problem(texts.ids, texts.texts)
+            if problem:
+                raise DataError(f"{self.name}: {problem} ({texts.label_text} texts)")
         self.texts = texts
 
     def _require_texts(self) -> LabelTexts:
@@ -183,27 +213,28 @@ class TextMatchHead(_TextHead):
         self.prior = _prior_of(doc["prior"])
 
 
-def calibrate(margins: np.ndarray, seen: np.ndarray) -> tuple[float, dict[str, Any]]:
-    """The stacking constant γ on training frames: ``margins`` (best unseen minus best seen
-    text score per frame) and ``seen`` (the frame carries a seen gesture's label). γ
-    maximises the harmonic mean of the seen frames kept with the seen gestures
-    (margin ≤ γ) and the other frames sent to the unseen ones (margin > γ)."""
+def stacked_gamma(margins: np.ndarray, sent_to: np.ndarray, kept: np.ndarray,
+                  truth: np.ndarray, seen: Sequence[int], unseen: Sequence[int],
+                  candidates: int = 201) -> tuple[float, dict[str, Any]]:
+    """The stacking constant γ of calibrated stacking on held-out frames: per frame, the
+    margin (best unseen minus best seen text score), the unseen class it would go to, the
+    label it keeps otherwise, and its true label. γ maximises the harmonic mean H of the mean
+    per-class recall on the ``seen`` classes (S) and on the ``unseen`` ones (U) of the
+    stacked decision ``unseen if margin > γ else kept``."""
     margins = np.asarray(margins, dtype=np.float64)
-    seen = np.asarray(seen, dtype=bool)
-    if not seen.any() or seen.all():
-        return 0.0, {"calibrated": False, "reason": "the training users have no "
-                     + ("seen-labelled" if not seen.any() else "unlabeled") + " frames"}
-    candidates = np.unique(np.quantile(margins, np.linspace(0, 1, 201)))
-    ms, mo = np.sort(margins[seen]), np.sort(margins[~seen])
-    keep = np.searchsorted(ms, candidates, side="right") / ms.size  # seen with margin <= γ
-    send = 1.0 - np.searchsorted(mo, candidates, side="right") / mo.size  # other, > γ
-    harmonic = np.where(keep + send > 0, 2 * keep * send / np.maximum(keep + send, 1e-12), 0)
-    best = int(np.argmax(harmonic))
-    return float(candidates[best]), {"calibrated": True, "seen_kept": float(keep[best]),
-                                     "other_sent": float(send[best]),
-                                     "harmonic": float(harmonic[best]),
-                                     "frames_seen": int(seen.sum()),
-                                     "frames_other": int((~seen).sum())}
+    truth = np.asarray(truth)
+    grid = np.unique(np.quantile(margins, np.linspace(0, 1, candidates)))
+    grid = np.concatenate([[grid[0] - 1.0], grid])  # below every margin: send all
+    best = (-1.0, 0.0, 0.0, 0.0)
+    for gamma in grid:
+        pred = np.where(margins > gamma, sent_to, kept)
+        s = float(np.mean([np.mean(pred[truth == c] == c) for c in seen]))
+        u = float(np.mean([np.mean(pred[truth == c] == c) for c in unseen]))
+        h = 2 * s * u / (s + u) if s + u > 0 else 0.0
+        if h > best[0]:
+            best = (h, float(gamma), s, u)
+    h, gamma, s, u = best
+    return gamma, {"S": 100 * s, "U": 100 * u, "H": 100 * h}
 
 
 class GzslHead(_TextHead):
@@ -217,81 +248,171 @@ class GzslHead(_TextHead):
             opts = GzslOptions(**options)
         except Exception as exc:
             raise GestureBenchError(f"gzsl: {' '.join(str(exc).split())}") from None
-        from gesturebench import create_head
-
         inner = dict(opts.seen_head)
-        inner_name = inner.pop("name")
-        self.inner = create_head(inner_name, in_dim=self.in_dim, num_classes=self.num_classes,
-                                 **inner)
+        self._inner_name = inner.pop("name")
+        self._inner_options = inner
+        self.inner = self._new_inner()
         inner_config = {k: v for k, v in self.inner.config().items()
                         if k not in ("in_dim", "num_classes")}
         self._config = {"head": self.name, "in_dim": self.in_dim,
                         "num_classes": self.num_classes,
-                        "seen_head": {"name": inner_name, **inner_config},
-                        "calibration": opts.calibration, "window": opts.window,
-                        "logit_scale": opts.logit_scale}
+                        "seen_head": {"name": self._inner_name, **inner_config},
+                        "calibration": opts.calibration,
+                        "calibration_splits": opts.calibration_splits,
+                        "window": opts.window, "logit_scale": opts.logit_scale}
         self.gamma: float | None = None
+        self.users: list[str] | None = None
 
-    def _margins(self, features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _new_inner(self) -> Head:
+        from gesturebench import create_head
+
+        return create_head(self._inner_name, in_dim=self.in_dim, num_classes=self.num_classes,
+                           **self._inner_options)
+
+    def use_video_users(self, users: Sequence[str]) -> None:
+        self.users = [str(u) for u in users]
+
+    def _margins(self, features: np.ndarray, unseen_idx: np.ndarray | None = None,
+                 seen_idx: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Per frame: best unseen minus best seen (smoothed) text score, and the best
-        unseen class."""
+        unseen class (by default the texts' unseen and seen classes)."""
         texts = self._require_texts()
         seen = np.asarray(texts.seen, dtype=bool)
+        unseen_idx = np.flatnonzero(~seen) if unseen_idx is None else unseen_idx
+        seen_idx = np.flatnonzero(seen) if seen_idx is None else seen_idx
         scores = self.scores(features)
         prior = self.prior or duration_prior([])
         window = self._config["window"] or prior.window(len(scores), self.num_classes)
         scores = moving_average(scores, window)
-        unseen_idx = np.flatnonzero(~seen)
-        if unseen_idx.size == 0 or not seen.any():
-            fill = np.inf if not seen.any() else -np.inf
-            best = unseen_idx[0] if unseen_idx.size else 0
-            return np.full(len(scores), fill), np.full(len(scores), best, dtype=np.int64)
         best_unseen = unseen_idx[scores[:, unseen_idx].argmax(axis=1)]
-        margin = scores[:, unseen_idx].max(axis=1) - scores[:, seen].max(axis=1)
+        margin = scores[:, unseen_idx].max(axis=1) - scores[:, seen_idx].max(axis=1)
         return margin, best_unseen.astype(np.int64)
 
     def fit(self, features: Sequence[np.ndarray], labels: Sequence[np.ndarray], *,
             seed: int = 0, device: str = "cpu", progress: Any = None) -> dict[str, Any]:
         """The supervised head on the frames with a seen label (as every other head gets
-        them); γ on every training frame, from the text scores and whether it is labelled."""
+        them); γ by calibrated stacking on a held-out training user (module docstring)."""
         self._check(features, labels)
         texts = self._require_texts()
         seen_classes = np.flatnonzero(np.asarray(texts.seen, dtype=bool))
-        inner_f, inner_y = [], []
-        for f, y in zip(features, labels, strict=True):
-            y = np.asarray(y)
-            keep = y != UNLABELED
-            if np.isin(y[keep], seen_classes, invert=True).any():
+        inner_f, inner_y = _labelled(features, labels)
+        for y in inner_y:
+            if np.isin(y, seen_classes, invert=True).any():
                 raise DataError("gzsl: a training label of an unseen gesture was given")
-            if keep.any():
-                inner_f.append(np.asarray(f)[keep])
-                inner_y.append(y[keep].astype(np.int64))
         if not inner_f:
             raise GestureBenchError("gzsl: no training frame carries a seen gesture's label")
         self.prior = duration_prior(labels)
         stats = {"seen_head": self.inner.fit(inner_f, inner_y, seed=seed, device=device,
                                              progress=progress) or {}}
-        if self._config["calibration"] is not None:
+        if len(seen_classes) == self.num_classes:
+            self.gamma = None
+            stats["calibration"] = {"calibrated": False, "reason": "no unseen gesture: "
+                                    "every frame keeps the supervised head's label"}
+            warnings.warn("gzsl: no unseen gesture, so no calibration: the head is its "
+                          "supervised head alone", GestureBenchWarning, stacklevel=2)
+        elif self._config["calibration"] is not None:
             self.gamma = float(self._config["calibration"])
             stats["calibration"] = {"calibrated": False, "reason": "given"}
         else:
-            margins, is_seen = [], []
-            for f, y in zip(features, labels, strict=True):
-                if len(f):
-                    margins.append(self._margins(np.asarray(f))[0])
-                    is_seen.append(np.asarray(y) != UNLABELED)
-            self.gamma, stats["calibration"] = calibrate(np.concatenate(margins),
-                                                         np.concatenate(is_seen))
+            self.gamma, stats["calibration"] = self._calibrate(features, labels, seed, device)
         stats["gamma"] = self.gamma
         stats["labels_given"] = sorted({int(v) for y in inner_y for v in np.unique(y)})
         return stats
 
+    def _calibrate(self, features: Sequence[np.ndarray], labels: Sequence[np.ndarray],
+                   seed: int, device: str) -> tuple[float, dict[str, Any]]:
+        """γ from ``calibration_splits`` (held-out user, pseudo-unseen subset) draws, the
+        mean of their γs; 0 (no shift) where the training data cannot be split so."""
+        texts = self._require_texts()
+        users = self.users if self.users is not None else \
+            [f"video {i}" for i in range(len(features))]
+        if len(users) != len(features):
+            raise GestureBenchError(f"gzsl: {len(users)} video users for {len(features)} "
+                                    "training videos")
+        gestures = [c for c in np.flatnonzero(np.asarray(texts.seen, dtype=bool))
+                    if texts.ids[c] != "unlabeled"]
+        n_unseen = int(np.sum(~np.asarray(texts.seen, dtype=bool)))
+        rng = np.random.default_rng(seed)
+        draws, tried = [], 0
+        while len(draws) < self._config["calibration_splits"] and tried < 50:
+            tried += 1
+            draw = self._draw(features, labels, users, gestures, n_unseen, rng)
+            if draw is not None:
+                draws.append(draw)
+        if not draws:
+            warnings.warn("gzsl: the training users cannot be split into a held-out user "
+                          "with pseudo-seen and pseudo-unseen gestures; γ = 0 (uncalibrated)",
+                          GestureBenchWarning, stacklevel=3)
+            return 0.0, {"calibrated": False, "reason": "no held-out user with both "
+                         "pseudo-seen and pseudo-unseen gestures (too few users or gestures)"}
+        splits = []
+        for held, pseudo_unseen in draws:
+            gamma, found = self._pseudo_gamma(features, labels, users, held, pseudo_unseen,
+                                              seed, device)
+            splits.append({"held_out_user": held,
+                           "pseudo_unseen": [texts.ids[c] for c in pseudo_unseen],
+                           "gamma": gamma, **found})
+        gamma = float(np.mean([s["gamma"] for s in splits]))
+        return gamma, {"calibrated": True, "method": "calibrated stacking on a held-out "
+                       "training user, seen gestures split into pseudo-seen and "
+                       "pseudo-unseen", "splits": splits}
+
+    @staticmethod
+    def _draw(features: Sequence[np.ndarray], labels: Sequence[np.ndarray],
+              users: Sequence[str], gestures: Sequence[int], n_unseen: int,
+              rng: np.random.Generator) -> tuple[str, list[int]] | None:
+        """One held-out user and pseudo-unseen subset (in the real unseen share), or None
+        where the draw leaves a side with no frame."""
+        names = sorted(set(users))
+        if len(names) < 2 or len(gestures) < 2:
+            return None
+        held = names[int(rng.integers(len(names)))]
+        k = int(np.clip(round(len(gestures) * n_unseen / (n_unseen + len(gestures))), 1,
+                        len(gestures) - 1))
+        pseudo_unseen = sorted(int(c) for c in rng.choice(gestures, k, replace=False))
+        held_y = np.concatenate([y for y, u in zip(labels, users, strict=True) if u == held])
+        rest_y = np.concatenate([y for y, u in zip(labels, users, strict=True) if u != held])
+        pseudo_seen = [c for c in gestures if c not in pseudo_unseen]
+        if not np.isin(held_y, pseudo_unseen).any() or not np.isin(held_y, pseudo_seen).any() \
+                or not np.isin(rest_y, pseudo_seen).any():
+            return None
+        return held, pseudo_unseen
+
+    def _pseudo_gamma(self, features: Sequence[np.ndarray], labels: Sequence[np.ndarray],
+                      users: Sequence[str], held: str, pseudo_unseen: list[int], seed: int,
+                      device: str) -> tuple[float, dict[str, Any]]:
+        """γ of one draw: a copy of the supervised head on the other users' pseudo-seen
+        labels, stacked with the pseudo-unseen texts on the held-out user's frames."""
+        texts = self._require_texts()
+        seen = np.flatnonzero(np.asarray(texts.seen, dtype=bool))
+        pseudo_seen = np.array([c for c in seen if c not in pseudo_unseen], dtype=np.int64)
+        hidden = np.asarray(pseudo_unseen, dtype=np.int64)
+        train_f, train_y = _labelled(
+            [f for f, u in zip(features, users, strict=True) if u != held],
+            [np.where(np.isin(y, hidden), UNLABELED, y)
+             for y, u in zip(labels, users, strict=True) if u != held])
+        aux = self._new_inner()
+        aux.fit(train_f, train_y, seed=seed, device=device)
+        calib = [(np.asarray(f), np.asarray(y)) for f, y, u in zip(features, labels, users,
+                                                                   strict=True)
+                 if u == held and len(f)]
+        kept = aux.predict([f for f, _ in calib], device=device)
+        margins, sent = zip(*(self._margins(f, hidden, pseudo_seen) for f, _ in calib),
+                            strict=True)
+        truth = np.concatenate([y for _, y in calib])
+        classes_seen = [int(c) for c in pseudo_seen if (truth == c).any()]
+        classes_unseen = [int(c) for c in hidden if (truth == c).any()]
+        return stacked_gamma(np.concatenate(margins), np.concatenate(sent),
+                             np.concatenate(kept), truth, classes_seen, classes_unseen)
+
     def predict(self, features: Sequence[np.ndarray], *, device: str = "cpu"
                 ) -> list[np.ndarray]:
         self._check(features, None)
-        if self.gamma is None:
+        if self.prior is None:
             raise GestureBenchError("gzsl: predict before fit or load")
         supervised = self.inner.predict(features, device=device)
+        if self.gamma is None:  # no unseen gesture: nothing to stack
+            return [np.asarray(p, dtype=np.int64) for p in supervised]
         out = []
         for f, pred in zip(features, supervised, strict=True):
             if len(f) == 0:
@@ -302,7 +423,7 @@ class GzslHead(_TextHead):
         return out
 
     def save(self, path: Path) -> None:
-        if self.gamma is None or self.prior is None:
+        if self.prior is None:
             raise GestureBenchError("gzsl: save before fit")
         with tempfile.TemporaryDirectory(prefix="gzsl-") as tmp:
             inner = Path(tmp) / "seen_head"
@@ -319,5 +440,18 @@ class GzslHead(_TextHead):
             inner = Path(tmp) / "seen_head"
             inner.write_bytes(arrays["seen_head"].tobytes())
             self.inner.load(inner)
-        self.gamma = float(doc["gamma"])
+        self.gamma = None if doc["gamma"] is None else float(doc["gamma"])
         self.prior = _prior_of(doc["prior"])
+
+
+def _labelled(features: Sequence[np.ndarray], labels: Sequence[np.ndarray]
+              ) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Each video's frames that carry a label (videos with none left out)."""
+    out_f, out_y = [], []
+    for f, y in zip(features, labels, strict=True):
+        y = np.asarray(y)
+        keep = y != UNLABELED
+        if keep.any():
+            out_f.append(np.asarray(f)[keep])
+            out_y.append(y[keep].astype(np.int64))
+    return out_f, out_y

@@ -33,7 +33,12 @@ class GzslOptions(PluginOptions):
     calibration: float | None = Field(
         None, description="the calibrated-stacking constant: a frame goes to an unseen gesture "
                           "when its best unseen text score beats its best seen one by more "
-                          "(None: chosen on the training users)")
+                          "(None: chosen by calibrated stacking on a held-out training "
+                          "user, the seen gestures split into pseudo-seen and "
+                          "pseudo-unseen ones)")
+    calibration_splits: int = Field(
+        1, ge=1, le=20, description="held-out user and pseudo-unseen draws the constant is "
+                                    "averaged over (each trains one more supervised head)")
     window: int | None = Field(None, ge=1, description="frames over which the text scores are "
                                "averaged before the decision (None: a quarter of the training "
                                "users' mean segment length)")
