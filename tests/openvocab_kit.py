@@ -182,3 +182,58 @@ def write_colour_jigsaws(root: Path, *, seed: int = 0, users: str = USERS, fps: 
         writer.release()
         (text_dir / f"Suturing_{user}001.txt").write_text("\n".join(lines) + "\n")
     return root
+
+
+def write_colour_variant(root: Path, unseen: Sequence[str], variant: str, *, seed: int = 0,
+                         users: str = USERS, changed: str = USERS[1:], fps: float = 10.0,
+                         noise: float = 0.04) -> Path:
+    """The videos of :func:`write_colour_jigsaws`' kind in which every frame's noise is
+    drawn from its own seed, so a frame keeps its pixels wherever it goes; ``variant`` then
+    changes only the ``unseen`` gestures' segments of the ``changed`` users' videos: ``same``
+    (none), ``moved`` (to the video's end), ``deleted``, or ``relabelled`` (each to the next
+    unseen gesture)."""
+    import cv2
+
+    if variant not in ("same", "moved", "deleted", "relabelled"):
+        raise ValueError(variant)
+    rng = np.random.default_rng(seed)
+    video_dir = root / "Suturing" / "video"
+    text_dir = root / "Suturing" / "transcriptions"
+    video_dir.mkdir(parents=True, exist_ok=True)
+    text_dir.mkdir(parents=True, exist_ok=True)
+    ids = list(COLOURS)
+    hidden = list(unseen)
+    for u, user in enumerate(users):
+        segments = []  # (gesture, colour, first frame's noise seed, length)
+        counter = 100_000 * (u + 1)
+        for _ in range(2):
+            for g in (str(g) for g in rng.permutation(ids)):
+                n = int(rng.integers(8, 15))
+                segments.append((g, COLOURS[g], counter, n))
+                counter += n
+        if user not in changed:
+            pass
+        elif variant == "moved":
+            segments = [s for s in segments if s[0] not in hidden] + \
+                [s for s in segments if s[0] in hidden]
+        elif variant == "deleted":
+            segments = [s for s in segments if s[0] not in hidden]
+        elif variant == "relabelled":
+            segments = [(hidden[(hidden.index(g) + 1) % len(hidden)] if g in hidden else g,
+                         c, k, n) for g, c, k, n in segments]
+        frames = [(LEAD_IN, u * 10 + i) for i in range(4)]
+        lines, start = [], len(frames)
+        for g, colour, first, n in segments:
+            frames += [(colour, first + i) for i in range(n)]
+            lines.append(f"{start + 1} {start + n} {g}")
+            start += n
+        frames += [(LEAD_IN, u * 10 + 5 + i) for i in range(3)]
+        writer = cv2.VideoWriter(str(video_dir / f"Suturing_{user}001_capture1.avi"),
+                                 cv2.VideoWriter_fourcc(*"MJPG"), fps, (32, 24))
+        for colour, frame_seed in frames:
+            jitter = np.random.default_rng(frame_seed).normal(0, noise, (24, 32, 3))
+            rgb = np.clip(np.asarray(colour) + jitter, 0, 1)
+            writer.write((rgb[..., ::-1] * 255).astype(np.uint8))  # BGR
+        writer.release()
+        (text_dir / f"Suturing_{user}001.txt").write_text("\n".join(lines) + "\n")
+    return root

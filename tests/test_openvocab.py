@@ -574,3 +574,54 @@ def test_the_plugin_registers_lazily():
     assert check_plugin_is_lazy("gesturebench_openvocab") == {
         "heads": ["text-match", "gzsl"], "protocols": ["open-vocabulary"],
         "tables": ["open-vocabulary"]}
+
+
+def _saved_state(path: Path) -> dict[str, bytes]:
+    """A saved head's content, member by member (the zip's timestamps aside)."""
+    with np.load(path, allow_pickle=False) as arrays:
+        return {k: arrays[k].tobytes() for k in arrays.files}
+
+
+@pytest.mark.slow
+def test_the_unseen_frames_of_training_videos_change_no_open_vocabulary_head(colour, tmp_path):
+    """Moving, deleting or relabelling the unseen gestures' frames of the training users
+    leaves every open-vocabulary head's saved state as it was, bit for bit: no fit reads
+    where (or whether) an unseen gesture happened."""
+    from tests.openvocab_kit import write_colour_variant
+
+    inner = ("{name: mstcn++, epochs: 2, num_f_maps: 8, num_layers_pg: 3, num_layers_r: 2, "
+             "num_r: 1}")
+    states: dict[str, dict[str, dict[str, bytes]]] = {}
+    for variant in ("same", "moved", "deleted", "relabelled"):
+        data = write_colour_variant(tmp_path / variant / "JIGSAWS", UNSEEN, variant)
+        suite = tmp_path / f"{variant}.yaml"
+        suite.write_text(f"""\
+name: unseen-{variant}
+dataset: {{name: jigsaws, root: "{data}", tasks: [Suturing]}}
+folds: [B]
+extract: {{stride: 1}}
+experiments:
+  - name: text
+    protocol: open-vocabulary
+    head: {{name: text-match}}
+    encoders: [{{name: colour-text}}]
+    grid: {{gestures: [G1-G4]}}
+  - name: gzsl
+    protocol: open-vocabulary
+    head: {{name: gzsl, seen_head: {inner}}}
+    encoders: [{{name: colour-text}}]
+    grid: {{gestures: [G1-G4]}}
+""")
+        _, plan = plan_suite(suite, device="cpu")
+        cache = Cache(tmp_path / "cache")
+        assert run_plan(plan, run_dir=tmp_path / f"run-{variant}", cache=cache, device="cpu",
+                        progress=False) == 0
+        states[variant] = {
+            s.payload["head"]["name"]: _saved_state(cache.get("heads", s.id) / "head.pt")
+            for s in plan.stages.values() if s.kind == "fit"}
+    assert set(states["same"]) == {"text-match", "gzsl"}
+    meta = json.loads(states["same"]["gzsl"]["meta"].decode())
+    assert meta["gamma"] is not None  # calibrated, so the test can see a change of γ
+    for variant in ("moved", "deleted", "relabelled"):
+        for head, state in states["same"].items():
+            assert states[variant][head] == state, (variant, head)
