@@ -479,6 +479,22 @@ def test_the_report_puts_the_papers_rows_beside_the_run(aligned):
     assert ours and ours[0].label == "colour-text, 4 gestures: text-match (viterbi)"
     assert ours[0].cells["Suturing/frame/G8"].mean > 80
     assert "openvocab-jigsaws" in tables and "openvocab-jigsaws-f1at10" in tables
+    summary = tables["openvocab-jigsaws"]
+    assert [c.metric for c in summary.columns[:3]] == ["S", "U", "H"]
+    (row,) = [r for r in summary.rows if r.computed]
+    s, u, h = (row.cells[f"Suturing/{m}"].mean for m in ("S", "U", "H"))
+    assert u > 80 and h == pytest.approx(2 * s * u / (s + u), rel=0.2)  # folds averaged
+
+
+def test_results_carry_per_class_recall_and_seen_unseen_harmonic(aligned):
+    run_dir, _ = aligned
+    for doc in load_results(run_dir):
+        recall, found = doc["metrics"]["per_gesture_recall"], doc["metrics"]["gzsl"]
+        assert set(recall) == set(COLOURS)
+        s = np.mean([recall[g] for g in SEEN if recall[g] is not None])
+        u = np.mean([recall[g] for g in UNSEEN if recall[g] is not None])
+        assert found["S"] == pytest.approx(s) and found["U"] == pytest.approx(u)
+        assert found["H"] == pytest.approx(2 * s * u / (s + u))
 
 
 # ---- suites ---------------------------------------------------------------------------------

@@ -1,7 +1,8 @@
 """The open-vocabulary report: text matching beside the paper's supervised head.
 
 Claims the results tagged ``table: open-vocabulary`` (and untagged ``open-vocabulary``
-results). Per dataset it builds three tables: the summary metrics, and the score of each
+results). Per dataset it builds three tables: the summary metrics (led by generalised zero-shot's
+S, U and H), and the score of each
 unseen gesture as frame-wise F1 and as segmental F1@10 (``--per-gesture`` picks one). Rows are
 encoder × gesture subset × head: ``text-match`` and ``gzsl`` (no label of an unseen gesture
 reached any trained part) beside MS-TCN++ under ``zero-shot`` (the paper's head, trained on
@@ -132,13 +133,36 @@ def _meta(rs: list[Result]) -> dict[str, str]:
             "encoder_label": encoder_label(r), "head": r.head, "dataset": r.dataset}
 
 
+#: generalised zero-shot's standard numbers (``result.json``'s ``metrics.gzsl``): the mean
+#: per-class recall on the seen gestures, on the unseen ones, and their harmonic mean
+GZSL_METRICS = ("S", "U", "H")
+
+
+def gzsl_value(r: Result, metric: str) -> float | None:
+    """S, U or H of one result (``None``: the cell has no unseen gesture, or an older run)."""
+    found = ((r.raw.get("metrics") or {}).get("gzsl") or {}).get(metric)
+    return None if found is None else float(found)
+
+
+def _cell(rs: Sequence[Result], col: Column, pooling: str) -> Cell | None:
+    if col.metric in GZSL_METRICS:
+        return fold_cell((r.fold, r.seed, gzsl_value(r, col.metric), r.synthetic)
+                         for r in rs if r.task == col.task)
+    return metric_cell(rs, col.task, col.metric, pooling)
+
+
 def metrics_table(dataset: str, results: Sequence[Result], options: LayoutOptions) -> Table:
-    columns = metric_columns(results, options.pooling, extra=False, task_order=TASK_ORDER)
+    """S, U and H lead (the frame recall of seen and unseen gestures, pooled over a fold's
+    frames), then the paper's metrics under the report's pooling."""
+    paper = metric_columns(results, options.pooling, extra=False, task_order=TASK_ORDER)
+    columns = tuple(col for task in order_tasks({r.task for r in results}, TASK_ORDER)
+                    for col in [Column(task, m) for m in GZSL_METRICS]
+                    + [c for c in paper if c.task == task])
     rows = []
     groups: dict[str, int] = {}
     for key, label, rs in _rows(results):
         cells = {c.key: cell for c in columns
-                 if (cell := metric_cell(rs, c.task, c.metric, options.pooling)) is not None}
+                 if (cell := _cell(rs, c, options.pooling)) is not None}
         group = groups.setdefault(subset_text(rs[0]), len(groups))
         rows.append(Row(label=label, key=key, cells=cells, group=group, meta=_meta(rs)))
     return Table(id=f"openvocab-{slug(dataset)}",
@@ -146,7 +170,12 @@ def metrics_table(dataset: str, results: Sequence[Result], options: LayoutOption
                        "(no label of an unseen gesture reaches a trained part) beside the "
                        "paper's supervised head (every label)",
                  columns=columns, rows=tuple(rows), pooling=options.pooling,
-                 decimals=options.decimals, notes=table_notes(results))
+                 decimals=options.decimals,
+                 notes=(*table_notes(results),
+                        "S, U: mean per-class frame recall on the seen and on the unseen "
+                        "gestures (pooled over a fold's frames); H = 2SU / (S + U), "
+                        "generalised zero-shot's standard figure. Seen: the gestures the "
+                        "row's encoder was tuned on."))
 
 
 def gesture_columns(results: Sequence[Result], kind: str, full: bool,
