@@ -335,6 +335,13 @@ class Encoder(abc.ABC):
         encoder's own per-video signal, aligned to ``video.n_frames``. Nothing is decoded."""
         raise NotImplementedError(f"{self.spec.name} reads pixels: it has no encode_video")
 
+    def files_read(self, video: Video) -> Sequence[Path]:
+        """Only for encoders registered with the capability ``reads-files``: every file
+        besides the video's frames that this encoder reads for ``video`` (its kinematics,
+        say). The planner keys each stage that reads them by their content
+        (:func:`gesturebench.keys.files_fingerprint`), wherever they are."""
+        raise NotImplementedError(f"{self.spec.name} reads no file besides the frames")
+
     def weights_sha256(self) -> str:
         """sha256 of the weights file, or a stable description for random/tagged weights."""
         return hashlib.sha256(self.spec.weights.encode()).hexdigest()

@@ -78,15 +78,42 @@ def tuned_encoder_key(base: str, tune: str) -> str:
 
 
 def features_inputs(encoder: str, video: str, stride: int, n_frames: int | None,
-                    precision: str | None) -> dict[str, Any]:
-    return {"encoder": encoder, "video": video, "stride": int(stride), "n_frames": n_frames,
-            "precision": precision, "extractor": EXTRACTOR_VERSION}
+                    precision: str | None, files: str | None = None) -> dict[str, Any]:
+    inputs = {"encoder": encoder, "video": video, "stride": int(stride), "n_frames": n_frames,
+              "precision": precision, "extractor": EXTRACTOR_VERSION}
+    if files is not None:  # only then: the keys of encoders that read no file stay as they were
+        inputs["files"] = files
+    return inputs
 
 
 def features_key(encoder: str, video: str, stride: int, *, n_frames: int | None = None,
-                 precision: str | None = None) -> str:
-    """Content key of one video's features under one encoder key."""
-    return content_key(features_inputs(encoder, video, stride, n_frames, precision))
+                 precision: str | None = None, files: str | None = None) -> str:
+    """Content key of one video's features under one encoder key (``files``: the
+    :func:`files_fingerprint` of the other files the encoder reads for it)."""
+    return content_key(features_inputs(encoder, video, stride, n_frames, precision, files))
+
+
+_FILE_DIGESTS: dict[tuple[str, int, int], str] = {}
+
+
+def files_fingerprint(paths: Any) -> str:
+    """sha256 over the bytes of every file an encoder or dataset reads besides a video's
+    frames (:meth:`Encoder.files_read`), in order: the key of what reads them follows their
+    content, whatever folder they are in. Each file is hashed once per process while its
+    size and modification time stay; a missing file is keyed as missing (its stage fails
+    with the reader's own error)."""
+    h = hashlib.sha256(b"gesturebench-files-v1")
+    for path in paths:
+        try:
+            stat = path.stat()
+        except OSError:
+            h.update(b"\0missing")
+            continue
+        memo = (str(path), stat.st_size, stat.st_mtime_ns)
+        if memo not in _FILE_DIGESTS:
+            _FILE_DIGESTS[memo] = hashlib.sha256(path.read_bytes()).hexdigest()
+        h.update(b"\0" + _FILE_DIGESTS[memo].encode())
+    return h.hexdigest()
 
 
 #: Bump when the way label texts are handed to ``embed_texts`` changes.

@@ -169,9 +169,63 @@ def test_kinematics_suite_plans_without_data(tmp_path, monkeypatch, capsys):
     assert "planned from the dataset catalogue" in capsys.readouterr().out
 
 
-def test_a_root_keys_the_features_by_the_files_content(tmp_path):
-    kin, _ = _kinematics_tree(tmp_path, rows=10)
-    before = KinematicsEncoder(root=str(tmp_path)).config()
-    assert before == KinematicsEncoder(root=str(tmp_path)).config()
-    kin.write_text(kin.read_text() + " ".join(["0.5"] * 76) + "\n")
-    assert KinematicsEncoder(root=str(tmp_path)).config()["files"] != before["files"]
+def _executed(run_dir: Path, plan) -> dict[str, list[str]]:
+    done = json.loads((run_dir / "manifest.json").read_text())["executed_stages"]
+    out: dict[str, list[str]] = {}
+    for sid in done:
+        out.setdefault(plan.stages[sid].kind, []).append(sid)
+    return out
+
+
+@pytest.mark.parametrize("root", [False, True], ids=["next-to-the-video", "root"])
+def test_editing_a_kinematics_file_reruns_exactly_the_stages_that_read_it(
+        tiny_jigsaws_root, tmp_path, monkeypatch, root):
+    """With or without ``root``: the edited file's video re-keys its kinematics features
+    (and the tune stages that standardise on it); the other videos' features, and every
+    stage of an encoder that does not read the file, stay cached."""
+    import shutil
+
+    data = tmp_path / "JIGSAWS"
+    shutil.copytree(tiny_jigsaws_root, data)
+    monkeypatch.setenv("GESTUREBENCH_CACHE", str(tmp_path / "cache"))
+    at = f", root: {data}" if root else ""
+    suite = _suite(tmp_path, data, f"[{{name: jigsaws-kinematics, standardise: none, "
+                                   f"groups: [psm]{at}, label: raw}}, "
+                                   f"{{name: jigsaws-kinematics, groups: [psm]{at}, label: z}}, "
+                                   f"{{name: jigsaws-kinematics, groups: [mtm], standardise: "
+                                   f"none{at}, label: other}}]")
+    _, plan = plan_suite(suite, device="cpu")
+    cache = Cache()
+    assert run_plan(plan, run_dir=tmp_path / "run1", cache=cache, device="cpu",
+                    progress=False) == 0
+    edited = kinematics_path("Suturing_C001", root=data)
+    rows = read_kinematics(edited)
+    rows[:, GROUPS["psm"]] = 0.0  # zero the columns two of the encoders read
+    np.savetxt(edited, rows, fmt="%.4f")
+    _, again = plan_suite(suite, device="cpu")
+    assert run_plan(again, run_dir=tmp_path / "run2", cache=cache, device="cpu",
+                    progress=False) == 0
+    executed = _executed(tmp_path / "run2", again)
+    by_label = {c.doc["encoder_label"]: c.upstream for c in again.cells}
+    # an encoder that reads the file reruns; "other" reads it too (other columns), so its
+    # features of C re-key, as a file's content keys whatever reads it
+    assert sorted(executed) == ["extract", "fit", "score", "tune"]
+    assert executed["tune"] == [by_label["z"]["tune"]]
+    assert sorted(executed["extract"]) == sorted(u["extract"] for u in by_label.values())
+    raw = again.stages[by_label["raw"]["extract"]]
+    assert cache.meta("extracted", raw.id)["computed"] == 1  # C's features only
+    old = {c.doc["encoder_label"]: c.upstream for c in plan.cells}
+    assert {v for v, k in by_label["raw"]["features"].items()
+            if k != old["raw"]["features"][v]} == {"Suturing_C001"}
+    assert all(k != old["z"]["features"][v] for v, k in by_label["z"]["features"].items())
+
+
+def test_non_finite_kinematics_are_refused_at_their_line(tmp_path):
+    kin, _ = _kinematics_tree(tmp_path, rows=4)
+    lines = kin.read_text().splitlines()
+    fields = lines[2].split()
+    fields[5] = "nan"
+    lines[2] = " ".join(fields)
+    kin.write_text("\n".join(lines) + "\n")
+    with pytest.raises(DataError, match=f"{kin}:3: non-finite value 'nan' in column 6"):
+        read_kinematics(kin)

@@ -44,7 +44,13 @@ def combined_info(entry: EncoderConfig,
     label = entry.label or "+".join(i.label or str(p.name) for p, i in parts)
     error = next((i.error for _, i in parts if i.error), None)
     return CombinedInfo(identity, content_key(identity), "+".join(modes) or "none", label,
-                        error, parts)
+                        error, parts=parts)
+
+
+def _parts_files(part_keys: list[str]) -> str:
+    """A joined video's features follow its parts' features, which carry any file a part
+    reads (kinematics): an edited file re-keys the joined features too."""
+    return content_key({"parts": part_keys})
 
 
 def add_combined_features(plan: Plan, c: Any, add_features: Callable[[Plan, Any], Features]
@@ -66,7 +72,8 @@ def add_combined_features(plan: Plan, c: Any, add_features: Callable[[Plan, Any]
     videos = sorted(outs[0][2])
     ex = c.extract
     features = {v: features_key(key, c.videos(v)["video"], ex.stride,
-                                n_frames=c.videos(v)["n_frames"], precision=c.precision)
+                                n_frames=c.videos(v)["n_frames"], precision=c.precision,
+                                files=_parts_files([o[2][v] for o in outs]))
                 for v in videos}
     inputs = {"features": features, "how": how, "parts": [o[3] for o in outs]}
     extract_id = stage_key("extract", inputs)

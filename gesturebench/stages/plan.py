@@ -118,6 +118,23 @@ class EncoderInfo:
     mode: str
     label: str | None
     error: str | None = None
+    #: the built encoder, kept only when it declares the capability ``reads-files``: it says
+    #: which files it reads per video (:meth:`Encoder.files_read`), and those key its stages
+    reader: Any = field(default=None, repr=False, compare=False)
+
+
+#: An encoder that reads files besides the video's frames (kinematics, ...), and says which.
+ENCODER_FILES = "reads-files"
+
+
+def files_read(info: EncoderInfo, dataset: Dataset, available: bool, vid: str) -> str | None:
+    """The fingerprint of the files ``info``'s encoder reads for video ``vid`` (``None``:
+    it reads none, or there is no data to read them from)."""
+    from gesturebench.keys import files_fingerprint
+
+    if info.reader is None or not available:
+        return None
+    return files_fingerprint(info.reader.files_read(dataset.video(vid)))
 
 
 def build_error(entry: Any, exc: Exception) -> str:
@@ -141,11 +158,14 @@ def resolve_encoder(entry: EncoderConfig, *, build: bool) -> EncoderInfo:
     error = None
     mode = "none"
     identity: dict[str, Any] | None = None
+    reader = None
     try:
         mode = reg_entry.tuning_mode(options)
         if build:
             encoder = reg_entry.create(**options)
             identity = encoder_identity(encoder, entry.name)
+            if ENCODER_FILES in reg_entry.capabilities:
+                reader = encoder
             del encoder
     except Exception as exc:  # a plugin bug or a bad option: its cells fail, the others run
         error = build_error(reg_entry, exc)
@@ -157,7 +177,7 @@ def resolve_encoder(entry: EncoderConfig, *, build: bool) -> EncoderInfo:
     if entry.torchrun and entry.torchrun > 1:
         identity["torchrun"] = entry.torchrun
     return EncoderInfo(identity, content_key(identity), mode,
-                       entry.label or reg_entry.label, error)
+                       entry.label or reg_entry.label, error, reader)
 
 
 def open_dataset(cfg: DatasetConfig, *, allow_catalogue: bool) -> tuple[Dataset, bool]:
@@ -402,6 +422,10 @@ def _add_features(plan: Plan, c: _CellSpec) -> tuple[str | None, str, dict[str, 
                        "tuning": {k: v for k, v in tuning.items() if k != "held_out"},
                        "videos": {v: c.videos(v) for v in tp.video_ids}, "seed": seed,
                        "mode": c.encoder.mode}
+        read = {v: files_read(c.encoder, c.dataset, c.videos.available, v)
+                for v in tp.video_ids}
+        if any(f is not None for f in read.values()):  # the files the tuning reads
+            tune_inputs["files"] = read
         tune_id = stage_key("tune", tune_inputs)
         plan.add(Stage(tune_id, "tune", (), f"tune {c.display} on {tp.task} "
                        f"[{c.protocol_obj.axis_text('gestures', tp.gestures) if tp.gestures else 'all'}, "
@@ -413,7 +437,8 @@ def _add_features(plan: Plan, c: _CellSpec) -> tuple[str | None, str, dict[str, 
         encoder_key = tuned_encoder_key(c.encoder.key, tune_id)
     videos = sorted(set(fp.fold.train) | set(fp.fold.test))
     features = {v: features_key(encoder_key, c.videos(v)["video"], ex.stride,
-                                n_frames=c.videos(v)["n_frames"], precision=c.precision)
+                                n_frames=c.videos(v)["n_frames"], precision=c.precision,
+                                files=files_read(c.encoder, c.dataset, c.videos.available, v))
                 for v in videos}
     extract_inputs: dict[str, Any] = {"features": features}
     texts_id = _texts_id(c, encoder_key)

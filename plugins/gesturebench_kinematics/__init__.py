@@ -19,6 +19,6 @@ def gesturebench_register_encoders(register: Any) -> None:
     register("jigsaws-kinematics", "gesturebench_kinematics.encoder:KinematicsEncoder",
              options="gesturebench_kinematics.options:KinematicsOptions", label="Kinematics",
              family="kinematics", tuning="gesturebench_kinematics.options:tuning_mode",
-             capabilities=("no-pixels",),
+             capabilities=("no-pixels", "reads-files"),
              summary="JIGSAWS 76-D robot kinematics (all columns or named groups), aligned to "
                      "the video frames, standardised on the fold's training users")

@@ -2,8 +2,12 @@
 
 Files: ``<root>/<Task>/kinematics/AllGestures/<Task>_<U><NNN>.txt``, one whitespace-separated
 row of 76 values per video frame (row ``i`` is frame ``i``; JIGSAWS records both at 30 Hz).
-``root`` unset reads them next to each video (``<Task>/video/..`` -> ``<Task>/kinematics/..``);
-set, it also keys the cache by the files' content (an edited file re-keys the features).
+``root`` unset reads them next to each video (``<Task>/video/..`` -> ``<Task>/kinematics/..``).
+Either way the encoder declares the file it reads for each video (:meth:`files_read`, the
+capability ``reads-files``), so the planner keys the features of that video, and every tune
+stage that standardises on it, by the file's content: an edited file reruns exactly the
+stages that read it. A value that is not finite (``nan``, ``inf``) is a ``DataError`` naming
+file:line.
 
 Alignment follows the dataset's frames exactly, with the rules its label files follow: the
 video's decodable frame count is the length; extra rows are trimmed; a shortfall of at most
@@ -18,9 +22,10 @@ so every feature of the fold, is keyed by that stage, i.e. by the training video
 
 from __future__ import annotations
 
-import hashlib
 import json
+import math
 import warnings
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -76,9 +81,14 @@ def read_kinematics(path: Path) -> np.ndarray:
             if len(fields) != N_COLUMNS:
                 raise DataError(f"{path}:{no}: {len(fields)} values, expected {N_COLUMNS}")
             try:
-                rows.append([float(x) for x in fields])
+                values = [float(x) for x in fields]
             except ValueError:
                 raise DataError(f"{path}:{no}: not a number among its values") from None
+            if not all(math.isfinite(v) for v in values):
+                column = next(i for i, v in enumerate(values) if not math.isfinite(v))
+                raise DataError(f"{path}:{no}: non-finite value {fields[column]!r} in column "
+                                f"{column + 1}")
+            rows.append(values)
     if not rows:
         raise DataError(f"{path}: no kinematics row")
     array = np.asarray(rows, dtype=np.float64)
@@ -100,24 +110,6 @@ def align(rows: np.ndarray, n_frames: int, tolerance: int, path: Path) -> np.nda
     warnings.warn(f"{path}: {len(rows)} kinematics rows for the video's {n_frames} frames; "
                   f"{what}", GestureBenchWarning, stacklevel=2)
     return rows[np.minimum(np.arange(n_frames), len(rows) - 1)]
-
-
-_DIGESTS: dict[tuple[Any, ...], str] = {}
-
-
-def files_digest(root: Path) -> str:
-    """sha256 of every kinematics file under ``root`` (names and bytes), computed once per
-    process for an unchanged listing (sizes and modification times)."""
-    root = Path(root).expanduser()
-    paths = sorted(root.glob(f"*/{'/'.join(KINEMATICS_DIR)}/*.txt"))
-    listing = tuple((str(p), p.stat().st_size, p.stat().st_mtime_ns) for p in paths)
-    if listing not in _DIGESTS:
-        h = hashlib.sha256()
-        for path in paths:
-            h.update(str(path.relative_to(root)).encode() + b"\0")
-            h.update(path.read_bytes() + b"\0")
-        _DIGESTS[listing] = h.hexdigest()
-    return _DIGESTS[listing]
 
 
 class KinematicsEncoder(Encoder):
@@ -144,7 +136,6 @@ class KinematicsEncoder(Encoder):
         self.spec = EncoderSpec(name="jigsaws-kinematics", feature_dim=len(self.columns),
                                 input_size=1, mean=(0.0, 0.0, 0.0), std=(1.0, 1.0, 1.0),
                                 weights="none", tuning=mode)
-        self._digest = files_digest(Path(root)) if root is not None else None
 
     @classmethod
     def tuning_mode(cls, options: Any) -> str:
@@ -152,8 +143,11 @@ class KinematicsEncoder(Encoder):
 
     def config(self) -> dict[str, Any]:
         return {"groups": list(self.groups), "columns": self.columns,
-                "standardise": self.standardise, "tolerance": self.tolerance,
-                "files": self._digest}
+                "standardise": self.standardise, "tolerance": self.tolerance}
+
+    def files_read(self, video: Video) -> Sequence[Path]:
+        """The kinematics file of ``video``: its content keys the stages that read it."""
+        return [self._path(video.id, video.path)]
 
     def encode(self, batch: Any) -> Any:
         raise GestureBenchError("jigsaws-kinematics reads kinematics files, not pixels: "

@@ -19,8 +19,8 @@ class KinematicsOptions(PluginOptions):
         "train", description="train: z-score with the fold's training users' statistics "
         "(a per-fold tune stage); none: raw values")
     root: str | None = Field(None, description="the JIGSAWS root holding <Task>/kinematics/"
-                             "AllGestures/ (keys the cache by the files' content); default: "
-                             "next to each video")
+                             "AllGestures/; default: next to each video (either way each file "
+                             "read keys the cache by its content)")
     tolerance: int = Field(5, ge=0, description="frames the kinematics may fall short of a "
                            "video (the last row is repeated, with a warning); more is an error")
 
