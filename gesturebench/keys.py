@@ -28,7 +28,7 @@ from gesturebench.weights import weights_kind
 #: Bump a stage's version when a code change changes what it produces.
 #: tune 2 / fit 3 / score 2: keys from content (this module); extract 3: the same, and
 #: resize_crop crops before it shrinks (2). fit 4: text-matching heads get only the frames
-#: they may see (no unseen gesture's position); score 3: per-class recall.
+#: they may see (no unseen gesture's position); score 3: per-class recall, per-video scores.
 STAGE_VERSIONS = {"tune": 2, "extract": 3, "fit": 4, "score": 3}
 #: Bump when a change in the extract stage's code changes the features an encoder produces.
 EXTRACTOR_VERSION = 3

@@ -183,7 +183,8 @@ def _result_doc(plan: Plan, cell: Cell, cache: Cache, worker: StageWorker,
         doc["metrics"] = {k: scores.get(k, {}) for k in ("pooled", "per_video",
                                                          "per_gesture_f1@10",
                                                          "per_gesture_frame_f1",
-                                                         "per_gesture_recall")}
+                                                         "per_gesture_recall",
+                                                         "by_video")}
         if fp.unseen:  # generalised zero-shot's S, U and H, from the per-class recall
             doc["metrics"]["gzsl"] = metrics.seen_unseen_harmonic(
                 scores.get("per_gesture_recall", {}), doc["gestures"]["seen"], fp.unseen)

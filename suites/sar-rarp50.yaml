@@ -7,16 +7,22 @@
 #   gesturebench run suites/sar-rarp50.yaml --dry-run   # the plan; works without data or weights
 #   gesturebench run suites/sar-rarp50.yaml
 #
-# "other" frames are dropped as RARP-45's are (unlabeled: class keeps them as an 8th class).
+# Scored as the challenge scores it: every 10 Hz row (stride 6 at 60 fps: one feature per
+# annotation row), all 8 classes ("other" is class G0: other: class), each test video on its
+# own. The report's sar-rarp50 table gives per-video accuracy and F1@10 (mean ± std over the
+# test videos) and the challenge's ranking figure sqrt(mean acc x mean F1@10).
+# The paper's RARP-45 view instead (60 fps, "other" unlabeled and dropped): give the dataset
+# other: unlabeled and extract stride: 1; the table then says the scoring is not the
+# challenge's.
 # For 5-fold CV on the 40 training videos instead of the official split, give the dataset
 # cv_folds: 5 (folds cv1..cv5; the 10 test videos are then in no fold).
 name: sar-rarp50
 description: SAR-RARP50, the paper's encoders, within-task and zero-shot, real data and weights
-dataset: {name: sar-rarp50, root: "${SARRARP50_ROOT}", unlabeled: drop}
+dataset: {name: sar-rarp50, root: "${SARRARP50_ROOT}", other: class, unlabeled: drop}
 folds: all                        # the official split (train1 + train2 train, test tests)
 seeds: [0]
 head: {name: mstcn++, epochs: 100, lr: 0.0005, batch_size: 1}
-extract: {stride: 1, batch_size: 256, precision: auto}
+extract: {stride: 6, batch_size: 256, precision: auto}
 device: auto
 
 experiments:

@@ -7,6 +7,7 @@ import json
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from gesturebench import create_dataset
@@ -43,12 +44,22 @@ def inspect(root: Path, tmp_path: Path, capsys, *options: str) -> tuple[int, str
 
 
 def test_inspect_parses_the_fixture_exactly(fixture_root, tmp_path, capsys):
-    code, out, _ = inspect(fixture_root, tmp_path, capsys)
+    code, out, _ = inspect(fixture_root, tmp_path, capsys, "other=unlabeled")
     assert code == 0
     doc = json.loads(out)
     assert doc["dataset"] == "sar-rarp50" and doc["tasks"] == ["RARP"]
     got = {v["id"]: (v["n_frames"], v["segments"]) for v in doc["videos"]}
     assert got == EXPECTED
+    assert [g["id"] for g in doc["vocabulary"]] == [f"G{i}" for i in range(1, 8)]
+    code, out, _ = inspect(fixture_root, tmp_path, capsys)  # other: class, the default
+    assert code == 0
+    doc = json.loads(out)
+    got = {v["id"]: (v["n_frames"], v["segments"]) for v in doc["videos"]}
+    assert got["video_01"] == (60, [[0, 6, "G0"], [6, 18, "G1"], [18, 30, "G2"],
+                                    [30, 42, "G3"], [42, 60, "G0"]])
+    assert doc["vocabulary"][0] == {**doc["vocabulary"][0], "id": "G0", "description": "other"}
+    code, out, _ = inspect(fixture_root, tmp_path, capsys, "other=unlabeled")
+    doc = json.loads(out)
     assert all(v["fps"] == 60.0 for v in doc["videos"])
     (fold,) = doc["folds"]
     assert (fold["name"], fold["train"], fold["test"]) == (
@@ -63,16 +74,25 @@ def test_inspect_parses_the_fixture_exactly(fixture_root, tmp_path, capsys):
 
 
 def test_labels_other_and_the_unannotated_tail(fixture_root, tmp_path):
-    ds = create_dataset("sar-rarp50", root=str(fixture_root), cache_root=str(tmp_path))
+    ds = create_dataset("sar-rarp50", root=str(fixture_root), cache_root=str(tmp_path),
+                        other="unlabeled")
     labels = ds.labels(ds.video("video_02"))
     assert (labels[:6] == UNLABELED).all()  # class 0, "other"
     assert (labels[48:] == UNLABELED).all()  # after the last annotation's 6 frames
     assert labels[36:48].tolist() == [6] * 12  # class 7 -> G7 -> label value 6
     check_dataset_contract(ds)
+    eight = create_dataset("sar-rarp50", root=str(fixture_root), cache_root=str(tmp_path))
+    labels = eight.labels(eight.video("video_02"))
+    assert (labels[:6] == 0).all() and (labels[48:] == UNLABELED).all()  # G0; tail unlabeled
+    assert labels[36:48].tolist() == [7] * 12  # class id n is label value n
+    assert eight.keep_labels(3) == ("G0", "G1", "G2")  # "other", G1, G2: 3 labels
+    check_dataset_contract(eight)
     as_class = create_dataset("sar-rarp50", root=str(fixture_root), cache_root=str(tmp_path),
                               unlabeled="class")
     assert as_class.unlabeled == "class"
     assert ds.keep_labels(3) == ("G1", "G2")  # RARP-45's numbering: 0 is "other"
+    with pytest.raises(GestureBenchError, match="other must be one of class, unlabeled"):
+        create_dataset("sar-rarp50", root=str(fixture_root), other="drop")
 
 
 def test_cv_folds_on_the_training_videos(fixture_root, tmp_path):
@@ -140,7 +160,7 @@ def test_data_synth_writes_the_layout(tmp_path, capsys):
     assert {v.id: ds.split_of(v) for v in ds.videos()} == {
         "video_01": "train", "video_02": "train", "video_03": "test"}
     for v in ds.videos():  # 10 Hz rows at 30 fps: one every 3 frames, every gesture present
-        assert {s.label for s in ds.segments(v)} == {f"G{i}" for i in range(1, 8)}
+        assert {s.label for s in ds.segments(v)} == {f"G{i}" for i in range(8)}  # G0: other
     assert main(["data", "synth", str(out), "--layout", "sar-rarp50", "--set",
                  "bogus=1"]) == 2
     assert "unknown option 'bogus'" in capsys.readouterr().err
@@ -148,7 +168,8 @@ def test_data_synth_writes_the_layout(tmp_path, capsys):
 
 def test_listing_imports_nothing_heavy_and_the_suite_plans_without_data(tmp_path, capsys,
                                                                         monkeypatch):
-    assert check_plugin_is_lazy("gesturebench_sarrarp50") == {"datasets": ["sar-rarp50"]}
+    assert check_plugin_is_lazy("gesturebench_sarrarp50") == {"datasets": ["sar-rarp50"],
+                                                              "tables": ["sar-rarp50"]}
     monkeypatch.delenv("SARRARP50_ROOT", raising=False)
     monkeypatch.setenv("GESTUREBENCH_CACHE", str(tmp_path / "cache"))
     assert main(["run", str(ROOT / "suites" / "sar-rarp50.yaml"), "--dry-run",
@@ -163,3 +184,100 @@ def test_the_kit_finds_fixture_writers_through_the_registry(tmp_path):
         write_fixture("sar-rarp5", tmp_path / "x")
     with pytest.raises(GestureBenchError, match="exists and is not empty"):
         write_fixture("sar-rarp50", Path(__file__).parent)
+
+
+# ---- scored as the challenge scores ---------------------------------------------------------
+
+
+def test_per_video_metrics_equal_the_challenge_evaluator_on_generated_rows():
+    """gesturebench's per-video accuracy and F1@10 are the evaluator's on any 8-class rows."""
+    from gesturebench import metrics
+    from tests.sarrarp50_evaluator import video_accuracy, video_f1
+
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        n = int(rng.integers(1, 80))
+        reference = np.repeat(rng.integers(0, 8, 12), rng.integers(1, 9, 12))[:n]
+        predicted = reference.copy()
+        flip = rng.random(len(reference)) < rng.uniform(0, 0.5)
+        predicted[flip] = rng.integers(0, 8, int(flip.sum()))
+        ours = metrics.score([predicted], [reference])
+        assert ours["acc"] == pytest.approx(100 * video_accuracy(predicted, reference))
+        assert ours["f1@10"] == pytest.approx(100 * video_f1(predicted, reference))
+
+
+def test_flicker_between_rows_is_not_scored(tmp_path):
+    """Two-frame flicker at 60 fps between 10 Hz rows: the rows (stride 6) see none of it."""
+    from gesturebench import metrics
+    from tests.sarrarp50_evaluator import video_f1
+
+    rows = np.repeat([1, 2, 3, 0, 4], 8)
+    frames = np.repeat(rows, 6)
+    flicker = frames.copy()
+    for k in range(len(rows) - 1):  # the 2 frames before each row flip to another class
+        flicker[6 * k + 4:6 * k + 6] = (rows[k] + 1) % 8
+    assert metrics.score([flicker[::6]], [frames[::6]])["f1@10"] == pytest.approx(
+        100 * video_f1(flicker[::6], rows)) == 100
+    assert metrics.score([flicker], [frames])["f1@10"] < 60
+
+
+def _challenge_rows(root: Path, vid: str) -> np.ndarray:
+    found = next(root.rglob(f"{vid}/action_discrete.txt"))
+    rows = [line.split(",") for line in found.read_text().split() if line]
+    return np.array([int(c) for _, c in rows])
+
+
+@pytest.mark.slow
+def test_the_sar_rarp50_table_equals_the_challenge_evaluator(tmp_path, capsys, monkeypatch):
+    """A generated release, a tiny run of the shipped suite's scoring (stride 6, other:
+    class), and the evaluator's numbers recomputed from the run's saved predictions and the
+    release's own 10 Hz rows: the table shows the same per-video means, std and score."""
+    from gesturebench.cache import Cache
+    from gesturebench.report import build_tables
+    from gesturebench.report import load_results as load_report
+    from gesturebench.runner import plan_suite, run_plan
+    from gesturebench.suite import load_suite
+    from tests.sarrarp50_evaluator import action_score
+
+    monkeypatch.setenv("SARRARP50_ROOT", str(tmp_path))
+    shipped = load_suite(ROOT / "suites" / "sar-rarp50.yaml").config
+    assert shipped.extract.stride == 6 and shipped.dataset.options.get("other") == "class"
+    data = tmp_path / "gen"
+    assert main(["data", "synth", str(data), "--layout", "sar-rarp50", "--quiet", "--set",
+                 "train=2", "--set", "test=3", "--set", "min_seconds=3", "--set",
+                 "max_seconds=4"]) == 0
+    capsys.readouterr()
+    suite = tmp_path / "sar.yaml"
+    suite.write_text(f"""\
+name: sar
+dataset: {{name: sar-rarp50, root: "{data}", other: class}}
+extract: {{stride: 6}}
+head: {{name: mstcn++, epochs: 2, num_f_maps: 8, num_layers_pg: 3, num_layers_r: 2, num_r: 1}}
+experiments:
+  - name: within
+    protocol: within-task
+    encoders: [{{name: clip-vit-b16, weights: random, preset: tiny, label: tiny}}]
+""")
+    monkeypatch.setenv("GESTUREBENCH_CACHE", str(tmp_path / "cache"))
+    _, plan = plan_suite(suite, device="cpu")
+    cache = Cache()
+    assert run_plan(plan, run_dir=tmp_path / "run", cache=cache, device="cpu",
+                    progress=False) == 0
+    (cell,) = plan.cells
+    saved = np.load(cache.get("scores", cell.score) / "predictions.npz")
+    videos = sorted(saved.files)
+    assert len(videos) == 3
+    reference = [_challenge_rows(data, v) for v in videos]
+    predicted = [saved[v].astype(np.int64) for v in videos]
+    assert [len(p) for p in predicted] == [len(r) for r in reference]  # one per 10 Hz row
+    assert any((r == 0).any() for r in reference)  # "other" is scored
+    acc, f1, score = action_score(predicted, reference)
+    (table,) = [t for t in build_tables(load_report(tmp_path / "run")) if t.id == "sar-rarp50"]
+    (row,) = table.rows
+    cells = {c.metric: row.cells[c.key] for c in table.columns}
+    assert cells["acc"].mean == pytest.approx(100 * np.mean(acc))
+    assert cells["acc"].std == pytest.approx(100 * np.std(acc, ddof=1))
+    assert cells["f1@10"].mean == pytest.approx(100 * np.mean(f1))
+    assert cells["f1@10"].std == pytest.approx(100 * np.std(f1, ddof=1))
+    assert cells["score"].mean == pytest.approx(100 * score)
+    assert not any("Not the challenge's scoring" in n for n in table.notes)

@@ -316,6 +316,10 @@ class StageWorker:
                "per_gesture_f1@10": {g: segmental.get(c) for c, g in enumerate(names)},
                "per_gesture_frame_f1": {g: frame[c] for c, g in enumerate(names)},
                "per_gesture_recall": {g: recall[c] for c, g in enumerate(names)},
+               # each test video's own scores: a per-video spread, and challenges that rank
+               # on per-video means (SAR-RARP50) read them
+               "by_video": {vid: metrics.score([pr], [y]) for vid, pr, y in zip(
+                   ids, preds, labels, strict=True)},
                "videos": ids, "seconds": time.perf_counter() - t0}
         with cache.writer("scores", stage.id, doc, refs=[("heads", p["fit"])] + [
                 ("features", k) for k in p["features"].values()]) as d:

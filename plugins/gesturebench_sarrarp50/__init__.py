@@ -3,6 +3,8 @@
 Registered through the public hook with lazy ``"module:attr"`` strings, so listing plugins
 imports this file and the options model only (no OpenCV, no numpy, no torch).
 
+Its table layout scores as the challenge ranks (:mod:`.tables`).
+
 Capabilities: ``generate`` (``gesturebench data synth --dataset sar-rarp50`` writes generated
 data in the published layout) and ``fixture`` (``gesturebench.testing.write_fixture``
 writes the small real-layout tree with the quirks of the release that the tests read).
@@ -25,3 +27,10 @@ def gesturebench_register_datasets(register: Any) -> None:
              capabilities=("generate", "fixture"),
              summary="SAR-RARP50 (EndoVis 2022) RARP suturing, 10 Hz labels on 60 fps video, "
                      "official train/test split or k-fold CV")
+
+
+@hookimpl
+def gesturebench_register_tables(register: Any) -> None:
+    register("sar-rarp50", "gesturebench_sarrarp50.tables:SarRarp50Tables",
+             summary="SAR-RARP50: per-video accuracy, F1@10 and the challenge's "
+                     "sqrt(acc x F1@10), mean ± std over the test videos")

@@ -25,9 +25,11 @@ class SarRarp50Catalogue(Dataset):
     name = "sar-rarp50"
     catalogue = True
 
-    def __init__(self, unlabeled: str = "drop", cv_folds: int | None = None) -> None:
+    def __init__(self, unlabeled: str = "drop", cv_folds: int | None = None,
+                 other: str = "class") -> None:
         self.unlabeled = unlabeled
         self.cv_folds = cv_folds
+        self.other = other
         self._videos = [Video(v, TASK, v, "", Path("/catalogue"), FPS, 0) for v in TRAIN + TEST]
 
     @property
@@ -41,10 +43,10 @@ class SarRarp50Catalogue(Dataset):
         raise DataError(f"{self.name}: planned from the catalogue; no data to read")
 
     def vocabulary(self, task: str) -> Vocabulary:
-        return vocabulary()
+        return vocabulary(self.other)
 
     def keep_labels(self, k: int) -> tuple[str, ...]:
-        kept = tuple(g for g in vocabulary().ids if int(g[1:]) < int(k))
+        kept = tuple(g for g in vocabulary(self.other).ids if int(g[1:]) < int(k))
         if not kept:
             raise DataError(f"{self.name}: keep_labels {k} keeps no gesture")
         return kept
@@ -55,9 +57,10 @@ class SarRarp50Catalogue(Dataset):
         return [Fold("official", task, TRAIN, TEST, scheme="official")]
 
     def config(self) -> dict[str, Any]:
-        return {"name": self.name, "catalogue": True, "cv_folds": self.cv_folds}
+        return {"name": self.name, "catalogue": True, "cv_folds": self.cv_folds,
+                "other": self.other}
 
 
 def sarrarp50_catalogue(unlabeled: str = "drop", cv_folds: int | None = None,
-                        **_: Any) -> Dataset:
-    return SarRarp50Catalogue(unlabeled, cv_folds)
+                        other: str = "class", **_: Any) -> Dataset:
+    return SarRarp50Catalogue(unlabeled, cv_folds, other)

@@ -3,6 +3,10 @@
 Gesture texts are the paper's RARP-45 texts: the two datasets name the same seven gestures and
 "other" (SAR-RARP50's class ids 1-7 are RARP-45's), so ``keep_labels`` means the same on both
 (label number 0 is "other", number ``n`` is ``Gn``).
+
+``other: class`` (the default) makes "other" a class of its own, gesture ``G0``, as the
+challenge scores it (8 classes); only the frames no annotation covers are unlabeled then.
+``other: unlabeled`` treats "other" frames as unlabeled, as the paper treats RARP-45's.
 """
 
 from __future__ import annotations
@@ -24,7 +28,7 @@ from gesturebench_jigsaws.base import (
     progress_bar,
     reject_unknown_options,
 )
-from gesturebench_jigsaws.gestures import rarp45_vocabulary
+from gesturebench_jigsaws.gestures import gesture, rarp45_vocabulary
 
 from . import labels as L
 from . import layout
@@ -34,9 +38,17 @@ TASK = "RARP"
 SCHEMES = ("official", "cv")
 
 
-def vocabulary() -> Vocabulary:
-    """G1-G7 with the paper's RARP-45 texts; "other" is the lead-in/tail text."""
-    return rarp45_vocabulary()
+OTHER = "G0"  #: the gesture id of "other" under ``other: class`` (class id 0)
+OTHER_POLICIES = ("class", "unlabeled")
+
+
+def vocabulary(other: str = "class") -> Vocabulary:
+    """G1-G7 with the paper's RARP-45 texts; "other" is gesture G0 before them
+    (``other: class``), or the lead-in/tail text of unlabeled frames (``unlabeled``)."""
+    rarp = rarp45_vocabulary()
+    if other == "unlabeled":
+        return rarp
+    return Vocabulary((gesture(OTHER, rarp.lead_in or "other"), *rarp.gestures))
 
 
 def cv_folds(task: str, train_ids: list[str], k: int) -> list[Fold]:
@@ -64,21 +76,27 @@ class SarRarp50Dataset(LoadedDataset):
 
     ``cv_folds: k`` makes ``cv`` (folds ``cv1``..``cvk`` over the training videos; the
     official test videos are in none) the default scheme; ``official`` stays available.
-    ``unlabeled``: ``drop`` "other" and unannotated frames, or keep them as one ``class``.
+    ``other``: "other" is a ``class`` (G0, the challenge's 8 classes) or ``unlabeled``.
+    ``unlabeled``: ``drop`` the unlabeled frames (unannotated, and "other" under ``other:
+    unlabeled``), or keep them as one ``class``.
     """
 
     name = "sar-rarp50"
     default_strides = (6, 15, 30)
-    OPTIONS = ("root", "unlabeled", "tolerance", "cv_folds", "cache_root")
+    OPTIONS = ("root", "unlabeled", "other", "tolerance", "cv_folds", "cache_root")
 
     def __init__(self, root: Path | str, unlabeled: str = "drop", tolerance: int = 12,
                  cv_folds: int | None = None, cache_root: Path | str | None = None,
-                 **unknown: Any) -> None:
+                 other: str = "class", **unknown: Any) -> None:
         reject_unknown_options(self.name, unknown, self.OPTIONS)
         super().__init__(Path(root), cache_root)
         if not self.root.is_dir():
             raise DataError(f"{self.name}: root {self.root} is not a directory")
         self.unlabeled = check_unlabeled(self.name, unlabeled)
+        if other not in OTHER_POLICIES:
+            raise GestureBenchError(f"{self.name}: other must be one of "
+                                    f"{', '.join(OTHER_POLICIES)}, got {other!r}")
+        self.other = other
         self.tolerance = check_int(self.name, "tolerance", tolerance, minimum=0)
         self.cv_folds = None if cv_folds is None else check_int(self.name, "cv_folds",
                                                                 cv_folds, minimum=2)
@@ -90,7 +108,7 @@ class SarRarp50Dataset(LoadedDataset):
         if not found:
             raise DataError(f"{self.name}: no video folder ({layout.VIDEO_DIR_PREFIX}*/"
                             f"{layout.VIDEO_FILE}) under {self.root}")
-        index = {g: i for i, g in enumerate(vocabulary().ids)}
+        index = {g: i for i, g in enumerate(vocabulary(self.other).ids)}
         videos: dict[str, Video] = {}
         warnings: list[str] = []
         bar = progress_bar(progress, f"{self.name}: counting frames", len(found))
@@ -126,14 +144,14 @@ class SarRarp50Dataset(LoadedDataset):
 
     def vocabulary(self, task: str) -> Vocabulary:
         self._check_task(task)
-        return vocabulary()
+        return vocabulary(self.other)
 
     def full_vocabulary(self) -> Vocabulary:
-        return vocabulary()
+        return vocabulary(self.other)
 
     def gesture_ids(self) -> tuple[str, ...]:
-        """G1..G7: class id ``n`` is ``Gn``; 0 ("other") is unlabeled, as RARP-45's."""
-        return vocabulary().ids
+        """G0 ("other", under ``other: class``) and G1..G7: class id ``n`` is ``Gn``."""
+        return vocabulary(self.other).ids
 
     def split_of(self, video: Video) -> str:
         """``train`` or ``test``: the official split of the folder it was found in."""
@@ -171,8 +189,9 @@ class SarRarp50Dataset(LoadedDataset):
             h.update(f"{vid}\0{self._split[vid]}\0{self._videos[vid].n_frames}\0".encode())
             h.update(self._files[vid].read_bytes())
             h.update(b"\0")
-        return {"name": self.name, "unlabeled": self.unlabeled, "tolerance": self.tolerance,
-                "cv_folds": self.cv_folds, "labels": h.hexdigest()}
+        return {"name": self.name, "unlabeled": self.unlabeled, "other": self.other,
+                "tolerance": self.tolerance, "cv_folds": self.cv_folds,
+                "labels": h.hexdigest()}
 
     # ---- generated data ---------------------------------------------------------------------
 

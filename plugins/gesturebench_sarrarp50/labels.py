@@ -15,8 +15,9 @@ invented labels. A hold cut short by the video's end is normal; a row naming a f
 decodable end is dropped with a warning if it is at most ``tolerance`` frames past, and is a
 :class:`DataError` naming its ``file:line`` otherwise.
 
-Class 0 ("other") is unlabeled, as RARP-45's id 0 is: a suite's ``unlabeled: class`` makes it
-(with the unannotated tail) one extra class; ``n`` is gesture ``Gn``.
+Class 0 ("other") is gesture ``G0`` under the dataset's ``other: class`` (the challenge's 8
+classes), and unlabeled under ``other: unlabeled``, as RARP-45's id 0 is; ``n`` is gesture
+``Gn``. Frames no annotation covers are always unlabeled.
 """
 
 from __future__ import annotations
@@ -109,9 +110,12 @@ def expand(annotations: list[Annotation], path: Path, n_frames: int, fps: float,
 
 
 def to_labels(class_ids: np.ndarray, index: dict[str, int]) -> np.ndarray:
-    """Class ids -> label values of the vocabulary (``UNLABELED`` for "other" and gaps)."""
+    """Class ids -> label values of the vocabulary (``UNLABELED`` for gaps, and for "other"
+    unless the vocabulary has it as ``G0``)."""
     lut = np.full(len(CLASS_IDS) + 1, UNLABELED, dtype=np.int64)  # last slot: -1 (no label)
     for cid, gesture in CLASS_IDS.items():
         if gesture is not None:
             lut[cid] = index[gesture]
+    if "G0" in index:
+        lut[0] = index["G0"]
     return lut[class_ids]

@@ -11,8 +11,12 @@ from gesturebench.options import PluginOptions
 
 class SarRarp50Options(PluginOptions):
     root: str | None = Field(None, description="the unpacked release (any split folders)")
+    other: Literal["class", "unlabeled"] = Field(
+        "class", description="'other': a class of its own (G0; the challenge scores 8 "
+                             "classes), or unlabeled (as the paper treats RARP-45's)")
     unlabeled: Literal["drop", "class"] = Field(
-        "drop", description="'other' and unannotated frames: dropped, or one extra class")
+        "drop", description="unlabeled frames (unannotated; 'other' under other: unlabeled): "
+                            "dropped, or one extra class")
     tolerance: int = Field(12, ge=0, description="frames past the video's end that an "
                            "annotation may name (dropped, with a warning); further is an error")
     cv_folds: int | None = Field(None, ge=2, description="k: k-fold CV on the training videos "
