@@ -16,8 +16,13 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
-from gesturebench.report.layouts import LayoutOptions, TableLayout, drafts, encoder_label, \
-    row_meta
+from gesturebench.report.layouts import (
+    LayoutOptions,
+    TableLayout,
+    drafts,
+    encoder_label,
+    row_meta,
+)
 from gesturebench.report.load import Result
 from gesturebench.report.table import Cell, Column, Row, Table, fold_cell, natural_key
 
