@@ -84,3 +84,15 @@ experiments:
          lr: 1.0e-4, fusion_lr: 1.0e-3, warmup_epochs: 0, label: BP-ResNet50}
     options: {tuning_tasks: all}
     grid: {keep_labels: [6]}
+
+  # Beyond the paper (suites/kinematics.yaml, small): the generator's robot kinematics as an
+  # encoder (standardised on each fold's training users, a tune stage of its own) and joined
+  # per frame with CLIP-ViT's features, whose extraction is table 1's (cached, not redone).
+  - name: video-kinematics
+    table: video-kinematics
+    protocol: within-task
+    tasks: [Suturing]
+    encoders:
+      - {name: jigsaws-kinematics, label: Kinematics}
+      - {combine: [{name: clip-vit-b16, weights: random, preset: tiny},
+                   {name: jigsaws-kinematics}], how: concat, label: CLIP-ViT+Kinematics}

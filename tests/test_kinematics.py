@@ -229,3 +229,34 @@ def test_non_finite_kinematics_are_refused_at_their_line(tmp_path):
     kin.write_text("\n".join(lines) + "\n")
     with pytest.raises(DataError, match=f"{kin}:3: non-finite value 'nan' in column 6"):
         read_kinematics(kin)
+
+
+def test_the_demo_has_a_kinematics_experiment():
+    from gesturebench.suite import load_suite
+
+    suite = load_suite(ROOT / "suites" / "demo.yaml").config
+    (exp,) = [e for e in suite.experiments if e.name == "video-kinematics"]
+    assert [e.name for e in exp.encoders] == ["jigsaws-kinematics",
+                                              "clip-vit-b16+jigsaws-kinematics"]
+    assert exp.encoders[1].combine is not None
+
+
+@pytest.mark.slow
+def test_the_demo_has_kinematics_and_combined_cells(tmp_path, monkeypatch):
+    """The demo plans a kinematics row (its own per-fold standardisation) and a combined one
+    whose CLIP-ViT part is table 1's extraction, shared rather than redone."""
+    monkeypatch.setenv("GESTUREBENCH_CACHE", str(tmp_path / "cache"))
+    _, plan = plan_suite(ROOT / "suites" / "demo.yaml", dry_run=True, device="cpu")
+    cells = [c for c in plan.cells if c.doc["experiment"] == "video-kinematics"]
+    labels = {c.doc["encoder_label"] for c in cells}
+    assert labels == {"Kinematics", "CLIP-ViT+Kinematics"}
+    assert {c.doc["fold"] for c in cells} == {"B", "C"}
+    kin = [c for c in cells if c.doc["encoder_label"] == "Kinematics"]
+    assert all(plan.stages[c.upstream["tune"]].payload["tuning"] == "standardise" for c in kin)
+    table1 = {(c.doc["fold"], c.doc["task"]): c.upstream["extract"] for c in plan.cells
+              if c.doc["experiment"] == "table1-jigsaws-encoders"
+              and c.doc["encoder_label"] == "CLIP-ViT"}
+    for c in cells:
+        if c.doc["encoder_label"] == "CLIP-ViT+Kinematics":
+            join = plan.stages[c.upstream["extract"]]
+            assert table1[(c.doc["fold"], "Suturing")] in join.deps
