@@ -7,8 +7,12 @@ JIGSAWS-layout videos whose frames are filled with their gesture's colour (plus 
 tower" maps a gesture's description to the direction of the colour that the videos give it.
 Frames and texts then meet in one space, as CLIP's do, without anyone learning anything.
 ``geometry: scrambled`` maps each text to a random direction (drawn from the text and
-``seed``) instead: the same features, no relation between image and text, so text matching
-must fall to chance, on average over seeds (one draw can be lucky).
+``seed``) instead: the same features, no relation between image and text. ``geometry:
+shuffled`` gives gesture ``i``'s text the direction of gesture ``τ((i + shift) mod C)``, ``τ`` a
+permutation drawn from ``seed``: a decoder that treats classes alike then predicts the
+permuted class of what it would predict with the true texts, and over the C shifts each frame
+is right under exactly one, so the mean over the shifts is exactly the chance level 1 / C,
+whatever the features (the control averages them: one shuffle alone can be lucky).
 
 Register it in a test with :func:`kit_host` (an in-process plugin on a fresh host). ``spy``
 is a head that records the labels its ``fit`` receives, for the no-leak test.
@@ -51,13 +55,14 @@ def _random_unit(text: str, dim: int) -> np.ndarray:
 class ColourText(Encoder):
     """Mean colour of a frame, as a direction in ``dim`` dimensions; texts through a table."""
 
-    def __init__(self, geometry: str = "aligned", dim: int = 16, seed: int = 0) -> None:
+    def __init__(self, geometry: str = "aligned", dim: int = 16, seed: int = 0,
+                 shift: int = 0) -> None:
         import torch
 
-        if geometry not in ("aligned", "scrambled"):
-            raise GestureBenchError(f"colour-text: geometry is aligned|scrambled, not "
-                                    f"{geometry!r}")
-        self.geometry, self.dim, self.seed = geometry, int(dim), int(seed)
+        if geometry not in ("aligned", "scrambled", "shuffled"):
+            raise GestureBenchError(f"colour-text: geometry is aligned|scrambled|shuffled, "
+                                    f"not {geometry!r}")
+        self.geometry, self.dim, self.seed, self.shift = geometry, int(dim), int(seed), int(shift)
         q, _ = np.linalg.qr(np.random.default_rng(seed).normal(size=(dim, 3)))
         self.basis = q.astype(np.float32)  # (dim, 3), orthonormal columns
 
@@ -81,14 +86,20 @@ class ColourText(Encoder):
         return self._module(batch)
 
     def config(self) -> dict[str, Any]:
-        return {"geometry": self.geometry, "dim": self.dim, "seed": self.seed}
+        return {"geometry": self.geometry, "dim": self.dim, "seed": self.seed,
+                "shift": self.shift}
 
     def embed_texts(self, gestures: Sequence[Gesture], *,
                     label_text: str = "description") -> np.ndarray:
         rows = []
+        ids = list(COLOURS)
+        tau = np.random.default_rng(self.seed).permutation(len(ids))
+        drawn = {g: ids[tau[(i + self.shift) % len(ids)]] for i, g in enumerate(ids)}
         for g in gestures:
             text = g.text(label_text)  # type: ignore[arg-type]
-            if self.geometry == "aligned" and text in TEXT_COLOURS:
+            if self.geometry == "shuffled" and g.id in drawn:
+                rows.append(self.basis @ (np.asarray(COLOURS[drawn[g.id]]) - 0.5))
+            elif self.geometry == "aligned" and text in TEXT_COLOURS:
                 rows.append(self.basis @ (np.asarray(TEXT_COLOURS[text]) - 0.5))
             else:
                 rows.append(_random_unit(f"{self.seed}:{text}", self.dim))

@@ -384,19 +384,37 @@ def test_text_match_recognises_gestures_no_trained_part_saw_labelled(aligned):
             assert stage.inputs["head_gestures"] == list(SEEN)
 
 
-def test_text_match_falls_to_chance_when_the_geometry_is_scrambled(colour):
+#: how far the control's mean may be from the computed chance level, in points: only ties
+#: between equal scores (which a decoder breaks by class order) can move it at all
+CONTROL_TOLERANCE = 0.5
+
+
+def test_text_match_falls_to_the_computed_chance_when_the_texts_are_shuffled(colour):
+    """The control: the texts shuffled among the gestures, once per shift of one drawn
+    permutation (C shuffles, C label texts; the kit's ``geometry: shuffled``). Each frame is
+    right under exactly one of them, so their mean is the chance level 100 / C: accuracy and
+    U must land within CONTROL_TOLERANCE of it, while each shuffle alone may not."""
     root, data = colour
-    encoders = ", ".join(f"{{name: colour-text, geometry: scrambled, seed: {s}, label: s{s}}}"
-                         for s in range(8))
-    suite = _suite(root, data, "scrambled", f"""\
+    shuffles = len(COLOURS)
+    encoders = ", ".join(f"{{name: colour-text, geometry: shuffled, seed: 3, shift: {k}, "
+                         f"label: shift{k}}}" for k in range(shuffles))
+    suite = _suite(root, data, "shuffled", f"""\
   - name: ov
     protocol: open-vocabulary
     encoders: [{encoders}]
     grid: {{gestures: [G1-G4]}}
 """)
     run_dir, _ = _run(root, suite)
-    f1, acc = _unseen_scores(run_dir)
-    assert np.mean(f1) < 2 * CHANCE and np.mean(acc) < 2 * CHANCE
+    docs = load_results(run_dir)
+    assert len(docs) == 2 * shuffles  # folds B and C
+    chance = 100 / len(COLOURS)  # every gesture of the task has a text
+    for metric in (lambda d: d["metrics"]["pooled"]["acc"], lambda d: d["metrics"]["gzsl"]["U"]):
+        by_fold: dict[str, list[float]] = {}
+        for d in docs:
+            by_fold.setdefault(d["cell"]["fold"], []).append(metric(d))
+        for values in by_fold.values():
+            assert abs(np.mean(values) - chance) <= CONTROL_TOLERANCE, values
+            assert max(values) > chance + 10  # one shuffle alone is far from chance
 
 
 def test_no_label_of_an_unseen_gesture_reaches_a_trained_part(colour):
