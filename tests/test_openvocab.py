@@ -245,6 +245,25 @@ def test_open_vocabulary_hides_unseen_labels_from_the_head_and_tunes_as_zero_sho
     assert everything.head_gestures is None and everything.unseen == ()
 
 
+@pytest.mark.parametrize("texts,message", [
+    ({"G3": ""}, "empty label text for G3"),
+    ({"G4": "Text of  G2"}, "G2 and G4 share the label text 'text of G2'"),
+])
+def test_open_vocabulary_refuses_label_texts_that_cannot_be_told_apart(texts, message):
+    from gesturebench.interfaces import Vocabulary
+
+    class Texts(FakeDataset):
+        def vocabulary(self, task):
+            vocab = super().vocabulary(task)
+            return Vocabulary(tuple(Gesture(g.id, texts.get(g.id, g.description),
+                                            g.index_text) for g in vocab.gestures))
+
+    with pytest.raises(DataError, match=message) as info:
+        create_protocol("open-vocabulary").plan(Texts(), tasks=["Suturing"], folds=["B"],
+                                                tunes=False, options={"gestures": "G1-G5"})
+    assert "\n" not in str(info.value) and "Suturing" in str(info.value)
+
+
 # ---- encoders' label texts ------------------------------------------------------------------
 
 

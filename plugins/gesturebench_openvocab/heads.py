@@ -62,14 +62,13 @@ def label_text_problem(ids: Sequence[str], texts: Sequence[str]) -> str | None:
     empty = [g for g, t in zip(ids, texts, strict=True) if not str(t).strip()]
     if empty:
         return f"empty label text for {', '.join(empty)}"
-    by_text: dict[str, list[str]] = {}
+    by_text: dict[str, tuple[str, list[str]]] = {}  # case and spacing aside
     for g, t in zip(ids, texts, strict=True):
-        by_text.setdefault(" ".join(str(t).lower().split()), []).append(g)
-    shared = [gs for gs in by_text.values() if len(gs) > 1]
+        by_text.setdefault(" ".join(str(t).lower().split()), (str(t), []))[1].append(g)
+    shared = [(t, gs) for t, gs in by_text.values() if len(gs) > 1]
     if shared:
         return "; ".join(f"{' and '.join(gs)} share the label text {t!r}"
-                         for t, gs in by_text.items() if len(gs) > 1) + \
-            " (one of them could never be predicted)"
+                         for t, gs in shared) + " (one of them could never be predicted)"
     return None
 
 

@@ -8,6 +8,9 @@ and its unseen ones (the task's vocabulary minus the subset) are those no traine
 whether or not the encoder tunes; a text-matching head (``text-match``, ``gzsl``) is what can
 still name them.
 
+Every gesture is named by its label text here, so label texts that are empty or shared by
+two gestures of a task are refused at plan time, in one line naming them.
+
 ``gestures: none`` is the fully zero-shot case: nothing is tuned and no head sees a label
 (only ``text-match`` can run then). ``gestures: all`` hides nothing (a reference row).
 """
@@ -18,8 +21,11 @@ import dataclasses
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from gesturebench.errors import DataError
 from gesturebench.interfaces import Dataset, FoldPlan
 from gesturebench_protocols.protocols import ZeroShot
+
+from .heads import label_text_problem
 
 
 class OpenVocabulary(ZeroShot):
@@ -33,7 +39,14 @@ class OpenVocabulary(ZeroShot):
         plans = []
         for fp in super().plan(dataset, tasks=tasks, folds=folds, tunes=tunes,
                                options=options):
-            task_ids = dataset.vocabulary(fp.task).ids
+            vocab = dataset.vocabulary(fp.task)
+            mode = fp.tuning.label_text if fp.tuning is not None else \
+                str(fp.axes.get("label_text", "description"))
+            problem = label_text_problem(vocab.ids, [g.text(mode) for g in vocab.gestures])
+            if problem:
+                raise DataError(f"{self.name}: {dataset.name} {fp.task}: {problem} "
+                                f"({mode} texts)")
+            task_ids = vocab.ids
             if subset == "all":
                 seen: tuple[str, ...] | None = None
                 unseen: tuple[str, ...] = ()
