@@ -260,3 +260,25 @@ def test_the_demo_has_kinematics_and_combined_cells(tmp_path, monkeypatch):
         if c.doc["encoder_label"] == "CLIP-ViT+Kinematics":
             join = plan.stages[c.upstream["extract"]]
             assert table1[(c.doc["fold"], "Suturing")] in join.deps
+
+
+def test_a_non_finite_training_value_fails_its_cells_naming_its_file_and_line(
+        tiny_jigsaws_root, tmp_path, monkeypatch):
+    import shutil
+
+    data = tmp_path / "JIGSAWS"
+    shutil.copytree(tiny_jigsaws_root, data)
+    monkeypatch.setenv("GESTUREBENCH_CACHE", str(tmp_path / "cache"))
+    bad = kinematics_path("Suturing_C001", root=data)
+    lines = bad.read_text().splitlines()
+    fields = lines[6].split()
+    fields[40] = "inf"
+    lines[6] = " ".join(fields)
+    bad.write_text("\n".join(lines) + "\n")
+    suite = _suite(tmp_path, data, "[{name: jigsaws-kinematics, groups: [psm]}]")
+    _, plan = plan_suite(suite, device="cpu")
+    assert run_plan(plan, run_dir=tmp_path / "run", cache=Cache(), device="cpu",
+                    progress=False) == 1
+    (doc,) = load_results(tmp_path / "run", include_failed=True)
+    assert doc["status"] == "failed"
+    assert f"{bad}:7: non-finite value 'inf' in column 41" in doc["error"]
