@@ -186,7 +186,7 @@ def _result_doc(plan: Plan, cell: Cell, cache: Cache, worker: StageWorker,
                                                          "per_gesture_recall",
                                                          "by_video")}
         if fp.unseen:  # generalised zero-shot's S, U and H, from the per-class recall
-            doc["metrics"]["gzsl"] = metrics.seen_unseen_harmonic(
+            doc["metrics"]["seen_unseen"] = metrics.seen_unseen_harmonic(
                 scores.get("per_gesture_recall", {}), doc["gestures"]["seen"], fp.unseen)
     return doc
 

@@ -427,7 +427,8 @@ def test_text_match_falls_to_the_computed_chance_when_the_texts_are_shuffled(col
     docs = load_results(run_dir)
     assert len(docs) == 2 * shuffles  # folds B and C
     chance = 100 / len(COLOURS)  # every gesture of the task has a text
-    for metric in (lambda d: d["metrics"]["pooled"]["acc"], lambda d: d["metrics"]["gzsl"]["U"]):
+    for metric in (lambda d: d["metrics"]["pooled"]["acc"],
+                   lambda d: d["metrics"]["seen_unseen"]["U"]):
         by_fold: dict[str, list[float]] = {}
         for d in docs:
             by_fold.setdefault(d["cell"]["fold"], []).append(metric(d))
@@ -526,7 +527,7 @@ def test_the_report_puts_the_papers_rows_beside_the_run(aligned):
 def test_results_carry_per_class_recall_and_seen_unseen_harmonic(aligned):
     run_dir, _ = aligned
     for doc in load_results(run_dir):
-        recall, found = doc["metrics"]["per_gesture_recall"], doc["metrics"]["gzsl"]
+        recall, found = doc["metrics"]["per_gesture_recall"], doc["metrics"]["seen_unseen"]
         assert set(recall) == set(COLOURS)
         s = np.mean([recall[g] for g in SEEN if recall[g] is not None])
         u = np.mean([recall[g] for g in UNSEEN if recall[g] is not None])

@@ -133,14 +133,14 @@ def _meta(rs: list[Result]) -> dict[str, str]:
             "encoder_label": encoder_label(r), "head": r.head, "dataset": r.dataset}
 
 
-#: generalised zero-shot's standard numbers (``result.json``'s ``metrics.gzsl``): the mean
-#: per-class recall on the seen gestures, on the unseen ones, and their harmonic mean
+#: generalised zero-shot's standard numbers (``result.json``'s ``metrics.seen_unseen``): the
+#: mean per-class recall on the seen gestures, on the unseen ones, and their harmonic mean
 GZSL_METRICS = ("S", "U", "H")
 
 
 def gzsl_value(r: Result, metric: str) -> float | None:
     """S, U or H of one result (``None``: the cell has no unseen gesture, or an older run)."""
-    found = ((r.raw.get("metrics") or {}).get("gzsl") or {}).get(metric)
+    found = ((r.raw.get("metrics") or {}).get("seen_unseen") or {}).get(metric)
     return None if found is None else float(found)
 
 
