@@ -10,7 +10,8 @@
 # - text-match: each frame is the gesture whose label text is most similar (trained on
 #   nothing; a Viterbi duration prior from the training users' seen segments);
 # - gzsl: MS-TCN++ trained on the seen gestures, the unseen ones added by text similarity
-#   (calibrated stacking, its constant chosen on the training users);
+#   (calibrated stacking, its constant chosen on a held-out training user with the seen
+#   gestures split into pseudo-seen and pseudo-unseen ones);
 # - mstcn++ under zero-shot: the paper's supervised head, every gesture's labels.
 #
 # Text matching needs frame features in the texts' space, so every encoder here gives

@@ -281,3 +281,19 @@ experiments:
     assert cells["f1@10"].std == pytest.approx(100 * np.std(f1, ddof=1))
     assert cells["score"].mean == pytest.approx(100 * score)
     assert not any("Not the challenge's scoring" in n for n in table.notes)
+
+
+def test_the_table_names_rows_not_scored_as_the_challenge_scores():
+    from types import SimpleNamespace
+
+    from gesturebench_sarrarp50.tables import scoring_differs
+
+    def result(stride, other=None):
+        dataset = {"name": "sar-rarp50"} if other is None else {"name": "sar-rarp50",
+                                                                "other": other}
+        return SimpleNamespace(raw={"config": {"extract": {"stride": stride},
+                                               "dataset": dataset}})
+
+    assert scoring_differs(result(6)) is None and scoring_differs(result(6, "class")) is None
+    assert scoring_differs(result(1, "unlabeled")) == (
+        "stride 1, not 6 (one frame per 10 Hz row), 'other' unlabeled, not a class")
