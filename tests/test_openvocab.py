@@ -679,3 +679,16 @@ experiments:
     for variant in ("moved", "deleted", "relabelled"):
         for head, state in states["same"].items():
             assert states[variant][head] == state, (variant, head)
+
+
+def test_hidden_gestures_never_join_the_unlabeled_class():
+    """Under ``unlabeled: class`` a hidden gesture's frames are dropped, not sent to the
+    unlabeled class (which would tell the head where they are)."""
+    from gesturebench.stages.work import visible_labels
+
+    y = np.array([UNLABELED, 0, 0, 2, 2, 1, UNLABELED])
+    assert visible_labels(y, {0, 1}, "class", 3).tolist() == [3, 0, 0, UNLABELED, UNLABELED,
+                                                              1, 3]
+    assert visible_labels(y, {0, 1}, "drop", 3).tolist() == [UNLABELED, 0, 0, UNLABELED,
+                                                             UNLABELED, 1, UNLABELED]
+    assert visible_labels(y, None, "class", 3).tolist() == [3, 0, 0, 2, 2, 1, 3]
