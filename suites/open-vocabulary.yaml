@@ -44,7 +44,10 @@ experiments:
       - &clip {name: clip-vit-b16, weights: openai, feature: proj, label: CLIP-ViT}
       - &bp {name: bridge-prompt-vit-b16, weights: openai, feature: proj, epochs: 50,
              batch_size: 12, label: BP-ViT}
-    options: &pools {tuning_tasks: all, tuning_users: fold}
+    # JIGSAWS gives G14 G1's text ("reaching for needle with right hand", as the paper's
+    # Table 6 prints it): text matching cannot tell them apart, so Knot Tying's G14 is never
+    # predicted by text. Allowed here, said in a warning, and visible in its per-gesture row.
+    options: &ov {tuning_tasks: all, tuning_users: fold, shared_texts: allow}
     grid: &jigsaws {keep_labels: [6, 11]}
   # the decoders compared (no training: they share the features and texts above)
   - name: jigsaws-text-match-argmax
@@ -52,27 +55,27 @@ experiments:
     protocol: open-vocabulary
     head: {name: text-match, decode: argmax}
     encoders: [*clip, *bp]
-    options: *pools
+    options: *ov
     grid: *jigsaws
   - name: jigsaws-text-match-smooth
     table: open-vocabulary
     protocol: open-vocabulary
     head: {name: text-match, decode: smooth}
     encoders: [*clip, *bp]
-    options: *pools
+    options: *ov
     grid: *jigsaws
   - name: jigsaws-gzsl
     table: open-vocabulary
     protocol: open-vocabulary
     head: &gzsl {name: gzsl, seen_head: {name: mstcn++, epochs: 100, lr: 0.0005, batch_size: 1}}
     encoders: [*clip, *bp]
-    options: *pools
+    options: *ov
     grid: *jigsaws
   - name: jigsaws-supervised
     table: open-vocabulary
     protocol: zero-shot  # the paper's head: MS-TCN++ with every gesture's labels
     encoders: [*clip, *bp]
-    options: *pools
+    options: &pools {tuning_tasks: all, tuning_users: fold}
     grid: *jigsaws
 
   # ---- RARP-45 (the official split): 3 and 6 gestures -------------------------------------

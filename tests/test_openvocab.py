@@ -208,14 +208,14 @@ def test_gzsl_without_an_unseen_gesture_skips_calibration_and_says_so(recwarn):
 
 
 @pytest.mark.parametrize("name", ["text-match", "gzsl"])
-def test_text_heads_refuse_empty_and_shared_label_texts(name):
+def test_text_heads_refuse_empty_label_texts_and_warn_of_shared_ones(name):
     options = {"seen_head": {"name": "linear", "epochs": 1}} if name == "gzsl" else {}
     head = create_head(name, in_dim=4, num_classes=3, **options)
     emb = np.eye(3, 4, dtype=np.float32)
     ids = ("G1", "G2", "G3")
     with pytest.raises(DataError, match=r"empty label text for G2$|empty label text for G2 "):
         head.use_label_texts(LabelTexts(emb, ids, (True,) * 3, texts=("a", " ", "c")))
-    with pytest.raises(DataError, match="G1 and G3 share the label text 'cut'"):
+    with pytest.warns(GestureBenchWarning, match="G1 and G3 share the label text 'cut'"):
         head.use_label_texts(LabelTexts(emb, ids, (True,) * 3, texts=("cut", "b", "Cut ")))
     head.use_label_texts(LabelTexts(emb, ids, (True,) * 3, texts=("a", "b", "c")))
 
@@ -262,6 +262,10 @@ def test_open_vocabulary_refuses_label_texts_that_cannot_be_told_apart(texts, me
         create_protocol("open-vocabulary").plan(Texts(), tasks=["Suturing"], folds=["B"],
                                                 tunes=False, options={"gestures": "G1-G5"})
     assert "\n" not in str(info.value) and "Suturing" in str(info.value)
+    if "share" in message:  # the suite may allow it, knowingly
+        create_protocol("open-vocabulary").plan(
+            Texts(), tasks=["Suturing"], folds=["B"], tunes=False,
+            options={"gestures": "G1-G5", "shared_texts": "allow"})
 
 
 # ---- encoders' label texts ------------------------------------------------------------------

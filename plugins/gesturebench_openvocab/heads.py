@@ -22,8 +22,9 @@ where one was) takes part: the fit stage gives every head only the frames it may
 limit stays: the encoder was tuned on every seen gesture, the pseudo-unseen ones too, so the
 pseudo-unseen texts are easier than the real unseen ones.
 
-Both heads refuse label texts that are empty or shared by two classes (a class whose text
-another has can never be predicted).
+Both heads refuse empty label texts, and warn of a text shared by two classes (one of them
+can never be predicted by it); the ``open-vocabulary`` protocol refuses those at plan time
+unless the suite allows them (``shared_texts: allow``).
 """
 
 from __future__ import annotations
@@ -56,20 +57,28 @@ def _texts_sha256(texts: LabelTexts) -> str:
     return h.hexdigest()
 
 
-def label_text_problem(ids: Sequence[str], texts: Sequence[str]) -> str | None:
-    """Why these classes' label texts cannot be told apart (empty, or one text for two
-    classes), naming the gestures; ``None`` when they can."""
-    empty = [g for g, t in zip(ids, texts, strict=True) if not str(t).strip()]
-    if empty:
-        return f"empty label text for {', '.join(empty)}"
-    by_text: dict[str, tuple[str, list[str]]] = {}  # case and spacing aside
+def shared_label_texts(ids: Sequence[str], texts: Sequence[str]) -> str | None:
+    """Which classes share one label text (case and spacing aside), naming them; ``None``
+    when no two do. Of such classes one can never be predicted by its text."""
+    by_text: dict[str, tuple[str, list[str]]] = {}
     for g, t in zip(ids, texts, strict=True):
         by_text.setdefault(" ".join(str(t).lower().split()), (str(t), []))[1].append(g)
     shared = [(t, gs) for t, gs in by_text.values() if len(gs) > 1]
-    if shared:
-        return "; ".join(f"{' and '.join(gs)} share the label text {t!r}"
-                         for t, gs in shared) + " (one of them could never be predicted)"
-    return None
+    if not shared:
+        return None
+    return "; ".join(f"{' and '.join(gs)} share the label text {t!r}"
+                     for t, gs in shared) + " (one of them could never be predicted)"
+
+
+def label_text_problem(ids: Sequence[str], texts: Sequence[str], *,
+                       allow_shared: bool = False) -> str | None:
+    """Why these classes' label texts cannot be told apart (empty, or, unless
+    ``allow_shared``, one text for two classes), naming the gestures; ``None`` when they
+    can."""
+    empty = [g for g, t in zip(ids, texts, strict=True) if not str(t).strip()]
+    if empty:
+        return f"empty label text for {', '.join(empty)}"
+    return None if allow_shared else shared_label_texts(ids, texts)
 
 
 def _prior_of(doc: dict[str, Any]) -> DurationPrior:
@@ -99,9 +108,13 @@ class _TextHead(Head):
                 f"{self.in_dim}-D: they are not in one space (CLIP-like encoders: feature: "
                 "proj)")
         if texts.texts:
-            problem = label_text_problem(texts.ids, texts.texts)
+            problem = label_text_problem(texts.ids, texts.texts, allow_shared=True)
             if problem:
                 raise DataError(f"{self.name}: {problem} ({texts.label_text} texts)")
+            shared = shared_label_texts(texts.ids, texts.texts)
+            if shared:  # refused at plan time unless the suite allowed it: said, not silent
+                warnings.warn(f"{self.name}: {shared} ({texts.label_text} texts)",
+                              GestureBenchWarning, stacklevel=2)
         self.texts = texts
 
     def _require_texts(self) -> LabelTexts:

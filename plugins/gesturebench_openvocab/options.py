@@ -71,3 +71,8 @@ class GzslOptions(PluginOptions):
 class OpenVocabularyOptions(ZeroShotOptions):
     """As zero-shot's: the subset (``gestures`` or ``keep_labels``) is what the encoder is
     tuned on and what the head may see labelled."""
+
+    shared_texts: Literal["refuse", "allow"] = Field(
+        "refuse", description="two gestures of a task with one label text (one of them can "
+                              "never be predicted by it): refused at plan time, or allowed "
+                              "(the text heads warn)")

@@ -9,7 +9,9 @@ whether or not the encoder tunes; a text-matching head (``text-match``, ``gzsl``
 still name them.
 
 Every gesture is named by its label text here, so label texts that are empty or shared by
-two gestures of a task are refused at plan time, in one line naming them.
+two gestures of a task are refused at plan time, in one line naming them; ``shared_texts:
+allow`` runs a task whose dataset gives two gestures one text anyway (JIGSAWS' G1 and G14),
+the text heads then warning of it.
 
 ``gestures: none`` is the fully zero-shot case: nothing is tuned and no head sees a label
 (only ``text-match`` can run then). ``gestures: all`` hides nothing (a reference row).
@@ -42,9 +44,14 @@ class OpenVocabulary(ZeroShot):
             vocab = dataset.vocabulary(fp.task)
             mode = fp.tuning.label_text if fp.tuning is not None else \
                 str(fp.axes.get("label_text", "description"))
-            problem = label_text_problem(vocab.ids, [g.text(mode) for g in vocab.gestures])
+            problem = label_text_problem(
+                vocab.ids, [g.text(mode) for g in vocab.gestures],
+                allow_shared=options.get("shared_texts", "refuse") == "allow")
             if problem:
                 raise DataError(f"{self.name}: {dataset.name} {fp.task}: {problem} "
+                                f"({mode} texts; shared_texts: allow runs it anyway)"
+                                if "share" in problem else
+                                f"{self.name}: {dataset.name} {fp.task}: {problem} "
                                 f"({mode} texts)")
             task_ids = vocab.ids
             if subset == "all":
