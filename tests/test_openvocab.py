@@ -696,3 +696,22 @@ def test_hidden_gestures_never_join_the_unlabeled_class():
     assert visible_labels(y, {0, 1}, "drop", 3).tolist() == [UNLABELED, 0, 0, UNLABELED,
                                                              UNLABELED, 1, UNLABELED]
     assert visible_labels(y, None, "class", 3).tolist() == [3, 0, 0, 2, 2, 1, 3]
+
+
+def test_fully_zero_shot_text_matching_fits_on_no_frame(colour, tmp_path):
+    """``gestures: none``: no head sees a label, so text-match is fitted on nothing (no
+    frame reaches the fit) and still names every gesture by its text."""
+    root, data = colour
+    suite = _suite(tmp_path, data, "none", """\
+  - name: ov
+    protocol: open-vocabulary
+    encoders: [{name: colour-text}]
+    grid: {gestures: [none]}
+""")
+    run_dir, plan = _run(tmp_path, suite)
+    cache = Cache(tmp_path / "cache")
+    for stage in plan.stages.values():
+        if stage.kind == "fit":
+            meta = cache.meta("heads", stage.id)
+            assert meta["train"] == [] and meta["stats"]["prior"]["segments"] == 0
+    assert min(d["metrics"]["pooled"]["acc"] for d in load_results(run_dir)) > 60
