@@ -7,8 +7,12 @@ JIGSAWS-layout videos whose frames are filled with their gesture's colour (plus 
 tower" maps a gesture's description to the direction of the colour that the videos give it.
 Frames and texts then meet in one space, as CLIP's do, without anyone learning anything.
 ``geometry: scrambled`` maps each text to a random direction (drawn from the text and
-``seed``) instead: the same features, no relation between image and text, so text matching
-must fall to chance, on average over seeds (one draw can be lucky).
+``seed``) instead: the same features, no relation between image and text. ``geometry:
+shuffled`` gives gesture ``i``'s text the direction of gesture ``τ((i + shift) mod C)``, ``τ`` a
+permutation drawn from ``seed``: a decoder that treats classes alike then predicts the
+permuted class of what it would predict with the true texts, and over the C shifts each frame
+is right under exactly one, so the mean over the shifts is exactly the chance level 1 / C,
+whatever the features (the control averages them: one shuffle alone can be lucky).
 
 Register it in a test with :func:`kit_host` (an in-process plugin on a fresh host). ``spy``
 is a head that records the labels its ``fit`` receives, for the no-leak test.
@@ -51,13 +55,14 @@ def _random_unit(text: str, dim: int) -> np.ndarray:
 class ColourText(Encoder):
     """Mean colour of a frame, as a direction in ``dim`` dimensions; texts through a table."""
 
-    def __init__(self, geometry: str = "aligned", dim: int = 16, seed: int = 0) -> None:
+    def __init__(self, geometry: str = "aligned", dim: int = 16, seed: int = 0,
+                 shift: int = 0) -> None:
         import torch
 
-        if geometry not in ("aligned", "scrambled"):
-            raise GestureBenchError(f"colour-text: geometry is aligned|scrambled, not "
-                                    f"{geometry!r}")
-        self.geometry, self.dim, self.seed = geometry, int(dim), int(seed)
+        if geometry not in ("aligned", "scrambled", "shuffled"):
+            raise GestureBenchError(f"colour-text: geometry is aligned|scrambled|shuffled, "
+                                    f"not {geometry!r}")
+        self.geometry, self.dim, self.seed, self.shift = geometry, int(dim), int(seed), int(shift)
         q, _ = np.linalg.qr(np.random.default_rng(seed).normal(size=(dim, 3)))
         self.basis = q.astype(np.float32)  # (dim, 3), orthonormal columns
 
@@ -81,14 +86,20 @@ class ColourText(Encoder):
         return self._module(batch)
 
     def config(self) -> dict[str, Any]:
-        return {"geometry": self.geometry, "dim": self.dim, "seed": self.seed}
+        return {"geometry": self.geometry, "dim": self.dim, "seed": self.seed,
+                "shift": self.shift}
 
     def embed_texts(self, gestures: Sequence[Gesture], *,
                     label_text: str = "description") -> np.ndarray:
         rows = []
+        ids = list(COLOURS)
+        tau = np.random.default_rng(self.seed).permutation(len(ids))
+        drawn = {g: ids[tau[(i + self.shift) % len(ids)]] for i, g in enumerate(ids)}
         for g in gestures:
             text = g.text(label_text)  # type: ignore[arg-type]
-            if self.geometry == "aligned" and text in TEXT_COLOURS:
+            if self.geometry == "shuffled" and g.id in drawn:
+                rows.append(self.basis @ (np.asarray(COLOURS[drawn[g.id]]) - 0.5))
+            elif self.geometry == "aligned" and text in TEXT_COLOURS:
                 rows.append(self.basis @ (np.asarray(TEXT_COLOURS[text]) - 0.5))
             else:
                 rows.append(_random_unit(f"{self.seed}:{text}", self.dim))
@@ -178,6 +189,61 @@ def write_colour_jigsaws(root: Path, *, seed: int = 0, users: str = USERS, fps: 
                                  cv2.VideoWriter_fourcc(*"MJPG"), fps, (32, 24))
         for colour in frames:
             rgb = np.clip(np.asarray(colour) + rng.normal(0, noise, (24, 32, 3)), 0, 1)
+            writer.write((rgb[..., ::-1] * 255).astype(np.uint8))  # BGR
+        writer.release()
+        (text_dir / f"Suturing_{user}001.txt").write_text("\n".join(lines) + "\n")
+    return root
+
+
+def write_colour_variant(root: Path, unseen: Sequence[str], variant: str, *, seed: int = 0,
+                         users: str = USERS, changed: str = USERS[1:], fps: float = 10.0,
+                         noise: float = 0.04) -> Path:
+    """The videos of :func:`write_colour_jigsaws`' kind in which every frame's noise is
+    drawn from its own seed, so a frame keeps its pixels wherever it goes; ``variant`` then
+    changes only the ``unseen`` gestures' segments of the ``changed`` users' videos: ``same``
+    (none), ``moved`` (to the video's end), ``deleted``, or ``relabelled`` (each to the next
+    unseen gesture)."""
+    import cv2
+
+    if variant not in ("same", "moved", "deleted", "relabelled"):
+        raise ValueError(variant)
+    rng = np.random.default_rng(seed)
+    video_dir = root / "Suturing" / "video"
+    text_dir = root / "Suturing" / "transcriptions"
+    video_dir.mkdir(parents=True, exist_ok=True)
+    text_dir.mkdir(parents=True, exist_ok=True)
+    ids = list(COLOURS)
+    hidden = list(unseen)
+    for u, user in enumerate(users):
+        segments = []  # (gesture, colour, first frame's noise seed, length)
+        counter = 100_000 * (u + 1)
+        for _ in range(2):
+            for g in (str(g) for g in rng.permutation(ids)):
+                n = int(rng.integers(8, 15))
+                segments.append((g, COLOURS[g], counter, n))
+                counter += n
+        if user not in changed:
+            pass
+        elif variant == "moved":
+            segments = [s for s in segments if s[0] not in hidden] + \
+                [s for s in segments if s[0] in hidden]
+        elif variant == "deleted":
+            segments = [s for s in segments if s[0] not in hidden]
+        elif variant == "relabelled":
+            segments = [(hidden[(hidden.index(g) + 1) % len(hidden)] if g in hidden else g,
+                         c, k, n) for g, c, k, n in segments]
+        frames = [(LEAD_IN, u * 10 + i) for i in range(4)]
+        lines, start = [], len(frames)
+        for g, colour, first, n in segments:
+            frames += [(colour, first + i) for i in range(n)]
+            lines.append(f"{start + 1} {start + n} {g}")
+            start += n
+        frames += [(LEAD_IN, u * 10 + 5 + i) for i in range(3)]
+        writer = cv2.VideoWriter(str(video_dir / f"Suturing_{user}001_capture1.avi"),
+                                 cv2.VideoWriter_fourcc(*"MJPG"), fps, (32, 24))
+        for colour, frame_seed in frames:
+            jitter = np.random.default_rng(frame_seed).normal(0, noise, (24, 32, 3))
+            rgb = np.clip(np.asarray(colour) + jitter, 0, 1)
             writer.write((rgb[..., ::-1] * 255).astype(np.uint8))  # BGR
         writer.release()
         (text_dir / f"Suturing_{user}001.txt").write_text("\n".join(lines) + "\n")

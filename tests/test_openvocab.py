@@ -22,7 +22,7 @@ from gesturebench import create_dataset, create_head, create_protocol
 from gesturebench.cache import Cache
 from gesturebench.cli import main
 from gesturebench.data.clips import make_tuning_data
-from gesturebench.errors import GestureBenchError
+from gesturebench.errors import DataError, GestureBenchError, GestureBenchWarning
 from gesturebench.interfaces import UNLABELED, Gesture, LabelTexts, TuningPlan
 from gesturebench.results import load_results
 from gesturebench.runner import plan_suite, run_plan
@@ -33,7 +33,7 @@ from gesturebench_openvocab.decode import (
     segment_lengths,
     viterbi,
 )
-from gesturebench_openvocab.heads import calibrate
+from gesturebench_openvocab.heads import stacked_gamma
 from tests.fakes import FakeDataset
 from tests.openvocab_kit import COLOURS, kit_host, write_colour_jigsaws
 
@@ -158,28 +158,66 @@ def test_text_match_state_round_trips_and_checks_its_texts(tmp_path):
         create_head("text-match", in_dim=7, num_classes=3).use_label_texts(_texts(3, 5))
 
 
-def test_calibration_balances_seen_and_other_frames():
+def test_stacking_constant_balances_seen_and_unseen_recall():
     rng = np.random.default_rng(3)
-    seen = np.r_[np.ones(500, bool), np.zeros(500, bool)]
-    margins = np.where(seen, rng.normal(-1, 0.5, 1000), rng.normal(1, 0.5, 1000))
-    gamma, stats = calibrate(margins, seen)
-    assert -0.5 < gamma < 0.5 and stats["harmonic"] > 0.9
-    assert calibrate(margins, np.ones(1000, bool))[1]["calibrated"] is False
+    truth = np.repeat([0, 1, 2, 3], 250)  # 0, 1 seen; 2, 3 unseen
+    unseen = truth >= 2
+    margins = np.where(unseen, rng.normal(1, 0.5, 1000), rng.normal(-1, 0.5, 1000))
+    gamma, found = stacked_gamma(margins, np.where(unseen, truth, 2), np.where(unseen, 0, truth),
+                                 truth, seen=[0, 1], unseen=[2, 3])
+    assert -0.5 < gamma < 0.5 and found["H"] > 90
+    assert found["H"] == pytest.approx(2 * found["S"] * found["U"] / (found["S"] + found["U"]))
 
 
-def test_gzsl_refuses_a_label_of_an_unseen_gesture():
-    rng = np.random.default_rng(4)
-    feats, labels = _videos(rng, 3, 5, count=2)
-    head = create_head("gzsl", in_dim=5, num_classes=3,
+def _gzsl(n_classes: int, dim: int, seen: tuple[bool, ...]):
+    head = create_head("gzsl", in_dim=dim, num_classes=n_classes,
                        seen_head={"name": "linear", "epochs": 1})
-    head.use_label_texts(_texts(3, 5, seen=(True, True, False)))
+    head.use_label_texts(_texts(n_classes, dim, seen=seen))
+    return head
+
+
+def test_gzsl_refuses_a_label_of_an_unseen_gesture_and_calibrates_on_a_held_out_user():
+    rng = np.random.default_rng(4)
+    feats, labels = _videos(rng, 5, 6, count=4)
+    head = _gzsl(5, 6, (True, True, True, False, False))
     with pytest.raises(Exception, match="unseen gesture"):
         head.fit(feats, labels)
-    visible = [np.where(y == 2, UNLABELED, y) for y in labels]
-    stats = head.fit(feats, visible)
-    assert stats["labels_given"] == [0, 1] and stats["calibration"]["calibrated"]
+    visible = [np.where(y >= 3, UNLABELED, y) for y in labels]
+    kept = [(f[y != UNLABELED], y[y != UNLABELED]) for f, y in zip(feats, visible, strict=True)]
+    head.use_video_users(["A", "A", "B", "B"])
+    stats = head.fit([f for f, _ in kept], [y for _, y in kept])
+    calibration = stats["calibration"]
+    assert stats["labels_given"] == [0, 1, 2] and calibration["calibrated"]
+    (split,) = calibration["splits"]
+    assert split["held_out_user"] in ("A", "B") and len(split["pseudo_unseen"]) == 1
+    assert set(split["pseudo_unseen"]) <= {"G1", "G2", "G3"}  # never a real unseen one
     preds = np.concatenate(head.predict(feats))
-    assert (preds == 2).any()  # the unseen gesture is named, by its text
+    assert (preds == 3).any() and (preds == 4).any()  # the unseen gestures, by their texts
+
+
+def test_gzsl_without_an_unseen_gesture_skips_calibration_and_says_so(recwarn):
+    rng = np.random.default_rng(5)
+    feats, labels = _videos(rng, 3, 5, count=2)
+    head = _gzsl(3, 5, (True, True, True))
+    with pytest.warns(GestureBenchWarning, match="no unseen gesture"):
+        stats = head.fit(feats, labels)
+    assert stats["gamma"] is None and stats["calibration"]["calibrated"] is False
+    assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]
+    inner = head.inner.predict(feats)
+    assert all(np.array_equal(a, b) for a, b in zip(head.predict(feats), inner, strict=True))
+
+
+@pytest.mark.parametrize("name", ["text-match", "gzsl"])
+def test_text_heads_refuse_empty_label_texts_and_warn_of_shared_ones(name):
+    options = {"seen_head": {"name": "linear", "epochs": 1}} if name == "gzsl" else {}
+    head = create_head(name, in_dim=4, num_classes=3, **options)
+    emb = np.eye(3, 4, dtype=np.float32)
+    ids = ("G1", "G2", "G3")
+    with pytest.raises(DataError, match=r"empty label text for G2$|empty label text for G2 "):
+        head.use_label_texts(LabelTexts(emb, ids, (True,) * 3, texts=("a", " ", "c")))
+    with pytest.warns(GestureBenchWarning, match="G1 and G3 share the label text 'cut'"):
+        head.use_label_texts(LabelTexts(emb, ids, (True,) * 3, texts=("cut", "b", "Cut ")))
+    head.use_label_texts(LabelTexts(emb, ids, (True,) * 3, texts=("a", "b", "c")))
 
 
 # ---- the protocol ---------------------------------------------------------------------------
@@ -205,6 +243,29 @@ def test_open_vocabulary_hides_unseen_labels_from_the_head_and_tunes_as_zero_sho
     (everything,) = ov.plan(ds, tasks=["Knot_Tying"], folds=["B"], tunes=True,
                             options={"gestures": "all"})
     assert everything.head_gestures is None and everything.unseen == ()
+
+
+@pytest.mark.parametrize("texts,message", [
+    ({"G3": ""}, "empty label text for G3"),
+    ({"G4": "Text of  G2"}, "G2 and G4 share the label text 'text of G2'"),
+])
+def test_open_vocabulary_refuses_label_texts_that_cannot_be_told_apart(texts, message):
+    from gesturebench.interfaces import Vocabulary
+
+    class Texts(FakeDataset):
+        def vocabulary(self, task):
+            vocab = super().vocabulary(task)
+            return Vocabulary(tuple(Gesture(g.id, texts.get(g.id, g.description),
+                                            g.index_text) for g in vocab.gestures))
+
+    with pytest.raises(DataError, match=message) as info:
+        create_protocol("open-vocabulary").plan(Texts(), tasks=["Suturing"], folds=["B"],
+                                                tunes=False, options={"gestures": "G1-G5"})
+    assert "\n" not in str(info.value) and "Suturing" in str(info.value)
+    if "share" in message:  # the suite may allow it, knowingly
+        create_protocol("open-vocabulary").plan(
+            Texts(), tasks=["Suturing"], folds=["B"], tunes=False,
+            options={"gestures": "G1-G5", "shared_texts": "allow"})
 
 
 # ---- encoders' label texts ------------------------------------------------------------------
@@ -346,19 +407,38 @@ def test_text_match_recognises_gestures_no_trained_part_saw_labelled(aligned):
             assert stage.inputs["head_gestures"] == list(SEEN)
 
 
-def test_text_match_falls_to_chance_when_the_geometry_is_scrambled(colour):
+#: how far the control's mean may be from the computed chance level, in points: only ties
+#: between equal scores (which a decoder breaks by class order) can move it at all
+CONTROL_TOLERANCE = 0.5
+
+
+def test_text_match_falls_to_the_computed_chance_when_the_texts_are_shuffled(colour):
+    """The control: the texts shuffled among the gestures, once per shift of one drawn
+    permutation (C shuffles, C label texts; the kit's ``geometry: shuffled``). Each frame is
+    right under exactly one of them, so their mean is the chance level 100 / C: accuracy and
+    U must land within CONTROL_TOLERANCE of it, while each shuffle alone may not."""
     root, data = colour
-    encoders = ", ".join(f"{{name: colour-text, geometry: scrambled, seed: {s}, label: s{s}}}"
-                         for s in range(8))
-    suite = _suite(root, data, "scrambled", f"""\
+    shuffles = len(COLOURS)
+    encoders = ", ".join(f"{{name: colour-text, geometry: shuffled, seed: 3, shift: {k}, "
+                         f"label: shift{k}}}" for k in range(shuffles))
+    suite = _suite(root, data, "shuffled", f"""\
   - name: ov
     protocol: open-vocabulary
     encoders: [{encoders}]
     grid: {{gestures: [G1-G4]}}
 """)
     run_dir, _ = _run(root, suite)
-    f1, acc = _unseen_scores(run_dir)
-    assert np.mean(f1) < 2 * CHANCE and np.mean(acc) < 2 * CHANCE
+    docs = load_results(run_dir)
+    assert len(docs) == 2 * shuffles  # folds B and C
+    chance = 100 / len(COLOURS)  # every gesture of the task has a text
+    for metric in (lambda d: d["metrics"]["pooled"]["acc"],
+                   lambda d: d["metrics"]["seen_unseen"]["U"]):
+        by_fold: dict[str, list[float]] = {}
+        for d in docs:
+            by_fold.setdefault(d["cell"]["fold"], []).append(metric(d))
+        for values in by_fold.values():
+            assert abs(np.mean(values) - chance) <= CONTROL_TOLERANCE, values
+            assert max(values) > chance + 10  # one shuffle alone is far from chance
 
 
 def test_no_label_of_an_unseen_gesture_reaches_a_trained_part(colour):
@@ -441,6 +521,22 @@ def test_the_report_puts_the_papers_rows_beside_the_run(aligned):
     assert ours and ours[0].label == "colour-text, 4 gestures: text-match (viterbi)"
     assert ours[0].cells["Suturing/frame/G8"].mean > 80
     assert "openvocab-jigsaws" in tables and "openvocab-jigsaws-f1at10" in tables
+    summary = tables["openvocab-jigsaws"]
+    assert [c.metric for c in summary.columns[:3]] == ["S", "U", "H"]
+    (row,) = [r for r in summary.rows if r.computed]
+    s, u, h = (row.cells[f"Suturing/{m}"].mean for m in ("S", "U", "H"))
+    assert u > 80 and h == pytest.approx(2 * s * u / (s + u), rel=0.2)  # folds averaged
+
+
+def test_results_carry_per_class_recall_and_seen_unseen_harmonic(aligned):
+    run_dir, _ = aligned
+    for doc in load_results(run_dir):
+        recall, found = doc["metrics"]["per_gesture_recall"], doc["metrics"]["seen_unseen"]
+        assert set(recall) == set(COLOURS)
+        s = np.mean([recall[g] for g in SEEN if recall[g] is not None])
+        u = np.mean([recall[g] for g in UNSEEN if recall[g] is not None])
+        assert found["S"] == pytest.approx(s) and found["U"] == pytest.approx(u)
+        assert found["H"] == pytest.approx(2 * s * u / (s + u))
 
 
 # ---- suites ---------------------------------------------------------------------------------
@@ -536,3 +632,86 @@ def test_the_plugin_registers_lazily():
     assert check_plugin_is_lazy("gesturebench_openvocab") == {
         "heads": ["text-match", "gzsl"], "protocols": ["open-vocabulary"],
         "tables": ["open-vocabulary"]}
+
+
+def _saved_state(path: Path) -> dict[str, bytes]:
+    """A saved head's content, member by member (the zip's timestamps aside)."""
+    with np.load(path, allow_pickle=False) as arrays:
+        return {k: arrays[k].tobytes() for k in arrays.files}
+
+
+@pytest.mark.slow
+def test_the_unseen_frames_of_training_videos_change_no_open_vocabulary_head(colour, tmp_path):
+    """Moving, deleting or relabelling the unseen gestures' frames of the training users
+    leaves every open-vocabulary head's saved state as it was, bit for bit: no fit reads
+    where (or whether) an unseen gesture happened."""
+    from tests.openvocab_kit import write_colour_variant
+
+    inner = ("{name: mstcn++, epochs: 2, num_f_maps: 8, num_layers_pg: 3, num_layers_r: 2, "
+             "num_r: 1}")
+    states: dict[str, dict[str, dict[str, bytes]]] = {}
+    for variant in ("same", "moved", "deleted", "relabelled"):
+        data = write_colour_variant(tmp_path / variant / "JIGSAWS", UNSEEN, variant)
+        suite = tmp_path / f"{variant}.yaml"
+        suite.write_text(f"""\
+name: unseen-{variant}
+dataset: {{name: jigsaws, root: "{data}", tasks: [Suturing]}}
+folds: [B]
+extract: {{stride: 1}}
+experiments:
+  - name: text
+    protocol: open-vocabulary
+    head: {{name: text-match}}
+    encoders: [{{name: colour-text}}]
+    grid: {{gestures: [G1-G4]}}
+  - name: gzsl
+    protocol: open-vocabulary
+    head: {{name: gzsl, seen_head: {inner}}}
+    encoders: [{{name: colour-text}}]
+    grid: {{gestures: [G1-G4]}}
+""")
+        _, plan = plan_suite(suite, device="cpu")
+        cache = Cache(tmp_path / "cache")
+        assert run_plan(plan, run_dir=tmp_path / f"run-{variant}", cache=cache, device="cpu",
+                        progress=False) == 0
+        states[variant] = {
+            s.payload["head"]["name"]: _saved_state(cache.get("heads", s.id) / "head.pt")
+            for s in plan.stages.values() if s.kind == "fit"}
+    assert set(states["same"]) == {"text-match", "gzsl"}
+    meta = json.loads(states["same"]["gzsl"]["meta"].decode())
+    assert meta["gamma"] is not None  # calibrated, so the test can see a change of γ
+    for variant in ("moved", "deleted", "relabelled"):
+        for head, state in states["same"].items():
+            assert states[variant][head] == state, (variant, head)
+
+
+def test_hidden_gestures_never_join_the_unlabeled_class():
+    """Under ``unlabeled: class`` a hidden gesture's frames are dropped, not sent to the
+    unlabeled class (which would tell the head where they are)."""
+    from gesturebench.stages.work import visible_labels
+
+    y = np.array([UNLABELED, 0, 0, 2, 2, 1, UNLABELED])
+    assert visible_labels(y, {0, 1}, "class", 3).tolist() == [3, 0, 0, UNLABELED, UNLABELED,
+                                                              1, 3]
+    assert visible_labels(y, {0, 1}, "drop", 3).tolist() == [UNLABELED, 0, 0, UNLABELED,
+                                                             UNLABELED, 1, UNLABELED]
+    assert visible_labels(y, None, "class", 3).tolist() == [3, 0, 0, 2, 2, 1, 3]
+
+
+def test_fully_zero_shot_text_matching_fits_on_no_frame(colour, tmp_path):
+    """``gestures: none``: no head sees a label, so text-match is fitted on nothing (no
+    frame reaches the fit) and still names every gesture by its text."""
+    root, data = colour
+    suite = _suite(tmp_path, data, "none", """\
+  - name: ov
+    protocol: open-vocabulary
+    encoders: [{name: colour-text}]
+    grid: {gestures: [none]}
+""")
+    run_dir, plan = _run(tmp_path, suite)
+    cache = Cache(tmp_path / "cache")
+    for stage in plan.stages.values():
+        if stage.kind == "fit":
+            meta = cache.meta("heads", stage.id)
+            assert meta["train"] == [] and meta["stats"]["prior"]["segments"] == 0
+    assert min(d["metrics"]["pooled"]["acc"] for d in load_results(run_dir)) > 60

@@ -119,6 +119,23 @@ class EncoderInfo:
     mode: str
     label: str | None
     error: str | None = None
+    #: the built encoder, kept only when it declares the capability ``reads-files``: it says
+    #: which files it reads per video (:meth:`Encoder.files_read`), and those key its stages
+    reader: Any = field(default=None, repr=False, compare=False)
+
+
+#: An encoder that reads files besides the video's frames (kinematics, ...), and says which.
+ENCODER_FILES = "reads-files"
+
+
+def files_read(info: EncoderInfo, dataset: Dataset, available: bool, vid: str) -> str | None:
+    """The fingerprint of the files ``info``'s encoder reads for video ``vid`` (``None``:
+    it reads none, or there is no data to read them from)."""
+    from gesturebench.keys import files_fingerprint
+
+    if info.reader is None or not available:
+        return None
+    return files_fingerprint(info.reader.files_read(dataset.video(vid)))
 
 
 def build_error(entry: Any, exc: Exception) -> str:
@@ -142,11 +159,14 @@ def resolve_encoder(entry: EncoderConfig, *, build: bool) -> EncoderInfo:
     error = None
     mode = "none"
     identity: dict[str, Any] | None = None
+    reader = None
     try:
         mode = reg_entry.tuning_mode(options)
         if build:
             encoder = reg_entry.create(**options)
             identity = encoder_identity(encoder, entry.name)
+            if ENCODER_FILES in reg_entry.capabilities:
+                reader = encoder
             del encoder
     except Exception as exc:  # a plugin bug or a bad option: its cells fail, the others run
         error = build_error(reg_entry, exc)
@@ -158,7 +178,7 @@ def resolve_encoder(entry: EncoderConfig, *, build: bool) -> EncoderInfo:
     if entry.torchrun and entry.torchrun > 1:
         identity["torchrun"] = entry.torchrun
     return EncoderInfo(identity, content_key(identity), mode,
-                       entry.label or reg_entry.label, error)
+                       entry.label or reg_entry.label, error, reader)
 
 
 def open_dataset(cfg: DatasetConfig, *, allow_catalogue: bool) -> tuple[Dataset, bool]:
@@ -349,6 +369,8 @@ class _CellSpec:
 #: The capabilities that link a head to its encoder: a head that matches frames to label
 #: texts, and an encoder that embeds texts in its features' space.
 HEAD_TEXTS, ENCODER_TEXTS = "label-texts", "text"
+#: A head that reads which user each training video is of (to hold one out, say).
+HEAD_USERS = "video-users"
 
 
 def _label_texts_spec(c: _CellSpec) -> tuple[dict[str, Any] | None, str | None]:
@@ -405,6 +427,10 @@ def _add_features(plan: Plan, c: _CellSpec) -> tuple[str | None, str, dict[str, 
                        "tuning": {k: v for k, v in tuning.items() if k != "held_out"},
                        "videos": {v: c.videos(v) for v in tp.video_ids}, "seed": seed,
                        "mode": c.encoder.mode}
+        read = {v: files_read(c.encoder, c.dataset, c.videos.available, v)
+                for v in tp.video_ids}
+        if any(f is not None for f in read.values()):  # the files the tuning reads
+            tune_inputs["files"] = read
         tune_id = stage_key("tune", tune_inputs)
         plan.add(Stage(tune_id, "tune", (), f"tune {c.display} on {tp.task} "
                        f"[{c.protocol_obj.axis_text('gestures', tp.gestures) if tp.gestures else 'all'}, "
@@ -416,7 +442,8 @@ def _add_features(plan: Plan, c: _CellSpec) -> tuple[str | None, str, dict[str, 
         encoder_key = tuned_encoder_key(c.encoder.key, tune_id)
     videos = sorted(set(fp.fold.train) | set(fp.fold.test))
     features = {v: features_key(encoder_key, c.videos(v)["video"], ex.stride,
-                                n_frames=c.videos(v)["n_frames"], precision=c.precision)
+                                n_frames=c.videos(v)["n_frames"], precision=c.precision,
+                                files=files_read(c.encoder, c.dataset, c.videos.available, v))
                 for v in videos}
     extract_inputs: dict[str, Any] = {"features": features}
     texts_id = _texts_id(c, encoder_key)
@@ -461,8 +488,9 @@ def _add_cell(plan: Plan, c: _CellSpec) -> None:
         fit_inputs["texts"] = texts_id
     if "classes" in c.scoring:  # the head's size; only when not the default
         fit_inputs["classes"] = c.scoring["classes"]
-    reads_texts = HEAD_TEXTS in (registry("heads").get(c.head.name).capabilities
-                                 if c.head.name in registry("heads") else ())
+    head_capabilities = (registry("heads").get(c.head.name).capabilities
+                         if c.head.name in registry("heads") else frozenset())
+    reads_texts = HEAD_TEXTS in head_capabilities
     fit_id = stage_key("fit", fit_inputs)
     plan.add(Stage(fit_id, "fit", (extract_id,),
                    f"fit {c.head.name} on {c.display} features, {fp.name} seed {seed}",
@@ -471,7 +499,8 @@ def _add_cell(plan: Plan, c: _CellSpec) -> None:
                     "features": {v: features[v] for v in fp.fold.train},
                     "stride": ex.stride, "seed": seed, "head_gestures": head_gestures,
                     "label_texts": reads_texts, "texts": texts_ref,
-                    "scoring": c.scoring}, inputs=fit_inputs,
+                    "scoring": c.scoring,
+                    "video_users": HEAD_USERS in head_capabilities}, inputs=fit_inputs,
                    error=c.head_identity.get("error") or c.texts_error))
     score_inputs = {"fit": fit_id, "test": {v: labelled[v] for v in fp.fold.test}}
     if c.scoring:  # only when not the defaults: the keys of other cells stay as they were
