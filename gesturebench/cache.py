@@ -474,10 +474,16 @@ class VerifyReport:
     dependents: list[Damage] = field(default_factory=list)  #: made from a damaged entry
     checkpoints: int = 0
     damaged_checkpoints: list[Damage] = field(default_factory=list)
+    #: kind folders that could not be checked (a dangling link, unreadable): nothing in them,
+    #: and nothing made from them, is removed
+    unscanned: list[Damage] = field(default_factory=list)
+    kinds: set[str] = field(default_factory=set)  #: kind folders checked
+    #: ``cache explain`` records that do not parse or name another key (removed)
+    damaged_records: list[Damage] = field(default_factory=list)
 
     @property
     def removed(self) -> list[Damage]:
-        return self.damaged + self.dependents + self.damaged_checkpoints
+        return self.damaged + self.dependents + self.damaged_checkpoints + self.damaged_records
 
 
 def verify_cache(cache: Cache, *, remove: bool = True) -> VerifyReport:
@@ -489,10 +495,25 @@ def verify_cache(cache: Cache, *, remove: bool = True) -> VerifyReport:
     root = cache.root
     if root.is_dir():
         for kind_dir in sorted(root.iterdir()):
-            if kind_dir.name in RESERVED or not kind_dir.is_dir() or kind_dir.is_symlink():
+            if kind_dir.name in RESERVED:
+                continue
+            if kind_dir.is_symlink() and not kind_dir.exists():
+                report.unscanned.append(Damage(
+                    kind_dir.name, "", f"a dangling symbolic link (to "
+                    f"{os.readlink(kind_dir)}); not checked", kind_dir))
+                continue
+            if not kind_dir.is_dir():
                 continue
             kind = kind_dir.name
-            for shard in sorted(kind_dir.iterdir()):
+            try:
+                shards = sorted(kind_dir.iterdir())  # a symlinked kind folder is followed
+            except OSError as exc:
+                report.unscanned.append(Damage(kind, "", f"cannot be read ("
+                                               f"{exc.strerror or type(exc).__name__}); not "
+                                               "checked", kind_dir))
+                continue
+            report.kinds.add(kind)
+            for shard in shards:
                 if not shard.is_dir():
                     report.damaged.append(Damage(kind, shard.name, "a stray file", shard))
                     continue
@@ -516,6 +537,9 @@ def verify_cache(cache: Cache, *, remove: bool = True) -> VerifyReport:
         for (kind, key), doc in list(intact.items()):
             for ref in doc.get("refs", ()):
                 target = (ref["kind"], ref["key"])
+                if ref["kind"] not in report.kinds and ref["kind"] in {
+                        u.kind for u in report.unscanned}:
+                    continue  # made from an entry this check could not see: left alone
                 if target not in intact:
                     why = f"made from {ref['kind']} {ref['key'][:12]}, which is " + (
                         "damaged" if any((d.kind, d.key) == target for d in report.removed)
@@ -537,6 +561,12 @@ def verify_cache(cache: Cache, *, remove: bool = True) -> VerifyReport:
             reason = checkpoint_problem(path)
             if reason is not None:
                 report.damaged_checkpoints.append(Damage("checkpoint", path.name, reason, path))
+    explain = root / "explain"
+    if explain.is_dir():
+        for path in sorted(explain.glob("*/*.json")):
+            why = _record_problem(path)
+            if why is not None:
+                report.damaged_records.append(Damage("explain record", path.stem, why, path))
     if remove:
         for d in report.removed:
             if d.kind == "checkpoint" or not d.path.is_dir():
@@ -545,6 +575,19 @@ def verify_cache(cache: Cache, *, remove: bool = True) -> VerifyReport:
             else:
                 shutil.rmtree(d.path, ignore_errors=True)
     return report
+
+
+def _record_problem(path: Path) -> str | None:
+    """Why a ``cache explain`` record (``explain/<ab>/<key>.json``) is damaged, or ``None``."""
+    try:
+        doc = json.loads(path.read_bytes())
+    except OSError as exc:
+        return f"cannot read it ({exc.strerror or type(exc).__name__})"
+    except ValueError:
+        return "it does not parse as JSON"
+    if not isinstance(doc, dict) or doc.get("key") != path.stem or "inputs" not in doc:
+        return "it is not the record of this key"
+    return None
 
 
 # ---- resume checkpoints -------------------------------------------------------------------------

@@ -24,7 +24,7 @@ PRECISIONS = ("auto", "fp32", "bf16")
 _BF16_CPU_FLAGS = frozenset({"avx512_bf16", "amx_bf16"})
 
 __all__ = ["PRECISIONS", "Precision", "autocast", "autocast_dtype", "bf16_supported",
-           "cpu_has_bf16", "resolve_device", "resolve_precision"]
+           "cpu_has_bf16", "planned_precision", "resolve_device", "resolve_precision"]
 
 
 def resolve_device(device: str = "auto") -> str:
@@ -78,6 +78,18 @@ def resolve_precision(device: str, precision: str = "auto") -> Literal["fp32", "
     if precision == "auto":
         return "bf16" if bf16_supported(device) else "fp32"
     return precision  # type: ignore[return-value]
+
+
+def planned_precision(device: str, precision: str = "auto") -> Literal["fp32", "bf16"]:
+    """The precision a run on ``device`` uses, decided where it is planned (it is in the
+    feature keys). A GPU that is not visible here (a login node submitting to GPU nodes) is
+    planned as one that runs bf16 natively, as the GPUs the recipes target do."""
+    import torch
+
+    if (precision == "auto" and device.split(":", 1)[0] == "cuda"
+            and not torch.cuda.is_available()):
+        return "bf16"
+    return resolve_precision(device, precision)
 
 
 def autocast_dtype(device: str, precision: str = "auto") -> torch.dtype | None:

@@ -24,9 +24,13 @@ def recorded(cache: Cache) -> list[dict[str, Any]]:
     out = []
     for path in sorted(root.glob("*/*.json")) if root.is_dir() else []:
         try:
-            out.append(json.loads(path.read_text()))
+            doc = json.loads(path.read_bytes())
         except (OSError, ValueError):
-            continue  # a damaged record explains nothing; the entry itself is unaffected
+            doc = None
+        if not isinstance(doc, dict) or doc.get("key") != path.stem or "inputs" not in doc:
+            # a damaged record explains nothing, but its key is still known (its file name)
+            doc = {"key": path.stem, "damaged": str(path)}
+        out.append(doc)
     return out
 
 
@@ -63,12 +67,24 @@ def explain(cache: Cache, key: str, planned: list[dict[str, Any]] | None = None
         hint = "" if planned is not None else "; pass --suite SUITE to plan it"
         raise GestureBenchError(f"no stage {key!r} in the cache at {cache.root} or the plan"
                                 f"{hint}")
+    damaged = record.get("damaged")
+    if damaged:  # the entry itself may well be cached: look in every kind
+        record = (find(planned, key) if planned else None) or record
+    if "kind" not in record:
+        kinds = [k for k, ck in CACHE_KIND.items() if cache.exists(ck, record["key"])]
+        raise GestureBenchError(
+            f"the key-inputs record {damaged} is damaged (cache verify removes it); stage "
+            f"{record['key'][:16]} is " + (f"cached ({kinds[0]})" if kinds else "not cached")
+            + "; pass --suite SUITE to see its inputs from the plan")
     kind = record["kind"]
     cached = cache.exists(CACHE_KIND[kind], record["key"])
     out: dict[str, Any] = {"key": record["key"], "kind": kind, "label": record.get("label"),
                            "cached": cached, "inputs": record["inputs"]}
+    if damaged:
+        out["damaged_record"] = damaged
     if not cached:
         rivals = [r for r in records if r.get("kind") == kind and r["key"] != record["key"]
+                  and "damaged" not in r
                   and cache.exists(CACHE_KIND[kind], r["key"])]
         if rivals:
             best = min(rivals, key=lambda r: len(differences(record["inputs"], r["inputs"])))

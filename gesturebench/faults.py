@@ -253,15 +253,29 @@ def traceback_text(exc: BaseException) -> str:
     return "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
 
 
-def check_writable(folder: Path, what: str) -> None:
-    """Create ``folder`` if needed and write a probe file in it, so that an unwritable out
-    folder or cache fails now, in one line, rather than after hours of computing."""
+def check_writable(folder: Path, what: str, *, create: bool = True) -> None:
+    """Write a probe file in ``folder`` (created first, unless ``create`` is false: then in
+    its nearest existing parent, so a run refused later leaves no folder behind), so that an
+    unwritable out folder or cache fails now, in one line, rather than after hours of
+    computing."""
     folder = Path(folder).expanduser()
+    if folder.is_symlink() and not folder.exists():
+        raise GestureBenchError(f"{what} {folder} is a dangling symbolic link (to "
+                                f"{os.readlink(folder)}, which does not exist)")
     if folder.exists() and not folder.is_dir():
         raise GestureBenchError(f"{what} {folder} is a file, not a folder")
+    target = folder
+    if not create:
+        while not target.exists() and target != target.parent:
+            if target.is_symlink():
+                raise GestureBenchError(f"{what} {folder}: {target} is a dangling symbolic "
+                                        f"link (to {os.readlink(target)})")
+            target = target.parent
+        if not target.is_dir():
+            raise GestureBenchError(f"{what} {folder}: {target} is a file, not a folder")
     try:
-        folder.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(dir=folder, prefix=".gesturebench-probe-")
+        target.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=target, prefix=".gesturebench-probe-")
         try:
             os.write(fd, b"ok")
         finally:
@@ -271,17 +285,25 @@ def check_writable(folder: Path, what: str) -> None:
         raise GestureBenchError(f"{what} {folder} is not writable: {message(exc)}") from None
 
 
-def check_tree_writable(root: Path, what: str, *, depth: int = 2) -> None:
+def check_tree_writable(root: Path, what: str, *, depth: int = 2, create: bool = True) -> None:
     """:func:`check_writable` of ``root``, then every folder below it up to ``depth`` levels
     must be writable too (a read-only ``features/`` or shard folder of a cache would
-    otherwise fail the first write into it, after the compute that produced it)."""
-    check_writable(root, what)
+    otherwise fail the first write into it, after the compute that produced it). A kind
+    folder that is a symbolic link (to another disk) is followed."""
+    check_writable(root, what, create=create)
+    if not Path(root).expanduser().is_dir():
+        return
     level = [Path(root).expanduser()]
     for _ in range(depth):
         below = []
         for folder in level:
             try:
-                below.extend(p for p in folder.iterdir() if p.is_dir() and not p.is_symlink())
+                for p in folder.iterdir():
+                    if p.is_symlink() and not p.exists():
+                        raise GestureBenchError(f"{what} folder {p} is a dangling symbolic "
+                                                f"link (to {os.readlink(p)})")
+                    if p.is_dir() and (not p.is_symlink() or folder == Path(root).expanduser()):
+                        below.append(p)
             except OSError as exc:
                 raise GestureBenchError(f"{what} folder {folder} cannot be read: "
                                         f"{message(exc)}") from None

@@ -529,6 +529,12 @@ class Executor(abc.ABC):
     def config(self) -> dict[str, Any]:
         return {}
 
+    def planned_device(self, requested: str) -> str | None:
+        """The device that ``requested`` (``auto``, ``cpu``, ``cuda``) will be on the hosts
+        where this executor runs the GPU stages, for the plan's keys and precision. ``None``
+        (the default): those hosts are this one, so the device is resolved here."""
+        return None
+
 
 def iter_batches(items: Sequence[Any], size: int) -> Iterator[Sequence[Any]]:
     """Consecutive slices of ``items`` of at most ``size`` elements."""

@@ -46,23 +46,53 @@ from gesturebench.suite import Suite, load_suite
 
 def plan_suite(path: str | Path, *, dry_run: bool = False, only: str | None = None,
                device: str | None = None, out: Path | None = None,
-               cache: Cache | None = None) -> tuple[Suite, Plan]:
-    """Load and plan a suite; ``device`` (default: the suite's) decides the precision that
-    ``precision: auto`` means, which is part of every feature key. For a real run, ``out``
-    and ``cache`` are checked for writability first (planning may already write to the
-    cache), and a plan with nothing to run is refused (:func:`~gesturebench.stages.guard.
-    check_plan`)."""
+               cache: Cache | None = None, executor: str | None = None,
+               executor_options: dict[str, Any] | None = None) -> tuple[Suite, Plan]:
+    """Load and plan a suite for the device its stages will run on (:func:`planned_device`):
+    ``device`` (default: the suite's) decides the precision that ``precision: auto`` means,
+    which is part of every feature key. For a real run, ``out`` and ``cache`` are checked for
+    writability first (planning may already write to the cache), and a plan with nothing to
+    run is refused (:func:`~gesturebench.stages.guard.check_plan`)."""
     suite = load_suite(path, strict_env=not dry_run)
     if not dry_run:
-        if out is not None or cache is not None:
-            check_writable(out or default_run_dir(suite), "out folder")
+        if out is not None or cache is not None:  # nothing made before the plan stands
+            check_writable(out or default_run_dir(suite), "out folder", create=False)
         if cache is not None:
-            check_tree_writable(cache.root, "cache")
-    resolved = "cpu" if dry_run and device is None else resolve_device(device or
-                                                                        suite.config.device)
-    plan = build_plan(suite, allow_catalogue=dry_run, device=resolved)
+            check_tree_writable(cache.root, "cache", create=False)
+    target = planned_device(suite, device, executor, executor_options, dry_run=dry_run)
+    plan = build_plan(suite, allow_catalogue=dry_run, device=target)
     check_plan(plan)
     return suite, plan.select(only)
+
+
+def executor_choice(suite: Suite, executor: str | None,
+                    executor_options: dict[str, Any] | None) -> tuple[str, dict[str, Any]]:
+    """The executor's name and options: ``--executor`` (with only ``--executor-option``),
+    else the suite's (its options, updated by ``--executor-option``)."""
+    cfg = suite.config
+    name = executor or cfg.executor.name
+    options = dict(cfg.executor.options if executor is None else {})
+    options.update(executor_options or {})
+    return str(name), options
+
+
+def planned_device(suite: Suite, device: str | None, executor: str | None = None,
+                   executor_options: dict[str, Any] | None = None, *,
+                   dry_run: bool = False) -> str:
+    """The device the GPU stages will run on, which the keys are planned for. An executor
+    that runs them on other hosts (Slurm) says what ``auto`` finds there, and a ``cuda``
+    asked for need not be visible here; so do dry runs. A local run resolves it here."""
+    requested = (device or suite.config.device or "auto").strip().lower()
+    name, options = executor_choice(suite, executor, executor_options)
+    remote = "in-process" not in registry("executors").get(name).capabilities
+    if remote and requested == "auto":
+        check_executor_options(name, options)
+        found = create_executor(name, **options).planned_device(requested)
+        if found is not None:
+            return found
+    if (remote or dry_run) and requested.split(":", 1)[0] == "cuda":
+        return requested  # the GPU is where the stages run, not here
+    return resolve_device(requested)
 
 
 def default_run_dir(suite: Suite) -> Path:
@@ -217,17 +247,21 @@ def run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str = "auto",
 def _run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str,
               executor: str | None, executor_options: dict[str, Any] | None,
               console: Console, progress: bool, debug: bool) -> int:
-    device = resolve_device(device)
-    if device != plan.device:
-        raise ValueError(f"plan was made for {plan.device}, not {device}")
     cfg = plan.suite.config
-    name = executor or cfg.executor.name
-    options = dict(cfg.executor.options if executor is None else {})
-    options.update(executor_options or {})
+    name, options = executor_choice(plan.suite, executor, executor_options)
     check_executor_options(name, options)
     ex = create_executor(name, **options)
     in_process = "in-process" in registry("executors").get(name).capabilities
-    worker = StageWorker(str(cache.root), device)
+    requested = (device or "auto").strip().lower()
+    target = None if in_process else ex.planned_device(requested)
+    if target is None:
+        target = requested if not in_process and requested.startswith("cuda") \
+            else resolve_device(requested)
+    if target != plan.device:
+        raise ValueError(f"plan was made for {plan.device}, not {target}")
+    # the worker resolves the device in each stage's own process (a job on a GPU node)
+    worker = StageWorker(str(cache.root), requested if not in_process else target)
+    device = target
     check_result_paths(plan, run_dir)
     check_result_dirs(plan, run_dir)
     log_dir = run_dir / LOGS_DIR

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import os
 from pathlib import Path
 
 from rich.console import Console
@@ -27,8 +28,13 @@ def _entries(cache: Cache) -> list[tuple[str, Path]]:
     out: list[tuple[str, Path]] = []
     if not cache.root.exists():
         return out
-    for kind_dir in sorted(p for p in cache.root.iterdir() if p.is_dir()):
+    for kind_dir in sorted(cache.root.iterdir()):
         if kind_dir.name in RESERVED:
+            continue
+        if kind_dir.is_symlink() and not kind_dir.exists():
+            out.append((kind_dir.name, kind_dir))  # listed as the dangling link it is
+            continue
+        if not kind_dir.is_dir():
             continue
         for manifest in sorted(kind_dir.glob(f"*/*/{MANIFEST}")):
             out.append((kind_dir.name, manifest.parent))
@@ -66,6 +72,9 @@ def _explain(cache: Cache, args: argparse.Namespace, console: Console) -> int:
 
 def run(args: argparse.Namespace) -> int:
     cache = Cache(args.cache)
+    if cache.root.is_symlink() and not cache.root.exists():
+        raise GestureBenchError(f"cache {cache.root} is a dangling symbolic link (to "
+                                f"{os.readlink(cache.root)})")
     if cache.root.exists() and not cache.root.is_dir():
         raise GestureBenchError(f"cache {cache.root} is not a folder")
     console = Console()
@@ -73,17 +82,25 @@ def run(args: argparse.Namespace) -> int:
         return _explain(cache, args, console)
     if args.key is not None:
         raise GestureBenchError(f"cache {args.action} takes no key")
-    entries = _entries(cache)
     if args.action == "ls":
+        entries = _entries(cache)
         table = Table(title=str(cache.root))
         for col in ("kind", "entries", "MB"):
             table.add_column(col, justify="right" if col != "kind" else "left")
         kinds: dict[str, list[Path]] = {}
+        dangling = []
         for kind, path in entries:
+            if path.is_symlink() and not path.exists():
+                dangling.append(path)
+                continue
             kinds.setdefault(kind, []).append(path)
         for kind, paths in kinds.items():
             table.add_row(kind, str(len(paths)), f"{sum(map(_size, paths)) / 1e6:.1f}")
         console.print(table)
+        for path in dangling:
+            console.print(f"warning: {path} is a dangling symbolic link (to "
+                          f"{os.readlink(path)}); its entries are not listed", markup=False,
+                          highlight=False, soft_wrap=True)
         return 0
     if args.action == "verify":
         report = verify_cache(cache)
@@ -92,6 +109,11 @@ def run(args: argparse.Namespace) -> int:
             say(f"damaged {d.kind} {d.key[:16]}: {d.reason}; removed ({d.path})")
         for d in report.dependents:
             say(f"removed {d.kind} {d.key[:16]}: {d.reason}")
+        for d in report.damaged_records:
+            say(f"damaged {d.kind} {d.key[:16]}: {d.reason}; removed ({d.path})")
+        for d in report.unscanned:
+            say(f"warning: {d.path} is {d.reason}; nothing in it or made from it was "
+                "removed")
         ok = report.entries - len(report.damaged) - len(report.dependents)
         line = (f"{ok} of {report.entries} entries ok; {len(report.damaged)} damaged entries "
                 f"removed, with {len(report.dependents)} made from them")
@@ -101,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
         if report.removed:
             line += "; the next run recomputes what was removed"
         say(line)
-        return 0
+        return 1 if report.removed else 0  # a script sees that the cache was damaged
     # gc: scratch directories of interrupted writes (never those of a write in progress)
     removed, busy = collect_scratch(cache)
     console.print(f"removed {removed} unfinished scratch entries"

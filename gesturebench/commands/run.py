@@ -47,8 +47,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     cache = Cache(args.cache)
+    options = dict(args.executor_option)
     suite, plan = plan_suite(args.suite, dry_run=args.dry_run, only=args.only,
-                             device=args.device, out=args.out, cache=cache)
+                             device=args.device, out=args.out, cache=cache,
+                             executor=args.executor, executor_options=options)
     if args.only and not plan.cells:
         raise GestureBenchError(f"--only {args.only!r} matches no cell")
     device = plan.device
@@ -78,6 +80,7 @@ def run(args: argparse.Namespace) -> int:
         raise GestureBenchError("--estimate goes with --dry-run")
     run_dir = args.out or default_run_dir(suite)
     progress = not args.no_progress and not os.environ.get("GESTUREBENCH_NO_PROGRESS")
-    return run_plan(plan, run_dir=run_dir, cache=cache, device=device,
-                    executor=args.executor, executor_options=dict(args.executor_option),
+    return run_plan(plan, run_dir=run_dir, cache=cache,
+                    device=args.device or suite.config.device,
+                    executor=args.executor, executor_options=options,
                     console=console, progress=progress)

@@ -25,7 +25,7 @@ from typing import Any, Literal
 
 from gesturebench import __version__
 from gesturebench.cache import Cache, content_key
-from gesturebench.device import resolve_precision
+from gesturebench.device import planned_precision
 from gesturebench.errors import GestureBenchError
 from gesturebench.interfaces import Dataset, FoldPlan, Protocol
 from gesturebench.plugins import registry
@@ -298,7 +298,7 @@ def build_plan(suite: Suite, *, allow_catalogue: bool = False, device: str = "cp
                         _add_cell(plan, _CellSpec(
                             exp.name, exp.table, exp.protocol, entry, display, info, head,
                             head_ident, extract, dcfg, dataset, videos, fp, seed, protocol,
-                            resolve_precision(device, extract.precision)))
+                            planned_precision(device, extract.precision)))
     return plan
 
 

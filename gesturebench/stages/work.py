@@ -19,6 +19,7 @@ import numpy as np
 
 from gesturebench import create_dataset, create_encoder, create_head, metrics
 from gesturebench.cache import Cache, atomic_write_json, content_key
+from gesturebench.device import resolve_device
 from gesturebench.errors import GestureBenchError
 from gesturebench.interfaces import (
     UNLABELED,
@@ -73,6 +74,14 @@ class StageWorker:
             self._datasets[key] = create_dataset(cfg["name"], root=cfg["root"], **options)
         return self._datasets[key]
 
+    def device_for(self, stage: Stage) -> str:
+        """The device asked for, resolved in the process that runs ``stage`` (a Slurm job
+        resolves ``auto`` on its own node). A stage that needs no GPU (``score``) runs on the
+        CPU of a node that has none, whatever was asked."""
+        if not stage.gpu and self.device.startswith("cuda") and resolve_device() == "cpu":
+            return "cpu"
+        return resolve_device(self.device)
+
     def __call__(self, stage: Stage) -> bool:
         """Run ``stage`` unless its entry is cached; True when it was computed."""
         cache = self.cache
@@ -81,7 +90,7 @@ class StageWorker:
         {"tune": self._tune, "extract": self._extract, "fit": self._fit,
          "score": self._score}[stage.kind](stage, cache)
         if stage.inputs:
-            write_key_inputs(cache, stage)
+            write_key_inputs(cache, stage, self.device_for(stage))
         self.executed.append(stage.id)
         return True
 
@@ -102,7 +111,7 @@ class StageWorker:
         if nproc > 1 and "WORLD_SIZE" not in os.environ:
             from gesturebench.stages.ddp import launch
 
-            launch(stage, self.cache_root, self.device, nproc)
+            launch(stage, self.cache_root, self.device_for(stage), nproc)
             if cache.get("tuned", stage.id) is None:
                 raise GestureBenchError(f"{stage.label}: torchrun finished without weights")
             return
@@ -116,7 +125,8 @@ class StageWorker:
         encoder = self._encoder(p)
         data = make_tuning_data(dataset, plan, size=encoder.spec.input_size, seed=p["seed"])
         workdir = cache.root / "work" / "tune" / stage.id
-        stats = encoder.tune(data, workdir, device=self.device, progress=self.progress) or {}
+        stats = encoder.tune(data, workdir, device=self.device_for(stage),
+                             progress=self.progress) or {}
         users = sorted({dataset.video(v).user for v in plan.video_ids})
         meta = {"stats": stats, "split_hash": plan.split_hash, "video_ids": list(plan.video_ids),
                 "held_out": list(plan.held_out), "users": users, "gestures": p["plan"]["gestures"],
@@ -154,11 +164,11 @@ class StageWorker:
                 encoder.load_tuned(entry / "weights.pt")
             # Several videos decode at once; each is cached as soon as its features are
             # complete, so a killed stage keeps the videos it finished.
-            workers = ex.get("workers") or default_workers(self.device)
+            workers = ex.get("workers") or default_workers(self.device_for(stage))
             for video, array in encoder_features(
                     encoder, [dataset.video(v) for v in todo], name=p["encoder"]["name"],
                     stride=ex["stride"],
-                    batch_size=ex["batch_size"], device=self.device,
+                    batch_size=ex["batch_size"], device=self.device_for(stage),
                     precision=ex["precision"], workers=workers, progress=self.progress,
                     stats=stats):
                 cache.put_array("features", p["features"][video.id], array,
@@ -255,7 +265,7 @@ class StageWorker:
         head = self._head(p, feats[0].shape[1], n_classes)
         if reads_texts:
             head.use_label_texts(self._label_texts(cache, p, vocab, n_classes))
-        stats = head.fit(feats, labels, seed=p["seed"], device=self.device,
+        stats = head.fit(feats, labels, seed=p["seed"], device=self.device_for(stage),
                          progress=self.progress) or {}
         shown = sorted({int(v) for y in labels for v in np.unique(y) if v != UNLABELED})
         meta = {"stats": stats, "train": ids, "in_dim": int(feats[0].shape[1]),
@@ -283,7 +293,7 @@ class StageWorker:
         if p.get("label_texts"):
             head.use_label_texts(self._label_texts(cache, p, vocab, n_classes))
         head.load(fit_entry / "head.pt")
-        preds = head.predict(feats, device=self.device)
+        preds = head.predict(feats, device=self.device_for(stage))
         names = list(vocab.ids) + (["unlabeled"] if n_classes > len(vocab) else [])
         # Both per-gesture scores, for every gesture of the task (None: the gesture is in
         # neither the fold's test frames nor the predictions): the segmental F1@10, and the
@@ -328,11 +338,12 @@ def embed_label_texts(encoder: Any, texts: dict[str, Any], cache: Cache,
     return array
 
 
-def write_key_inputs(cache: Cache, stage: Stage) -> None:
-    """Keep what a stage's key was computed from beside the cache, for ``cache explain``."""
+def write_key_inputs(cache: Cache, stage: Stage, device: str | None = None) -> None:
+    """Keep what a stage's key was computed from beside the cache, for ``cache explain``,
+    and the device it ran on (never in the key)."""
     atomic_write_json(key_inputs_path(cache, stage.id),
                       {"key": stage.id, "kind": stage.kind, "label": stage.label,
-                       "inputs": stage.inputs})
+                       "inputs": stage.inputs, "device": device})
 
 
 def key_inputs_path(cache: Cache, key: str) -> Path:

@@ -147,6 +147,18 @@ class SlurmExecutor(Executor):
         return {"cluster": self.cluster, "partition": self.partition, "gpus": self.gpus,
                 **self.params}
 
+    def planned_device(self, requested: str) -> str | None:
+        """On a cluster the GPU stages run on nodes given ``gpus`` GPUs each: ``auto`` is
+        ``cuda`` there when ``gpus`` > 0, else ``cpu``, whatever the submitting host has.
+        submitit's ``local`` and ``debug`` clusters run here (``None``: resolved here)."""
+        real = self.cluster == "slurm" if self.cluster is not None else \
+            self.submitit.AutoExecutor(folder=self.folder).cluster == "slurm"
+        if not real:
+            return None
+        if requested == "auto":
+            return "cuda" if self.gpus else "cpu"
+        return requested
+
     def _executor(self, gpu: bool, deps: list[str]) -> Any:
         ex = self.submitit.AutoExecutor(folder=self.folder, cluster=self.cluster)
         params: dict[str, Any] = dict(self.params, name="gesturebench")

@@ -1,0 +1,273 @@
+"""Faults, round two: a login node without a GPU, caches on other disks, rows of other runs,
+plugins that print, errors that name their file and their culprit, SIGTERM. Each test fails on
+the code before it (issue 29) and passes now."""
+
+from __future__ import annotations
+
+import json
+import pickle
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import pytest
+import torch
+from test_faults import cli, data_root, env, lines, manifest, write_suite  # noqa: F401
+
+from gesturebench import plugins
+from gesturebench.hookspecs import hookimpl
+from gesturebench.interfaces import Executor
+from gesturebench.runner import plan_suite, run_plan
+
+# ---- the device is resolved where the stage runs ----------------------------------------------
+
+
+def fake_gpu(monkeypatch: pytest.MonkeyPatch, visible: bool) -> None:
+    """What the device probe sees: a GPU (with bf16) or none."""
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: visible)
+    monkeypatch.setattr(torch.cuda, "is_bf16_supported", lambda *a, **k: visible)
+
+
+class GpuNodesExecutor(Executor):
+    """A cluster in miniature: each stage's work is pickled and run as a job would be, on a
+    node whose GPU probe says ``gpu_kinds`` stages have a GPU (the others none)."""
+
+    jobs: list[tuple[str, str]] = []  #: (stage kind, device the job's worker resolved)
+    monkeypatch: pytest.MonkeyPatch | None = None
+
+    def __init__(self, gpu_kinds: Sequence[str] = ("fit", "score")) -> None:
+        self.gpu_kinds = tuple(gpu_kinds)
+
+    def planned_device(self, requested: str) -> str | None:
+        return "cuda" if requested == "auto" else requested
+
+    def run(self, stages: Sequence[Any], work: Callable[[Any], None],
+            on_done: Any = None) -> dict[str, str]:
+        assert self.monkeypatch is not None
+        failed: dict[str, str] = {}
+        for stage in stages:
+            job = pickle.loads(pickle.dumps(work))  # what a job unpickles on its node
+            with self.monkeypatch.context() as node:
+                fake_gpu(node, stage.kind in self.gpu_kinds)
+                GpuNodesExecutor.jobs.append((stage.kind, job.work.device_for(stage)))
+                try:
+                    job(stage)
+                except Exception as exc:
+                    failed[stage.id] = str(exc)
+            if on_done is not None:
+                on_done(stage, failed.get(stage.id))
+        return failed
+
+
+class _GpuNodesPlugin:
+    @hookimpl
+    def gesturebench_register_executors(self, register: Any) -> None:
+        register("gpu-nodes", f"{__name__}:GpuNodesExecutor",
+                 summary="stages pickled and run on nodes with a faked GPU probe (test)")
+
+
+@pytest.fixture
+def gpu_nodes(env, monkeypatch):  # noqa: F811 - the fixture imported above
+    plugins.host().register(_GpuNodesPlugin(), "gpu-nodes")
+    GpuNodesExecutor.jobs = []
+    GpuNodesExecutor.monkeypatch = monkeypatch
+    return env
+
+
+def feature_precisions(plan: Any) -> set[str]:
+    return {s.payload["extract"]["precision"] for s in plan.stages.values()
+            if s.kind == "extract"}
+
+
+def test_a_gpu_less_submitter_plans_the_gpu_run_and_each_job_resolves_its_device(
+        gpu_nodes, data_root, monkeypatch, capsys):  # noqa: F811
+    suite = write_suite(gpu_nodes / "s.yaml", data_root, folds="[B]")  # precision: auto
+    fake_gpu(monkeypatch, True)  # a GPU host, running locally: the keys of the GPU run
+    _, on_gpu_host = plan_suite(suite, device="auto")
+    assert on_gpu_host.device == "cuda" and feature_precisions(on_gpu_host) == {"bf16"}
+
+    fake_gpu(monkeypatch, False)  # a login node without a GPU, submitting to GPU nodes
+    _, plan = plan_suite(suite, device="auto", executor="gpu-nodes")
+    assert plan.device == "cuda"
+    assert list(plan.stages) == list(on_gpu_host.stages)  # the same keys, precision and all
+    _, local = plan_suite(suite, device="auto")  # the same host, running locally: the CPU's
+    assert local.device == "cpu"
+
+    code = run_plan(plan, run_dir=gpu_nodes / "run", cache=plugins_cache(gpu_nodes),
+                    device="auto", executor="gpu-nodes", progress=False)
+    assert code == 0, capsys.readouterr().out
+    ran_on = dict(GpuNodesExecutor.jobs)
+    assert ran_on == {"extract": "cpu", "fit": "cuda", "score": "cuda"}  # each node's own
+    assert manifest(gpu_nodes / "run")["device"] == "cuda"
+    records = [json.loads(p.read_text())
+               for p in (gpu_nodes / "cache" / "explain").rglob("*.json")]
+    assert {(r["kind"], r["device"]) for r in records} == {
+        ("extract", "cpu"), ("fit", "cuda"), ("score", "cuda")}
+
+
+def plugins_cache(root: Path) -> Any:
+    from gesturebench.cache import Cache
+
+    return Cache(root / "cache")
+
+
+def test_a_job_asked_for_cuda_on_a_node_without_one_fails_but_its_cpu_stages_run(
+        gpu_nodes, data_root, monkeypatch):  # noqa: F811
+    suite = write_suite(gpu_nodes / "s.yaml", data_root, folds="[B]")
+    fake_gpu(monkeypatch, False)
+    _, plan = plan_suite(suite, device="cuda", executor="gpu-nodes")
+    from gesturebench.errors import GestureBenchError
+    from gesturebench.stages.work import StageWorker
+
+    worker = StageWorker(str(gpu_nodes / "cache"), "cuda")
+    by_kind = {s.kind: s for s in plan.stages.values()}
+    assert worker.device_for(by_kind["score"]) == "cpu"  # needs no GPU
+    with pytest.raises(GestureBenchError, match="no CUDA GPU is visible"):
+        worker.device_for(by_kind["extract"])
+    fake_gpu(monkeypatch, True)
+    assert {worker.device_for(s) for s in by_kind.values()} == {"cuda"}
+
+
+@pytest.mark.parametrize("args", [("--device", "cuda"),
+                                  ("--device", "cuda", "--executor", "slurm"),
+                                  ("--executor", "slurm", "--device", "cuda", "--json")])
+def test_a_dry_run_for_cuda_works_without_a_gpu(env, data_root, capsys, monkeypatch,  # noqa: F811
+                                                 args):
+    fake_gpu(monkeypatch, False)
+    suite = write_suite(env / "s.yaml", data_root, folds="[B]")
+    code, out, err = cli(capsys, "run", str(suite), "--dry-run", *args)
+    assert code == 0, err
+    if "--json" in args:
+        doc = json.loads(out)
+        assert doc["device"] == "cuda"
+
+
+def test_a_suite_asking_for_cuda_dry_runs_with_the_gpu_runs_keys(env, data_root, capsys,  # noqa: F811
+                                                                  monkeypatch):
+    fake_gpu(monkeypatch, True)
+    suite = write_suite(env / "s.yaml", data_root, folds="[B]")
+    _, gpu = plan_suite(suite, device="cuda")
+    fake_gpu(monkeypatch, False)
+    cuda_suite = write_suite(env / "c.yaml", data_root, folds="[B]", extra="device: cuda\n")
+    code, out, _ = cli(capsys, "run", str(cuda_suite), "--dry-run", "--json")
+    assert code == 0
+    doc = json.loads(out)
+    assert doc["device"] == "cuda" and list(doc["key_inputs"]) == list(gpu.stages)
+    code, _, err = cli(capsys, "run", str(cuda_suite), "--out", "run")  # a local run cannot
+    assert code == 2 and "no CUDA GPU is visible" in err
+    assert not (env / "run").exists()
+
+
+def test_slurm_plans_auto_as_the_nodes_device(env, data_root, monkeypatch):  # noqa: F811
+    pytest.importorskip("submitit")
+    fake_gpu(monkeypatch, False)
+    suite = write_suite(env / "s.yaml", data_root, folds="[B]")
+    for gpus, want in ((1, "cuda"), (0, "cpu")):
+        _, plan = plan_suite(suite, device="auto", executor="slurm", dry_run=True,
+                             executor_options={"cluster": "slurm", "gpus": gpus,
+                                               "folder": str(env / "logs")})
+        assert plan.device == want
+    _, plan = plan_suite(suite, device="auto", executor="slurm", dry_run=True,
+                         executor_options={"cluster": "local", "folder": str(env / "logs")})
+    assert plan.device == "cpu"  # submitit's local cluster runs here
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(pytest.main([__file__, "-q"]))
+
+
+# ---- caches on other disks --------------------------------------------------------------------
+
+
+def entry_dirs(cache: Path) -> set[str]:
+    return {str(p.relative_to(cache)) for p in cache.glob("*/*/*/manifest.json")}
+
+
+def test_a_symlinked_kind_folder_is_verified_and_nothing_is_removed(env, data_root,  # noqa: F811
+                                                                     capsys):
+    suite = write_suite(env / "s.yaml", data_root, folds="[B]")
+    assert cli(capsys, "run", str(suite), "--out", "run")[0] == 0
+    cache, disk = env / "cache", env / "other-disk"
+    disk.mkdir()
+    (cache / "features").rename(disk / "features")
+    (cache / "features").symlink_to(disk / "features")
+    before = entry_dirs(cache)
+    assert any(e.startswith("features/") for e in before)
+    code, out, _ = cli(capsys, "cache", "verify")
+    assert code == 0 and "removed" not in out.replace("0 damaged entries removed", ""), out
+    assert entry_dirs(cache) == before
+    code, out, _ = cli(capsys, "cache", "ls")
+    assert code == 0 and "features" in out
+    assert cli(capsys, "run", str(suite), "--out", "run")[0] == 0
+    assert manifest(env / "run")["executed_stages"] == []  # nothing recomputed
+
+    (disk / "features").rename(disk / "moved")  # the other disk is not mounted
+    code, out, _ = cli(capsys, "cache", "verify")
+    assert code == 0 and "dangling symbolic link" in out and str(cache / "features") in out
+    assert entry_dirs(cache) == {e for e in before if not e.startswith("features/")}
+    code, out, err = cli(capsys, "run", str(suite), "--out", "run2")
+    assert code == 2 and "dangling symbolic link" in err and "features" in err
+    assert not (env / "run2").exists()
+
+
+def test_a_cache_root_that_is_a_symlink_works_for_every_command(env, data_root, capsys,  # noqa: F811
+                                                                 monkeypatch):
+    real = env / "disk" / "cache"
+    real.mkdir(parents=True)
+    (env / "link").symlink_to(real)
+    monkeypatch.setenv("GESTUREBENCH_CACHE", str(env / "link"))
+    suite = write_suite(env / "s.yaml", data_root, folds="[B]")
+    assert cli(capsys, "run", str(suite), "--out", "run")[0] == 0
+    assert cli(capsys, "run", str(suite), "--out", "run")[0] == 0
+    assert manifest(env / "run")["executed_stages"] == []
+    for args in (("cache", "ls"), ("cache", "verify"), ("cache", "gc"),
+                 ("run", str(suite), "--dry-run", "--json")):
+        code, out, err = cli(capsys, *args)
+        assert code == 0, (args, out, err)
+    key = next(iter(json.loads(cli(capsys, "run", str(suite), "--dry-run", "--json")[1])
+                    ["key_inputs"]))
+    code, out, _ = cli(capsys, "cache", "explain", key)
+    assert code == 0 and "(cached)" in out
+
+
+def test_a_dangling_symlink_as_the_cache_is_named_as_one(env, data_root, capsys,  # noqa: F811
+                                                         monkeypatch):
+    (env / "link").symlink_to(env / "unmounted" / "cache")
+    monkeypatch.setenv("GESTUREBENCH_CACHE", str(env / "link"))
+    suite = write_suite(env / "s.yaml", data_root, folds="[B]")
+    for args in (("run", str(suite), "--out", "run"), ("cache", "verify"), ("cache", "ls")):
+        code, _, err = cli(capsys, *args)
+        assert code == 2, args
+        (line,) = lines(err)
+        assert "dangling symbolic link" in line and str(env / "link") in line, line
+    assert not (env / "run").exists()
+
+
+def test_a_damaged_explain_record_is_reported_as_damaged_and_verify_finds_it(
+        env, data_root, capsys):  # noqa: F811
+    suite = write_suite(env / "s.yaml", data_root, folds="[B]")
+    assert cli(capsys, "run", str(suite), "--out", "run")[0] == 0
+    record = sorted((env / "cache" / "explain").rglob("*.json"))[0]
+    key = record.stem
+    record.write_bytes(record.read_bytes()[:40])  # cut short
+    code, _, err = cli(capsys, "cache", "explain", key)
+    assert code == 2
+    (line,) = lines(err)
+    assert "damaged" in line and str(record) in line and "is cached" in line, line
+    code, out, _ = cli(capsys, "cache", "explain", key, "--suite", str(suite))
+    assert code == 0 and "(cached)" in out  # the plan still explains it
+    code, out, _ = cli(capsys, "cache", "verify")
+    assert code == 1 and f"damaged explain record {key[:16]}" in out
+    assert not record.exists()
+    assert cli(capsys, "cache", "verify")[0] == 0
+
+
+def test_verify_that_removed_damage_exits_non_zero(env, data_root, capsys):  # noqa: F811
+    suite = write_suite(env / "s.yaml", data_root, folds="[B]")
+    assert cli(capsys, "run", str(suite), "--out", "run")[0] == 0
+    (victim,) = [p for p in (env / "cache" / "heads").glob("*/*") if p.is_dir()]
+    (victim / "head.pt").write_bytes(b"damaged")
+    code, out, _ = cli(capsys, "cache", "verify")
+    assert code == 1 and "damaged heads" in out
+    assert cli(capsys, "cache", "verify")[0] == 0  # nothing left to remove
