@@ -13,7 +13,9 @@ import argparse
 import contextlib
 import importlib
 import os
+import signal
 import sys
+import threading
 import warnings
 from collections.abc import Iterator, Sequence
 
@@ -79,6 +81,19 @@ def _session(debug: bool) -> Iterator[None]:
                 os.environ[faults.DEBUG_ENV] = old_env
 
 
+@contextlib.contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """SIGTERM ends a command the way Ctrl-C does (the main thread only can catch it)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGTERM, faults.raise_terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
 def report_error(exc: BaseException, *, debug: bool, command: str | None = None) -> int:
     """Print ``exc`` as one line (after its traceback with ``debug``); return the exit code:
     2 for bad input or the user's environment, 1 for an internal error."""
@@ -104,6 +119,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     # third-party libraries' deprecation chatter is not the user's business
     warnings.filterwarnings("ignore", category=FutureWarning)
     warnings.filterwarnings("ignore", category=DeprecationWarning)
+    warnings.filterwarnings("always", category=GestureBenchWarning)  # each run says it again
     raw = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in raw
     try:
@@ -117,12 +133,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
-    with _session(debug):
+    with _session(debug), _sigterm_as_interrupt():
         try:
             return int(args.func(args) or 0)
-        except KeyboardInterrupt:
-            err_console.print("interrupted", markup=False)
-            return 130
+        except KeyboardInterrupt as exc:
+            terminated = isinstance(exc, faults.Terminated)
+            err_console.print("interrupted (SIGTERM)" if terminated else "interrupted",
+                              markup=False)
+            return 128 + (signal.SIGTERM if terminated else signal.SIGINT)
         except BrokenPipeError:  # `gesturebench ... | head`: the reader has had enough
             with contextlib.suppress(OSError):
                 os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

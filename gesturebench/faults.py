@@ -253,6 +253,15 @@ def traceback_text(exc: BaseException) -> str:
     return "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (Slurm's time limit and pre-emption, ``kill``), raised where the process is,
+    so that it ends like Ctrl-C: an ``interrupted`` line, a manifest, and a rerun resumes."""
+
+
+def raise_terminated(signum: int, frame: Any) -> None:
+    raise Terminated()
+
+
 def check_writable(folder: Path, what: str, *, create: bool = True) -> None:
     """Write a probe file in ``folder`` (created first, unless ``create`` is false: then in
     its nearest existing parent, so a run refused later leaves no folder behind), so that an
@@ -268,11 +277,12 @@ def check_writable(folder: Path, what: str, *, create: bool = True) -> None:
     if not create:
         while not target.exists() and target != target.parent:
             if target.is_symlink():
-                raise GestureBenchError(f"{what} {folder}: {target} is a dangling symbolic "
-                                        f"link (to {os.readlink(target)})")
+                raise GestureBenchError(f"{what} {folder} is not writable: {target} is a "
+                                        f"dangling symbolic link (to {os.readlink(target)})")
             target = target.parent
         if not target.is_dir():
-            raise GestureBenchError(f"{what} {folder}: {target} is a file, not a folder")
+            raise GestureBenchError(f"{what} {folder} is not writable: {target} is a file, "
+                                    "not a folder")
     try:
         target.mkdir(parents=True, exist_ok=True)
         fd, probe = tempfile.mkstemp(dir=target, prefix=".gesturebench-probe-")
@@ -314,6 +324,6 @@ def check_tree_writable(root: Path, what: str, *, depth: int = 2, create: bool =
         level = below
 
 
-__all__ = ["DEBUG_ENV", "blame", "check_tree_writable", "check_writable", "debug_enabled", "format_log",
+__all__ = ["DEBUG_ENV", "Terminated", "blame", "check_tree_writable", "check_writable", "debug_enabled", "format_log",
            "is_user_error", "log_exception", "log_of", "mark", "message", "one_line",
            "traceback_text", "write_log"]

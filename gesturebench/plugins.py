@@ -8,12 +8,14 @@ an object is created, so listing plugins and validating suites never import torc
 
 from __future__ import annotations
 
+import contextlib
 import difflib
 import hashlib
 import importlib
 import importlib.util
 import inspect
 import os
+import sys
 import traceback
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -42,9 +44,16 @@ class PluginError(GestureBenchError):
     it does not implement its interface. The message names the plugin and the cause."""
 
 
+def plugin_stdout() -> contextlib.AbstractContextManager[Any]:
+    """Where plugin code's ``print`` goes while it is imported, its hooks run and its
+    objects are built: stderr, so that ``--json`` and CSV output on stdout stays parseable."""
+    return contextlib.redirect_stdout(sys.stderr)
+
+
 def _import_ref(ref: str) -> Any:
     module, _, attr = ref.partition(":")
-    obj: Any = importlib.import_module(module)
+    with plugin_stdout():
+        obj: Any = importlib.import_module(module)
     for part in attr.split(".") if attr else ():
         obj = getattr(obj, part)
     return obj
@@ -127,7 +136,8 @@ class Entry:
         """Build the object; interface violations become one-line :class:`PluginError`."""
         factory = self.resolve()
         try:
-            obj = factory(**config)
+            with plugin_stdout():
+                obj = factory(**config)
         except GestureBenchError:
             raise
         except TypeError as exc:
@@ -284,7 +294,8 @@ class PluginHost:
             seen.add(ep.name)
             version = ep.dist.version if ep.dist is not None else None
             try:
-                module = ep.load()
+                with plugin_stdout():
+                    module = ep.load()
                 self._register_module(module, ep.name)
             except Exception as exc:  # a broken plugin must not break the others
                 self.plugins.append(PluginInfo(
@@ -316,9 +327,18 @@ class PluginHost:
             registry = self.registries[kind]
             for impl in hook.get_hookimpls():
                 plugin_name = self.pm.get_name(impl.plugin) or "?"
+                before = set(registry.entries)
                 try:
-                    impl.function(register=self._registrar(kind, plugin_name, registry))
+                    with plugin_stdout():
+                        impl.function(register=self._registrar(kind, plugin_name, registry))
                 except Exception as exc:
+                    # a hook that raises half-way registers nothing: what it did register
+                    # might be half-configured, and would pass `validate` as if it worked
+                    for name in set(registry.entries) - before:
+                        del registry.entries[name]
+                        for info in self.plugins:
+                            if info.name == plugin_name:
+                                info.registered -= 1
                     self._mark_broken(plugin_name, f"{kind} hook failed: {_cause(exc)}")
 
     def _registrar(self, kind: str, plugin: str, registry: Registry[Any]) -> Callable[..., None]:

@@ -219,8 +219,12 @@ def _result_doc(plan: Plan, cell: Cell, cache: Cache, worker: StageWorker,
 def run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str = "auto",
              executor: str | None = None, executor_options: dict[str, Any] | None = None,
              console: Console | None = None, progress: bool = True,
-             debug: bool | None = None) -> int:
+             debug: bool | None = None, keep_earlier: bool = False) -> int:
     """Execute the plan; write results and the manifest. 0 = all cells ok, 1 = some failed.
+
+    The manifest lists the cells of this run, which are the ones ``report`` shows; with
+    ``keep_earlier`` (a ``--only`` run) it also keeps the cells an earlier run into the same
+    folder listed, outside this plan.
 
     The out folder and the cache are checked for writability first. A stage that fails
     leaves its traceback in ``run_dir/logs/<stage-key>.log`` (``debug``, default
@@ -236,7 +240,8 @@ def run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str = "auto",
     try:
         return _run_plan(plan, run_dir=run_dir, cache=cache, device=device, executor=executor,
                          executor_options=executor_options, console=console, progress=progress,
-                         debug=faults.debug_enabled() if debug is None else debug)
+                         debug=faults.debug_enabled() if debug is None else debug,
+                         keep_earlier=keep_earlier)
     except (KeyboardInterrupt, SystemExit, GestureBenchError):
         raise
     except BaseException as exc:
@@ -246,7 +251,7 @@ def run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str = "auto",
 
 def _run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str,
               executor: str | None, executor_options: dict[str, Any] | None,
-              console: Console, progress: bool, debug: bool) -> int:
+              console: Console, progress: bool, debug: bool, keep_earlier: bool) -> int:
     cfg = plan.suite.config
     name, options = executor_choice(plan.suite, executor, executor_options)
     check_executor_options(name, options)
@@ -289,6 +294,33 @@ def _run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str,
                 return failed_stages[sid]
         return None
 
+    kept = earlier_cells(run_dir, plan) if keep_earlier else []
+
+    def write_manifest(state: str) -> dict[str, Any]:
+        """The run's record: ``running`` from the start (a killed run leaves it so, and
+        ``report`` says the run is unfinished), ``interrupted`` or ``finished``."""
+        manifest = {"suite": cfg.name, "suite_file": str(plan.suite.path),
+                    "suite_config": cfg.model_dump(mode="json"), "gesturebench": __version__,
+                    "device": device, "executor": name, "cache": str(cache.root),
+                    "seconds": time.perf_counter() - t0,
+                    "stages": {k: v for k, v in describe(plan, cache, device)["stages"].items()},
+                    "state": state,
+                    "cells": kept + [{"name": c.name, "status": statuses.get(c.name, "not run"),
+                                      "result": str(result_path(run_dir, c.doc)
+                                                    .relative_to(run_dir))}
+                                     for c in plan.cells],
+                    "failed_stages": failed_stages,
+                    "executed_stages": list(worker.executed) if in_process else None,
+                    "key_inputs": {s.id: {"kind": s.kind, "inputs": s.inputs}
+                                   for s in plan.stages.values()},
+                    "warnings": notes + guard.warnings,
+                    "logs": {sid: str(log_path(log_dir, plan.stages[sid]).relative_to(run_dir))
+                             for sid in failed_stages if sid in plan.stages
+                             and log_path(log_dir, plan.stages[sid]).is_file()}}
+        atomic_write_json(run_dir / MANIFEST, manifest)
+        return manifest
+
+    write_manifest("running")
     columns = (SpinnerColumn(), TextColumn("{task.description}"), BarColumn(),
                MofNCompleteColumn(), TimeElapsedColumn())
     with Progress(*columns, console=console, disable=not progress, transient=False) as bar:
@@ -321,30 +353,18 @@ def _run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str,
 
         guard.notify = lambda line: console.print(line, markup=False, highlight=False,
                                                   soft_wrap=True)
-        failed = ex.run(stages, labelled if in_process else guard, on_done=on_done)
+        try:
+            failed = ex.run(stages, labelled if in_process else guard, on_done=on_done)
+        except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (Slurm's time limit): a rerun resumes
+            write_manifest("interrupted")
+            raise
     failed_stages.update(failed)
     for cell in plan.cells:  # cells whose score stage never ran (upstream failure)
         if cell.name not in statuses:
             doc = _result_doc(plan, cell, cache, worker, cell_error(cell) or "not run")
             write_result(run_dir, doc)
             statuses[cell.name] = doc["status"]
-    manifest = {"suite": cfg.name, "suite_file": str(plan.suite.path),
-                "suite_config": cfg.model_dump(mode="json"), "gesturebench": __version__,
-                "device": device, "executor": name, "cache": str(cache.root),
-                "seconds": time.perf_counter() - t0,
-                "stages": {k: v for k, v in describe(plan, cache, device)["stages"].items()},
-                "cells": [{"name": c.name, "status": statuses[c.name],
-                           "result": str(result_path(run_dir, c.doc).relative_to(run_dir))}
-                          for c in plan.cells],
-                "failed_stages": failed_stages,
-                "executed_stages": list(worker.executed) if in_process else None,
-                "key_inputs": {s.id: {"kind": s.kind, "inputs": s.inputs}
-                               for s in plan.stages.values()},
-                "warnings": notes + guard.warnings,
-                "logs": {sid: str(log_path(log_dir, plan.stages[sid]).relative_to(run_dir))
-                         for sid in failed_stages if sid in plan.stages
-                         and log_path(log_dir, plan.stages[sid]).is_file()}}
-    atomic_write_json(run_dir / MANIFEST, manifest)
+    manifest = write_manifest("finished")
     _print_summary(plan, cache, statuses, console)
     for line in notes + guard.warnings:
         console.print(f"[yellow]warning:[/yellow] {escape(line)}", highlight=False,
@@ -356,6 +376,21 @@ def _run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str,
     console.print(f"{len(statuses) - n_bad} of {len(statuses)} cells ok; results in {run_dir}"
                   f" ({time.perf_counter() - t0:.1f} s)", highlight=False)
     return 1 if n_bad else 0
+
+
+def earlier_cells(run_dir: Path, plan: Plan) -> list[dict[str, Any]]:
+    """The cells an earlier run's manifest in ``run_dir`` lists that ``plan`` does not (a
+    ``--only`` run keeps them); none when there is no readable manifest."""
+    import json
+
+    try:
+        doc = json.loads((run_dir / MANIFEST).read_bytes())
+        cells = [c for c in doc["cells"] if isinstance(c, dict)
+                 and isinstance(c.get("name"), str) and isinstance(c.get("result"), str)]
+    except (OSError, ValueError, KeyError, TypeError):
+        return []
+    mine = {c.name for c in plan.cells}
+    return [c for c in cells if c["name"] not in mine]
 
 
 def runnable(stages: list[Stage]) -> tuple[list[Stage], dict[str, str]]:

@@ -200,7 +200,7 @@ def test_damaged_entries_are_found_removed_with_their_dependents_and_recomputed(
     victim = _entries(cache, "features")[0]
     _damage(victim / "array.npy")
     code, out, _ = cli(capsys, "cache", "verify")
-    assert code == 0
+    assert code == 1  # it removed damage: a script can tell
     assert f"damaged features {victim.name[:16]}: array.npy fails its checksum" in out
     assert "removed extracted" in out and "removed scores" in out  # made from it
     assert not victim.exists() and not _entries(cache, "extracted")

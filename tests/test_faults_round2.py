@@ -271,3 +271,210 @@ def test_verify_that_removed_damage_exits_non_zero(env, data_root, capsys):  # n
     code, out, _ = cli(capsys, "cache", "verify")
     assert code == 1 and "damaged heads" in out
     assert cli(capsys, "cache", "verify")[0] == 0  # nothing left to remove
+
+
+# ---- machine output stays clean ---------------------------------------------------------------
+
+NOISY_PLUGIN = '''
+print("noisy: imported")
+from gesturebench.hookspecs import hookimpl
+
+
+@hookimpl
+def gesturebench_register_encoders(register):
+    print("noisy: encoders hook")
+    register("noisy-encoder", "gb_noisy_objects:make", summary="prints everywhere (test)")
+
+
+@hookimpl
+def gesturebench_register_datasets(register):
+    print("noisy: datasets hook")
+    register("noisy-jigsaws", "gb_noisy_objects:open_dataset", summary="prints (test)")
+'''
+
+NOISY_OBJECTS = '''
+print("noisy objects: imported")
+
+
+def make(**options):
+    from gesturebench.testing import make_tiny_jigsaws  # noqa: F401 - a heavy-ish import
+    from gbfix_faults_objects import PoolEncoder
+
+    print("noisy: building the encoder")
+    return PoolEncoder(**options)
+
+
+def open_dataset(**options):
+    from gesturebench import create_dataset
+
+    print("noisy: opening the dataset")
+    return create_dataset("jigsaws", **options)
+'''
+
+
+@pytest.fixture
+def noisy(env, monkeypatch):  # noqa: F811
+    """A plugin that prints at import, in its hooks and when it builds: installed (entry
+    point) beside the fault plugin."""
+    import gbfix_faults
+
+    site = env / "site"
+    info = site / "gb_noisy-0.1.0.dist-info"
+    info.mkdir(parents=True)
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: gb-noisy\nVersion: 0.1.0\n")
+    (info / "entry_points.txt").write_text("[gesturebench]\nnoisy = gb_noisy\n")
+    (site / "gb_noisy.py").write_text(NOISY_PLUGIN)
+    (site / "gb_noisy_objects.py").write_text(NOISY_OBJECTS)
+    monkeypatch.syspath_prepend(str(site))
+    host = plugins.PluginHost()
+    host.register(gbfix_faults, "faultfix")
+    plugins.reset(host)
+    yield env
+    for name in ("gb_noisy", "gb_noisy_objects"):
+        sys.modules.pop(name, None)
+
+
+def fresh_host() -> None:
+    """A new process's plugin host: the hooks run again (and print again)."""
+    import gbfix_faults
+
+    host = plugins.PluginHost()
+    host.register(gbfix_faults, "faultfix")
+    plugins.reset(host)
+
+
+def test_machine_output_parses_whatever_a_plugin_prints(noisy, data_root, capsys):  # noqa: F811
+    suite = write_suite(noisy / "s.yaml", data_root, folds="[B]", encoders="[noisy-encoder]")
+    code, out, err = cli(capsys, "plugins", "--json")
+    assert code == 0 and "noisy-encoder" in {e["name"] for e in json.loads(out)["encoders"]}
+    assert "noisy: encoders hook" in err and "noisy objects: imported" in err  # not lost
+    fresh_host()
+    code, out, err = cli(capsys, "run", str(suite), "--dry-run", "--json")
+    assert code == 0, err
+    assert json.loads(out)["cells"] and "building the encoder" in err
+    fresh_host()
+    code, out, err = cli(capsys, "data", "inspect", "--dataset", "noisy-jigsaws", "--root",
+                         str(data_root), "--json")
+    assert code == 0 and json.loads(out)["videos"] and "opening the dataset" in err
+    assert cli(capsys, "run", str(suite), "--out", "run")[0] == 0
+    fresh_host()
+    code, out, err = cli(capsys, "report", "run", "--format", "csv")
+    assert code == 0 and "noisy:" not in out
+    import csv
+    import io
+
+    rows = list(csv.reader(io.StringIO(out)))
+    assert len(rows) > 1 and len({len(r) for r in rows}) == 1, out
+
+
+# ---- reports of this run only ------------------------------------------------------------------
+
+
+def report_rows(out: str) -> list[dict[str, str]]:
+    import csv
+    import io
+
+    return list(csv.DictReader(io.StringIO(out)))
+
+
+def test_report_shows_the_cells_of_this_run_and_names_the_others(env, data_root,  # noqa: F811
+                                                                 capsys):
+    suite = write_suite(env / "s.yaml", data_root, folds="[B, C]")
+    assert cli(capsys, "run", str(suite), "--out", "run")[0] == 0
+    write_suite(env / "s.yaml", data_root, folds="[B]")  # fold C dropped from the suite
+    assert cli(capsys, "run", str(suite), "--out", "run")[0] == 0
+    code, out, err = cli(capsys, "report", "run", "--format", "csv")
+    assert code == 0
+    assert {r["fold"] for r in report_rows(out)} == {"B"}
+    (line,) = [ln for ln in lines(err) if "left out" in ln]
+    assert "1 result file(s)" in line and "fold=C" in line.replace("/C/", "fold=C"), line
+
+
+def test_an_only_run_keeps_the_earlier_cells_of_its_folder(env, data_root, capsys):  # noqa: F811
+    suite = write_suite(env / "s.yaml", data_root, folds="[B, C]")
+    assert cli(capsys, "run", str(suite), "--out", "run")[0] == 0
+    assert cli(capsys, "run", str(suite), "--out", "run", "--only", "/B/")[0] == 0
+    assert len(manifest(env / "run")["cells"]) == 2
+    code, out, err = cli(capsys, "report", "run", "--format", "csv")
+    assert code == 0 and {r["fold"] for r in report_rows(out)} == {"B", "C"}
+    assert "left out" not in err
+
+
+def test_a_non_utf8_result_file_is_named(env, data_root, capsys):  # noqa: F811
+    suite = write_suite(env / "s.yaml", data_root, folds="[B]")
+    assert cli(capsys, "run", str(suite), "--out", "run")[0] == 0
+    (doc,) = (env / "run" / "results").rglob("result.json")
+    doc.write_bytes(doc.read_bytes().replace(b'"ok"', b'"\xff\xfe"', 1))
+    code, _, err = cli(capsys, "report", "run")
+    assert code == 2
+    (line,) = lines(err)
+    assert str(doc.relative_to(env)) in line and "not UTF-8" in line, line
+
+
+# ---- SIGTERM, unfinished runs, refused runs ---------------------------------------------------
+
+
+def test_sigterm_is_handled_like_ctrl_c_and_a_rerun_resumes(env, data_root, capsys,  # noqa: F811
+                                                            monkeypatch):
+    import os
+    import signal
+
+    import gbfix_faults_objects
+
+    suite = write_suite(env / "s.yaml", data_root, folds="[B, C]")
+    real_fit = gbfix_faults_objects.FaultHead.fit
+    calls = []
+
+    def fit_then_sigterm(self, *args, **kwargs):  # Slurm's time limit, mid-run
+        calls.append(1)
+        if len(calls) == 2:
+            os.kill(os.getpid(), signal.SIGTERM)
+        return real_fit(self, *args, **kwargs)
+
+    monkeypatch.setattr(gbfix_faults_objects.FaultHead, "fit", fit_then_sigterm)
+    code, _, err = cli(capsys, "run", str(suite), "--out", "run")
+    assert code == 143 and "interrupted" in err
+    first = manifest(env / "run")
+    assert first["state"] == "interrupted"
+    assert signal.getsignal(signal.SIGTERM) is not None  # restored (not ours any more)
+    code, _, err = cli(capsys, "report", "run")
+    assert "the run is unfinished" in err and "'interrupted'" in err
+
+    monkeypatch.setattr(gbfix_faults_objects.FaultHead, "fit", real_fit)
+    assert cli(capsys, "run", str(suite), "--out", "run")[0] == 0
+    second = manifest(env / "run")
+    assert second["state"] == "finished"
+    kinds = {s["kind"] for sid, s in second["key_inputs"].items()
+             if sid in second["executed_stages"]}
+    assert "extract" not in kinds  # the features of the first run were kept
+    code, _, err = cli(capsys, "report", "run")
+    assert code == 0 and "unfinished" not in err
+
+
+def test_report_on_a_killed_run_says_it_is_unfinished(env, data_root, capsys):  # noqa: F811
+    suite = write_suite(env / "s.yaml", data_root, folds="[B]")
+    assert cli(capsys, "run", str(suite), "--out", "run")[0] == 0
+    doc = manifest(env / "run")
+    doc["state"] = "running"  # what a `kill -9` leaves
+    (env / "run" / "manifest.json").write_text(json.dumps(doc))
+    code, _, err = cli(capsys, "report", "run")
+    assert code == 0 and "the run is unfinished" in err
+    (env / "run" / "manifest.json").unlink()  # killed before its first manifest
+    code, _, err = cli(capsys, "report", "run")
+    assert code == 0 and "has not finished" in err
+
+
+@pytest.mark.parametrize("bad", ["folds: [Z]", "tasks: [Suturin]", "encoders: [nope]"])
+def test_a_run_refused_for_bad_input_leaves_no_folder(env, data_root, capsys, bad):  # noqa: F811
+    suite = write_suite(env / "s.yaml", data_root)
+    text = suite.read_text()
+    if bad.startswith("folds"):
+        text = text.replace("folds: [B, C]", bad)
+    elif bad.startswith("tasks"):
+        text = text.replace("protocol: within-task", f"protocol: within-task\n    {bad}")
+    else:
+        text = text.replace("encoders: [fault-encoder]", bad)
+    suite.write_text(text)
+    code, _, err = cli(capsys, "run", str(suite), "--out", "deep/run")
+    assert code == 2, err
+    assert not (env / "deep").exists() and not (env / "cache").exists()

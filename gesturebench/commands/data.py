@@ -130,11 +130,13 @@ def inspect_document(dataset: Any, scheme: str | None = None) -> dict[str, Any]:
 
 def run_inspect(args: argparse.Namespace) -> int:
     from gesturebench import create_dataset
+    from gesturebench.plugins import plugin_stdout
 
     options = _parse_options(args.options)
-    dataset = create_dataset(args.dataset, root=args.root, **options)
-    dataset.load(progress=not args.json)  # frame counting can take a while on a real dataset
-    doc = inspect_document(dataset, args.scheme)
+    with plugin_stdout():  # a dataset plugin's prints never mix with the JSON on stdout
+        dataset = create_dataset(args.dataset, root=args.root, **options)
+        dataset.load(progress=not args.json)  # frame counting can take a while
+        doc = inspect_document(dataset, args.scheme)
     if args.json:
         print(json.dumps(doc, indent=2))
         return 0

@@ -5,7 +5,9 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 from pathlib import Path
+from typing import TextIO
 
 from rich.console import Console
 
@@ -46,6 +48,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.dry_run and args.json:  # whatever plugin code prints goes to stderr
+        from gesturebench.plugins import plugin_stdout
+
+        out = sys.stdout
+        with plugin_stdout():
+            return _run(args, out)
+    return _run(args, sys.stdout)
+
+
+def _run(args: argparse.Namespace, out: TextIO) -> int:
     cache = Cache(args.cache)
     options = dict(args.executor_option)
     suite, plan = plan_suite(args.suite, dry_run=args.dry_run, only=args.only,
@@ -67,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
                 from gesturebench.estimate import estimates_for
 
                 doc["estimate"] = [e.to_json() for e in estimates_for(plan, args.estimate)[0]]
-            print(json.dumps(doc, indent=2))
+            print(json.dumps(doc, indent=2), file=out, flush=True)
         else:
             print_plan(plan, cache, device, console)
             if args.estimate:
@@ -83,4 +95,4 @@ def run(args: argparse.Namespace) -> int:
     return run_plan(plan, run_dir=run_dir, cache=cache,
                     device=args.device or suite.config.device,
                     executor=args.executor, executor_options=options,
-                    console=console, progress=progress)
+                    console=console, progress=progress, keep_earlier=bool(args.only))

@@ -8,13 +8,14 @@ upgraded, any other is refused in one line.
 from __future__ import annotations
 
 import json
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from gesturebench.errors import GestureBenchError
-from gesturebench.results import MetricsDoc, parse_result_doc
+from gesturebench.errors import GestureBenchError, GestureBenchWarning
+from gesturebench.results import MANIFEST, MetricsDoc, parse_result_doc
 
 RESULT_FILE = "result.json"
 
@@ -87,6 +88,9 @@ def load_result(path: Path) -> Result:
         text = Path(path).read_text(encoding="utf-8")
     except OSError as exc:
         raise GestureBenchError(f"{path}: cannot read result: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise GestureBenchError(f"{path}: not UTF-8 text (byte {exc.object[exc.start]:#04x} at "
+                                f"offset {exc.start}); a damaged result file") from None
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
@@ -95,8 +99,39 @@ def load_result(path: Path) -> Result:
 
 
 def result_files(run_dir: Path) -> list[Path]:
-    """Every ``result.json`` under ``RUN_DIR/results``, in a stable order."""
-    return sorted((Path(run_dir) / "results").rglob(RESULT_FILE))
+    """The ``result.json`` files of the run, in a stable order: those its ``manifest.json``
+    lists (cells of an earlier run into the same folder, of a dropped encoder or a changed
+    label, are left out, with a warning that names them). A run that has not finished says
+    so; without a manifest every file under ``RUN_DIR/results`` is read."""
+    run_dir = Path(run_dir)
+    found = sorted((run_dir / "results").rglob(RESULT_FILE))
+    manifest = run_dir / MANIFEST
+    if not manifest.is_file():
+        if found:
+            warnings.warn(f"{run_dir}: no {MANIFEST}: the run has not finished (or was "
+                          f"killed); every result file under {run_dir / 'results'} is shown",
+                          GestureBenchWarning, stacklevel=2)
+        return found
+    try:
+        doc = json.loads(manifest.read_bytes())
+        listed = [run_dir / c["result"] for c in doc["cells"]]
+    except (OSError, ValueError, KeyError, TypeError):
+        raise GestureBenchError(f"{manifest}: damaged run manifest (not the JSON a run "
+                                "writes); remove it to report every result file") from None
+    state = doc.get("state", "finished")
+    if state != "finished":
+        missing = sum(1 for p in listed if not p.is_file())
+        warnings.warn(f"{run_dir}: the run is unfinished ({MANIFEST} says {state!r}); "
+                      f"{missing} of its {len(listed)} cells have no result yet; rerun it to "
+                      "resume", GestureBenchWarning, stacklevel=2)
+    keep = set(listed)
+    others = [p for p in found if p not in keep]
+    if others:
+        names = ", ".join(str(p.relative_to(run_dir)) for p in others[:3])
+        warnings.warn(f"{run_dir}: {len(others)} result file(s) that this run's {MANIFEST} does "
+                      f"not list are left out (another run's cells): {names}"
+                      + (", ..." if len(others) > 3 else ""), GestureBenchWarning, stacklevel=2)
+    return [p for p in found if p in keep]
 
 
 def load_results(run_dir: Path | str) -> list[Result]:
