@@ -214,7 +214,8 @@ def test_sigkill_and_resume(env, tmp_path):
     proc.wait()
     before = _entries(cache)
     assert before, "nothing finished before the kill"
-    assert not (tmp_path / "run" / "manifest.json").exists()
+    # a killed run leaves its manifest as it began: "running" (report says it is unfinished)
+    assert json.loads((tmp_path / "run" / "manifest.json").read_text())["state"] == "running"
     done = subprocess.run(cmd, env=envvars, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr[-2000:]
     manifest = json.loads((tmp_path / "run" / "manifest.json").read_text())
