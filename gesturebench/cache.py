@@ -100,10 +100,19 @@ def _atomic_write_parts(path: Path, parts: Iterable[bytes | memoryview]) -> None
             os.fsync(f.fileno())
         os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the usual permissions
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
+        name_the_file(exc, path)
         raise
+
+
+def name_the_file(exc: BaseException, path: Path) -> None:
+    """A failed ``write()`` (disk full, file-size limit) names no file: name ``path``, so the
+    one line the user sees says which folder is full."""
+    if isinstance(exc, OSError) and exc.filename is None:
+        with contextlib.suppress(AttributeError, TypeError):
+            exc.filename = str(path)
 
 
 def atomic_write_text(path: Path, text: str) -> None:
@@ -294,7 +303,11 @@ class Cache:
             _release(scratch, in_use)
             raise
         try:
-            yield scratch
+            try:
+                yield scratch
+            except OSError as exc:  # the entry's files could not be written (disk full, ...)
+                name_the_file(exc, scratch)
+                raise
             files = {p.relative_to(scratch).as_posix(): file_sha256(p)
                      for p in sorted(scratch.rglob("*")) if p.is_file()}
             ref_list = []

@@ -31,7 +31,7 @@ _PLUGIN = "gesturebench_plugin"  # attribute: the plugin a stage failure is blam
 #: errors of the user's files or machine (not bugs): the CLI exits 2 on these
 _USER_ERRNOS = {errno.EACCES, errno.EPERM, errno.ENOENT, errno.EISDIR, errno.ENOTDIR,
                 errno.EROFS, errno.ENAMETOOLONG, errno.ENOSPC, errno.EDQUOT, errno.ELOOP,
-                errno.EEXIST}
+                errno.EEXIST, errno.EFBIG}
 _MAX_MESSAGE = 400
 
 
@@ -89,19 +89,39 @@ def blame(exc: BaseException) -> tuple[str | None, traceback.FrameSummary | None
     packages = _plugin_packages()
     by_file = _modules_by_file()
     innermost: traceback.FrameSummary | None = None
+    core = False  # the core raised it: a dead decoder worker, a write into the cache
     for link in _chain(exc):
         frames = _frames(link)
         for frame in reversed(frames):
             module = by_file.get(frame.filename) or ""
             top = module.split(".")[0]
             if top in packages:
+                if machine_limit(exc):  # a full disk or a file-size limit: not its fault
+                    return None, frame
                 return packages[top], frame
             if top == "gesturebench":
                 innermost = innermost or frame  # our line, not the library's inside it
+                core = True
                 break
         if frames and innermost is None:
             innermost = frames[-1]
+    if core or machine_limit(exc):
+        return None, innermost
     return getattr(exc, _PLUGIN, None), innermost
+
+
+#: errnos of the machine's limits (disk full, quota, file-size limit, read-only disk): no
+#: plugin is to blame for them, whoever's code made the write
+_LIMIT_ERRNOS = {errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS}
+
+
+def machine_limit(exc: BaseException) -> bool:
+    """Whether ``exc`` (or what it was raised from) is a limit of the machine."""
+    return any(isinstance(e, OSError) and e.errno in _LIMIT_ERRNOS for e in _chain(exc))
+
+
+def _is_core(frame: traceback.FrameSummary) -> bool:
+    return (_modules_by_file().get(frame.filename) or "").split(".")[0] == "gesturebench"
 
 
 def short_path(filename: str) -> str:
@@ -116,6 +136,8 @@ def message(exc: BaseException) -> str:
         text = exc.strerror[0].lower() + exc.strerror[1:]
         names = [str(n) for n in (exc.filename, exc.filename2) if n is not None]
         text = f"{text}: {' -> '.join(names)}" if names else text
+        if exc.errno == errno.EFBIG:
+            text += " (the file-size limit of this shell: ulimit -f)"
     elif isinstance(exc, UnicodeDecodeError):
         text = (f"not UTF-8 text: byte 0x{exc.object[exc.start]:02x} at offset {exc.start} "
                 f"({exc.reason})")
@@ -171,6 +193,8 @@ def one_line(exc: BaseException, *, plugin: str | None = None) -> str:
         line = f"{text}{where}"
     else:
         bits = [f"plugin {plugin}"] if plugin else []
+        if not plugin and frame is not None and _is_core(frame):
+            bits.append("in gesturebench itself")
         if frame is not None:
             bits.append(f"raised at {short_path(frame.filename)}:{frame.lineno} in {frame.name}")
         line = f"{type(exc).__name__}: {text}" if text else type(exc).__name__

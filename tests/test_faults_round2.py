@@ -478,3 +478,158 @@ def test_a_run_refused_for_bad_input_leaves_no_folder(env, data_root, capsys, ba
     code, _, err = cli(capsys, "run", str(suite), "--out", "deep/run")
     assert code == 2, err
     assert not (env / "deep").exists() and not (env / "cache").exists()
+
+
+# ---- every error names its file, and the right culprit ----------------------------------------
+
+
+def test_a_dead_decoder_worker_is_blamed_on_the_core_not_the_encoder(env, data_root,  # noqa: F811
+                                                                     capsys, monkeypatch):
+    from gesturebench.stages import extract
+
+    real_run = extract._ProcessPool.run
+
+    def killed_first(self, tasks):  # the OOM killer takes the decoders
+        for proc in self.procs:
+            proc.kill()
+            proc.wait()
+        return real_run(self, tasks)
+
+    monkeypatch.setattr(extract._ProcessPool, "run", killed_first)
+    suite = write_suite(env / "s.yaml", data_root, folds="[B]").read_text()
+    (env / "s.yaml").write_text(suite.replace("extract: {workers: 1}", "extract: {workers: 2}"))
+    code, out, _ = cli(capsys, "run", str(env / "s.yaml"), "--out", "run")
+    assert code == 1
+    failed = [ln for ln in out.splitlines() if ln.startswith("failed extract")]
+    assert failed, out
+    assert "decode worker" in failed[0] or "gesturebench itself" in failed[0], failed[0]
+    assert "plugin faultfix" not in failed[0]
+
+
+FSIZE_RUN = """
+import resource, sys
+resource.setrlimit(resource.RLIMIT_FSIZE, (@LIMIT@, @LIMIT@))
+from gesturebench.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def test_writes_under_a_file_size_limit_name_the_file_and_blame_no_plugin(env, data_root):  # noqa: F811
+    import os
+    import subprocess
+
+    from test_faults import FIXTURES
+
+    site = env / "site"  # the fault plugin, installed for the child process
+    info = site / "gbfix_faults-0.1.0.dist-info"
+    info.mkdir(parents=True)
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: gbfix-faults\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text("[gesturebench]\nfaultfix = gbfix_faults\n")
+    suite = write_suite(env / "s.yaml", data_root, folds="[B]")
+    script = env / "limited.py"
+    script.write_text(FSIZE_RUN.replace("@LIMIT@", str(2000)))
+    child_env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [str(site), str(FIXTURES), *sys.path]), PYTHONDONTWRITEBYTECODE="1")
+    done = subprocess.run([sys.executable, str(script), "run", str(suite), "--out", "run"],
+                          cwd=env, env=child_env, capture_output=True, text=True, timeout=240)
+    text = done.stdout + done.stderr
+    assert done.returncode in (1, 2), text
+    bad = [ln for ln in text.splitlines() if "file too large" in ln.lower()]
+    assert bad, text
+    assert all("plugin faultfix" not in ln for ln in bad), bad
+    assert any("ulimit -f" in ln and ("run/" in ln or str(env) in ln) for ln in bad), bad
+
+
+def test_a_hook_that_registers_then_raises_has_its_registrations_withdrawn(env, data_root,  # noqa: F811
+                                                                          capsys):
+    class HalfHook:
+        @hookimpl
+        def gesturebench_register_encoders(self, register: Any) -> None:
+            register("half-encoder", "gbfix_faults_objects:PoolEncoder", summary="half")
+            raise RuntimeError("the hook fell over after registering")
+
+    plugins.host().register(HalfHook(), "halfhook")
+    code, out, _ = cli(capsys, "plugins", "--json")
+    doc = json.loads(out)
+    assert "half-encoder" not in {e["name"] for e in doc["encoders"]}
+    (info,) = [p for p in doc["plugins"] if p["name"] == "halfhook"]
+    assert "the hook fell over" in info["error"]
+    assert "fault-encoder" in {e["name"] for e in doc["encoders"]}  # other plugins unharmed
+    suite = write_suite(env / "s.yaml", data_root, encoders="[half-encoder]")
+    code, _, err = cli(capsys, "validate", str(suite))
+    assert code == 2 and "half-encoder" in err and str(suite) in err
+
+
+def test_a_task_typo_is_caught_by_validate_with_did_you_mean(env, data_root, capsys):  # noqa: F811
+    suite = write_suite(env / "s.yaml", data_root)
+    suite.write_text(suite.read_text().replace("protocol: within-task",
+                                               "protocol: within-task\n    tasks: [Suturin]"))
+    code, _, err = cli(capsys, "validate", str(suite))
+    assert code == 2
+    (line,) = lines(err)
+    assert f"{suite}:" in line and "Suturin" in line and "did you mean 'Suturing'" in line, line
+
+
+def test_a_full_run_folder_is_named(env, data_root, capsys, monkeypatch):  # noqa: F811
+    import errno
+    import os
+
+    from gesturebench import results
+
+    real = results.atomic_write_json if hasattr(results, "atomic_write_json") else None
+    from gesturebench import cache as cache_module
+
+    real_replace = os.replace
+
+    def full_disk(src, dst, *args, **kwargs):
+        if str(dst).endswith("result.json"):
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return real_replace(src, dst, *args, **kwargs)
+
+    monkeypatch.setattr(cache_module.os, "replace", full_disk)
+    suite = write_suite(env / "s.yaml", data_root, folds="[B]")
+    code, _, err = cli(capsys, "run", str(suite), "--out", "run")
+    assert code == 2, err
+    (line,) = lines(err)
+    assert "no space left on device" in line and "run/results/" in line, line
+    assert "plugin" not in line
+    del real
+
+
+# ---- an empty transcription is a data error ---------------------------------------------------
+
+
+@pytest.mark.parametrize("video", ["Suturing_B001", "Suturing_C001"])  # test, then training
+def test_an_empty_transcription_is_a_data_error_at_inspect_and_at_plan_time(
+        env, capsys, video):  # noqa: F811
+    from gesturebench.testing import make_tiny_jigsaws
+
+    root = make_tiny_jigsaws(env / "JIGSAWS")
+    (transcription,) = [p for p in root.rglob(f"{video}.txt") if p.parent.name == "transcriptions"]
+    transcription.write_text("")
+    code, out, err = cli(capsys, "data", "inspect", "--dataset", "jigsaws", "--root", str(root),
+                         "--json")
+    assert code == 2 and out == ""
+    (line,) = lines(err)
+    assert f"{transcription}:1: empty transcription" in line, line
+    suite = write_suite(env / "s.yaml", root, folds="[B]")
+    code, _, err = cli(capsys, "run", str(suite), "--out", "run")
+    assert code == 2 and str(transcription) in err
+    assert not (env / "run").exists()
+
+
+def test_a_video_whose_labels_are_all_unlabeled_is_refused_by_the_core(env, capsys,  # noqa: F811
+                                                                      monkeypatch):
+    """Whatever the loader: the plan refuses a video without one labelled frame."""
+    import numpy as np
+
+    from gesturebench.errors import DataError
+    from gesturebench.interfaces import UNLABELED
+    from gesturebench.stages.plan import check_labelled
+
+    class V:
+        id, path = "v1", Path("/data/v1.mp4")
+
+    check_labelled(V(), np.array([UNLABELED, 3, UNLABELED]))
+    with pytest.raises(DataError, match="/data/v1.mp4: video v1 has no labelled frame"):
+        check_labelled(V(), np.full(5, UNLABELED))

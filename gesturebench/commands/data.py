@@ -105,8 +105,12 @@ def inspect_document(dataset: Any, scheme: str | None = None) -> dict[str, Any]:
     """The ``data inspect --json`` document (frames 0-based, segment ends exclusive). Videos
     of tasks that are on disk but not served (``pool_tasks``) are listed with
     ``"served": false``: they have no folds, but ``tuning_tasks: all`` tunes on them."""
+    from gesturebench.stages.plan import check_labelled
+
     served = set(dataset.tasks)
     videos = []
+    for v in dataset.videos():  # a served video without labels is a data error (exit 2)
+        check_labelled(v, dataset.labels(v))
     for v in dataset.pool_videos():
         videos.append({"id": v.id, "task": v.task, "user": v.user, "trial": v.trial,
                        "fps": v.fps, "n_frames": v.n_frames, "served": v.task in served,

@@ -23,11 +23,13 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+import numpy as np
+
 from gesturebench import __version__
 from gesturebench.cache import Cache, content_key
 from gesturebench.device import planned_precision
-from gesturebench.errors import GestureBenchError
-from gesturebench.interfaces import Dataset, FoldPlan, Protocol
+from gesturebench.errors import DataError, GestureBenchError
+from gesturebench.interfaces import UNLABELED, Dataset, FoldPlan, Protocol, Video
 from gesturebench.plugins import registry
 from gesturebench.suite import (
     DatasetConfig,
@@ -180,6 +182,14 @@ def open_dataset(cfg: DatasetConfig, *, allow_catalogue: bool) -> tuple[Dataset,
     return reg.create(cfg.name, root=cfg.root, **options), True
 
 
+def check_labelled(video: Video, labels: np.ndarray) -> None:
+    """A video without one labelled frame (an empty transcription) is a data error: as a
+    test video its cells could not be scored, as a training video it would teach nothing."""
+    if not (np.asarray(labels) != UNLABELED).any():
+        raise DataError(f"{video.path}: video {video.id} has no labelled frame (is its "
+                        "transcription empty?)")
+
+
 @dataclass
 class _Videos:
     """Per-video content of a dataset (fingerprint, labels digest, frames), computed once."""
@@ -198,8 +208,10 @@ class _Videos:
                                   "n_frames": None}
             else:
                 video = self.dataset.video(vid)
+                labels = self.dataset.labels(video)
+                check_labelled(video, labels)
                 self.seen[vid] = {"video": video_fingerprint(video.path),
-                                  "labels": labels_fingerprint(self.dataset.labels(video)),
+                                  "labels": labels_fingerprint(labels),
                                   "n_frames": video.n_frames}
         return self.seen[vid]
 
@@ -262,8 +274,11 @@ def build_plan(suite: Suite, *, allow_catalogue: bool = False, device: str = "cp
         tasks = exp.tasks or list(dataset.tasks)
         for t in tasks:
             if t not in dataset.tasks:
-                raise suite.error(("experiments", ei, "tasks"),
-                                  f"task {t!r} is not in the dataset ({', '.join(dataset.tasks)})")
+                from gesturebench.plugins import did_you_mean
+
+                hint = did_you_mean(t, list(dataset.tasks))
+                raise suite.error(("experiments", ei, "tasks"), f"task {t!r} is not in the "
+                                  f"dataset{hint} ({', '.join(dataset.tasks)})")
         if folds is not None:
             _check_folds(suite, ei, exp, dataset, tasks, folds)
         protocol = registry("protocols").create(exp.protocol)

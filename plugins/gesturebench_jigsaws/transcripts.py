@@ -98,6 +98,8 @@ def parse_jigsaws_transcription(path: Path,
         if end < start:
             raise DataError(f"{path}:{no}: end frame {end} is before start frame {start}")
         segments.append(LabelledSegment(start - 1, end, label, path, no))
+    if not segments:  # a video without one labelled frame can neither train nor be scored
+        raise DataError(f"{path}:1: empty transcription: no 'start end Gk' line")
     return _check_overlaps(segments)
 
 
