@@ -147,6 +147,95 @@ def fault_plugin(env: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
         plugins.reset(None)
 
 
+DEVICE_PLUGIN = """
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gesturebench.hookspecs import hookimpl
+from gesturebench.interfaces import Head
+
+
+class DeviceHead(Head):
+    \"\"\"Nearest class mean, on the CPU whatever device it is given; its fit's stats say
+    which device that was (the device the job resolved).\"\"\"
+
+    def __init__(self, in_dim: int, num_classes: int) -> None:
+        self.in_dim, self.num_classes = in_dim, num_classes
+        self.means = np.zeros((num_classes, in_dim), dtype=np.float32)
+
+    def fit(self, features, labels, *, seed=0, device="cpu", progress=None):
+        x, y = np.concatenate(features).astype(np.float32), np.concatenate(labels)
+        for c in range(self.num_classes):
+            if (y == c).any():
+                self.means[c] = x[y == c].mean(0)
+        return {"device": device}
+
+    def predict(self, features, *, device="cpu"):
+        return [((np.asarray(f, np.float32)[:, None] - self.means[None]) ** 2).sum(-1)
+                .argmin(1).astype(np.int64) for f in features]
+
+    def save(self, path: Path) -> None:
+        with open(path, "wb") as f:  # np.save(path) would add ".npy"
+            np.save(f, self.means)
+
+    def load(self, path: Path) -> None:
+        with open(path, "rb") as f:
+            self.means = np.load(f)
+
+    def config(self) -> dict[str, Any]:
+        return {"in_dim": self.in_dim, "num_classes": self.num_classes}
+
+
+@hookimpl
+def gesturebench_register_heads(register: Any) -> None:
+    register("device-head", "gb_slurm_device:DeviceHead",
+             summary="nearest class mean that records its device (test fixture)")
+"""
+
+#: the GPU probe of a Slurm job, faked: a job given a GPU (the test cluster's GPU is
+#: /dev/null) sees one with bf16; any other process sees none
+FAKE_GPU_PROBE = """
+import os
+
+if os.environ.get("SLURM_JOB_ID"):
+    import torch
+
+    _gpu = int(os.environ.get("SLURM_GPUS_ON_NODE") or 0) > 0
+    torch.cuda.is_available = lambda: _gpu
+    torch.cuda.is_bf16_supported = lambda *a, **k: _gpu
+"""
+
+
+@pytest.fixture
+def gpu_jobs(env: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
+    """The device-recording head, installed here and for the jobs, whose GPU probe is faked
+    (``sitecustomize`` on the jobs' PYTHONPATH); this process sees no GPU and no bf16."""
+    import torch
+
+    from gesturebench import device, plugins
+
+    site = env / "site"
+    info = site / "gb_slurm_device-0.1.0.dist-info"
+    info.mkdir(parents=True)
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: gb-slurm-device\n"
+                                   "Version: 0.1.0\n")
+    (info / "entry_points.txt").write_text("[gesturebench]\nslurm_device = gb_slurm_device\n")
+    (site / "gb_slurm_device.py").write_text(DEVICE_PLUGIN)
+    (site / "sitecustomize.py").write_text(FAKE_GPU_PROBE)
+    monkeypatch.syspath_prepend(str(site))
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(
+        p for p in (str(site), os.environ.get("PYTHONPATH")) if p))
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    monkeypatch.setattr(device, "cpu_has_bf16", lambda: False)  # this CPU's keys: fp32
+    plugins.reset(None)
+    try:
+        yield
+    finally:
+        plugins.reset(None)
+
+
 def executor_options(logs: Path) -> dict:
     options = {"cluster": "slurm", "folder": str(logs), "gpus": 0, "cpus": 1, "mem": 1,
                "time": 15, "poll": 0.5, "array_parallelism": 8}
@@ -392,3 +481,41 @@ def test_scancel_then_rerun_resumes_without_recomputing(cluster, env, data) -> N
     manifest = json.loads((env / "run2" / "manifest.json").read_text())
     assert all(c["status"] == "ok" for c in manifest["cells"])
     assert {s.id for s in stages} <= {sid for sid in plan.stages}
+
+
+def test_a_gpu_less_submitter_plans_gpu_keys_and_each_job_resolves_its_device(
+        cluster, env, data, gpu_jobs) -> None:
+    suite = {"name": "gpu", "dataset": {"name": "jigsaws", "root": str(data),
+                                        "tasks": ["Suturing"]},
+             "folds": ["B"], "seeds": [0], "device": "auto", "head": {"name": "device-head"},
+             "experiments": [{"name": "kin", "protocol": "within-task",
+                              "encoders": [{"name": "jigsaws-kinematics"}]}]}
+    path = env / "suite.yaml"
+    path.write_text(yaml.safe_dump(suite, sort_keys=False))
+    logs, cache = env / "logs", Cache(env / "cache")
+    options = dict(executor_options(logs), gpus=1)
+
+    _, local = plan_suite(path)  # this host, running locally: the CPU, fp32 keys
+    assert local.device == "cpu"
+    _, plan = plan_suite(path, executor="slurm", executor_options=options)
+    assert plan.device == "cuda"  # where the GPU stages will run
+    assert set(plan.stages) != set(local.stages)
+    assert {s.payload["extract"]["precision"] for s in plan.stages.values()
+            if s.kind == "extract"} == {"bf16"}
+
+    code = run_plan(plan, run_dir=env / "run", cache=cache, device="auto", executor="slurm",
+                    executor_options=options, progress=False)
+    assert code == 0, json.loads((env / "run" / "manifest.json").read_text())["failed_stages"]
+    settle(logs)
+    by_stage = arrays_of(list(plan.stages.values()), logs)
+    assert set(by_stage) == set(plan.stages)  # every stage ran as a job
+    for sid, stage in plan.stages.items():
+        info = job_info(by_stage[sid]["job"])
+        asked = "gpu" in (info.get("TresPerNode", "") + info.get("TRES", ""))
+        assert asked == bool(stage.gpu), (stage.kind, info)
+        record = json.loads((cache.root / "explain" / sid[:2] / f"{sid}.json").read_text())
+        assert record["device"] == ("cuda" if stage.gpu else "cpu"), (stage.kind, record)
+    (fit,) = [sid for sid, s in plan.stages.items() if s.kind == "fit"]
+    assert cache.meta("heads", fit)["stats"]["device"] == "cuda"  # what the head was given
+    manifest = json.loads((env / "run" / "manifest.json").read_text())
+    assert manifest["device"] == "cuda" and all(c["status"] == "ok" for c in manifest["cells"])

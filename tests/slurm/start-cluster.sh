@@ -83,15 +83,22 @@ ReturnToService=2
 MinJobAge=3600
 MaxArraySize=10001
 SchedulerParameters=defer_batch=0
-$node NodeAddr=127.0.0.1 State=UNKNOWN
+# one GPU whose device file is /dev/null: jobs that ask for a GPU are scheduled as on a GPU
+# node (CUDA_VISIBLE_DEVICES, SLURM_GPUS_ON_NODE); tests fake what their GPU probe sees
+# (tests/test_slurm_cluster.py)
+GresTypes=gpu
+$node NodeAddr=127.0.0.1 Gres=gpu:1 State=UNKNOWN
 PartitionName=debug Nodes=$host Default=YES MaxTime=INFINITE State=UP OverSubscribe=NO
 CONF
 if [ -f "$conf" ] && cmp -s "$conf" "$conf.new"; then rm "$conf.new"; else mv "$conf.new" "$conf"; fi
+printf '%s\nAutoDetect=off\nNodeName=%s Name=gpu File=/dev/null Count=1\n' "$MARK" "$host" \
+    > "$STATE/gres.conf"
 
 etc=/etc/slurm/slurm.conf
 if [ ! -e "$etc" ] || grep -qF "$MARK" "$etc" 2>/dev/null; then
     mkdir -p /etc/slurm
     ln -sfn "$conf" "$etc"
+    ln -sfn "$STATE/gres.conf" /etc/slurm/gres.conf
     client_conf=""
 else
     client_conf="$conf"

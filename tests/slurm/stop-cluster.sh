@@ -43,5 +43,7 @@ etc=/etc/slurm/slurm.conf
 if [ -L "$etc" ] && grep -qF "$MARK" "$etc" 2>/dev/null \
         && ! ls "$STATE"/run/started-* >/dev/null 2>&1; then
     rm -f "$etc"  # nothing of ours runs any more
+    [ -L /etc/slurm/gres.conf ] && grep -qF "$MARK" /etc/slurm/gres.conf 2>/dev/null \
+        && rm -f /etc/slurm/gres.conf
 fi
 say "done (state kept in $STATE)"
