@@ -458,10 +458,7 @@ def test_report_on_a_killed_run_says_it_is_unfinished(env, data_root, capsys):  
     doc["state"] = "running"  # what a `kill -9` leaves
     (env / "run" / "manifest.json").write_text(json.dumps(doc))
     code, _, err = cli(capsys, "report", "run")
-    assert code == 0 and "the run is unfinished" in err
-    (env / "run" / "manifest.json").unlink()  # killed before its first manifest
-    code, _, err = cli(capsys, "report", "run")
-    assert code == 0 and "has not finished" in err
+    assert code == 0 and "the run is unfinished" in err and "'running'" in err
 
 
 @pytest.mark.parametrize("bad", ["folds: [Z]", "tasks: [Suturin]", "encoders: [nope]"])

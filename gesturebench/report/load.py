@@ -101,16 +101,13 @@ def load_result(path: Path) -> Result:
 def result_files(run_dir: Path) -> list[Path]:
     """The ``result.json`` files of the run, in a stable order: those its ``manifest.json``
     lists (cells of an earlier run into the same folder, of a dropped encoder or a changed
-    label, are left out, with a warning that names them). A run that has not finished says
-    so; without a manifest every file under ``RUN_DIR/results`` is read."""
+    label, are left out, with a warning that names them). A run that has not finished (its
+    manifest, written when it starts, says ``running`` or ``interrupted``) says so; without a
+    manifest every file under ``RUN_DIR/results`` is read."""
     run_dir = Path(run_dir)
     found = sorted((run_dir / "results").rglob(RESULT_FILE))
     manifest = run_dir / MANIFEST
-    if not manifest.is_file():
-        if found:
-            warnings.warn(f"{run_dir}: no {MANIFEST}: the run has not finished (or was "
-                          f"killed); every result file under {run_dir / 'results'} is shown",
-                          GestureBenchWarning, stacklevel=2)
+    if not manifest.is_file():  # results written by hand, or by an older gesturebench
         return found
     try:
         doc = json.loads(manifest.read_bytes())
