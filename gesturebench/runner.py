@@ -59,8 +59,18 @@ def plan_suite(path: str | Path, *, dry_run: bool = False, only: str | None = No
             check_writable(out or default_run_dir(suite), "out folder", create=False)
         if cache is not None:
             check_tree_writable(cache.root, "cache", create=False)
-    target = planned_device(suite, device, executor, executor_options, dry_run=dry_run)
+    note = None
+    try:
+        target = planned_device(suite, device, executor, executor_options, dry_run=dry_run)
+    except GestureBenchError as exc:  # a dry run without the executor's package: plan here
+        if not dry_run:
+            raise
+        target, note = planned_device(suite, device, "local", None, dry_run=True), (
+            f"planned for {suite.config.device if device is None else device} on this host: "
+            f"{exc}")
     plan = build_plan(suite, allow_catalogue=dry_run, device=target)
+    if note:
+        plan.notes.append(note)
     check_plan(plan)
     return suite, plan.select(only)
 

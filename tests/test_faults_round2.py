@@ -206,6 +206,8 @@ def test_a_symlinked_kind_folder_is_verified_and_nothing_is_removed(env, data_ro
     code, out, _ = cli(capsys, "cache", "verify")
     assert code == 0 and "dangling symbolic link" in out and str(cache / "features") in out
     assert entry_dirs(cache) == {e for e in before if not e.startswith("features/")}
+    code, out, _ = cli(capsys, "cache", "ls")
+    assert code == 0 and "dangling symbolic link" in out and "heads" in out
     code, out, err = cli(capsys, "run", str(suite), "--out", "run2")
     assert code == 2 and "dangling symbolic link" in err and "features" in err
     assert not (env / "run2").exists()
@@ -630,3 +632,29 @@ def test_a_video_whose_labels_are_all_unlabeled_is_refused_by_the_core(env, caps
     check_labelled(V(), np.array([UNLABELED, 3, UNLABELED]))
     with pytest.raises(DataError, match="/data/v1.mp4: video v1 has no labelled frame"):
         check_labelled(V(), np.full(5, UNLABELED))
+
+
+class _UnbuildableExecutorPlugin:
+    @hookimpl
+    def gesturebench_register_executors(self, register: Any) -> None:
+        register("needs-package", f"{__name__}:needs_package",
+                 summary="an executor whose package is not installed (test)")
+
+
+def needs_package(**options: Any) -> Executor:
+    from gesturebench.errors import GestureBenchError
+
+    raise GestureBenchError("the needs-package executor needs clusterlib: pip install it")
+
+
+def test_a_dry_run_without_the_executors_package_plans_here_and_says_so(env, data_root,  # noqa: F811
+                                                                        capsys):
+    plugins.host().register(_UnbuildableExecutorPlugin(), "needs-package")
+    suite = write_suite(env / "s.yaml", data_root, folds="[B]")
+    code, out, _ = cli(capsys, "run", str(suite), "--dry-run", "--json", "--executor",
+                       "needs-package")
+    assert code == 0
+    doc = json.loads(out)
+    assert any("planned for auto on this host" in n and "clusterlib" in n for n in doc["notes"])
+    code, _, err = cli(capsys, "run", str(suite), "--out", "run", "--executor", "needs-package")
+    assert code == 2 and "clusterlib" in err and not (env / "run").exists()
