@@ -244,6 +244,7 @@ def run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str = "auto",
     run_dir = Path(run_dir)
     if not plan.cells:
         raise GestureBenchError(f"{plan.suite.path}: the plan has no cells; nothing would run")
+    new = _first_missing(run_dir)  # what a refused run must not leave behind
     check_writable(run_dir, "out folder")
     check_writable(run_dir / LOGS_DIR, "out folder")
     check_tree_writable(cache.root, "cache")
@@ -252,7 +253,11 @@ def run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str = "auto",
                          executor_options=executor_options, console=console, progress=progress,
                          debug=faults.debug_enabled() if debug is None else debug,
                          keep_earlier=keep_earlier)
-    except (KeyboardInterrupt, SystemExit, GestureBenchError):
+    except GestureBenchError:
+        if new is not None:
+            _remove_empty(run_dir / LOGS_DIR, new)
+        raise
+    except (KeyboardInterrupt, SystemExit):
         raise
     except BaseException as exc:
         faults.write_log(run_dir / LOGS_DIR / "run.log", exc, {"run": str(run_dir)})
@@ -386,6 +391,30 @@ def _run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str,
     console.print(f"{len(statuses) - n_bad} of {len(statuses)} cells ok; results in {run_dir}"
                   f" ({time.perf_counter() - t0:.1f} s)", highlight=False)
     return 1 if n_bad else 0
+
+
+def _first_missing(path: Path) -> Path | None:
+    """The outermost folder of ``path`` that does not exist yet (``None``: it exists)."""
+    path = Path(path).absolute()
+    if path.exists():
+        return None
+    while not path.parent.exists():
+        path = path.parent
+    return path
+
+
+def _remove_empty(folder: Path, top: Path) -> None:
+    """Remove ``folder`` and its parents up to ``top`` while they are empty (a run refused
+    before its first write leaves no folder behind)."""
+    folder, top = Path(folder).absolute(), Path(top).absolute()
+    while True:
+        try:
+            folder.rmdir()
+        except OSError:
+            return
+        if folder == top or top not in folder.parents:
+            return
+        folder = folder.parent
 
 
 def earlier_cells(run_dir: Path, plan: Plan) -> list[dict[str, Any]]:

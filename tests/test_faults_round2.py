@@ -658,3 +658,12 @@ def test_a_dry_run_without_the_executors_package_plans_here_and_says_so(env, dat
     assert any("planned for auto on this host" in n and "clusterlib" in n for n in doc["notes"])
     code, _, err = cli(capsys, "run", str(suite), "--out", "run", "--executor", "needs-package")
     assert code == 2 and "clusterlib" in err and not (env / "run").exists()
+
+
+def test_a_run_refused_for_an_executor_option_typo_leaves_no_folder(env, data_root,  # noqa: F811
+                                                                    capsys):
+    suite = write_suite(env / "s.yaml", data_root, folds="[B]")
+    code, _, err = cli(capsys, "run", str(suite), "--out", "deep/run", "--executor-option",
+                       "partitoin=gpu")
+    assert code == 2 and "partitoin" in err
+    assert not (env / "deep").exists()
