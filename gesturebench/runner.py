@@ -65,7 +65,7 @@ def plan_suite(path: str | Path, *, dry_run: bool = False, only: str | None = No
     except GestureBenchError as exc:  # a dry run without the executor's package: plan here
         if not dry_run:
             raise
-        target, note = planned_device(suite, device, "local", None, dry_run=True), (
+        target, note = planned_device(suite, device, dry_run=True, here=True), (
             f"planned for {suite.config.device if device is None else device} on this host: "
             f"{exc}")
     plan = build_plan(suite, allow_catalogue=dry_run, device=target)
@@ -88,13 +88,14 @@ def executor_choice(suite: Suite, executor: str | None,
 
 def planned_device(suite: Suite, device: str | None, executor: str | None = None,
                    executor_options: dict[str, Any] | None = None, *,
-                   dry_run: bool = False) -> str:
+                   dry_run: bool = False, here: bool = False) -> str:
     """The device the GPU stages will run on, which the keys are planned for. An executor
     that runs them on other hosts (Slurm) says what ``auto`` finds there, and a ``cuda``
-    asked for need not be visible here; so do dry runs. A local run resolves it here."""
+    asked for need not be visible here; so do dry runs. A local run (or ``here``: whatever
+    the executor) resolves it here."""
     requested = (device or suite.config.device or "auto").strip().lower()
     name, options = executor_choice(suite, executor, executor_options)
-    remote = "in-process" not in registry("executors").get(name).capabilities
+    remote = not here and "in-process" not in registry("executors").get(name).capabilities
     if remote and requested == "auto":
         check_executor_options(name, options)
         found = create_executor(name, **options).planned_device(requested)
