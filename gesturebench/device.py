@@ -27,8 +27,8 @@ PRECISIONS = ("auto", "fp32", "bf16")
 _BF16_CPU_FLAGS = frozenset({"avx512_bf16", "amx_bf16"})
 
 __all__ = ["PRECISIONS", "Precision", "PrecisionError", "autocast", "autocast_dtype",
-           "bf16_correct", "bf16_supported", "cpu_has_bf16", "numerics_record", "resolve_device",
-           "resolve_precision"]
+           "bf16_correct", "bf16_supported", "cpu_has_bf16", "numerics_record",
+           "planned_precision", "resolve_device", "resolve_precision"]
 
 
 class PrecisionError(GestureBenchError):
@@ -120,6 +120,18 @@ def numerics_record(device: str) -> dict[str, object]:
                        "bf16_correct": verdict.ok, "reason": verdict.reason or None}
     return {"device": device, "cpu": identity["cpu"],
             "cpu_capability": identity["capability"], "bf16": works}
+
+
+def planned_precision(device: str, precision: str = "auto") -> Literal["fp32", "bf16"]:
+    """The precision a run on ``device`` uses, decided where it is planned (it is in the
+    feature keys). A GPU that is not visible here (a login node submitting to GPU nodes) is
+    planned as one that runs bf16 natively, as the GPUs the recipes target do."""
+    import torch
+
+    if (precision == "auto" and device.split(":", 1)[0] == "cuda"
+            and not torch.cuda.is_available()):
+        return "bf16"
+    return resolve_precision(device, precision)
 
 
 def autocast_dtype(device: str, precision: str = "auto",

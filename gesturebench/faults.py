@@ -31,7 +31,7 @@ _PLUGIN = "gesturebench_plugin"  # attribute: the plugin a stage failure is blam
 #: errors of the user's files or machine (not bugs): the CLI exits 2 on these
 _USER_ERRNOS = {errno.EACCES, errno.EPERM, errno.ENOENT, errno.EISDIR, errno.ENOTDIR,
                 errno.EROFS, errno.ENAMETOOLONG, errno.ENOSPC, errno.EDQUOT, errno.ELOOP,
-                errno.EEXIST}
+                errno.EEXIST, errno.EFBIG}
 _MAX_MESSAGE = 400
 
 
@@ -89,19 +89,39 @@ def blame(exc: BaseException) -> tuple[str | None, traceback.FrameSummary | None
     packages = _plugin_packages()
     by_file = _modules_by_file()
     innermost: traceback.FrameSummary | None = None
+    core = False  # the core raised it: a dead decoder worker, a write into the cache
     for link in _chain(exc):
         frames = _frames(link)
         for frame in reversed(frames):
             module = by_file.get(frame.filename) or ""
             top = module.split(".")[0]
             if top in packages:
+                if machine_limit(exc):  # a full disk or a file-size limit: not its fault
+                    return None, frame
                 return packages[top], frame
             if top == "gesturebench":
                 innermost = innermost or frame  # our line, not the library's inside it
+                core = True
                 break
         if frames and innermost is None:
             innermost = frames[-1]
+    if core or machine_limit(exc):
+        return None, innermost
     return getattr(exc, _PLUGIN, None), innermost
+
+
+#: errnos of the machine's limits (disk full, quota, file-size limit, read-only disk): no
+#: plugin is to blame for them, whoever's code made the write
+_LIMIT_ERRNOS = {errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS}
+
+
+def machine_limit(exc: BaseException) -> bool:
+    """Whether ``exc`` (or what it was raised from) is a limit of the machine."""
+    return any(isinstance(e, OSError) and e.errno in _LIMIT_ERRNOS for e in _chain(exc))
+
+
+def _is_core(frame: traceback.FrameSummary) -> bool:
+    return (_modules_by_file().get(frame.filename) or "").split(".")[0] == "gesturebench"
 
 
 def short_path(filename: str) -> str:
@@ -116,6 +136,8 @@ def message(exc: BaseException) -> str:
         text = exc.strerror[0].lower() + exc.strerror[1:]
         names = [str(n) for n in (exc.filename, exc.filename2) if n is not None]
         text = f"{text}: {' -> '.join(names)}" if names else text
+        if exc.errno == errno.EFBIG:
+            text += " (the file-size limit of this shell: ulimit -f)"
     elif isinstance(exc, UnicodeDecodeError):
         text = (f"not UTF-8 text: byte 0x{exc.object[exc.start]:02x} at offset {exc.start} "
                 f"({exc.reason})")
@@ -171,6 +193,8 @@ def one_line(exc: BaseException, *, plugin: str | None = None) -> str:
         line = f"{text}{where}"
     else:
         bits = [f"plugin {plugin}"] if plugin else []
+        if not plugin and frame is not None and _is_core(frame):
+            bits.append("in gesturebench itself")
         if frame is not None:
             bits.append(f"raised at {short_path(frame.filename)}:{frame.lineno} in {frame.name}")
         line = f"{type(exc).__name__}: {text}" if text else type(exc).__name__
@@ -253,15 +277,39 @@ def traceback_text(exc: BaseException) -> str:
     return "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
 
 
-def check_writable(folder: Path, what: str) -> None:
-    """Create ``folder`` if needed and write a probe file in it, so that an unwritable out
-    folder or cache fails now, in one line, rather than after hours of computing."""
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (Slurm's time limit and pre-emption, ``kill``), raised where the process is,
+    so that it ends like Ctrl-C: an ``interrupted`` line, a manifest, and a rerun resumes."""
+
+
+def raise_terminated(signum: int, frame: Any) -> None:
+    raise Terminated()
+
+
+def check_writable(folder: Path, what: str, *, create: bool = True) -> None:
+    """Write a probe file in ``folder`` (created first, unless ``create`` is false: then in
+    its nearest existing parent, so a run refused later leaves no folder behind), so that an
+    unwritable out folder or cache fails now, in one line, rather than after hours of
+    computing."""
     folder = Path(folder).expanduser()
+    if folder.is_symlink() and not folder.exists():
+        raise GestureBenchError(f"{what} {folder} is a dangling symbolic link (to "
+                                f"{os.readlink(folder)}, which does not exist)")
     if folder.exists() and not folder.is_dir():
         raise GestureBenchError(f"{what} {folder} is a file, not a folder")
+    target = folder
+    if not create:
+        while not target.exists() and target != target.parent:
+            if target.is_symlink():
+                raise GestureBenchError(f"{what} {folder} is not writable: {target} is a "
+                                        f"dangling symbolic link (to {os.readlink(target)})")
+            target = target.parent
+        if not target.is_dir():
+            raise GestureBenchError(f"{what} {folder} is not writable: {target} is a file, "
+                                    "not a folder")
     try:
-        folder.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(dir=folder, prefix=".gesturebench-probe-")
+        target.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=target, prefix=".gesturebench-probe-")
         try:
             os.write(fd, b"ok")
         finally:
@@ -271,17 +319,25 @@ def check_writable(folder: Path, what: str) -> None:
         raise GestureBenchError(f"{what} {folder} is not writable: {message(exc)}") from None
 
 
-def check_tree_writable(root: Path, what: str, *, depth: int = 2) -> None:
+def check_tree_writable(root: Path, what: str, *, depth: int = 2, create: bool = True) -> None:
     """:func:`check_writable` of ``root``, then every folder below it up to ``depth`` levels
     must be writable too (a read-only ``features/`` or shard folder of a cache would
-    otherwise fail the first write into it, after the compute that produced it)."""
-    check_writable(root, what)
+    otherwise fail the first write into it, after the compute that produced it). A kind
+    folder that is a symbolic link (to another disk) is followed."""
+    check_writable(root, what, create=create)
+    if not Path(root).expanduser().is_dir():
+        return
     level = [Path(root).expanduser()]
     for _ in range(depth):
         below = []
         for folder in level:
             try:
-                below.extend(p for p in folder.iterdir() if p.is_dir() and not p.is_symlink())
+                for p in folder.iterdir():
+                    if p.is_symlink() and not p.exists():
+                        raise GestureBenchError(f"{what} folder {p} is a dangling symbolic "
+                                                f"link (to {os.readlink(p)})")
+                    if p.is_dir() and (not p.is_symlink() or folder == Path(root).expanduser()):
+                        below.append(p)
             except OSError as exc:
                 raise GestureBenchError(f"{what} folder {folder} cannot be read: "
                                         f"{message(exc)}") from None
@@ -292,6 +348,6 @@ def check_tree_writable(root: Path, what: str, *, depth: int = 2) -> None:
         level = below
 
 
-__all__ = ["DEBUG_ENV", "blame", "check_tree_writable", "check_writable", "debug_enabled", "format_log",
+__all__ = ["DEBUG_ENV", "Terminated", "blame", "check_tree_writable", "check_writable", "debug_enabled", "format_log",
            "is_user_error", "log_exception", "log_of", "mark", "message", "one_line",
            "traceback_text", "write_log"]

@@ -48,24 +48,65 @@ from gesturebench.suite import Suite, load_suite
 
 def plan_suite(path: str | Path, *, dry_run: bool = False, only: str | None = None,
                device: str | None = None, out: Path | None = None,
-               cache: Cache | None = None) -> tuple[Suite, Plan]:
-    """Load and plan a suite; ``device`` (default: the suite's) decides the precision that
-    ``precision: auto`` means, which is part of every feature key. For a real run, ``out``
-    and ``cache`` are checked for writability first (planning may already write to the
-    cache), and a plan with nothing to run is refused (:func:`~gesturebench.stages.guard.
-    check_plan`)."""
+               cache: Cache | None = None, executor: str | None = None,
+               executor_options: dict[str, Any] | None = None) -> tuple[Suite, Plan]:
+    """Load and plan a suite for the device its stages will run on (:func:`planned_device`):
+    ``device`` (default: the suite's) decides the precision that ``precision: auto`` means,
+    which is part of every feature key. For a real run, ``out`` and ``cache`` are checked for
+    writability first (planning may already write to the cache), and a plan with nothing to
+    run is refused (:func:`~gesturebench.stages.guard.check_plan`)."""
     suite = load_suite(path, strict_env=not dry_run)
     if not dry_run:
-        if out is not None or cache is not None:
-            check_writable(out or default_run_dir(suite), "out folder")
+        if out is not None or cache is not None:  # nothing made before the plan stands
+            check_writable(out or default_run_dir(suite), "out folder", create=False)
         if cache is not None:
-            check_tree_writable(cache.root, "cache")
-    resolved = "cpu" if dry_run and device is None else resolve_device(device or
-                                                                        suite.config.device)
-    check_precisions(suite, resolved)
-    plan = build_plan(suite, allow_catalogue=dry_run, device=resolved)
+            check_tree_writable(cache.root, "cache", create=False)
+    note = None
+    try:
+        target = planned_device(suite, device, executor, executor_options, dry_run=dry_run)
+    except GestureBenchError as exc:  # a dry run without the executor's package: plan here
+        if not dry_run:
+            raise
+        target, note = planned_device(suite, device, dry_run=True, here=True), (
+            f"planned for {suite.config.device if device is None else device} on this host: "
+            f"{exc}")
+    check_precisions(suite, target)
+    plan = build_plan(suite, allow_catalogue=dry_run, device=target)
+    if note:
+        plan.notes.append(note)
     check_plan(plan)
     return suite, plan.select(only)
+
+
+def executor_choice(suite: Suite, executor: str | None,
+                    executor_options: dict[str, Any] | None) -> tuple[str, dict[str, Any]]:
+    """The executor's name and options: ``--executor`` (with only ``--executor-option``),
+    else the suite's (its options, updated by ``--executor-option``)."""
+    cfg = suite.config
+    name = executor or cfg.executor.name
+    options = dict(cfg.executor.options if executor is None else {})
+    options.update(executor_options or {})
+    return str(name), options
+
+
+def planned_device(suite: Suite, device: str | None, executor: str | None = None,
+                   executor_options: dict[str, Any] | None = None, *,
+                   dry_run: bool = False, here: bool = False) -> str:
+    """The device the GPU stages will run on, which the keys are planned for. An executor
+    that runs them on other hosts (Slurm) says what ``auto`` finds there, and a ``cuda``
+    asked for need not be visible here; so do dry runs. A local run (or ``here``: whatever
+    the executor) resolves it here."""
+    requested = (device or suite.config.device or "auto").strip().lower()
+    name, options = executor_choice(suite, executor, executor_options)
+    remote = not here and "in-process" not in registry("executors").get(name).capabilities
+    if remote and requested == "auto":
+        check_executor_options(name, options)
+        found = create_executor(name, **options).planned_device(requested)
+        if found is not None:
+            return found
+    if (remote or dry_run) and requested.split(":", 1)[0] == "cuda":
+        return requested  # the GPU is where the stages run, not here
+    return resolve_device(requested)
 
 
 def default_run_dir(suite: Suite) -> Path:
@@ -176,7 +217,7 @@ def _result_doc(plan: Plan, cell: Cell, cache: Cache, worker: StageWorker,
                     "fit_s": stage_seconds(cache, "fit", up["fit"]),
                     "score_s": stage_seconds(cache, "score", up["score"])},
         "synthetic": is_generated(dataset), "n_test_videos": len(fp.fold.test),
-        "numerics": {**numerics_record(worker.device),
+        "numerics": {**numerics_record(plan.device),
                      "extract": extract_stage.payload["extract"].get("precision"),
                      "tune": ((tuned or {}).get("stats") or {}).get("precision")},
     }
@@ -200,8 +241,12 @@ def _result_doc(plan: Plan, cell: Cell, cache: Cache, worker: StageWorker,
 def run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str = "auto",
              executor: str | None = None, executor_options: dict[str, Any] | None = None,
              console: Console | None = None, progress: bool = True,
-             debug: bool | None = None) -> int:
+             debug: bool | None = None, keep_earlier: bool = False) -> int:
     """Execute the plan; write results and the manifest. 0 = all cells ok, 1 = some failed.
+
+    The manifest lists the cells of this run, which are the ones ``report`` shows; with
+    ``keep_earlier`` (a ``--only`` run) it also keeps the cells an earlier run into the same
+    folder listed, outside this plan.
 
     The out folder and the cache are checked for writability first. A stage that fails
     leaves its traceback in ``run_dir/logs/<stage-key>.log`` (``debug``, default
@@ -211,14 +256,20 @@ def run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str = "auto",
     run_dir = Path(run_dir)
     if not plan.cells:
         raise GestureBenchError(f"{plan.suite.path}: the plan has no cells; nothing would run")
+    new = _first_missing(run_dir)  # what a refused run must not leave behind
     check_writable(run_dir, "out folder")
     check_writable(run_dir / LOGS_DIR, "out folder")
     check_tree_writable(cache.root, "cache")
     try:
         return _run_plan(plan, run_dir=run_dir, cache=cache, device=device, executor=executor,
                          executor_options=executor_options, console=console, progress=progress,
-                         debug=faults.debug_enabled() if debug is None else debug)
-    except (KeyboardInterrupt, SystemExit, GestureBenchError):
+                         debug=faults.debug_enabled() if debug is None else debug,
+                         keep_earlier=keep_earlier)
+    except GestureBenchError:
+        if new is not None:
+            _remove_empty(run_dir / LOGS_DIR, new)
+        raise
+    except (KeyboardInterrupt, SystemExit):
         raise
     except BaseException as exc:
         faults.write_log(run_dir / LOGS_DIR / "run.log", exc, {"run": str(run_dir)})
@@ -227,18 +278,22 @@ def run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str = "auto",
 
 def _run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str,
               executor: str | None, executor_options: dict[str, Any] | None,
-              console: Console, progress: bool, debug: bool) -> int:
-    device = resolve_device(device)
-    if device != plan.device:
-        raise ValueError(f"plan was made for {plan.device}, not {device}")
+              console: Console, progress: bool, debug: bool, keep_earlier: bool) -> int:
     cfg = plan.suite.config
-    name = executor or cfg.executor.name
-    options = dict(cfg.executor.options if executor is None else {})
-    options.update(executor_options or {})
+    name, options = executor_choice(plan.suite, executor, executor_options)
     check_executor_options(name, options)
     ex = create_executor(name, **options)
     in_process = "in-process" in registry("executors").get(name).capabilities
-    worker = StageWorker(str(cache.root), device)
+    requested = (device or "auto").strip().lower()
+    target = None if in_process else ex.planned_device(requested)
+    if target is None:
+        target = requested if not in_process and requested.startswith("cuda") \
+            else resolve_device(requested)
+    if target != plan.device:
+        raise ValueError(f"plan was made for {plan.device}, not {target}")
+    # the worker resolves the device in each stage's own process (a job on a GPU node)
+    worker = StageWorker(str(cache.root), requested if not in_process else target)
+    device = target
     check_result_paths(plan, run_dir)
     check_result_dirs(plan, run_dir)
     log_dir = run_dir / LOGS_DIR
@@ -266,6 +321,33 @@ def _run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str,
                 return failed_stages[sid]
         return None
 
+    kept = earlier_cells(run_dir, plan) if keep_earlier else []
+
+    def write_manifest(state: str) -> dict[str, Any]:
+        """The run's record: ``running`` from the start (a killed run leaves it so, and
+        ``report`` says the run is unfinished), ``interrupted`` or ``finished``."""
+        manifest = {"suite": cfg.name, "suite_file": str(plan.suite.path),
+                    "suite_config": cfg.model_dump(mode="json"), "gesturebench": __version__,
+                    "device": device, "executor": name, "cache": str(cache.root),
+                    "seconds": time.perf_counter() - t0,
+                    "stages": {k: v for k, v in describe(plan, cache, device)["stages"].items()},
+                    "state": state,
+                    "cells": kept + [{"name": c.name, "status": statuses.get(c.name, "not run"),
+                                      "result": str(result_path(run_dir, c.doc)
+                                                    .relative_to(run_dir))}
+                                     for c in plan.cells],
+                    "failed_stages": failed_stages,
+                    "executed_stages": list(worker.executed) if in_process else None,
+                    "key_inputs": {s.id: {"kind": s.kind, "inputs": s.inputs}
+                                   for s in plan.stages.values()},
+                    "warnings": notes + guard.warnings,
+                    "logs": {sid: str(log_path(log_dir, plan.stages[sid]).relative_to(run_dir))
+                             for sid in failed_stages if sid in plan.stages
+                             and log_path(log_dir, plan.stages[sid]).is_file()}}
+        atomic_write_json(run_dir / MANIFEST, manifest)
+        return manifest
+
+    write_manifest("running")
     columns = (SpinnerColumn(), TextColumn("{task.description}"), BarColumn(),
                MofNCompleteColumn(), TimeElapsedColumn())
     with Progress(*columns, console=console, disable=not progress, transient=False) as bar:
@@ -298,30 +380,18 @@ def _run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str,
 
         guard.notify = lambda line: console.print(line, markup=False, highlight=False,
                                                   soft_wrap=True)
-        failed = ex.run(stages, labelled if in_process else guard, on_done=on_done)
+        try:
+            failed = ex.run(stages, labelled if in_process else guard, on_done=on_done)
+        except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (Slurm's time limit): a rerun resumes
+            write_manifest("interrupted")
+            raise
     failed_stages.update(failed)
     for cell in plan.cells:  # cells whose score stage never ran (upstream failure)
         if cell.name not in statuses:
             doc = _result_doc(plan, cell, cache, worker, cell_error(cell) or "not run")
             write_result(run_dir, doc)
             statuses[cell.name] = doc["status"]
-    manifest = {"suite": cfg.name, "suite_file": str(plan.suite.path),
-                "suite_config": cfg.model_dump(mode="json"), "gesturebench": __version__,
-                "device": device, "executor": name, "cache": str(cache.root),
-                "seconds": time.perf_counter() - t0,
-                "stages": {k: v for k, v in describe(plan, cache, device)["stages"].items()},
-                "cells": [{"name": c.name, "status": statuses[c.name],
-                           "result": str(result_path(run_dir, c.doc).relative_to(run_dir))}
-                          for c in plan.cells],
-                "failed_stages": failed_stages,
-                "executed_stages": list(worker.executed) if in_process else None,
-                "key_inputs": {s.id: {"kind": s.kind, "inputs": s.inputs}
-                               for s in plan.stages.values()},
-                "warnings": notes + guard.warnings,
-                "logs": {sid: str(log_path(log_dir, plan.stages[sid]).relative_to(run_dir))
-                         for sid in failed_stages if sid in plan.stages
-                         and log_path(log_dir, plan.stages[sid]).is_file()}}
-    atomic_write_json(run_dir / MANIFEST, manifest)
+    manifest = write_manifest("finished")
     _print_summary(plan, cache, statuses, console)
     for line in notes + guard.warnings:
         console.print(f"[yellow]warning:[/yellow] {escape(line)}", highlight=False,
@@ -333,6 +403,45 @@ def _run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str,
     console.print(f"{len(statuses) - n_bad} of {len(statuses)} cells ok; results in {run_dir}"
                   f" ({time.perf_counter() - t0:.1f} s)", highlight=False)
     return 1 if n_bad else 0
+
+
+def _first_missing(path: Path) -> Path | None:
+    """The outermost folder of ``path`` that does not exist yet (``None``: it exists)."""
+    path = Path(path).absolute()
+    if path.exists():
+        return None
+    while not path.parent.exists():
+        path = path.parent
+    return path
+
+
+def _remove_empty(folder: Path, top: Path) -> None:
+    """Remove ``folder`` and its parents up to ``top`` while they are empty (a run refused
+    before its first write leaves no folder behind)."""
+    folder, top = Path(folder).absolute(), Path(top).absolute()
+    while True:
+        try:
+            folder.rmdir()
+        except OSError:
+            return
+        if folder == top or top not in folder.parents:
+            return
+        folder = folder.parent
+
+
+def earlier_cells(run_dir: Path, plan: Plan) -> list[dict[str, Any]]:
+    """The cells an earlier run's manifest in ``run_dir`` lists that ``plan`` does not (a
+    ``--only`` run keeps them); none when there is no readable manifest."""
+    import json
+
+    try:
+        doc = json.loads((run_dir / MANIFEST).read_bytes())
+        cells = [c for c in doc["cells"] if isinstance(c, dict)
+                 and isinstance(c.get("name"), str) and isinstance(c.get("result"), str)]
+    except (OSError, ValueError, KeyError, TypeError):
+        return []
+    mine = {c.name for c in plan.cells}
+    return [c for c in cells if c["name"] not in mine]
 
 
 def runnable(stages: list[Stage]) -> tuple[list[Stage], dict[str, str]]:

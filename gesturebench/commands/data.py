@@ -105,8 +105,12 @@ def inspect_document(dataset: Any, scheme: str | None = None) -> dict[str, Any]:
     """The ``data inspect --json`` document (frames 0-based, segment ends exclusive). Videos
     of tasks that are on disk but not served (``pool_tasks``) are listed with
     ``"served": false``: they have no folds, but ``tuning_tasks: all`` tunes on them."""
+    from gesturebench.stages.plan import check_labelled
+
     served = set(dataset.tasks)
     videos = []
+    for v in dataset.videos():  # a served video without labels is a data error (exit 2)
+        check_labelled(v, dataset.labels(v))
     for v in dataset.pool_videos():
         videos.append({"id": v.id, "task": v.task, "user": v.user, "trial": v.trial,
                        "fps": v.fps, "n_frames": v.n_frames, "served": v.task in served,
@@ -130,11 +134,13 @@ def inspect_document(dataset: Any, scheme: str | None = None) -> dict[str, Any]:
 
 def run_inspect(args: argparse.Namespace) -> int:
     from gesturebench import create_dataset
+    from gesturebench.plugins import plugin_stdout
 
     options = _parse_options(args.options)
-    dataset = create_dataset(args.dataset, root=args.root, **options)
-    dataset.load(progress=not args.json)  # frame counting can take a while on a real dataset
-    doc = inspect_document(dataset, args.scheme)
+    with plugin_stdout():  # a dataset plugin's prints never mix with the JSON on stdout
+        dataset = create_dataset(args.dataset, root=args.root, **options)
+        dataset.load(progress=not args.json)  # frame counting can take a while
+        doc = inspect_document(dataset, args.scheme)
     if args.json:
         print(json.dumps(doc, indent=2))
         return 0

@@ -5,7 +5,9 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 from pathlib import Path
+from typing import TextIO
 
 from gesturebench.cache import Cache
 from gesturebench.console import make_console
@@ -45,9 +47,21 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.dry_run and args.json:  # whatever plugin code prints goes to stderr
+        from gesturebench.plugins import plugin_stdout
+
+        out = sys.stdout
+        with plugin_stdout():
+            return _run(args, out)
+    return _run(args, sys.stdout)
+
+
+def _run(args: argparse.Namespace, out: TextIO) -> int:
     cache = Cache(args.cache)
+    options = dict(args.executor_option)
     suite, plan = plan_suite(args.suite, dry_run=args.dry_run, only=args.only,
-                             device=args.device, out=args.out, cache=cache)
+                             device=args.device, out=args.out, cache=cache,
+                             executor=args.executor, executor_options=options)
     if args.only and not plan.cells:
         raise GestureBenchError(f"--only {args.only!r} matches no cell")
     device = plan.device
@@ -64,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
                 from gesturebench.estimate import estimates_for
 
                 doc["estimate"] = [e.to_json() for e in estimates_for(plan, args.estimate)[0]]
-            print(json.dumps(doc, indent=2))
+            print(json.dumps(doc, indent=2), file=out, flush=True)
         else:
             print_plan(plan, cache, device, console)
             if args.estimate:
@@ -77,6 +91,7 @@ def run(args: argparse.Namespace) -> int:
         raise GestureBenchError("--estimate goes with --dry-run")
     run_dir = args.out or default_run_dir(suite)
     progress = not args.no_progress and not os.environ.get("GESTUREBENCH_NO_PROGRESS")
-    return run_plan(plan, run_dir=run_dir, cache=cache, device=device,
-                    executor=args.executor, executor_options=dict(args.executor_option),
-                    console=console, progress=progress)
+    return run_plan(plan, run_dir=run_dir, cache=cache,
+                    device=args.device or suite.config.device,
+                    executor=args.executor, executor_options=options,
+                    console=console, progress=progress, keep_earlier=bool(args.only))
