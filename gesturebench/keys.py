@@ -2,8 +2,9 @@
 
 A key is the sha256 of the canonical JSON of its *inputs*, and the inputs are content, never
 names: an encoder's resolved ``config()`` and the sha256 of the weights it really loaded (a tag
-too, once resolved), the plugin's version plus a fingerprint of its source files when it is a
-development install (so editing a plugin re-runs its stages, and only those), ``Head.config()``,
+too, once resolved), the plugin's version plus a fingerprint of its installed code (``RECORD``
+sha256s of a regular install, the source files of an editable one: so changed plugin code
+re-runs its stages, and only those, even at the same version), ``Head.config()``,
 each video's fingerprint and its labels, and each stage's own version. ``run`` and ``extract``
 both key through here, so features written by one are found by the other. The inputs of every
 key are kept beside it (cache entry metadata, the run manifest), so ``gesturebench cache
@@ -34,7 +35,7 @@ EXTRACTOR_VERSION = 3
 
 
 def plugin_identity(kind: str, name: str) -> dict[str, Any]:
-    """The registering plugin, its version and (development installs) its source digest."""
+    """The registering plugin, its version and the fingerprint of its installed code."""
     from gesturebench.plugins import host
 
     reg = host().registry(kind)

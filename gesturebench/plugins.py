@@ -9,16 +9,13 @@ an object is created, so listing plugins and validating suites never import torc
 from __future__ import annotations
 
 import difflib
-import hashlib
 import importlib
-import importlib.util
 import inspect
 import os
 import traceback
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from importlib import metadata
-from pathlib import Path
 from typing import Any, Generic, TypeVar
 
 import pluggy
@@ -172,8 +169,10 @@ class Entry:
         return [(str(path), str(note)) for path, note in rule(dict(options))]
 
     def source_fingerprint(self) -> str | None:
-        """sha256 of the plugin package's ``.py`` files when it is installed for development
-        (editable or from a source tree), so that editing its code re-keys its stages."""
+        """Fingerprint of the plugin package's installed code (``RECORD`` sha256s of a regular
+        install, the sources of an editable one), so that changed code re-keys its stages."""
+        from gesturebench.code_fingerprint import package_fingerprint
+
         module = self.factory_ref.partition(":")[0]
         return package_fingerprint(module.split(".")[0])
 
@@ -183,36 +182,6 @@ class Entry:
                 "tuning": self.tuning if isinstance(self.tuning, str) else "by options",
                 "capabilities": sorted(self.capabilities),
                 "options": sorted(getattr(self.options_model(), "model_fields", {}) or {})}
-
-
-_FINGERPRINTS: dict[tuple[Any, ...], str] = {}
-
-
-def package_fingerprint(package: str) -> str | None:
-    """Fingerprint of a package's sources if it is a development install, else ``None``
-    (an installed release is identified by its version). Files are re-read only when their
-    sizes or modification times change."""
-    try:
-        spec = importlib.util.find_spec(package)
-    except (ImportError, ValueError):
-        return None
-    if spec is None or not spec.origin or not _is_development(Path(spec.origin)):
-        return None
-    root = Path(spec.origin).parent
-    files = sorted(root.rglob("*.py")) if spec.submodule_search_locations else [root / Path(
-        spec.origin).name]
-    stamp = tuple((str(p), p.stat().st_size, p.stat().st_mtime_ns) for p in files)
-    if stamp not in _FINGERPRINTS:
-        h = hashlib.sha256()
-        for path in files:
-            h.update(path.relative_to(root).as_posix().encode() + b"\0")
-            h.update(path.read_bytes())
-        _FINGERPRINTS[stamp] = h.hexdigest()
-    return _FINGERPRINTS[stamp]
-
-
-def _is_development(origin: Path) -> bool:
-    return not any(part in ("site-packages", "dist-packages") for part in origin.parts)
 
 
 class Registry(Generic[T]):
