@@ -336,8 +336,18 @@ class Encoder(abc.ABC):
         raise NotImplementedError(f"{self.spec.name} reads pixels: it has no encode_video")
 
     def weights_sha256(self) -> str:
-        """sha256 of the weights file, or a stable description for random/tagged weights."""
-        return hashlib.sha256(self.spec.weights.encode()).hexdigest()
+        """What the features' key knows of the weights. Where ``spec.weights`` names a file,
+        the sha256 of its *content* (memoised on path, size and mtime, so a replaced file
+        re-keys its features and a 600 MB file is hashed once); otherwise (``random``, a
+        tag) the sha256 of the string. Override it where the string does not determine the
+        weights, e.g. a tag resolved to a file: hash that file
+        (:func:`gesturebench.weights.weights_file_sha256`)."""
+        from gesturebench.weights import weights_file_sha256, weights_kind
+
+        weights = self.spec.weights
+        if weights_kind(weights) == "path" and Path(weights).expanduser().is_file():
+            return weights_file_sha256(Path(weights).expanduser())
+        return hashlib.sha256(weights.encode()).hexdigest()
 
     # ---- tuning (only for ``spec.tuning != "none"``) -------------------------------------
 

@@ -54,7 +54,8 @@ def _fail(what: str, message: str) -> None:
 
 
 def check_encoder_contract(encoder: Encoder | Callable[..., Encoder], *, n_frames: int = 4,
-                           seed: int = 0, rtol: float = 1e-3, atol: float = 1e-4) -> Encoder:
+                           seed: int = 0, rtol: float = 1e-3, atol: float = 1e-4,
+                           weights_files: Sequence[str | os.PathLike[str]] = ()) -> Encoder:
     """Check that an encoder keeps the promises the core relies on.
 
     ``encoder`` is an :class:`~gesturebench.interfaces.Encoder` or a factory returning one
@@ -67,7 +68,10 @@ def check_encoder_contract(encoder: Encoder | Callable[..., Encoder], *, n_frame
     declared shape gives finite ``(n_frames, feature_dim)`` floats without touching its input;
     one batch equals frame-by-frame encoding (``rtol``/``atol``, fp32-level defaults); two
     calls agree; ``config()`` is JSON and stable; ``module`` is a ``torch.nn.Module``;
-    ``weights_sha256()`` is a hex digest.
+    ``weights_sha256()`` is a hex digest and, where ``spec.weights`` names a file, not the
+    hash of the path string. With ``weights_files`` (two different weights files that the
+    factory accepts as ``weights=``), a file replaced at the same path must change
+    ``weights_sha256()``: otherwise a replaced file serves stale features.
     Returns the encoder that was checked.
     """
     import torch
@@ -94,6 +98,9 @@ def check_encoder_contract(encoder: Encoder | Callable[..., Encoder], *, n_frame
     if not (isinstance(digest, str) and len(digest) == 64
             and all(c in "0123456789abcdef" for c in digest)):
         _fail(name, f"weights_sha256() must return a sha256 hex digest, got {digest!r}")
+    _check_weights_by_content(encoder, digest, name)
+    if weights_files:
+        _check_replaced_weights(factory, weights_files, seed, name)
 
     batch = random_frames(spec, n_frames, seed=seed)
     pristine = batch.clone()
@@ -123,6 +130,45 @@ def check_encoder_contract(encoder: Encoder | Callable[..., Encoder], *, n_frame
                       f"two encoders built with seed {seed} give different features: "
                       "seed every random initialisation")
     return encoder
+
+
+def _check_weights_by_content(encoder: Encoder, digest: str, name: str) -> None:
+    import hashlib
+
+    from gesturebench.weights import weights_kind
+
+    weights = encoder.spec.weights
+    if weights_kind(weights) == "path" and Path(weights).expanduser().is_file() and \
+            digest == hashlib.sha256(weights.encode()).hexdigest():
+        _fail(name, f"weights_sha256() hashes the path {weights!r}, not the file: a replaced "
+              "file would serve stale features (hash its content with gesturebench.weights."
+              "weights_file_sha256, or drop the override)")
+
+
+def _check_replaced_weights(factory: Callable[..., Encoder] | None,
+                            files: Sequence[str | os.PathLike[str]], seed: int,
+                            name: str) -> None:
+    """Build from one path twice, with a different file behind it each time."""
+    import functools
+    import shutil
+
+    if factory is None:
+        _fail(name, "weights_files needs a factory (it builds the encoder from each file)")
+    assert factory is not None
+    first, second = (Path(f) for f in files)
+    if first.read_bytes() == second.read_bytes():
+        _fail(name, "weights_files must be two files with different contents")
+    with tempfile.TemporaryDirectory(prefix="gesturebench-kit-") as tmp:
+        path = Path(tmp) / f"weights{first.suffix}"
+        digests = []
+        for source in (first, second):
+            shutil.copyfile(source, path)
+            built = _build_seeded(functools.partial(factory, weights=str(path)), seed)
+            digests.append(built.weights_sha256())
+    if digests[0] == digests[1]:
+        _fail(name, "weights_sha256() did not change when the weights file at the same path "
+              "was replaced: a replaced file would serve stale features (hash the file's "
+              "content with gesturebench.weights.weights_file_sha256)")
 
 
 def random_frames(spec: Any, n: int, *, seed: int = 0) -> torch.Tensor:

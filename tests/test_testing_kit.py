@@ -64,6 +64,36 @@ def test_example_encoder_passes() -> None:
     check_encoder_contract(ColourHistogramEncoder(bins=3, grid=3, input_size=30), n_frames=2)
 
 
+def _two_weights(tmp_path: Path) -> tuple[Path, Path]:
+    import numpy as np
+
+    files = (tmp_path / "a.npy", tmp_path / "b.npy")
+    for i, f in enumerate(files):
+        np.save(f, np.full((6, 12), float(i + 1), dtype=np.float32))
+    return files
+
+
+def test_default_weights_sha256_hashes_the_file_and_passes(tmp_path: Path) -> None:
+    a, b = _two_weights(tmp_path)
+    encoder = check_encoder_contract(functools.partial(fx.FileWeightsEncoder, weights=str(a)),
+                                     weights_files=(a, b))
+    from gesturebench.cache import file_sha256
+
+    assert encoder.weights_sha256() == file_sha256(a)
+
+
+@pytest.mark.parametrize(("broken", "message", "with_files"), [
+    (fx.PathDigestEncoder, "hashes the path .*, not the file", False),
+    (fx.BuildOnceDigestEncoder, "did not change when the weights file at the same path", True),
+], ids=["path-string", "fixed"])
+def test_an_encoder_blind_to_its_weights_file_fails(tmp_path: Path, broken: Any, message: str,
+                                                     with_files: bool) -> None:
+    a, b = _two_weights(tmp_path)
+    with pytest.raises(AssertionError, match=message):
+        check_encoder_contract(functools.partial(broken, weights=str(a)),
+                               weights_files=(a, b) if with_files else ())
+
+
 def test_example_plugin_is_lazy() -> None:
     assert check_plugin_is_lazy("gesturebench_example_encoder") == {
         "encoders": ["colour-histogram"]}

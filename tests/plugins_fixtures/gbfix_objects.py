@@ -58,6 +58,35 @@ class FixtureEncoder(Encoder):
                 "frames_per_clip": self.spec.frames_per_clip}
 
 
+class FileWeightsEncoder(FixtureEncoder):
+    """Loads its linear map from ``weights`` (a ``.npy`` file) and keeps the default
+    ``weights_sha256()``, which hashes the file's content."""
+
+    def __init__(self, weights: str = "random") -> None:
+        super().__init__()
+        self.spec = replace(self.spec, weights=weights)
+        if weights != "random":
+            w = torch.tensor(np.load(weights), dtype=torch.float32).reshape(6, 12)
+            with torch.no_grad():
+                self._module[2].weight.copy_(w)
+
+
+class PathDigestEncoder(FileWeightsEncoder):
+    """Hashes the path string: a replaced file behind the same path keeps its key."""
+
+    def weights_sha256(self) -> str:
+        import hashlib
+
+        return hashlib.sha256(self.spec.weights.encode()).hexdigest()
+
+
+class BuildOnceDigestEncoder(FileWeightsEncoder):
+    """Hashes something fixed, whatever the file: stale for any replaced file."""
+
+    def weights_sha256(self) -> str:
+        return "0" * 64
+
+
 class WrongDimEncoder(FixtureEncoder):
     def encode(self, batch: torch.Tensor) -> torch.Tensor:
         return super().encode(batch)[:, :-1]
