@@ -8,13 +8,21 @@ holds more than a bounded number of frames, however long the video.
 
 Frames come out as ``(H, W, 3)`` uint8 **RGB** (OpenCV decodes BGR; it is converted once, after
 resizing, where it is cheapest).
+
+A video may also be a **frame folder**: a folder of numbered image files (``img_00001.jpg``,
+...: how the paper's code stores JIGSAWS) or a printf pattern naming them
+(``frames/%06d.png``). Frame ``i`` is the ``i``-th file in numeric order, whatever number the
+first one has; each is decoded with ``cv2.imread``, only when wanted. Every function here takes
+either kind of path.
 """
 
 from __future__ import annotations
 
 import contextlib
 import hashlib
+import os
 import queue
+import re
 import threading
 from collections.abc import Iterable, Iterator, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -27,8 +35,10 @@ import numpy as np
 
 from gesturebench.errors import DataError
 
-__all__ = ["VideoDecodeError", "VideoInfo", "cached_frame_count", "count_frames", "iter_frame_batches", "iter_frames",
-           "prefetch", "probe", "read_frames", "resize_crop", "video_fingerprint"]
+__all__ = ["IMAGE_SUFFIXES", "VideoDecodeError", "VideoInfo", "cached_frame_count",
+           "count_frames", "frame_files", "is_frame_source", "iter_frame_batches",
+           "iter_frames", "prefetch", "probe", "read_frames", "resize_crop",
+           "video_fingerprint"]
 
 T = TypeVar("T")
 
@@ -61,6 +71,80 @@ class VideoInfo:
     height: int
 
 
+#: the image files a frame folder's frames may be
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
+_PRINTF = re.compile(r"%(0?\d*)d")
+_NUMBERED = re.compile(r"^(?P<prefix>.*?)(?P<number>\d+)(?P<suffix>\.[A-Za-z]+)$")
+
+
+def is_frame_source(path: Path | str) -> bool:
+    """True for a frame folder or a printf pattern of frame files (not a video file)."""
+    return bool(_PRINTF.search(Path(path).name)) or Path(path).is_dir()
+
+
+def frame_files(path: Path | str) -> list[Path]:
+    """The image files of a frame folder (or printf pattern), in frame order.
+
+    A folder holds frames named ``<prefix><number><suffix>`` with one prefix and suffix
+    (``img_00001.jpg``); a pattern's ``%d`` / ``%06d`` stands for the number. Raises
+    :class:`VideoDecodeError` where no frame is found or a folder mixes two namings."""
+    path = Path(path)
+    match = _PRINTF.search(path.name)
+    folder = path.parent if match else path
+    if not folder.is_dir():
+        raise VideoDecodeError(path, "frame folder not found")
+    try:
+        names = [e.name for e in os.scandir(folder) if e.is_file()]
+    except OSError as exc:
+        raise VideoDecodeError(path, _os_reason(exc)) from None
+    if match:
+        head, tail = path.name[:match.start()], path.name[match.end():]
+        width = match.group(1).lstrip("0")
+        digits = rf"\d{{{width},}}" if match.group(1).startswith("0") and width else r"\d+"
+        wanted = re.compile(f"^{re.escape(head)}(?P<number>{digits}){re.escape(tail)}$")
+        numbered = [(int(m["number"]), n) for n in names if (m := wanted.match(n))]
+    else:
+        groups: dict[tuple[str, str], list[tuple[int, str]]] = {}
+        for n in names:
+            m = _NUMBERED.match(n)
+            if m and m["suffix"].lower() in IMAGE_SUFFIXES:
+                groups.setdefault((m["prefix"], m["suffix"]), []).append((int(m["number"]), n))
+        if len(groups) > 1:
+            kinds = ", ".join(f"{p}N{s}" for p, s in sorted(groups))
+            raise VideoDecodeError(path, f"frame folder mixes frame namings ({kinds}): keep "
+                                   "one, or name one with a pattern such as img_%05d.jpg")
+        numbered = next(iter(groups.values()), [])
+    if not numbered:
+        what = "no file matches the frame pattern" if match else \
+            "folder holds no numbered image frames (img_00001.jpg, ...)"
+        raise VideoDecodeError(path, what)
+    return [folder / n for _, n in sorted(numbered)]
+
+
+def _frames_fingerprint(path: Path) -> str:
+    """Every frame's name and size, and the bytes of the first, middle and last frame."""
+    files = frame_files(path)
+    h = hashlib.sha256(f"gesturebench-frames-v1:{len(files)}:".encode())
+    try:
+        for f in files:
+            h.update(f"{f.name}:{f.stat().st_size}\n".encode())
+        for f in (files[0], files[len(files) // 2], files[-1]):
+            h.update(f.read_bytes())
+    except OSError as exc:
+        raise VideoDecodeError(path, _os_reason(exc)) from None
+    return h.hexdigest()
+
+
+def _read_image(files: list[Path], index: int, path: Path) -> np.ndarray:
+    if index >= len(files):
+        raise VideoDecodeError(path, f"video ends before frame {index}", len(files) - 1)
+    frame = cv2.imread(str(files[index]), cv2.IMREAD_COLOR)
+    if frame is None:
+        raise VideoDecodeError(path, f"frame {index} ({files[index].name}) does not decode",
+                               index - 1 if index else None)
+    return frame
+
+
 def video_fingerprint(path: Path | str) -> str:
     """A cheap content hash of a video: sha256 over its size and its first, middle and last MiB.
 
@@ -68,9 +152,12 @@ def video_fingerprint(path: Path | str) -> str:
     time a dataset is opened (they key the frame-count and feature caches). Any re-encode,
     truncation or replacement changes the size or one of the sampled blocks, so the key moves;
     a file edited only in an unsampled middle region without changing its size would not, which
-    does not happen to video files in practice. Files up to 3 MiB are hashed whole.
+    does not happen to video files in practice. Files up to 3 MiB are hashed whole. A frame
+    folder: every frame's name and size, and the first, middle and last frame's bytes.
     """
     path = Path(path)
+    if is_frame_source(path):
+        return _frames_fingerprint(path)
     try:
         size = path.stat().st_size
         h = hashlib.sha256(f"gesturebench-video-v1:{size}:".encode())
@@ -122,7 +209,14 @@ def _open(path: Path | str) -> Iterator[cv2.VideoCapture]:
 
 
 def probe(path: Path | str) -> VideoInfo:
-    """fps, frame count and size from the container header (cheap; no frame is decoded)."""
+    """fps, frame count and size from the container header (cheap; no frame is decoded).
+    A frame folder has no frame rate (``fps`` is 0: the dataset knows it); its size is the
+    first frame's."""
+    if is_frame_source(path):
+        files = frame_files(path)
+        first = _read_image(files, 0, Path(path))
+        return VideoInfo(fps=0.0, n_frames=len(files), width=int(first.shape[1]),
+                         height=int(first.shape[0]))
     with _open(path) as cap:
         return VideoInfo(
             fps=float(cap.get(cv2.CAP_PROP_FPS) or 0.0),
@@ -133,7 +227,11 @@ def probe(path: Path | str) -> VideoInfo:
 
 
 def count_frames(path: Path | str) -> int:
-    """The number of frames that really decode (a full ``grab()`` pass; cache the result)."""
+    """The number of frames that really decode (a full ``grab()`` pass; cache the result).
+    A frame folder's frames are its numbered files (a file that does not decode fails when
+    its frame is read)."""
+    if is_frame_source(path):
+        return len(frame_files(path))
     n = 0
     with _open(path) as cap:
         while cap.grab():
@@ -195,6 +293,17 @@ def _iter_raw(path: Path | str, indices: Sequence[int] | None,
         _check_sorted(indices)
         if not indices:
             return
+    if is_frame_source(path):
+        files = frame_files(path)
+        wanted = range(0, len(files), stride) if indices is None else indices
+        previous, frame = -1, None
+        for i in wanted:
+            if i != previous:
+                frame = _read_image(files, i, Path(path))
+                previous = i
+            assert frame is not None
+            yield i, frame
+        return
     with _open(path) as cap:
         frame_no = -1  # index of the frame the last successful grab() stands on
         if indices is None:
