@@ -12,7 +12,7 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
-from gesturebench.data.video import VideoDecodeError, probe
+from gesturebench.data.video import VideoDecodeError, is_frame_source, probe
 from gesturebench.errors import DataError, GestureBenchError
 from gesturebench.interfaces import Fold, Video, Vocabulary
 
@@ -72,7 +72,8 @@ class JigsawsDataset(LoadedDataset):
         wanted = as_name_list(tasks)
         if wanted is None:
             if not present:
-                raise DataError(f"{self.name}: no task folder (<Task>/video for "
+                raise DataError(f"{self.name}: no task folder (<Task>/video or "
+                                f"frames/<Task>/video for "
                                 f"{', '.join(layouts.JIGSAWS_TASKS)}) under {self.root}")
             wanted = list(present)
         for task in wanted:
@@ -169,7 +170,9 @@ class JigsawsDataset(LoadedDataset):
         if n_frames == 0:
             raise VideoDecodeError(f.video, "no frame decodes")
         fps = info.fps
-        if not fps > 0:
+        if is_frame_source(f.video):  # frames have no rate; the paper's code extracts at 30
+            fps = JIGSAWS_FPS
+        elif not fps > 0:
             warnings.append(f"{f.video}: container gives no frame rate; assuming {JIGSAWS_FPS:g}")
             fps = JIGSAWS_FPS
         return Video(f.id, f.task, f.user, f.trial, f.video, fps, n_frames)

@@ -9,6 +9,15 @@ JIGSAWS (the release as distributed, one folder per task)::
 ``<Task>`` is Suturing, Knot_Tying or Needle_Passing, ``<U>`` the user letter (B–I) and
 ``<NNN>`` the trial (001–005; its last digit is the super-trial used by LOSO).
 
+JIGSAWS as extracted frames (the paper's code: ``ffmpeg -i <video> -r 30 .../img_%05d.jpg``,
+one folder per video, in a ``frames`` folder beside the tasks)::
+
+    <root>/frames/<Task>/video/<Task>_<U><NNN>_capture1/img_00001.jpg, img_00002.jpg, ...
+    <root>/<Task>/transcriptions/<Task>_<U><NNN>.txt
+
+A trial's video file is used where there is one, its frame folder otherwise. Frame
+``img_00001.jpg`` is frame 0 (transcription frame 1).
+
 RARP-45 (public release, two archives)::
 
     <root>/RARP-45_train/train/<video>/DVC/EndoscopeImageMemory_0_sync.avi
@@ -42,6 +51,17 @@ JIGSAWS_TRANSCRIPTION_DIR = "transcriptions"
 #: ``Suturing_B001_capture1.avi`` → task, user, trial, capture
 JIGSAWS_VIDEO_NAME = re.compile(
     r"^(?P<task>[A-Za-z_]+?)_(?P<user>[A-Z])(?P<trial>\d{3})_capture(?P<capture>\d)\.avi$")
+#: the folder of extracted frames, beside the task folders (the paper's code)
+JIGSAWS_FRAMES_DIR = "frames"
+#: ``Suturing_B001_capture1``: one frame folder per video, named like the video without
+#: ``.avi``; it holds ``img_00001.jpg``, ... (any numbered images; see gesturebench.data.video)
+JIGSAWS_FRAME_FOLDER_NAME = re.compile(
+    r"^(?P<task>[A-Za-z_]+?)_(?P<user>[A-Z])(?P<trial>\d{3})_capture(?P<capture>\d)$")
+
+
+def jigsaws_frames_dir(root: Path, task: str) -> Path:
+    """``<root>/frames/<Task>/video``: where the paper's code extracts a task's frames."""
+    return Path(root) / JIGSAWS_FRAMES_DIR / task / JIGSAWS_VIDEO_DIR
 
 
 def jigsaws_video_path(root: Path, task: str, user: str, trial: str, capture: int) -> Path:
@@ -71,8 +91,10 @@ class JigsawsFile:
 
 
 def jigsaws_tasks_present(root: Path) -> tuple[str, ...]:
-    """The known tasks that have a video folder under ``root``, in the canonical order."""
-    return tuple(t for t in JIGSAWS_TASKS if (Path(root) / t / JIGSAWS_VIDEO_DIR).is_dir())
+    """The known tasks that have a video (or extracted-frames) folder under ``root``, in the
+    canonical order."""
+    return tuple(t for t in JIGSAWS_TASKS if (Path(root) / t / JIGSAWS_VIDEO_DIR).is_dir()
+                 or jigsaws_frames_dir(root, t).is_dir())
 
 
 def readable_folder(folder: Path) -> Path:
@@ -84,16 +106,23 @@ def readable_folder(folder: Path) -> Path:
 
 
 def find_jigsaws_videos(root: Path, task: str, capture: int) -> list[JigsawsFile]:
-    """Every ``capture`` video of ``task``, sorted by id, with its (maybe missing) transcription."""
-    folder = readable_folder(Path(root) / task / JIGSAWS_VIDEO_DIR)
-    found = []
-    for path in sorted(folder.glob(f"{task}_*_capture{capture}.avi")):
-        m = JIGSAWS_VIDEO_NAME.match(path.name)
-        if m is None or m["task"] != task:
-            continue
-        found.append(JigsawsFile(task, m["user"], m["trial"], path,
-                                 jigsaws_transcription_path(root, task, m["user"], m["trial"])))
-    return found
+    """Every ``capture`` video of ``task``, sorted by id, with its (maybe missing)
+    transcription: the video file where there is one, else the trial's frame folder."""
+    found: dict[str, JigsawsFile] = {}
+    sources = ((Path(root) / task / JIGSAWS_VIDEO_DIR, f"{task}_*_capture{capture}.avi",
+                JIGSAWS_VIDEO_NAME),
+               (jigsaws_frames_dir(root, task), f"{task}_*_capture{capture}",
+                JIGSAWS_FRAME_FOLDER_NAME))
+    for folder, pattern, name in sources:
+        for path in sorted(readable_folder(folder).glob(pattern)):
+            m = name.match(path.name)
+            if m is None or m["task"] != task or (name is JIGSAWS_FRAME_FOLDER_NAME
+                                                  and not path.is_dir()):
+                continue
+            f = JigsawsFile(task, m["user"], m["trial"], path,
+                            jigsaws_transcription_path(root, task, m["user"], m["trial"]))
+            found.setdefault(f.id, f)
+    return [found[k] for k in sorted(found)]
 
 
 def find_jigsaws_transcriptions(root: Path, task: str) -> list[Path]:
