@@ -16,6 +16,7 @@ import os
 import sys
 import warnings
 from collections.abc import Iterator, Sequence
+from pathlib import Path
 
 from rich.console import Console
 
@@ -79,6 +80,27 @@ def _session(debug: bool) -> Iterator[None]:
                 os.environ[faults.DEBUG_ENV] = old_env
 
 
+@contextlib.contextmanager
+def _default_cache(root: Path | None) -> Iterator[None]:
+    """``--cache`` is the default cache for the command's duration (``$GESTUREBENCH_CACHE``,
+    inherited by worker processes), so what a dataset derives (frame counts,
+    :meth:`~gesturebench.interfaces.Dataset.derived_dir`) lands in the cache the run uses."""
+    from gesturebench.cache import CACHE_ENV
+
+    if root is None:
+        yield
+        return
+    old = os.environ.get(CACHE_ENV)
+    os.environ[CACHE_ENV] = str(Path(root).expanduser().resolve())
+    try:
+        yield
+    finally:
+        if old is None:
+            os.environ.pop(CACHE_ENV, None)
+        else:
+            os.environ[CACHE_ENV] = old
+
+
 def report_error(exc: BaseException, *, debug: bool, command: str | None = None) -> int:
     """Print ``exc`` as one line (after its traceback with ``debug``); return the exit code:
     2 for bad input or the user's environment, 1 for an internal error."""
@@ -117,7 +139,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
-    with _session(debug):
+    cache = getattr(args, "cache", None)  # the commands that take --cache
+    with _session(debug), _default_cache(cache if isinstance(cache, Path) else None):
         try:
             return int(args.func(args) or 0)
         except KeyboardInterrupt:

@@ -197,6 +197,18 @@ class Dataset(abc.ABC):
         """Human-readable notes about skipped videos, clamped frames and the like."""
         return list(self._warnings)
 
+    def derived_dir(self, *parts: str) -> Path:
+        """Where this dataset keeps files it derives from its data (decoded label files,
+        frame indexes, extracted frames): ``<cache>/derived/<name>/<parts...>`` under the
+        cache the command uses (``run --cache``, else ``$GESTUREBENCH_CACHE``, else
+        ``~/.cache/gesturebench``), never inside the data's folder. Name what goes there
+        by the content it is made from (:func:`gesturebench.cache.content_key` of the source
+        files' fingerprints and your code's version), so a changed source is derived anew;
+        write with :func:`gesturebench.cache.atomic_write_bytes` (or ``atomic_write_text``)."""
+        from gesturebench.cache import default_root
+
+        return default_root() / "derived" / (self.name or type(self).__name__) / Path(*parts)
+
     def load(self, *, progress: bool = False) -> Any:
         """Read every video's metadata now rather than on first use (``data inspect`` calls
         it, with a progress bar on a real dataset, where frame counting takes a while)."""
