@@ -471,12 +471,13 @@ class Head(abc.ABC):
 
 @dataclass(frozen=True)
 class TuningPlan:
-    """What the encoder is tuned on for one fold."""
+    """What the encoder is tuned on for one fold (a protocol makes it; the core turns it into
+    a :class:`TuningData` of clips from these videos only)."""
 
-    task: str
-    video_ids: tuple[str, ...]
-    gestures: tuple[str, ...] | None  #: ``None``: every gesture of the task
-    label_text: LabelText = "description"
+    task: str  #: the task tuned for (a cross-task protocol: the source task)
+    video_ids: tuple[str, ...]  #: the tuning videos (any task); never one of ``held_out``
+    gestures: tuple[str, ...] | None  #: the gesture subset tuned on; ``None``: every gesture
+    label_text: LabelText = "description"  #: the texts a text-tuned encoder reads
     held_out: tuple[str, ...] = ()  #: the fold's test videos; recorded to prove no leakage
 
     @property
@@ -488,16 +489,50 @@ class TuningPlan:
 class FoldPlan:
     """One fold of one protocol: tuning data (``None`` = untuned) and head train/test videos."""
 
-    name: str  #: e.g. ``Suturing/B``
+    name: str  #: e.g. ``Suturing/B``: ``<task>/<fold name>``, unique within one plan
     task: str  #: the task the head is trained and tested on
-    fold: Fold
-    tuning: TuningPlan | None
+    fold: Fold  #: the head's train and test videos (``fold.name`` is what ``folds:`` selects)
+    tuning: TuningPlan | None  #: ``None`` when the encoder does not tune (``tunes=False``)
     unseen: tuple[str, ...] = ()  #: gestures of the task absent from tuning (zero-shot)
+    #: the cell's axis values as JSON, as the protocol resolved them (they name the cell)
     axes: Mapping[str, Any] = field(default_factory=dict)
     #: the gestures whose labels the head may see (``None``: all). The fit stage treats the
     #: labels of the others as unlabeled, so no trained head learns them (open vocabulary);
     #: the test fold is still scored on every gesture.
     head_gestures: tuple[str, ...] | None = None
+
+
+class ProtocolOptions(Mapping[str, Any]):
+    """What :meth:`Protocol.plan` gets as ``options``: the axis values one grid cell sets
+    (iterating gives only those: they name the cell), read through the protocol's options
+    model. ``options["x"]`` and ``options.get("x")`` fall back to the model's default for an
+    axis the suite left out; :attr:`model` is the validated model itself, every default
+    filled in (``None`` for a protocol that declares no options model)."""
+
+    def __init__(self, given: Mapping[str, Any], model: Any = None) -> None:
+        self._given = dict(given)
+        self.model = model
+        self._defaults: dict[str, Any] = dict(model) if model is not None else {}
+
+    def __getitem__(self, key: str) -> Any:
+        if key in self._given:
+            return self._given[key]
+        return self._defaults[key]
+
+    def get(self, key: str, default: Any = None) -> Any:
+        return self[key] if key in self._given or key in self._defaults else default
+
+    def __contains__(self, key: object) -> bool:
+        return key in self._given
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._given)
+
+    def __len__(self) -> int:
+        return len(self._given)
+
+    def __repr__(self) -> str:
+        return f"ProtocolOptions({self._given!r}, model={self.model!r})"
 
 
 class Protocol(abc.ABC):
@@ -512,9 +547,18 @@ class Protocol(abc.ABC):
     def plan(self, dataset: Dataset, *, tasks: Sequence[str], folds: Sequence[str] | None,
              tunes: bool, options: Mapping[str, Any]) -> list[FoldPlan]:
         """Expand into fold plans. ``tunes`` is whether the encoder has a tuning phase;
-        ``options`` holds the axis values of one grid cell. Test videos of a fold must never
-        appear in its tuning plan. Each plan's ``axes`` are the cell's axis values as JSON,
-        as the protocol resolved them (they name the cell and its result)."""
+        ``options`` (a :class:`ProtocolOptions`) holds the axis values of one grid cell, and
+        ``options.model`` the validated options model with its defaults. ``folds`` are the
+        fold names a suite selected (``None``: all), out of :meth:`fold_names`. Test videos
+        of a fold must never appear in its tuning plan. Each plan's ``axes`` are the cell's
+        axis values as JSON, as the protocol resolved them (they name the cell and its
+        result)."""
+
+    def fold_names(self, dataset: Dataset, task: str) -> list[str]:
+        """The fold names a suite's ``folds:`` may select for ``task`` (``validate`` and the
+        planner check them). The default: the dataset's folds; a protocol that makes folds
+        of its own returns their names."""
+        return [f.name for f in dataset.folds(task)]
 
     def axis_text(self, axis: str, value: Any) -> str:
         """How an axis value is written in a cell's name (``label_text=index``); a protocol

@@ -602,7 +602,7 @@ def fold_problems(suite: Suite) -> list[str]:
         if spec == "all":
             continue
         dcfg = exp.dataset or suite.config.dataset
-        known = catalogue_folds(dcfg)
+        known = catalogue_folds(dcfg, exp.protocol)
         if known is None:
             continue
         at: Path_ = ("experiments", i, "folds") if exp.folds is not None else ("folds",)
@@ -614,8 +614,9 @@ def fold_problems(suite: Suite) -> list[str]:
     return out
 
 
-def catalogue_folds(dcfg: DatasetConfig) -> set[str] | None:
-    """Fold names from the dataset's declared catalogue, or ``None`` if it has none."""
+def catalogue_folds(dcfg: DatasetConfig, protocol: str | None = None) -> set[str] | None:
+    """Fold names from the dataset's declared catalogue (as ``protocol`` names them: a
+    protocol may make folds of its own), or ``None`` if it has none."""
     from gesturebench.plugins import registry
 
     reg = registry("datasets")
@@ -626,8 +627,11 @@ def catalogue_folds(dcfg: DatasetConfig) -> set[str] | None:
         options["tasks"] = dcfg.tasks
     try:
         catalogue = open_catalogue(dcfg.name, options)
+        if protocol is not None and protocol in registry("protocols"):
+            made = registry("protocols").create(protocol)
+            return {n for t in catalogue.tasks for n in made.fold_names(catalogue, t)}
         return {f.name for t in catalogue.tasks for f in catalogue.folds(t)}
-    except Exception:  # a bad option is reported by the option check
+    except Exception:  # a bad option (or a broken protocol) is reported by its own check
         return None
 
 

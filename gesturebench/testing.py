@@ -5,7 +5,8 @@ and outside it):
 
 - :func:`check_encoder_contract` — spec, output shape/dtype, batch invariance, determinism;
 - :func:`check_plugin_is_lazy` — listing the plugin imports nothing heavy;
-- :func:`check_head_contract` and :func:`check_dataset_contract`.
+- :func:`check_head_contract`, :func:`check_dataset_contract` and
+  :func:`check_protocol_contract`.
 
 Fixtures (available in any pytest session once gesturebench is installed):
 
@@ -34,10 +35,11 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:  # pragma: no cover - typing only
     import torch
 
-    from gesturebench.interfaces import Dataset, Encoder, Head
+    from gesturebench.interfaces import Dataset, Encoder, Head, Protocol
 
 __all__ = ["HEAVY_MODULES", "TINY_DATASET", "check_dataset_contract",
            "check_encoder_contract", "check_head_contract", "check_plugin_is_lazy",
+           "check_protocol_contract",
            "make_tiny_jigsaws", "random_frames", "write_fixture", "write_tiny_suite"]
 
 #: Modules a plugin must not import when its hooks run (only when an object is created).
@@ -553,6 +555,109 @@ def check_dataset_contract(dataset: Dataset) -> Dataset:
 TINY_DATASET: dict[str, Any] = {"users": 3, "tasks": ["Suturing", "Knot_Tying"], "trials": 1,
                                 "min_seconds": 6.0, "max_seconds": 9.0, "fps": 10.0,
                                 "width": 64, "height": 48}
+
+
+# --------------------------------------------------------------------------------------------
+# Protocols
+# --------------------------------------------------------------------------------------------
+
+
+def check_protocol_contract(protocol: Protocol | Callable[[], Protocol], dataset: Dataset, *,
+                            options: Sequence[dict[str, Any]] = ({},),
+                            options_model: Any = None) -> Protocol:
+    """Check a protocol against ``dataset`` (a small one: :func:`make_tiny_jigsaws` read by
+    the ``jigsaws`` loader will do), for each cell's ``options`` (axis values; read through
+    ``options_model``, the model the protocol registers, as the planner does).
+
+    Checked, with and without tuning: ``plan`` returns :class:`FoldPlan` records with unique
+    names, on the tasks asked for, each fold's sides non-empty, disjoint and made of that
+    task's videos, and its fold name one of :meth:`fold_names`; with ``tunes=False`` no
+    tuning plan, with ``tunes=True`` tuning plans that never tune on a held-out (test) video
+    and record the fold's test videos as ``held_out``; JSON ``axes``; selecting one fold by
+    name plans that fold only; two calls plan the same; ``config()`` is JSON and
+    ``axis_text`` returns strings. Returns the protocol that was checked."""
+    from gesturebench.interfaces import Fold, FoldPlan, Protocol, ProtocolOptions, TuningPlan
+
+    if not isinstance(protocol, Protocol):
+        built = protocol() if callable(protocol) else protocol
+        if not isinstance(built, Protocol):
+            _fail("protocol", f"got {type(built).__name__}, not a "
+                  "gesturebench.interfaces.Protocol subclass")
+        protocol = built
+    assert isinstance(protocol, Protocol)
+    what = f"protocol {protocol.name or type(protocol).__name__!r}"
+    _check_config(protocol.config, what)
+    tasks = list(dataset.tasks)
+    task_videos = {t: {v.id for v in dataset.videos() if v.task == t} for t in tasks}
+    all_videos = {v.id for v in dataset.pool_videos()}
+    names = {t: protocol.fold_names(dataset, t) for t in tasks}
+    for t, declared in names.items():
+        if not declared or not all(isinstance(n, str) and n for n in declared):
+            _fail(what, f"fold_names(dataset, {t!r}) must be a non-empty list of names, got "
+                  f"{declared!r}")
+
+    def plan(cell: dict[str, Any], tunes: bool, folds: list[str] | None) -> list[FoldPlan]:
+        model = options_model.model_validate(cell) if options_model is not None else None
+        return protocol.plan(dataset, tasks=tasks, folds=folds, tunes=tunes,
+                             options=ProtocolOptions(cell, model))
+
+    for cell in options:
+        for tunes in (False, True):
+            plans = plan(cell, tunes, None)
+            if not isinstance(plans, list) or not plans:
+                _fail(what, f"plan(options={cell}, tunes={tunes}) must return a non-empty list "
+                      f"of FoldPlan, got {plans!r:.80}")
+            seen: set[str] = set()
+            for fp in plans:
+                if not isinstance(fp, FoldPlan) or not isinstance(fp.fold, Fold):
+                    _fail(what, f"plan() returned {type(fp).__name__}, not a FoldPlan with "
+                          "a Fold")
+                if fp.name in seen:
+                    _fail(what, f"two fold plans are named {fp.name!r}")
+                seen.add(fp.name)
+                if fp.task not in tasks:
+                    _fail(what, f"{fp.name}: task {fp.task!r} was not asked for ({tasks})")
+                if fp.fold.name not in names[fp.task]:
+                    _fail(what, f"{fp.name}: fold {fp.fold.name!r} is not one of "
+                          f"fold_names() ({', '.join(names[fp.task])}): a suite could not "
+                          "select it")
+                train, test = set(fp.fold.train), set(fp.fold.test)
+                if not train or not test or train & test:
+                    _fail(what, f"{fp.name}: train and test must be non-empty and disjoint")
+                if not (train | test) <= task_videos[fp.task]:
+                    _fail(what, f"{fp.name}: its fold holds videos of another task")
+                _canonical(dict(fp.axes), f"{what}: {fp.name}: axes")
+                if not tunes and fp.tuning is not None:
+                    _fail(what, f"{fp.name}: a tuning plan for an encoder that does not tune")
+                if tunes:
+                    _check_tuning_plan(fp, what, all_videos, TuningPlan)
+            if plan(cell, tunes, None) != plans:
+                _fail(what, f"two plan() calls with options {cell} differ")
+        first = plans[0]
+        only = plan(cell, True, [first.fold.name])
+        if not only or any(fp.fold.name != first.fold.name for fp in only):
+            _fail(what, f"plan(folds=[{first.fold.name!r}]) must plan that fold only, got "
+                  f"{sorted({fp.fold.name for fp in only})}")
+        for axis, value in first.axes.items():
+            if not isinstance(protocol.axis_text(axis, value), str):
+                _fail(what, f"axis_text({axis!r}, ...) must return a string")
+    return protocol
+
+
+def _check_tuning_plan(fp: Any, what: str, videos: set[str], tuning_plan: type) -> None:
+    tuning = fp.tuning
+    if tuning is None:  # a protocol may leave a fold untuned (zero-shot: gestures none)
+        return
+    if not isinstance(tuning, tuning_plan):
+        _fail(what, f"{fp.name}: tuning must be a TuningPlan or None")
+    leaked = sorted(set(tuning.video_ids) & set(fp.fold.test))
+    if leaked:
+        _fail(what, f"{fp.name}: tunes on held-out test videos {', '.join(leaked[:3])}")
+    if not tuning.video_ids or not set(tuning.video_ids) <= videos:
+        _fail(what, f"{fp.name}: tuning videos must be non-empty videos of the dataset")
+    if set(tuning.held_out) != set(fp.fold.test):
+        _fail(what, f"{fp.name}: tuning.held_out must be the fold's test videos (it proves "
+              "that none was tuned on)")
 
 
 def make_tiny_jigsaws(out: Path, *, seed: int = 0) -> Path:

@@ -23,7 +23,8 @@ CONTRIBUTING = ROOT / "CONTRIBUTING.md"
 #: The example plugins that CONTRIBUTING.md's tutorials build, and the module each is about.
 EXAMPLES = {"examples/gesturebench-example-encoder": "gesturebench_example_encoder/encoder.py",
             "examples/gesturebench-example-head": "gesturebench_example_head/head.py",
-            "examples/gesturebench-example-dataset": "gesturebench_example_dataset/dataset.py"}
+            "examples/gesturebench-example-dataset": "gesturebench_example_dataset/dataset.py",
+            "examples/gesturebench-example-protocol": "gesturebench_example_protocol/protocol.py"}
 #: ``<!-- file: PATH -->`` right before a fenced block: the block is an excerpt of PATH
 _TAGGED_BLOCK = re.compile(r"<!-- file: (?P<path>\S+) -->\n```[\w-]*\n(?P<body>.*?)^```$",
                            re.M | re.S)

@@ -18,6 +18,7 @@ from gesturebench.testing import (
     check_encoder_contract,
     check_head_contract,
     check_plugin_is_lazy,
+    check_protocol_contract,
 )
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -235,3 +236,37 @@ def test_tiny_suite_is_a_valid_suite(tiny_suite: Callable[..., Path]) -> None:
     assert [e if isinstance(e, str) else e.name for e in experiment.encoders] == [
         "clip-vit-b16", "clip-rn50"]
     assert Path(suite.config.dataset.root).is_dir()
+
+
+# --------------------------------------------------------------------------------------------
+# Protocols
+# --------------------------------------------------------------------------------------------
+
+
+def test_fixture_protocols_pass() -> None:
+    check_protocol_contract(fx.FixtureProtocol, fx.FixtureDataset())
+    check_protocol_contract(fx.OwnFoldsProtocol(), fx.FixtureDataset())
+
+
+@pytest.mark.parametrize(("broken", "message"), [
+    (fx.LeakyProtocol, "tunes on held-out test videos"),
+    (fx.DeafProtocol, r"must plan that fold only"),
+    (fx.UndeclaredFoldsProtocol, "is not one of fold_names"),
+    (lambda: object(), "not a gesturebench.interfaces.Protocol"),
+], ids=["leaky", "deaf", "undeclared-folds", "not-a-protocol"])
+def test_broken_protocol_fails(broken: Callable[..., Any], message: str) -> None:
+    with pytest.raises(AssertionError, match=message):
+        check_protocol_contract(broken, fx.FixtureDataset())
+
+
+@pytest.mark.parametrize(("name", "cells"), [
+    ("within-task", [{}, {"label_text": "index"}]),
+    ("zero-shot", [{"gestures": "G1-G5"}, {"gestures": None}, {"keep_labels": 6}]),
+    ("cross-task", [{}]),
+])
+def test_built_in_protocol_passes(tiny_jigsaws_root: Path, name: str,
+                                  cells: list[dict[str, Any]]) -> None:
+    entry = plugins.registry("protocols").get(name)
+    dataset = gesturebench.create_dataset("jigsaws", root=str(tiny_jigsaws_root))
+    check_protocol_contract(lambda: gesturebench.create_protocol(name), dataset, options=cells,
+                            options_model=entry.options_model())

@@ -23,11 +23,13 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+from pydantic import ValidationError
+
 from gesturebench import __version__
 from gesturebench.cache import Cache, content_key
 from gesturebench.device import resolve_precision
 from gesturebench.errors import GestureBenchError
-from gesturebench.interfaces import Dataset, FoldPlan, Protocol
+from gesturebench.interfaces import Dataset, FoldPlan, Protocol, ProtocolOptions
 from gesturebench.plugins import registry
 from gesturebench.suite import (
     DatasetConfig,
@@ -264,9 +266,10 @@ def build_plan(suite: Suite, *, allow_catalogue: bool = False, device: str = "cp
             if t not in dataset.tasks:
                 raise suite.error(("experiments", ei, "tasks"),
                                   f"task {t!r} is not in the dataset ({', '.join(dataset.tasks)})")
-        if folds is not None:
-            _check_folds(suite, ei, exp, dataset, tasks, folds)
         protocol = registry("protocols").create(exp.protocol)
+        protocol_model = registry("protocols").get(exp.protocol).options_model()
+        if folds is not None:
+            _check_folds(suite, ei, exp, dataset, tasks, folds, protocol)
         entries = encoder_entries(exp)
         labels_used: Counter[str] = Counter()
         for entry in entries:
@@ -288,7 +291,9 @@ def build_plan(suite: Suite, *, allow_catalogue: bool = False, device: str = "cp
                     options.setdefault("tuning_users", entry.options["tuning_users"])
                 try:
                     fold_plans = protocol.plan(dataset, tasks=tasks, folds=folds,
-                                               tunes=info.mode != "none", options=options)
+                                               tunes=info.mode != "none",
+                                               options=protocol_options(protocol_model,
+                                                                        options))
                 except GestureBenchError as exc:
                     raise suite.error(("experiments", ei), str(exc)) from None
                 if not fold_plans:
@@ -302,12 +307,26 @@ def build_plan(suite: Suite, *, allow_catalogue: bool = False, device: str = "cp
     return plan
 
 
+def protocol_options(model: Any, options: dict[str, Any]) -> ProtocolOptions:
+    """A cell's axis values for ``Protocol.plan``, with the protocol's validated options
+    model (defaults filled in; ``validate`` has reported bad values at their lines)."""
+    if model is None:
+        return ProtocolOptions(options)
+    try:
+        validated = model.model_validate({k: v for k, v in options.items()
+                                          if k in model.model_fields})
+    except ValidationError as exc:
+        raise GestureBenchError(f"protocol options: {exc.errors()[0]['msg']}") from None
+    return ProtocolOptions(options, validated)
+
+
 def _check_folds(suite: Suite, ei: int, exp: Any, dataset: Dataset, tasks: list[str],
-                 folds: list[str]) -> None:
-    """A fold name that no task of the dataset has is a typo: say so at its line."""
+                 folds: list[str], protocol: Protocol) -> None:
+    """A fold name that no task has (under the protocol's folds) is a typo: say so at its
+    line."""
     from gesturebench.plugins import did_you_mean
 
-    known = sorted({f.name for t in tasks for f in dataset.folds(t)})
+    known = sorted({name for t in tasks for name in protocol.fold_names(dataset, t)})
     at = ("experiments", ei, "folds") if exp.folds is not None else ("folds",)
     for j, name in enumerate(folds):
         if name not in known:

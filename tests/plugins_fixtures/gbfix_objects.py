@@ -25,6 +25,7 @@ from gesturebench.interfaces import (
     Gesture,
     Head,
     Protocol,
+    TuningPlan,
     Video,
     Vocabulary,
 )
@@ -330,6 +331,49 @@ class FixtureProtocol(Protocol):
         return [FoldPlan(f"{task}/{fold.name}", task, fold, None, axes=dict(options))
                 for task in tasks for fold in dataset.folds(task)
                 if folds is None or fold.name in folds]
+
+
+class LeakyProtocol(FixtureProtocol):
+    """Tunes on every video of the task, the fold's test videos too."""
+
+    def plan(self, dataset: Dataset, *, tasks: Sequence[str], folds: Sequence[str] | None,
+             tunes: bool, options: Mapping[str, Any]) -> list[FoldPlan]:
+        return [replace(fp, tuning=TuningPlan(fp.task, fp.fold.train + fp.fold.test, None,
+                                              held_out=fp.fold.test) if tunes else None)
+                for fp in super().plan(dataset, tasks=tasks, folds=folds, tunes=tunes,
+                                       options=options)]
+
+
+class DeafProtocol(FixtureProtocol):
+    """Plans every fold whatever ``folds`` selects."""
+
+    def plan(self, dataset: Dataset, *, tasks: Sequence[str], folds: Sequence[str] | None,
+             tunes: bool, options: Mapping[str, Any]) -> list[FoldPlan]:
+        return super().plan(dataset, tasks=tasks, folds=None, tunes=tunes, options=options)
+
+
+class OwnFoldsProtocol(FixtureProtocol):
+    """One fold of its own per task, ``all-but-B``, declared through ``fold_names``."""
+
+    def fold_names(self, dataset: Dataset, task: str) -> list[str]:
+        return ["all-but-B"]
+
+    def plan(self, dataset: Dataset, *, tasks: Sequence[str], folds: Sequence[str] | None,
+             tunes: bool, options: Mapping[str, Any]) -> list[FoldPlan]:
+        out = []
+        for task in tasks:
+            b = next(f for f in dataset.folds(task) if f.name == "B")
+            fold = Fold("all-but-B", task, b.train, b.test, scheme="own")
+            if folds is None or fold.name in folds:
+                out.append(FoldPlan(f"{task}/{fold.name}", task, fold, None))
+        return out
+
+
+class UndeclaredFoldsProtocol(OwnFoldsProtocol):
+    """Makes its own folds but leaves ``fold_names`` at the dataset's: no suite selects them."""
+
+    def fold_names(self, dataset: Dataset, task: str) -> list[str]:
+        return Protocol.fold_names(self, dataset, task)
 
 
 class SerialExecutor(Executor):
