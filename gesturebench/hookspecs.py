@@ -5,7 +5,7 @@ provides. Factories are called lazily, when a user asks for that name, so a plug
 import nothing heavy (torch models, open_clip, pytorchvideo) at import time.
 
 ``register(name, factory, summary="", *, options=None, label=None, family=None,
-tuning="none", capabilities=(), catalogue=None)``:
+tuning="none", capabilities=(), catalogue=None, weights_files=None, override=False)``:
 
 - ``name``: the public, kebab-case name, global per kind.
 - ``factory``: a callable returning the object (its keyword arguments are the user's options),
@@ -22,6 +22,11 @@ tuning="none", capabilities=(), catalogue=None)``:
   the calling process).
 - ``catalogue`` (datasets): a factory of the dataset's catalogue (folds and vocabularies
   without the data), so that ``--dry-run`` plans without data.
+- ``override``: ``True`` to take a name another plugin registers too (a built-in keeps its
+  names otherwise).
+
+Every hook must be decorated with ``@hookimpl`` (below): pluggy never calls a function
+without it, and ``gesturebench plugins`` says so.
 """
 
 from __future__ import annotations

@@ -13,15 +13,16 @@ import importlib
 import inspect
 import os
 import traceback
+import warnings
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import metadata
 from typing import Any, Generic, TypeVar
 
 import pluggy
 
 from gesturebench import hookspecs
-from gesturebench.errors import GestureBenchError, UnknownNameError
+from gesturebench.errors import GestureBenchError, GestureBenchWarning, UnknownNameError
 
 KINDS = ("encoders", "heads", "datasets", "protocols", "executors", "tables")
 DISABLE_ENV = "GESTUREBENCH_DISABLE_PLUGINS"
@@ -60,6 +61,9 @@ class PluginInfo:
     #: ``gesturebench_*`` names the module defines that are no known hook (typos)
     unknown_hooks: tuple[str, ...] = ()
     registered: int = 0
+    #: names this plugin claims that another plugin claims too (one line each: who, and how
+    #: to choose)
+    conflicts: list[str] = field(default_factory=list)
 
 
 @dataclass
@@ -83,6 +87,8 @@ class Entry:
     #: encoders: ``(options) -> [(path, note)]`` (or ``module:attr``): the local weights files
     #: those options read, so ``run --dry-run`` can list what a real run needs
     weights_files: Any = None
+    #: True: this entry replaces another plugin's entry of the same name (a built-in's, say)
+    override: bool = False
 
     @property
     def factory_ref(self) -> str:
@@ -138,12 +144,21 @@ class Entry:
         return obj
 
     def options_model(self) -> Any:
-        """The declared pydantic options model, or ``None``."""
+        """The declared pydantic options model, or ``None``; one that is not a
+        :class:`~gesturebench.options.PluginOptions` subclass is a one-line error."""
         if isinstance(self.options, str):
             try:
-                self.options = _import_ref(self.options)
+                model = _import_ref(self.options)
             except Exception as exc:
                 raise self._fail(f"cannot load options model {self.options!r}", exc) from None
+            problem = options_model_problem(model, self.options)
+            if problem:
+                raise self._fail(problem)
+            self.options = model
+        elif self.options is not None:
+            problem = options_model_problem(self.options, None)
+            if problem:
+                raise self._fail(problem)
         return self.options
 
     def tuning_mode(self, options: dict[str, Any]) -> str:
@@ -184,19 +199,78 @@ class Entry:
                 "options": sorted(getattr(self.options_model(), "model_fields", {}) or {})}
 
 
+def options_model_problem(model: Any, ref: str | None) -> str | None:
+    """Why ``model`` cannot be an options model (the runtime and the kit share this line);
+    ``None`` when it is a :class:`~gesturebench.options.PluginOptions` subclass."""
+    from gesturebench.options import PluginOptions
+
+    if isinstance(model, type) and issubclass(model, PluginOptions):
+        return None
+    what = f"options model {ref!r}" if ref else "options model"
+    got = model.__qualname__ if isinstance(model, type) else type(model).__name__
+    return (f"{what} is {got}, not a subclass of gesturebench.options.PluginOptions: "
+            "declare it as `class MyOptions(PluginOptions)` with one field per option")
+
+
+_BUILTIN: frozenset[str] | None = None
+
+
+def builtin_plugins() -> frozenset[str]:
+    """The plugin names that gesturebench's own distribution declares (its entry points)."""
+    global _BUILTIN
+    if _BUILTIN is None:
+        try:
+            eps = metadata.distribution(hookspecs.PROJECT).entry_points
+            _BUILTIN = frozenset(ep.name for ep in eps if ep.group == hookspecs.PROJECT)
+        except metadata.PackageNotFoundError:
+            _BUILTIN = frozenset()
+    return _BUILTIN
+
+
 class Registry(Generic[T]):
-    """Name → lazy factory for one kind of plugin object, checked against its base class."""
+    """Name → lazy factory for one kind of plugin object, checked against its base class.
+
+    A name claimed by two plugins: the one registered with ``override=True`` takes it; else
+    a built-in keeps it (the other claim is ignored, with a problem line for its plugin);
+    else neither does, and using the name is an error naming both."""
 
     def __init__(self, kind: str) -> None:
         self.kind = kind
         self.entries: dict[str, Entry] = {}
+        self.contested: dict[str, str] = {}  #: names two plugins claim → the error
+        self.kept: dict[str, str] = {}  #: names a built-in kept from another plugin → why
+        self._warned: set[str] = set()
 
-    def add(self, entry: Entry) -> None:
-        if entry.name in self.entries:
-            other = self.entries[entry.name].plugin
-            raise ValueError(f"{self.kind[:-1]} {entry.name!r} registered by both "
-                             f"{other!r} and {entry.plugin!r}")
-        self.entries[entry.name] = entry
+    def add(self, entry: Entry) -> tuple[str, tuple[str, ...]] | None:
+        """Add ``entry``; a name claimed twice gives ``(problem, plugins to blame)``."""
+        name, what = entry.name, f"{self.kind[:-1]} {entry.name!r}"
+        if name in self.contested:
+            return self.contested[name], (entry.plugin,)
+        old = self.entries.get(name)
+        if old is None:
+            self.entries[name] = entry
+            return None
+        if old.plugin == entry.plugin:
+            return (f"plugin {entry.plugin!r} registers {what} twice: register each name "
+                    "once"), (entry.plugin,)
+        if entry.override != old.override:
+            self.entries[name] = entry if entry.override else old
+            return None
+        builtin = builtin_plugins()
+        if (old.plugin in builtin) != (entry.plugin in builtin):
+            keep, other = (old, entry) if old.plugin in builtin else (entry, old)
+            self.entries[name] = keep
+            self.kept[name] = problem = (
+                f"{what} of plugin {other.plugin!r} is ignored: the built-in plugin "
+                f"{keep.plugin!r} has that name; rename yours, register it with "
+                f"override=True to replace the built-in, or set {DISABLE_ENV}={keep.plugin}")
+            return problem, (other.plugin,)
+        del self.entries[name]
+        self.contested[name] = problem = (
+            f"{what} is registered by both {old.plugin!r} and {entry.plugin!r}: set "
+            f"{DISABLE_ENV}={entry.plugin} (or {old.plugin}), or register one of them with "
+            "override=True")
+        return problem, (old.plugin, entry.plugin)
 
     def names(self) -> list[str]:
         return sorted(self.entries)
@@ -208,10 +282,16 @@ class Registry(Generic[T]):
         return iter(self.entries[n] for n in self.names())
 
     def get(self, name: str) -> Entry:
+        if name in self.contested:
+            raise PluginError(self.contested[name])
+        if name in self.kept and name not in self._warned:
+            self._warned.add(name)
+            warnings.warn(self.kept[name], GestureBenchWarning, stacklevel=2)
         try:
             return self.entries[name]
         except KeyError:
-            raise UnknownNameError(unknown_message(self.kind[:-1], name, self.names())) from None
+            raise UnknownNameError(missing_name_message(self.kind[:-1], name,
+                                                        self.names())) from None
 
     def create(self, name: str, **config: Any) -> T:
         return self.get(name).create(**config)
@@ -223,13 +303,24 @@ def unknown_message(what: str, name: str, known: list[str]) -> str:
            f"{', '.join(known) or '(none)'}"
 
 
+def missing_name_message(what: str, name: str, known: list[str]) -> str:
+    """:func:`unknown_message` for a plugin name; with no close match, where names come
+    from (an installed plugin without an entry point registers nothing)."""
+    message = unknown_message(what, name, known)
+    if did_you_mean(name, known):
+        return message
+    return (f"{message}; no installed plugin registers it: install the plugin that does, "
+            "with an entry point in the group 'gesturebench' ([project.entry-points."
+            "gesturebench] in its pyproject.toml); `gesturebench plugins` lists what is found")
+
+
 def did_you_mean(name: str, known: list[str]) -> str:
     close = difflib.get_close_matches(str(name), known, n=1, cutoff=0.5)
     return f" (did you mean {close[0]!r}?)" if close else ""
 
 
 _METADATA = ("options", "label", "family", "tuning", "capabilities", "catalogue",
-             "weights_files")
+             "weights_files", "override")
 
 
 class PluginHost:
@@ -299,10 +390,12 @@ class PluginHost:
                                 f"{did_you_mean(unknown[0], list(_METADATA))}")
             if "capabilities" in declared:
                 declared["capabilities"] = frozenset(declared["capabilities"] or ())
-            registry.add(Entry(name, factory, plugin, kind, summary, **declared))
+            claimed = registry.add(Entry(name, factory, plugin, kind, summary, **declared))
             for info in self.plugins:
                 if info.name == plugin:
                     info.registered += 1
+                if claimed and info.name in claimed[1]:
+                    info.conflicts.append(claimed[0])
         return register
 
     def _mark_broken(self, plugin: str, error: str, *, keep_first: bool = False) -> None:
@@ -319,6 +412,12 @@ class PluginHost:
         self._collect()
         if info.error:
             return info.error
+        unmarked = unmarked_hooks(self.pm.get_plugin(info.name))
+        if unmarked:
+            return unmarked_message(unmarked)
+        if info.conflicts:
+            more = f" (and {len(info.conflicts) - 1} more)" if len(info.conflicts) > 1 else ""
+            return info.conflicts[0] + more
         if info.registered == 0:
             defines = ", ".join(f"{h}{did_you_mean(h, hookspecs.HOOKS)}"
                                 for h in info.unknown_hooks)
@@ -364,6 +463,22 @@ class PluginHost:
     def check_resolves(self, kind: str, name: str) -> None:
         """Import ``name``'s factory and check its interface now (before any work)."""
         self.registry(kind).get(name).resolve()
+
+
+def unmarked_hooks(plugin: Any) -> tuple[str, ...]:
+    """Hooks that ``plugin`` defines without ``@hookimpl``: pluggy never calls them."""
+    marker = f"{hookspecs.PROJECT}_impl"
+    return tuple(attr for attr in hookspecs.HOOKS
+                 if callable(getattr(plugin, attr, None))
+                 and not hasattr(getattr(plugin, attr), marker))
+
+
+def unmarked_message(hooks: tuple[str, ...]) -> str:
+    """The one line for hooks without ``@hookimpl`` (the runtime and the kit share it)."""
+    names = ", ".join(hooks)
+    return (f"{names} {'is' if len(hooks) == 1 else 'are'} not decorated with @hookimpl, so "
+            "gesturebench never calls it: add `from gesturebench.hookspecs import hookimpl` "
+            "and put `@hookimpl` above each hook")
 
 
 def unknown_hooks(plugin: Any) -> tuple[str, ...]:

@@ -516,14 +516,15 @@ def check_plugin_names(suite: Suite) -> None:
     """Every plugin name must be registered and every option declared by its plugin; all
     problems are reported at once, one line each, at their own file:line."""
     from gesturebench.options import option_problems
-    from gesturebench.plugins import registry, unknown_message
+    from gesturebench.plugins import missing_name_message, registry, unknown_message
 
     problems: list[str] = []
 
     def entry(kind: str, name: str, at: Path_) -> Any:
         reg = registry(kind)
         if name not in reg:
-            problems.append(str(suite.error(at, unknown_message(kind[:-1], name, reg.names()))))
+            problems.append(str(suite.error(at, reg.contested.get(name) or missing_name_message(
+                kind[:-1], name, reg.names()))))
             return None
         return reg.get(name)
 

@@ -310,7 +310,11 @@ def _check_config(config: Callable[[], Any], name: str) -> str:
 
 _LAZY_PROBE = r"""
 import importlib, json, sys
+from gesturebench.plugins import options_model_problem, unmarked_hooks, unmarked_message
 module = importlib.import_module(sys.argv[1])
+unmarked = unmarked_hooks(module)
+if unmarked:  # the runtime's words: pluggy would never call them
+    raise SystemExit(unmarked_message(unmarked))
 registered = {}
 declared_models = []
 for kind in sys.argv[3].split(","):
@@ -332,6 +336,9 @@ for ref in declared_models:  # validate imports options models: they must be lig
     obj = importlib.import_module(mod)
     for part in attr.split("."):
         obj = getattr(obj, part)
+    problem = options_model_problem(obj, ref)
+    if problem:
+        raise SystemExit(problem)
 heavy = [m for m in sys.argv[2].split(",") if m in sys.modules]
 print(json.dumps({"registered": registered, "heavy": heavy}))
 """

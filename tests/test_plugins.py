@@ -194,14 +194,14 @@ def test_a_hook_that_raises_marks_its_plugin_broken(fresh_host: PluginHost) -> N
         @staticmethod
         @hookimpl
         def gesturebench_register_encoders(register: Any) -> None:
-            register("fixture-encoder", "gbfix_objects:FixtureEncoder")
+            register("other-encoder", "gbfix_objects:FixtureEncoder", colour="red")
 
     fresh_host.register(gbfix_plugin, name="fixture")
     fresh_host.register(Twice(), name="twice")
     doc = fresh_host.describe()
     errors = {p["name"]: p["error"] for p in doc["plugins"]}
     assert errors["fixture"] is None
-    assert "registered by both 'fixture' and 'twice'" in errors["twice"]
+    assert "unknown field 'colour'" in errors["twice"]
     assert [e["plugin"] for e in doc["encoders"]] == ["fixture"]
 
 

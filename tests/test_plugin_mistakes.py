@@ -1,0 +1,115 @@
+"""Registration mistakes say what to fix, in one line that names the plugin, and the kit and
+the runtime say the same; a name claimed twice is an error naming both plugins, and a
+built-in keeps its names unless a plugin overrides one explicitly."""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from gesturebench import plugins
+from gesturebench.errors import GestureBenchWarning, UnknownNameError
+from gesturebench.hookspecs import hookimpl
+from gesturebench.plugins import PluginError, PluginHost
+from gesturebench.testing import check_plugin_is_lazy
+
+FIXTURES = Path(__file__).parent / "plugins_fixtures"
+if str(FIXTURES) not in sys.path:
+    sys.path.insert(0, str(FIXTURES))
+
+
+@pytest.fixture(autouse=True)
+def _forget_host():
+    yield
+    plugins.reset()
+
+
+def _problems(host: PluginHost) -> dict[str, str | None]:
+    return {p["name"]: p["problem"] for p in host.describe()["plugins"]}
+
+
+def test_a_hook_without_hookimpl_says_so_in_the_runtime_and_the_kit() -> None:
+    host = PluginHost(load_entry_points=False)
+    host.register(importlib.import_module("gbfix_unmarked"), name="unmarked")
+    problem = _problems(host)["unmarked"]
+    assert problem is not None
+    assert problem.startswith("gesturebench_register_heads is not decorated with @hookimpl")
+    assert "from gesturebench.hookspecs import hookimpl" in problem
+    with pytest.raises(AssertionError) as kit:
+        check_plugin_is_lazy("gbfix_unmarked")
+    assert problem in str(kit.value)
+
+
+def test_an_options_model_that_is_no_plugin_options_is_one_line() -> None:
+    host = PluginHost(load_entry_points=False)
+    host.register(importlib.import_module("gbfix_bad_options"), name="bad_options")
+    with pytest.raises(PluginError) as runtime:
+        host.registry("heads").get("badly-optioned").options_model()
+    message = str(runtime.value)
+    assert "\n" not in message
+    assert message.startswith("plugin 'bad_options': head 'badly-optioned': options model "
+                              "'gbfix_bad_options:NotAModel' is NotAModel, not a subclass of "
+                              "gesturebench.options.PluginOptions")
+    with pytest.raises(AssertionError) as kit:
+        check_plugin_is_lazy("gbfix_bad_options")
+    assert message.split(": ", 2)[2] in str(kit.value)
+
+
+def test_an_unknown_name_says_where_names_come_from() -> None:
+    host = PluginHost(load_entry_points=False)
+    with pytest.raises(UnknownNameError, match="entry point in the group 'gesturebench'"):
+        host.registry("encoders").get("my-encoder")
+
+
+def _claimer(kind: str, name: str, **declared: Any) -> Any:
+    class Claimer:
+        pass
+
+    @hookimpl
+    def hook(register: Any) -> None:
+        register(name, "gbfix_objects:FixtureHead", summary="mine", **declared)
+
+    setattr(Claimer, f"gesturebench_register_{kind}", staticmethod(hook))
+    return Claimer()
+
+
+def test_claiming_a_built_in_name_is_one_line_and_the_built_in_keeps_working() -> None:
+    host = PluginHost()
+    host.register(_claimer("heads", "linear"), name="myheads")
+    plugins.reset(host)
+    problems = _problems(host)
+    assert problems["mstcn"] is None  # the built-in is not blamed
+    assert problems["myheads"] == (
+        "head 'linear' of plugin 'myheads' is ignored: the built-in plugin 'mstcn' has that "
+        "name; rename yours, register it with override=True to replace the built-in, or set "
+        "GESTUREBENCH_DISABLE_PLUGINS=mstcn")
+    heads = host.registry("heads")
+    with pytest.warns(GestureBenchWarning, match="of plugin 'myheads' is ignored"):
+        assert heads.get("linear").plugin == "mstcn"
+    assert heads.get("mstcn++").plugin == "mstcn"
+    head = heads.create("linear", in_dim=4, num_classes=3)
+    assert type(head).__module__.startswith("gesturebench_mstcn")
+
+
+def test_an_explicit_override_takes_the_name() -> None:
+    host = PluginHost()
+    host.register(_claimer("heads", "linear", override=True), name="myheads")
+    assert _problems(host)["myheads"] is None
+    assert host.registry("heads").get("linear").plugin == "myheads"
+
+
+def test_a_name_two_plugins_claim_is_an_error_naming_both() -> None:
+    host = PluginHost(load_entry_points=False)
+    host.register(_claimer("heads", "gru"), name="first")
+    host.register(_claimer("heads", "gru"), name="second")
+    problems = _problems(host)
+    want = ("head 'gru' is registered by both 'first' and 'second': set "
+            "GESTUREBENCH_DISABLE_PLUGINS=second (or first), or register one of them with "
+            "override=True")
+    assert problems["first"] == problems["second"] == want
+    with pytest.raises(PluginError, match="registered by both 'first' and 'second'"):
+        host.registry("heads").get("gru")
