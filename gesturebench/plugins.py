@@ -196,7 +196,8 @@ class Entry:
                 "label": self.label, "family": self.family,
                 "tuning": self.tuning if isinstance(self.tuning, str) else "by options",
                 "capabilities": sorted(self.capabilities),
-                "options": sorted(getattr(self.options_model(), "model_fields", {}) or {})}
+                "options": sorted(getattr(self.options_model(), "model_fields", {}) or {}),
+                "option_fields": option_fields(self.options_model())}
 
 
 def options_model_problem(model: Any, ref: str | None) -> str | None:
@@ -210,6 +211,30 @@ def options_model_problem(model: Any, ref: str | None) -> str | None:
     got = model.__qualname__ if isinstance(model, type) else type(model).__name__
     return (f"{what} is {got}, not a subclass of gesturebench.options.PluginOptions: "
             "declare it as `class MyOptions(PluginOptions)` with one field per option")
+
+
+def option_fields(model: Any) -> list[dict[str, Any]]:
+    """Each option of an options model: name, type, default (JSON) and description, in the
+    model's order (``plugins --json`` and the generated plugin reference show them)."""
+    import json
+
+    if model is None:
+        return []
+    out = []
+    for name, info in model.model_fields.items():
+        required = info.is_required()
+        default = None if required else info.get_default(call_default_factory=True)
+        out.append({"name": name, "type": _type_text(info.annotation),
+                    "default": json.loads(json.dumps(default, default=str)),
+                    "required": required, "description": info.description or ""})
+    return out
+
+
+def _type_text(annotation: Any) -> str:
+    """``int``, ``str | None``, ``Literal['drop', 'class']``: a type as a reader writes it."""
+    if isinstance(annotation, type) and not getattr(annotation, "__args__", None):
+        return annotation.__name__
+    return str(annotation).replace("typing.", "").replace("NoneType", "None")
 
 
 _BUILTIN: frozenset[str] | None = None
