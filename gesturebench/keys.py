@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from gesturebench.cache import content_key
+from gesturebench.stages.checks import json_config
 from gesturebench.weights import weights_kind
 
 #: Bump a stage's version when a code change changes what it produces.
@@ -52,7 +53,8 @@ def encoder_identity(encoder: Any, name: str | None = None) -> dict[str, Any]:
     spec = encoder.spec.to_json()
     if weights_kind(spec["weights"]) == "path":
         spec["weights"] = "file"  # a moved file keeps its features: its sha256 is below
-    return {"name": name, "config": encoder.config(), "weights_sha256": encoder.weights_sha256(),
+    config = json_config(encoder.config(), "encoders", name)
+    return {"name": name, "config": config, "weights_sha256": encoder.weights_sha256(),
             "spec": spec, "plugin": plugin_identity("encoders", name),
             "extractor": EXTRACTOR_VERSION}
 
@@ -120,7 +122,8 @@ def head_identity(name: str, options: dict[str, Any]) -> dict[str, Any]:
     from gesturebench import create_head
 
     probe = create_head(name, in_dim=1, num_classes=2, **options)
-    config = {k: v for k, v in probe.config().items() if k not in ("in_dim", "num_classes")}
+    config = {k: v for k, v in json_config(probe.config(), "heads", name).items()
+              if k not in ("in_dim", "num_classes")}
     return {"name": name, "config": config, "plugin": plugin_identity("heads", name)}
 
 

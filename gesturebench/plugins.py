@@ -144,8 +144,8 @@ class Entry:
         return obj
 
     def options_model(self) -> Any:
-        """The declared pydantic options model, or ``None``; one that is not a
-        :class:`~gesturebench.options.PluginOptions` subclass is a one-line error."""
+        """The declared pydantic options model, or ``None``; one that is no pydantic model
+        (a dataclass, say) is a one-line error."""
         if isinstance(self.options, str):
             try:
                 model = _import_ref(self.options)
@@ -202,15 +202,16 @@ class Entry:
 
 def options_model_problem(model: Any, ref: str | None) -> str | None:
     """Why ``model`` cannot be an options model (the runtime and the kit share this line);
-    ``None`` when it is a :class:`~gesturebench.options.PluginOptions` subclass."""
-    from gesturebench.options import PluginOptions
+    ``None`` when it is a pydantic model (best: a
+    :class:`~gesturebench.options.PluginOptions` subclass, which forbids unknown keys)."""
+    from pydantic import BaseModel
 
-    if isinstance(model, type) and issubclass(model, PluginOptions):
+    if isinstance(model, type) and issubclass(model, BaseModel):
         return None
     what = f"options model {ref!r}" if ref else "options model"
     got = model.__qualname__ if isinstance(model, type) else type(model).__name__
-    return (f"{what} is {got}, not a subclass of gesturebench.options.PluginOptions: "
-            "declare it as `class MyOptions(PluginOptions)` with one field per option")
+    return (f"{what} is {got}, not a pydantic model: declare it as `class MyOptions("
+            "PluginOptions)` (from gesturebench.options) with one field per option")
 
 
 def option_fields(model: Any) -> list[dict[str, Any]]:

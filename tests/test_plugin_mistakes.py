@@ -52,8 +52,8 @@ def test_an_options_model_that_is_no_plugin_options_is_one_line() -> None:
     message = str(runtime.value)
     assert "\n" not in message
     assert message.startswith("plugin 'bad_options': head 'badly-optioned': options model "
-                              "'gbfix_bad_options:NotAModel' is NotAModel, not a subclass of "
-                              "gesturebench.options.PluginOptions")
+                              "'gbfix_bad_options:NotAModel' is NotAModel, not a pydantic "
+                              "model: declare it as `class MyOptions(PluginOptions)`")
     with pytest.raises(AssertionError) as kit:
         check_plugin_is_lazy("gbfix_bad_options")
     assert message.split(": ", 2)[2] in str(kit.value)
@@ -71,7 +71,7 @@ def _claimer(kind: str, name: str, **declared: Any) -> Any:
 
     @hookimpl
     def hook(register: Any) -> None:
-        register(name, "gbfix_objects:FixtureHead", summary="mine", **declared)
+        register(name, "gbfix_objects:CentroidHead", summary="mine", **declared)
 
     setattr(Claimer, f"gesturebench_register_{kind}", staticmethod(hook))
     return Claimer()

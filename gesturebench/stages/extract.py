@@ -630,9 +630,12 @@ def extract_videos(encoder: Encoder, videos: Sequence[Video], *, stride: int = 1
                     progress.remove_task(p.task)  # one line per video would flood a display
                     p.task = None
                 if not np.isfinite(p.out).all():
+                    from gesturebench.stages.checks import who
+
+                    hint = "; try precision=fp32" if prec != "fp32" else ""
                     raise GestureBenchError(
-                        f"{spec.name}: non-finite features for {p.video.id} ({p.video.path}) "
-                        f"at precision {prec}; try precision=fp32")
+                        f"{who('encoders', spec.name)}: non-finite features for "
+                        f"{p.video.id} ({p.video.path}) at precision {prec}{hint}")
                 yield p.video, p.out
 
     messages = _decoders(n_workers, depth).run(tasks)

@@ -28,6 +28,7 @@ from gesturebench.interfaces import (
     TuningPlan,
     Vocabulary,
 )
+from gesturebench.stages import checks
 from gesturebench.stages.plan import CACHE_KIND, Stage
 
 
@@ -129,7 +130,7 @@ class StageWorker:
         shutil.rmtree(workdir, ignore_errors=True)  # resume checkpoints are no longer needed
 
     def _extract(self, stage: Stage, cache: Cache) -> None:
-        from gesturebench.stages.direct import encoder_features
+        from gesturebench.stages.direct import encoder_features, reads_pixels
         from gesturebench.stages.extract import ExtractStats, default_workers
 
         p = stage.payload
@@ -152,6 +153,8 @@ class StageWorker:
                 if entry is None:
                     raise GestureBenchError(f"tuned weights {p['tune'][:12]} are missing")
                 encoder.load_tuned(entry / "weights.pt")
+            if todo and reads_pixels(p["encoder"]["name"]):  # the kit's checks, on a sample
+                checks.encoder_sample(encoder, p["encoder"]["name"])
             # Several videos decode at once; each is cached as soon as its features are
             # complete, so a killed stage keeps the videos it finished.
             workers = ex.get("workers") or default_workers(self.device)
@@ -190,7 +193,8 @@ class StageWorker:
             array = cache.get_array("features", key)
             if array is None:
                 raise GestureBenchError(f"features of {vid} ({key[:12]}) are missing or damaged")
-            y = dataset.labels(dataset.video(vid))[::stride]
+            video = dataset.video(vid)
+            y = checks.labels_fit(dataset.labels(video), video, dataset.name)[::stride]
             if len(y) != len(array):
                 raise GestureBenchError(f"{vid}: {len(array)} features for {len(y)} labels")
             y = head_labels(visible_labels(y, visible), dataset.unlabeled, n_classes)
@@ -255,8 +259,8 @@ class StageWorker:
         head = self._head(p, feats[0].shape[1], n_classes)
         if reads_texts:
             head.use_label_texts(self._label_texts(cache, p, vocab, n_classes))
-        stats = head.fit(feats, labels, seed=p["seed"], device=self.device,
-                         progress=self.progress) or {}
+        stats = checks.fit_result(head.fit(feats, labels, seed=p["seed"], device=self.device,
+                                           progress=self.progress), p["head"]["name"])
         shown = sorted({int(v) for y in labels for v in np.unique(y) if v != UNLABELED})
         meta = {"stats": stats, "train": ids, "in_dim": int(feats[0].shape[1]),
                 "num_classes": n_classes, "head_gestures": p.get("head_gestures"),

@@ -13,5 +13,5 @@ class NotAModel:
 
 @hookimpl
 def gesturebench_register_heads(register: Any) -> None:
-    register("badly-optioned", "gbfix_objects:FixtureHead",
+    register("badly-optioned", "gbfix_objects:CentroidHead",
              options="gbfix_bad_options:NotAModel")

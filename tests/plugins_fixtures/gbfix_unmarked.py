@@ -4,4 +4,4 @@ from typing import Any
 
 
 def gesturebench_register_heads(register: Any) -> None:
-    register("never-registered", "gbfix_objects:FixtureHead")
+    register("never-registered", "gbfix_objects:CentroidHead")
