@@ -11,7 +11,7 @@ The test runs each kernel in fp32 and twice in bf16 autocast, in a child process
 or hang without harm: a case that kills its child, or runs past :data:`CASE_TIMEOUT_S`, fails,
 and the remaining cases go on in a fresh child. The verdict is cached per machine (CPU model and
 flags), torch version and :data:`CHECK_VERSION`, in
-``$GESTUREBENCH_MACHINE_DIR`` (default ``<cache>/machine``), so it runs once per machine.
+``$GESTUREBENCH_MACHINE_DIR`` (default ``~/.cache/gesturebench/machine``), so it runs once per machine.
 """
 
 from __future__ import annotations
@@ -181,9 +181,9 @@ def machine_identity() -> dict[str, Any]:
 
 
 def machine_dir() -> Path:
-    from gesturebench.cache import default_root
-
-    return Path(os.environ.get(MACHINE_DIR_ENV) or default_root() / "machine")
+    """Where verdicts live: a property of the machine, not of a run's cache (``--cache``)."""
+    return Path(os.environ.get(MACHINE_DIR_ENV) or
+                Path.home() / ".cache" / "gesturebench" / "machine")
 
 
 def _verdict_path(identity: dict[str, Any]) -> Path:

@@ -2,8 +2,9 @@
 
 A key is the sha256 of the canonical JSON of its *inputs*, and the inputs are content, never
 names: an encoder's resolved ``config()`` and the sha256 of the weights it really loaded (a tag
-too, once resolved), the plugin's version plus a fingerprint of its source files when it is a
-development install (so editing a plugin re-runs its stages, and only those), ``Head.config()``,
+too, once resolved), the plugin's version plus a fingerprint of its installed code (``RECORD``
+sha256s of a regular install, the source files of an editable one: so changed plugin code
+re-runs its stages, and only those, even at the same version), ``Head.config()``,
 each video's fingerprint and its labels, and each stage's own version. ``run`` and ``extract``
 both key through here, so features written by one are found by the other. The inputs of every
 key are kept beside it (cache entry metadata, the run manifest), so ``gesturebench cache
@@ -23,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from gesturebench.cache import content_key
+from gesturebench.stages.checks import json_config
 from gesturebench.weights import weights_kind
 
 #: Bump a stage's version when a code change changes what it produces.
@@ -38,7 +40,7 @@ EXTRACTOR_VERSION = 3
 
 
 def plugin_identity(kind: str, name: str) -> dict[str, Any]:
-    """The registering plugin, its version and (development installs) its source digest."""
+    """The registering plugin, its version and the fingerprint of its installed code."""
     from gesturebench.plugins import host
 
     reg = host().registry(kind)
@@ -55,7 +57,8 @@ def encoder_identity(encoder: Any, name: str | None = None) -> dict[str, Any]:
     spec = encoder.spec.to_json()
     if weights_kind(spec["weights"]) == "path":
         spec["weights"] = "file"  # a moved file keeps its features: its sha256 is below
-    return {"name": name, "config": encoder.config(), "weights_sha256": encoder.weights_sha256(),
+    config = json_config(encoder.config(), "encoders", name)
+    return {"name": name, "config": config, "weights_sha256": encoder.weights_sha256(),
             "spec": spec, "plugin": plugin_identity("encoders", name),
             "extractor": EXTRACTOR_VERSION}
 
@@ -151,7 +154,8 @@ def head_identity(name: str, options: dict[str, Any]) -> dict[str, Any]:
     from gesturebench import create_head
 
     probe = create_head(name, in_dim=1, num_classes=2, **options)
-    config = {k: v for k, v in probe.config().items() if k not in ("in_dim", "num_classes")}
+    config = {k: v for k, v in json_config(probe.config(), "heads", name).items()
+              if k not in ("in_dim", "num_classes")}
     return {"name": name, "config": config, "plugin": plugin_identity("heads", name)}
 
 

@@ -569,14 +569,15 @@ def check_plugin_names(suite: Suite) -> None:
     """Every plugin name must be registered and every option declared by its plugin; all
     problems are reported at once, one line each, at their own file:line."""
     from gesturebench.options import option_problems
-    from gesturebench.plugins import registry, unknown_message
+    from gesturebench.plugins import missing_name_message, registry, unknown_message
 
     problems: list[str] = []
 
     def entry(kind: str, name: str, at: Path_) -> Any:
         reg = registry(kind)
         if name not in reg:
-            problems.append(str(suite.error(at, unknown_message(kind[:-1], name, reg.names()))))
+            problems.append(str(suite.error(at, reg.contested.get(name) or missing_name_message(
+                kind[:-1], name, reg.names()))))
             return None
         return reg.get(name)
 
@@ -700,7 +701,7 @@ def fold_problems(suite: Suite) -> list[str]:
         if spec == "all":
             continue
         dcfg = exp.dataset or suite.config.dataset
-        known = catalogue_folds(dcfg)
+        known = catalogue_folds(dcfg, exp.protocol)
         if known is None:
             continue
         at: Path_ = ("experiments", i, "folds") if exp.folds is not None else ("folds",)
@@ -712,8 +713,9 @@ def fold_problems(suite: Suite) -> list[str]:
     return out
 
 
-def catalogue_folds(dcfg: DatasetConfig) -> set[str] | None:
-    """Fold names from the dataset's declared catalogue, or ``None`` if it has none."""
+def catalogue_folds(dcfg: DatasetConfig, protocol: str | None = None) -> set[str] | None:
+    """Fold names from the dataset's declared catalogue (as ``protocol`` names them: a
+    protocol may make folds of its own), or ``None`` if it has none."""
     from gesturebench.plugins import registry
 
     reg = registry("datasets")
@@ -724,8 +726,11 @@ def catalogue_folds(dcfg: DatasetConfig) -> set[str] | None:
         options["tasks"] = dcfg.tasks
     try:
         catalogue = open_catalogue(dcfg.name, options)
+        if protocol is not None and protocol in registry("protocols"):
+            made = registry("protocols").create(protocol)
+            return {n for t in catalogue.tasks for n in made.fold_names(catalogue, t)}
         return {f.name for t in catalogue.tasks for f in catalogue.folds(t)}
-    except Exception:  # a bad option is reported by the option check
+    except Exception:  # a bad option (or a broken protocol) is reported by its own check
         return None
 
 

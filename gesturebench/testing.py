@@ -5,7 +5,8 @@ and outside it):
 
 - :func:`check_encoder_contract` — spec, output shape/dtype, batch invariance, determinism;
 - :func:`check_plugin_is_lazy` — listing the plugin imports nothing heavy;
-- :func:`check_head_contract` and :func:`check_dataset_contract`.
+- :func:`check_head_contract`, :func:`check_dataset_contract` and
+  :func:`check_protocol_contract`.
 
 Fixtures (available in any pytest session once gesturebench is installed):
 
@@ -34,10 +35,11 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:  # pragma: no cover - typing only
     import torch
 
-    from gesturebench.interfaces import Dataset, Encoder, Head
+    from gesturebench.interfaces import Dataset, Encoder, Head, Protocol
 
 __all__ = ["HEAVY_MODULES", "TINY_DATASET", "check_dataset_contract",
            "check_encoder_contract", "check_head_contract", "check_plugin_is_lazy",
+           "check_protocol_contract",
            "make_tiny_jigsaws", "random_frames", "write_fixture", "write_tiny_suite"]
 
 #: Modules a plugin must not import when its hooks run (only when an object is created).
@@ -54,7 +56,8 @@ def _fail(what: str, message: str) -> None:
 
 
 def check_encoder_contract(encoder: Encoder | Callable[..., Encoder], *, n_frames: int = 4,
-                           seed: int = 0, rtol: float = 1e-3, atol: float = 1e-4) -> Encoder:
+                           seed: int = 0, rtol: float = 1e-3, atol: float = 1e-4,
+                           weights_files: Sequence[str | os.PathLike[str]] = ()) -> Encoder:
     """Check that an encoder keeps the promises the core relies on.
 
     ``encoder`` is an :class:`~gesturebench.interfaces.Encoder` or a factory returning one
@@ -67,7 +70,10 @@ def check_encoder_contract(encoder: Encoder | Callable[..., Encoder], *, n_frame
     declared shape gives finite ``(n_frames, feature_dim)`` floats without touching its input;
     one batch equals frame-by-frame encoding (``rtol``/``atol``, fp32-level defaults); two
     calls agree; ``config()`` is JSON and stable; ``module`` is a ``torch.nn.Module``;
-    ``weights_sha256()`` is a hex digest.
+    ``weights_sha256()`` is a hex digest and, where ``spec.weights`` names a file, not the
+    hash of the path string. With ``weights_files`` (two different weights files that the
+    factory accepts as ``weights=``), a file replaced at the same path must change
+    ``weights_sha256()``: otherwise a replaced file serves stale features.
     Returns the encoder that was checked.
     """
     import torch
@@ -94,6 +100,9 @@ def check_encoder_contract(encoder: Encoder | Callable[..., Encoder], *, n_frame
     if not (isinstance(digest, str) and len(digest) == 64
             and all(c in "0123456789abcdef" for c in digest)):
         _fail(name, f"weights_sha256() must return a sha256 hex digest, got {digest!r}")
+    _check_weights_by_content(encoder, digest, name)
+    if weights_files:
+        _check_replaced_weights(factory, weights_files, seed, name)
 
     batch = random_frames(spec, n_frames, seed=seed)
     pristine = batch.clone()
@@ -123,6 +132,45 @@ def check_encoder_contract(encoder: Encoder | Callable[..., Encoder], *, n_frame
                       f"two encoders built with seed {seed} give different features: "
                       "seed every random initialisation")
     return encoder
+
+
+def _check_weights_by_content(encoder: Encoder, digest: str, name: str) -> None:
+    import hashlib
+
+    from gesturebench.weights import weights_kind
+
+    weights = encoder.spec.weights
+    if weights_kind(weights) == "path" and Path(weights).expanduser().is_file() and \
+            digest == hashlib.sha256(weights.encode()).hexdigest():
+        _fail(name, f"weights_sha256() hashes the path {weights!r}, not the file: a replaced "
+              "file would serve stale features (hash its content with gesturebench.weights."
+              "weights_file_sha256, or drop the override)")
+
+
+def _check_replaced_weights(factory: Callable[..., Encoder] | None,
+                            files: Sequence[str | os.PathLike[str]], seed: int,
+                            name: str) -> None:
+    """Build from one path twice, with a different file behind it each time."""
+    import functools
+    import shutil
+
+    if factory is None:
+        _fail(name, "weights_files needs a factory (it builds the encoder from each file)")
+    assert factory is not None
+    first, second = (Path(f) for f in files)
+    if first.read_bytes() == second.read_bytes():
+        _fail(name, "weights_files must be two files with different contents")
+    with tempfile.TemporaryDirectory(prefix="gesturebench-kit-") as tmp:
+        path = Path(tmp) / f"weights{first.suffix}"
+        digests = []
+        for source in (first, second):
+            shutil.copyfile(source, path)
+            built = _build_seeded(functools.partial(factory, weights=str(path)), seed)
+            digests.append(built.weights_sha256())
+    if digests[0] == digests[1]:
+        _fail(name, "weights_sha256() did not change when the weights file at the same path "
+              "was replaced: a replaced file would serve stale features (hash the file's "
+              "content with gesturebench.weights.weights_file_sha256)")
 
 
 def random_frames(spec: Any, n: int, *, seed: int = 0) -> torch.Tensor:
@@ -267,7 +315,11 @@ def _check_config(config: Callable[[], Any], name: str) -> str:
 
 _LAZY_PROBE = r"""
 import importlib, json, sys
+from gesturebench.plugins import options_model_problem, unmarked_hooks, unmarked_message
 module = importlib.import_module(sys.argv[1])
+unmarked = unmarked_hooks(module)
+if unmarked:  # the runtime's words: pluggy would never call them
+    raise SystemExit(unmarked_message(unmarked))
 registered = {}
 declared_models = []
 for kind in sys.argv[3].split(","):
@@ -289,6 +341,9 @@ for ref in declared_models:  # validate imports options models: they must be lig
     obj = importlib.import_module(mod)
     for part in attr.split("."):
         obj = getattr(obj, part)
+    problem = options_model_problem(obj, ref)
+    if problem:
+        raise SystemExit(problem)
 heavy = [m for m in sys.argv[2].split(",") if m in sys.modules]
 print(json.dumps({"registered": registered, "heavy": heavy}))
 """
@@ -512,6 +567,109 @@ def check_dataset_contract(dataset: Dataset) -> Dataset:
 TINY_DATASET: dict[str, Any] = {"users": 3, "tasks": ["Suturing", "Knot_Tying"], "trials": 1,
                                 "min_seconds": 6.0, "max_seconds": 9.0, "fps": 10.0,
                                 "width": 64, "height": 48}
+
+
+# --------------------------------------------------------------------------------------------
+# Protocols
+# --------------------------------------------------------------------------------------------
+
+
+def check_protocol_contract(protocol: Protocol | Callable[[], Protocol], dataset: Dataset, *,
+                            options: Sequence[dict[str, Any]] = ({},),
+                            options_model: Any = None) -> Protocol:
+    """Check a protocol against ``dataset`` (a small one: :func:`make_tiny_jigsaws` read by
+    the ``jigsaws`` loader will do), for each cell's ``options`` (axis values; read through
+    ``options_model``, the model the protocol registers, as the planner does).
+
+    Checked, with and without tuning: ``plan`` returns :class:`FoldPlan` records with unique
+    names, on the tasks asked for, each fold's sides non-empty, disjoint and made of that
+    task's videos, and its fold name one of :meth:`fold_names`; with ``tunes=False`` no
+    tuning plan, with ``tunes=True`` tuning plans that never tune on a held-out (test) video
+    and record the fold's test videos as ``held_out``; JSON ``axes``; selecting one fold by
+    name plans that fold only; two calls plan the same; ``config()`` is JSON and
+    ``axis_text`` returns strings. Returns the protocol that was checked."""
+    from gesturebench.interfaces import Fold, FoldPlan, Protocol, ProtocolOptions, TuningPlan
+
+    if not isinstance(protocol, Protocol):
+        built = protocol() if callable(protocol) else protocol
+        if not isinstance(built, Protocol):
+            _fail("protocol", f"got {type(built).__name__}, not a "
+                  "gesturebench.interfaces.Protocol subclass")
+        protocol = built
+    assert isinstance(protocol, Protocol)
+    what = f"protocol {protocol.name or type(protocol).__name__!r}"
+    _check_config(protocol.config, what)
+    tasks = list(dataset.tasks)
+    task_videos = {t: {v.id for v in dataset.videos() if v.task == t} for t in tasks}
+    all_videos = {v.id for v in dataset.pool_videos()}
+    names = {t: protocol.fold_names(dataset, t) for t in tasks}
+    for t, declared in names.items():
+        if not declared or not all(isinstance(n, str) and n for n in declared):
+            _fail(what, f"fold_names(dataset, {t!r}) must be a non-empty list of names, got "
+                  f"{declared!r}")
+
+    def plan(cell: dict[str, Any], tunes: bool, folds: list[str] | None) -> list[FoldPlan]:
+        model = options_model.model_validate(cell) if options_model is not None else None
+        return protocol.plan(dataset, tasks=tasks, folds=folds, tunes=tunes,
+                             options=ProtocolOptions(cell, model))
+
+    for cell in options:
+        for tunes in (False, True):
+            plans = plan(cell, tunes, None)
+            if not isinstance(plans, list) or not plans:
+                _fail(what, f"plan(options={cell}, tunes={tunes}) must return a non-empty list "
+                      f"of FoldPlan, got {plans!r:.80}")
+            seen: set[str] = set()
+            for fp in plans:
+                if not isinstance(fp, FoldPlan) or not isinstance(fp.fold, Fold):
+                    _fail(what, f"plan() returned {type(fp).__name__}, not a FoldPlan with "
+                          "a Fold")
+                if fp.name in seen:
+                    _fail(what, f"two fold plans are named {fp.name!r}")
+                seen.add(fp.name)
+                if fp.task not in tasks:
+                    _fail(what, f"{fp.name}: task {fp.task!r} was not asked for ({tasks})")
+                if fp.fold.name not in names[fp.task]:
+                    _fail(what, f"{fp.name}: fold {fp.fold.name!r} is not one of "
+                          f"fold_names() ({', '.join(names[fp.task])}): a suite could not "
+                          "select it")
+                train, test = set(fp.fold.train), set(fp.fold.test)
+                if not train or not test or train & test:
+                    _fail(what, f"{fp.name}: train and test must be non-empty and disjoint")
+                if not (train | test) <= task_videos[fp.task]:
+                    _fail(what, f"{fp.name}: its fold holds videos of another task")
+                _canonical(dict(fp.axes), f"{what}: {fp.name}: axes")
+                if not tunes and fp.tuning is not None:
+                    _fail(what, f"{fp.name}: a tuning plan for an encoder that does not tune")
+                if tunes:
+                    _check_tuning_plan(fp, what, all_videos, TuningPlan)
+            if plan(cell, tunes, None) != plans:
+                _fail(what, f"two plan() calls with options {cell} differ")
+        first = plans[0]
+        only = plan(cell, True, [first.fold.name])
+        if not only or any(fp.fold.name != first.fold.name for fp in only):
+            _fail(what, f"plan(folds=[{first.fold.name!r}]) must plan that fold only, got "
+                  f"{sorted({fp.fold.name for fp in only})}")
+        for axis, value in first.axes.items():
+            if not isinstance(protocol.axis_text(axis, value), str):
+                _fail(what, f"axis_text({axis!r}, ...) must return a string")
+    return protocol
+
+
+def _check_tuning_plan(fp: Any, what: str, videos: set[str], tuning_plan: type) -> None:
+    tuning = fp.tuning
+    if tuning is None:  # a protocol may leave a fold untuned (zero-shot: gestures none)
+        return
+    if not isinstance(tuning, tuning_plan):
+        _fail(what, f"{fp.name}: tuning must be a TuningPlan or None")
+    leaked = sorted(set(tuning.video_ids) & set(fp.fold.test))
+    if leaked:
+        _fail(what, f"{fp.name}: tunes on held-out test videos {', '.join(leaked[:3])}")
+    if not tuning.video_ids or not set(tuning.video_ids) <= videos:
+        _fail(what, f"{fp.name}: tuning videos must be non-empty videos of the dataset")
+    if set(tuning.held_out) != set(fp.fold.test):
+        _fail(what, f"{fp.name}: tuning.held_out must be the fold's test videos (it proves "
+              "that none was tuned on)")
 
 
 def make_tiny_jigsaws(out: Path, *, seed: int = 0) -> Path:
