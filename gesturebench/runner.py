@@ -29,7 +29,14 @@ from gesturebench.device import numerics_record, resolve_device
 from gesturebench.errors import GestureBenchError
 from gesturebench.faults import check_tree_writable, check_writable
 from gesturebench.plugins import host, registry
-from gesturebench.results import MANIFEST, environment_versions, result_path, slug, write_result
+from gesturebench.results import (
+    MANIFEST,
+    SCHEMA_VERSION,
+    environment_versions,
+    result_path,
+    slug,
+    write_result,
+)
 from gesturebench.stages.guard import (
     LOGS_DIR,
     StageGuard,
@@ -191,7 +198,7 @@ def _result_doc(plan: Plan, cell: Cell, cache: Cache, worker: StageWorker,
     vocab_ids = list(dataset.vocabulary(fp.task).ids)
     tuned = tuned_meta(cache, up["tune"])
     doc: dict[str, Any] = {
-        "schema_version": 1, "suite": plan.suite.config.name, "status": "ok",
+        "schema_version": SCHEMA_VERSION, "suite": plan.suite.config.name, "status": "ok",
         "cell": cell.doc, "cell_key": content_key({"cell": cell.doc, "score": cell.score}),
         "config": {"encoder": extract_stage.payload["encoder"],
                    "head": score_stage.payload["head"],

@@ -15,7 +15,7 @@ import pytest
 
 from gesturebench import create_dataset
 from gesturebench.cache import Cache
-from gesturebench.results import load_results
+from gesturebench.results import SCHEMA_VERSION, load_results
 from gesturebench.runner import plan_suite, run_plan
 
 SYNTH = ("{name: synthetic, root: auto, users: 3, trials: 1, min_seconds: 6, max_seconds: 8, "
@@ -69,6 +69,8 @@ def test_cells_and_result_documents(finished):
     root, _, run_dir, plan = finished
     docs = load_results(run_dir)
     assert len(docs) == len(plan.cells) == 2 + 8 + 2
+    written = [json.loads(p.read_text()) for p in (run_dir / "results").rglob("result.json")]
+    assert {d["schema_version"] for d in written} == {SCHEMA_VERSION}  # as written, not read
     names = {c.name for c in plan.cells}
     assert "zs/bridge-prompt-vit-b16/gestures=G1-G3/label_text=index/Suturing/B/seed=0" in names
     assert "cross/bridge-prompt-vit-b16/source_task=Knot_Tying/Suturing/B/seed=0" in names
@@ -77,6 +79,8 @@ def test_cells_and_result_documents(finished):
                     "upstream", "versions", "timings", "synthetic", "gestures"):
             assert key in d, key
         assert d["synthetic"] is True
+        assert d["numerics"]["device"] == "cpu" and set(d["numerics"]["bf16"]) == {
+            "inference", "training", "training-3d"}
         assert set(d["metrics"]["pooled"]) == {"acc", "edit", "f1@10", "f1@25", "f1@50"}
         assert set(d["metrics"]["per_video"]) == set(d["metrics"]["pooled"])
         assert d["versions"]["torch"]
