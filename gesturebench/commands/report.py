@@ -72,6 +72,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="only this table: a paper number (3), an id (table3) or an experiment "
                         "name; repeatable")
     p.add_argument("--decimals", type=int, default=2, help="decimals shown (default 2)")
+    p.add_argument("--significance", nargs="?", const="", default=None, metavar="BASELINE",
+                   help="test each row against the row labelled BASELINE (default: each "
+                        "table's first row): paired exact sign-flip test over folds, seeds "
+                        "averaged within a fold; * marks p < 0.05; p and the bootstrap 95%% CI "
+                        "of the mean difference go to CSV and HTML")
     p.set_defaults(func=run)
 
 
@@ -125,6 +130,9 @@ def run(args: argparse.Namespace) -> int:
         raise GestureBenchError(f"--decimals {args.decimals}: use 0 to 6")
     if args.compare is not None and args.reference is not None:
         raise GestureBenchError("--compare and --reference: choose one")
+    if args.compare is not None and args.significance is not None:
+        raise GestureBenchError("--compare and --significance: choose one (the test compares "
+                                "rows of one run)")
     err = Console(stderr=True, highlight=False, soft_wrap=True)
     layouts = registered_layouts()
     references = _reference_values(layouts, args.reference)
@@ -134,6 +142,10 @@ def run(args: argparse.Namespace) -> int:
                             per_gesture=args.per_gesture, full=args.full, layouts=layouts)
 
     plain = tables_of(args.run_dir)
+    if args.significance is not None:
+        from gesturebench.report.significance import apply_significance
+
+        plain = apply_significance(plain, args.significance or None)
     built = plain if references is None else with_reference(plain, references, args.reference)
     tables = select_tables(built, args.table)
     other: list[Table] | None = None

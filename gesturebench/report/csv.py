@@ -15,7 +15,7 @@ from gesturebench.report.table import Table
 COLUMNS: tuple[str, ...] = (
     "table", "run", "row", "block", "experiment", "condition", "protocol", "encoder",
     "encoder_label", "head", "dataset", "task", "metric", "gesture", "pooling", "fold", "n_seeds",
-    "value", "synthetic", "flag",
+    "value", "synthetic", "flag", "baseline", "p", "ci95_low", "ci95_high",
 )
 
 
@@ -31,9 +31,14 @@ def rows(table: Table) -> list[dict[str, object]]:
             cell = row.cells.get(col.key)
             if cell is None or cell.seen:
                 continue
+            test = cell.test
             common = {**base, "task": col.task, "metric": col.metric,
                       "gesture": col.gesture or "", "pooling": table.pooling,
-                      "synthetic": int(cell.synthetic), "flag": int(cell.flag)}
+                      "synthetic": int(cell.synthetic), "flag": int(cell.flag),
+                      "baseline": test.baseline if test else "",
+                      "p": repr(test.p) if test else "",
+                      "ci95_low": repr(test.ci_low) if test else "",
+                      "ci95_high": repr(test.ci_high) if test else ""}
             if cell.delta is not None:
                 out.append({**common, "fold": "", "n_seeds": "",
                             "value": f"{cell.delta:.{table.decimals}f}"})

@@ -35,7 +35,8 @@ def _cell(shown: Shown) -> str:
         return "--"
     if shown.status == "seen":
         return "-"
-    mark = r"^{\dagger}" if shown.synthetic else ""
+    marks = ([r"\dagger"] if shown.synthetic else []) + (["*"] if shown.significant else [])
+    mark = "^{" + ",".join(marks) + "}" if marks else ""
     if shown.status == "delta":
         flag = r"^{\ddagger}" if shown.flag else ""
         return f"${shown.mean}{mark}{flag}$"

@@ -20,7 +20,7 @@ def _cell(shown: Shown) -> str:
         return "--"
     if shown.status == "seen":
         return "–"
-    mark = "†" if shown.synthetic else ""
+    mark = ("†" if shown.synthetic else "") + ("\\*" if shown.significant else "")
     if shown.status == "delta":
         return shown.mean + mark + ("‡" if shown.flag else "")
     mean = f"**{shown.mean}**" if shown.bold else shown.mean

@@ -62,6 +62,25 @@ class Column:
 
 
 @dataclass(frozen=True)
+class Significance:
+    """A cell against the same column of a baseline row (``report --significance``): the
+    paired sign-flip test over folds and the bootstrap interval of the mean difference."""
+
+    baseline: str  #: the baseline row's label
+    n: int  #: folds both rows have
+    mean_difference: float  #: this row − the baseline, mean over those folds
+    p: float  #: two-sided
+    ci_low: float
+    ci_high: float
+    exact: bool  #: every sign pattern enumerated (else a random sample of them)
+    alpha: float = 0.05
+
+    @property
+    def significant(self) -> bool:
+        return self.p < self.alpha
+
+
+@dataclass(frozen=True)
 class Cell:
     """The statistics of one (row, column): one value per fold, seeds averaged within a fold."""
 
@@ -72,6 +91,7 @@ class Cell:
     seen: bool = False  #: per-gesture tables: the row's encoder was tuned on this gesture
     delta: float | None = None  #: compare tables: run B − run A of the displayed means
     flag: bool = False  #: reference tables: |Δ| exceeds the run's std over folds
+    test: Significance | None = None  #: ``report --significance``: against the baseline row
 
     @property
     def n(self) -> int:
@@ -115,6 +135,7 @@ class Shown:
     bold: bool = False
     synthetic: bool = False
     flag: bool = False  #: reference tables: |Δ| exceeds the run's std over folds
+    significant: bool = False  #: ``--significance``: differs from the baseline row
 
 
 @dataclass(frozen=True)
@@ -130,6 +151,7 @@ class Table:
     notes: tuple[str, ...] = ()  #: extra caption sentences
     bold_best: bool = True
     per_gesture: str = "f1@10"  #: per-gesture tables: ``frame`` or ``f1@10``
+    baseline: str | None = None  #: ``--significance``: the label of the baseline row
 
     # ---- display -------------------------------------------------------------------------
 
@@ -207,7 +229,8 @@ class Table:
         std = cell.std
         return Shown("value", mean=self.fmt(cell.mean),
                      std=self.fmt(std) if std is not None else "", bold=bold,
-                     synthetic=cell.synthetic)
+                     synthetic=cell.synthetic,
+                     significant=cell.test is not None and cell.test.significant)
 
     # ---- caption -------------------------------------------------------------------------
 
@@ -255,10 +278,23 @@ class Table:
             parts.append(f"{missing}: no result.")
         if self.has_flag:
             parts.append("‡: |Δ| exceeds this run's std over folds.")
+        if self.baseline is not None:
+            parts.append(self.significance_sentence())
         if self.synthetic:
             parts.append("†: synthetic data (the figures check the pipeline; they are not the "
                          "paper's results).")
         return " ".join(parts)
+
+    def significance_sentence(self) -> str:
+        """What the ``--significance`` marker means (the caption says it once per table)."""
+        tests = [c.test for r in self.rows for c in r.cells.values() if c.test is not None]
+        alpha = tests[0].alpha if tests else 0.05
+        exact = "exact " if all(t.exact for t in tests) else ""
+        return (f"*: differs from the baseline row {self.baseline} (two-sided paired "
+                f"{exact}sign-flip test over folds of the row − baseline differences, seeds "
+                f"averaged within each fold first; p < {alpha:g}); unmarked: p ≥ {alpha:g}. "
+                "p-values and bootstrap 95% CIs of the mean difference are in the CSV and "
+                "HTML reports.")
 
     def _statistics_sentence(self) -> str:
         folds = self.fold_counts()

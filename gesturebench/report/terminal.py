@@ -17,7 +17,7 @@ def _cell(shown: Shown) -> Text:
         return Text("--", style="dim")
     if shown.status == "seen":
         return Text("–", style="dim")
-    mark = "†" if shown.synthetic else ""
+    mark = ("†" if shown.synthetic else "") + ("*" if shown.significant else "")
     if shown.status == "delta":
         style = "green" if shown.mean.startswith("+") else "red" if shown.mean.startswith("-") \
             else ""
