@@ -96,6 +96,8 @@ class ResultDoc(_Doc):
     synthetic: bool = False
     n_test_videos: int | None = None
     metrics: MetricsDoc | None = None  #: ``None`` for a failed cell
+    #: ``predictions/<score key>.npz`` in the run folder (:mod:`gesturebench.segmentations`)
+    predictions: str | None = None
 
     def to_json(self) -> dict[str, Any]:
         return self.model_dump(mode="json", by_alias=True)

@@ -29,6 +29,7 @@ from gesturebench.errors import GestureBenchError
 from gesturebench.faults import check_tree_writable, check_writable
 from gesturebench.plugins import host, registry
 from gesturebench.results import MANIFEST, environment_versions, result_path, slug, write_result
+from gesturebench.segmentations import write_segmentations
 from gesturebench.stages.guard import (
     LOGS_DIR,
     StageGuard,
@@ -138,7 +139,7 @@ def weights_files(plan: Plan) -> list[tuple[Path, str, bool]]:
 
 
 def _result_doc(plan: Plan, cell: Cell, cache: Cache, worker: StageWorker,
-                error: str | None) -> dict[str, Any]:
+                error: str | None, run_dir: Path | None = None) -> dict[str, Any]:
     up = cell.upstream
     score_stage = plan.stages[cell.score]
     extract_stage = plan.stages[up["extract"]]
@@ -183,6 +184,9 @@ def _result_doc(plan: Plan, cell: Cell, cache: Cache, worker: StageWorker,
         doc["metrics"] = {k: scores.get(k, {}) for k in ("pooled", "per_video",
                                                          "per_gesture_f1@10",
                                                          "per_gesture_frame_f1")}
+        if run_dir is not None:  # the report draws timelines from the run folder alone
+            doc["predictions"] = write_segmentations(run_dir, cache, dataset,
+                                                     score_stage.payload, cell.score)
     return doc
 
 
@@ -277,7 +281,7 @@ def _run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str,
                                   highlight=False)
             bar.advance(overall)
             for cell in cells_of.get(stage.id, []):
-                doc = _result_doc(plan, cell, cache, worker, cell_error(cell))
+                doc = _result_doc(plan, cell, cache, worker, cell_error(cell), run_dir)
                 write_result(run_dir, doc)
                 statuses[cell.name] = doc["status"]
 

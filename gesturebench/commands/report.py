@@ -51,7 +51,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", metavar="FILE|DIR",  # a str: Path() would drop a trailing "/"
                    help="write to FILE (all tables) or to an existing DIR or one ending in / "
                         "(one file per table)")
-    p.add_argument("--plots", type=Path, metavar="DIR", help="write PNG plots into DIR")
+    p.add_argument("--plots", type=Path, metavar="DIR",
+                   help="write PNG plots into DIR: fold box plots, per-gesture bars, "
+                        "segmentation timelines and confusion matrices")
+    p.add_argument("--videos", metavar="N|all|ID,...",
+                   help="timelines: the first N test videos of each fold (default 2), all, "
+                        "or these video ids")
     p.add_argument("--standalone", action="store_true",
                    help="LaTeX: a complete document instead of a fragment to \\input")
     p.add_argument("--pooling", choices=("pooled", "per_video"), default="pooled",
@@ -122,6 +127,19 @@ def _reference_values(layouts: list[tuple[str, TableLayout]], name: str | None
     return list(having[name].reference_values())
 
 
+def segmentation_plots(results: list[Result], out: Path, videos: object, err: Console
+                       ) -> list[Path]:
+    """Timelines and confusion matrices, from the run folder's predictions files."""
+    from gesturebench.report.confusion import write_confusions
+    from gesturebench.report.timelines import with_predictions, write_timelines
+
+    if not with_predictions(results):
+        err.print("note: no predictions files in this run (run by an older gesturebench?): "
+                  "no timelines or confusion matrices", markup=False)
+        return []
+    return write_timelines(results, out, videos) + write_confusions(results, out)
+
+
 def run(args: argparse.Namespace) -> int:
     fmt = _format(args)
     if args.standalone and fmt != "latex":
@@ -137,11 +155,16 @@ def run(args: argparse.Namespace) -> int:
     layouts = registered_layouts()
     references = _reference_values(layouts, args.reference)
 
-    def tables_of(run_dir: Path) -> list[Table]:
-        return build_tables(_load(run_dir, err), args.pooling, args.decimals,
-                            per_gesture=args.per_gesture, full=args.full, layouts=layouts)
+    def tables_of(run_dir: Path, results: list[Result] | None = None) -> list[Table]:
+        return build_tables(results if results is not None else _load(run_dir, err),
+                            args.pooling, args.decimals, per_gesture=args.per_gesture,
+                            full=args.full, layouts=layouts)
 
-    plain = tables_of(args.run_dir)
+    from gesturebench.report.timelines import VideoChoice
+
+    videos = VideoChoice.parse(args.videos)
+    results = _load(args.run_dir, err)
+    plain = tables_of(args.run_dir, results)
     if args.significance is not None:
         from gesturebench.report.significance import apply_significance
 
@@ -179,5 +202,6 @@ def run(args: argparse.Namespace) -> int:
         picked = {t.id for t in tables}
         written = write_plots([t for t in plain if t.id in picked], args.plots, other=other,
                               run_labels=labels)
+        written += segmentation_plots(results, args.plots, videos, err)
         err.print(f"wrote {len(written)} plot(s) to {args.plots}", markup=False)
     return 0

@@ -8,6 +8,7 @@ upgraded, any other is refused in one line.
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -50,6 +51,8 @@ class Result:
     status: str = "ok"  #: ``failed`` cells have no metrics; tables show them as missing
     error: str | None = None
     raw: Mapping[str, Any] = field(default_factory=dict, repr=False, compare=False)
+    #: the cell's segmentations (:mod:`gesturebench.segmentations`), ``None``: not kept
+    predictions: Path | None = None
 
     @property
     def ok(self) -> bool:
@@ -77,8 +80,25 @@ def parse_result(data: Any, path: Path) -> Result:
         seen=tuple(model.gestures.seen) if model.gestures.seen is not None else None,
         unseen=tuple(model.gestures.unseen), all_seen=model.gestures.all_seen,
         synthetic=model.synthetic, n_test_videos=model.n_test_videos, status=model.status,
-        error=model.error, raw=data,
+        error=model.error, raw=data, predictions=_predictions_path(model.predictions, path),
     )
+
+
+_PREDICTIONS = re.compile(r"predictions/[0-9a-f]{16,128}\.npz")
+
+
+def _predictions_path(relative: str | None, result_file: Path) -> Path | None:
+    """The predictions file beside the run's ``results/`` folder (only a file of that folder,
+    by its content key: a result file cannot point the report elsewhere)."""
+    if relative is None:
+        return None
+    if not _PREDICTIONS.fullmatch(relative):
+        raise GestureBenchError(f"{result_file}: malformed result: predictions: "
+                                f"{relative!r} is not predictions/<key>.npz")
+    for parent in Path(result_file).parents:
+        if parent.name == "results":
+            return parent.parent / relative
+    return None
 
 
 def load_result(path: Path) -> Result:

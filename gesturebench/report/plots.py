@@ -42,7 +42,8 @@ def _tasks(table: Table) -> list[tuple[str, list[Column]]]:
     return groups
 
 
-def _save(fig: Figure, path: Path) -> Path:
+def save_png(fig: Figure, path: Path) -> Path:
+    """Draw ``fig`` on an Agg canvas and write it as a PNG atomically."""
     FigureCanvasAgg(fig)
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=_DPI)
@@ -190,5 +191,5 @@ def write_plots(tables: Sequence[Table], out_dir: Path | str,
             fig, name = bar_figure(pair, labels), f"{table.id}_per_gesture.png"
         else:
             fig, name = boxplot_figure(pair, labels), f"{table.id}_boxplots.png"
-        written.append(_save(fig, out_dir / name))
+        written.append(save_png(fig, out_dir / name))
     return written
