@@ -11,6 +11,7 @@ import argparse
 import os
 import sys
 from pathlib import Path
+from typing import Any
 
 from rich.console import Console
 
@@ -37,7 +38,9 @@ from gesturebench.report.layouts import (
 from gesturebench.report.reference import with_reference
 
 _BY_EXTENSION = {ext: fmt for fmt, ext in EXTENSIONS.items()} | {".latex": "latex",
-                                                                  ".markdown": "markdown"}
+                                                                  ".markdown": "markdown",
+                                                                  ".htm": "html"}
+HTML_PAGE = "index.html"  #: ``--format html --out DIR`` writes DIR/index.html
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -140,6 +143,50 @@ def segmentation_plots(results: list[Result], out: Path, videos: object, err: Co
     return write_timelines(results, out, videos) + write_confusions(results, out)
 
 
+def _figures(tables: list[Table], results: list[Result], out: Path, videos: object,
+             err: Console) -> list[Any]:
+    """Every figure of the HTML page, drawn into ``out``."""
+    from gesturebench.report.html import Figure
+    from gesturebench.report.plots import write_plots
+
+    figures = []
+    for path in write_plots(tables, out):
+        for suffix, what in (("_boxplots.png", "fold box plots"),
+                             ("_per_gesture.png", "per-gesture scores")):
+            if path.name.endswith(suffix):
+                figures.append(Figure("Box plots", what, path, table=path.name[:-len(suffix)]))
+    for path in segmentation_plots(results, out, videos, err):
+        rel = path.relative_to(out)
+        section = "Timelines" if rel.parts[0] == "timelines" else "Confusion matrices"
+        figures.append(Figure(section, " · ".join((*rel.parts[1:-1], rel.stem)), path))
+    return figures
+
+
+def write_html(args: argparse.Namespace, shown: list[Table], plain: list[Table],
+               results: list[Result], videos: object, err: Console) -> int:
+    """``--format html``: one self-contained page (figures embedded) at ``--out``."""
+    import tempfile
+
+    from gesturebench.report.html import render_page
+
+    target = Path(args.out) / HTML_PAGE if _is_dir_target(args.out) else Path(args.out)
+    picked = {t.id for t in shown}
+    with tempfile.TemporaryDirectory() as scratch:
+        figure_dir = args.plots if args.plots is not None else Path(scratch)
+        figures = _figures([t for t in plain if t.id in picked], results, figure_dir, videos,
+                           err)
+        run_dir = Path(args.run_dir)
+        suites = sorted({str(r.raw.get("suite", "")) for r in results} - {""})
+        page = render_page(shown, title=f"gesturebench report: {run_dir.resolve().name}",
+                           results=results, figures=figures, run_dir=run_dir,
+                           notes=[f"Run folder {run_dir}; suite {', '.join(suites) or '?'}; "
+                                  f"{sum(r.ok for r in results)} of {len(results)} cells ok."])
+    atomic_write_text(target, page)
+    err.print(f"wrote {len(shown)} table(s) and {len(figures)} figure(s) to {target}",
+              markup=False)
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     fmt = _format(args)
     if args.standalone and fmt != "latex":
@@ -181,6 +228,8 @@ def run(args: argparse.Namespace) -> int:
             other = [t for t in other if t.id in ids]
         labels = _run_labels(args.run_dir, args.compare)
         shown = compare(tables, other, *labels)
+    if fmt == "html" and args.out is not None:
+        return write_html(args, shown, plain, results, videos, err)
     if args.out is None:
         if fmt == "terminal":
             from gesturebench.report import terminal

@@ -1,4 +1,5 @@
-"""The report: result JSONs → table model → LaTeX / Markdown / CSV / terminal, and PNG plots.
+"""The report: result JSONs → table model → LaTeX / Markdown / CSV / terminal / HTML, and PNG
+plots.
 
 It only reads ``RUN_DIR/results/**/result.json``; it never runs a model. Typical use::
 
@@ -18,9 +19,9 @@ from gesturebench.report.layouts import build_tables, select_tables
 from gesturebench.report.load import Result, load_result, load_results
 from gesturebench.report.table import Cell, Column, Row, Table
 
-FORMATS: tuple[str, ...] = ("terminal", "latex", "markdown", "csv")
+FORMATS: tuple[str, ...] = ("terminal", "latex", "markdown", "csv", "html")
 EXTENSIONS: dict[str, str] = {"latex": ".tex", "markdown": ".md", "csv": ".csv",
-                              "terminal": ".txt"}
+                              "terminal": ".txt", "html": ".html"}
 
 __all__ = ["EXTENSIONS", "FORMATS", "Cell", "Column", "Result", "Row", "Table", "build_tables",
            "compare", "load_result", "load_results", "render", "select_tables"]
@@ -44,4 +45,8 @@ def render(tables: Sequence[Table], fmt: str, standalone: bool = False) -> str:
         from gesturebench.report import terminal
 
         return terminal.render(tables)
+    if fmt == "html":
+        from gesturebench.report import html
+
+        return html.render(tables)
     raise ValueError(f"unknown format {fmt!r} (one of {', '.join(FORMATS)})")
