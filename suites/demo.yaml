@@ -47,6 +47,9 @@ experiments:
     protocol: zero-shot
     encoders: [{name: clip-vit-b16, weights: random, preset: tiny, label: CLIP-ViT}]
     grid: {gestures: [none]}
+    # two seeds: the head is fitted once per seed on the same (shared) features, and the
+    # table averages the seeds within each fold before the mean ± std over folds
+    seeds: [0, 1]
   - name: table3-gesture-subsets
     table: "3"
     protocol: zero-shot

@@ -100,6 +100,30 @@ def test_results_hold_both_per_gesture_scores_for_every_gesture(finished):
         assert any(v is not None for v in d["metrics"]["per_gesture_frame_f1"].values())
 
 
+def test_predictions_are_kept_in_the_run_folder_with_their_ground_truth(finished):
+    """The report's timelines read RUN_DIR/predictions/<score key>.npz: the score stage's
+    predictions, with the dataset's labels of the same frames (every stride-th labelled
+    frame), keyed by the score stage."""
+    from gesturebench.report import load_results as report_results
+    from gesturebench.segmentations import read_segmentations
+
+    _, _, run_dir, _ = finished
+    ds = create_dataset("synthetic", root="auto", users=3, trials=1, min_seconds=6,
+                        max_seconds=8, width=64, height=48)
+    results = report_results(run_dir)
+    assert all(r.predictions == run_dir / "predictions" / f"{r.raw['upstream']['score']}.npz"
+               and r.predictions.is_file() for r in results)
+    for r in results[:3]:
+        seg = read_segmentations(r.predictions)
+        assert seg.classes[:len(ds.vocabulary(r.task))] == ds.vocabulary(r.task).ids
+        assert sorted(v.video for v in seg.videos) == sorted(r.raw["fold"]["test"])
+        for v in seg.videos:
+            labels = ds.labels(ds.video(v.video))
+            assert len(v.frames) == len(v.prediction) == len(v.truth) > 0
+            assert (v.frames % 2 == 0).all()  # stride 2
+            assert (labels[v.frames] == v.truth).all()
+
+
 def test_split_hashes_and_unseen_gestures(finished):
     _, _, run_dir, _ = finished
     ds = create_dataset("synthetic", root="auto", users=3, trials=1, min_seconds=6,
