@@ -8,6 +8,7 @@ import io
 import json
 import os
 import re
+import shutil
 from html.parser import HTMLParser
 from pathlib import Path
 
@@ -235,6 +236,9 @@ def test_html_renders_in_a_headless_browser(browser, run_dir, page, tmp_path):
         page = html_report(run, tmp_path / "html", "--significance")
     tables = build_tables(load_results(run))
     artifacts = Path(os.environ.get("GESTUREBENCH_ARTIFACTS") or tmp_path)
+    artifacts.mkdir(parents=True, exist_ok=True)
+    if artifacts != tmp_path:  # CI keeps the page beside its screenshot
+        shutil.copyfile(page, artifacts / "index.html")
     shot = artifacts / "html-report.png"
     report = browser.open(page.resolve().as_uri(), CHECK, shot)
     found = json.loads(report.value)
