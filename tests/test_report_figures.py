@@ -201,6 +201,16 @@ def test_html_marks_significant_cells(tmp_path):
     assert "differs from the baseline row bad" in text
 
 
+def test_html_puts_published_values_beside_and_options_are_checked(tmp_path, capsys):
+    fixture = Path(__file__).parent / "fixtures" / "results" / "run_a"
+    assert main(["report", str(fixture), "--format", "html", "--reference", "paper"]) == 0
+    text = capsys.readouterr().out  # on stdout: the tables only
+    assert "<td class=\"row\">3DResNet [paper]</td>" in text and "3DResNet Δ" in text
+    assert main(["report", str(fixture), "--videos", "2"]) == 2
+    assert "--videos applies to --plots" in capsys.readouterr().err
+    assert main(["report", str(fixture), "--plots", str(tmp_path), "--videos", "0"]) == 2
+
+
 CHROMIUM_SKIP = "no chromium (Debian: apt-get install chromium; .ci/run installs it)"
 
 

@@ -11,7 +11,7 @@ import argparse
 import os
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from rich.console import Console
 
@@ -36,6 +36,10 @@ from gesturebench.report.layouts import (
     registered_layouts,
 )
 from gesturebench.report.reference import with_reference
+
+if TYPE_CHECKING:  # matplotlib loads slowly: the figure modules are imported when used
+    from gesturebench.report.html import Figure
+    from gesturebench.report.timelines import VideoChoice
 
 _BY_EXTENSION = {ext: fmt for fmt, ext in EXTENSIONS.items()} | {".latex": "latex",
                                                                   ".markdown": "markdown",
@@ -130,7 +134,7 @@ def _reference_values(layouts: list[tuple[str, TableLayout]], name: str | None
     return list(having[name].reference_values())
 
 
-def segmentation_plots(results: list[Result], out: Path, videos: object, err: Console
+def segmentation_plots(results: list[Result], out: Path, videos: VideoChoice, err: Console
                        ) -> list[Path]:
     """Timelines and confusion matrices, from the run folder's predictions files."""
     from gesturebench.report.confusion import write_confusions
@@ -143,13 +147,13 @@ def segmentation_plots(results: list[Result], out: Path, videos: object, err: Co
     return write_timelines(results, out, videos) + write_confusions(results, out)
 
 
-def _figures(tables: list[Table], results: list[Result], out: Path, videos: object,
-             err: Console) -> list[Any]:
+def _figures(tables: list[Table], results: list[Result], out: Path, videos: VideoChoice,
+             err: Console) -> list[Figure]:
     """Every figure of the HTML page, drawn into ``out``."""
     from gesturebench.report.html import Figure
     from gesturebench.report.plots import write_plots
 
-    figures = []
+    figures: list[Figure] = []
     for path in write_plots(tables, out):
         for suffix, what in (("_boxplots.png", "fold box plots"),
                              ("_per_gesture.png", "per-gesture scores")):
@@ -163,7 +167,7 @@ def _figures(tables: list[Table], results: list[Result], out: Path, videos: obje
 
 
 def write_html(args: argparse.Namespace, shown: list[Table], plain: list[Table],
-               results: list[Result], videos: object, err: Console) -> int:
+               results: list[Result], videos: VideoChoice, err: Console) -> int:
     """``--format html``: one self-contained page (figures embedded) at ``--out``."""
     import tempfile
 
@@ -207,9 +211,14 @@ def run(args: argparse.Namespace) -> int:
                             args.pooling, args.decimals, per_gesture=args.per_gesture,
                             full=args.full, layouts=layouts)
 
-    from gesturebench.report.timelines import VideoChoice
+    draws = args.plots is not None or (fmt == "html" and args.out is not None)
+    if args.videos is not None and not draws:
+        raise GestureBenchError("--videos applies to --plots and --format html")
+    videos = None
+    if draws:  # matplotlib loads slowly: only when figures are drawn
+        from gesturebench.report.timelines import VideoChoice
 
-    videos = VideoChoice.parse(args.videos)
+        videos = VideoChoice.parse(args.videos)
     results = _load(args.run_dir, err)
     plain = tables_of(args.run_dir, results)
     if args.significance is not None:
