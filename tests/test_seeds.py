@@ -75,3 +75,13 @@ def test_tables_average_seeds_within_a_fold_then_over_folds(tmp_path):
     assert cell.std == pytest.approx(np.std([20.0, 60.0], ddof=1))  # not over 6 values
     assert "over n=2 folds; seeds averaged within each fold (3 seeds)" in render([table],
                                                                                  "markdown")
+
+
+def test_the_demo_runs_one_experiment_with_two_seeds():
+    from pathlib import Path
+
+    from gesturebench.suite import load_suite
+
+    suite = load_suite(Path(__file__).resolve().parents[1] / "suites" / "demo.yaml")
+    seeded = {e.name: e.seeds for e in suite.config.experiments if e.seeds is not None}
+    assert seeded == {"table3-no-gestures": [0, 1]}
