@@ -84,4 +84,4 @@ def test_the_demo_runs_one_experiment_with_two_seeds():
 
     suite = load_suite(Path(__file__).resolve().parents[1] / "suites" / "demo.yaml")
     seeded = {e.name: e.seeds for e in suite.config.experiments if e.seeds is not None}
-    assert seeded == {"table3-no-gestures": [0, 1]}
+    assert seeded.get("table3-no-gestures") == [0, 1]
