@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import re
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -51,7 +51,9 @@ class Result:
     status: str = "ok"  #: ``failed`` cells have no metrics; tables show them as missing
     error: str | None = None
     raw: Mapping[str, Any] = field(default_factory=dict, repr=False, compare=False)
-    #: the cell's segmentations (:mod:`gesturebench.segmentations`), ``None``: not kept
+    #: the cell's segmentations (:mod:`gesturebench.segmentations`), relative to the run
+    #: folder, and (read by :func:`load_results`) its path; ``None``: not kept
+    predictions_file: str | None = None
     predictions: Path | None = None
 
     @property
@@ -80,25 +82,21 @@ def parse_result(data: Any, path: Path) -> Result:
         seen=tuple(model.gestures.seen) if model.gestures.seen is not None else None,
         unseen=tuple(model.gestures.unseen), all_seen=model.gestures.all_seen,
         synthetic=model.synthetic, n_test_videos=model.n_test_videos, status=model.status,
-        error=model.error, raw=data, predictions=_predictions_path(model.predictions, path),
+        error=model.error, raw=data,
+        predictions_file=_predictions_file(model.predictions, path),
     )
 
 
 _PREDICTIONS = re.compile(r"predictions/[0-9a-f]{16,128}\.npz")
 
 
-def _predictions_path(relative: str | None, result_file: Path) -> Path | None:
-    """The predictions file beside the run's ``results/`` folder (only a file of that folder,
-    by its content key: a result file cannot point the report elsewhere)."""
-    if relative is None:
-        return None
-    if not _PREDICTIONS.fullmatch(relative):
+def _predictions_file(relative: str | None, result_file: Path) -> str | None:
+    """The predictions file, relative to the run folder: only a file of its ``predictions/``
+    folder, named by its content key (a result file cannot point the report elsewhere)."""
+    if relative is not None and not _PREDICTIONS.fullmatch(relative):
         raise GestureBenchError(f"{result_file}: malformed result: predictions: "
                                 f"{relative!r} is not predictions/<key>.npz")
-    for parent in Path(result_file).parents:
-        if parent.name == "results":
-            return parent.parent / relative
-    return None
+    return relative
 
 
 def load_result(path: Path) -> Result:
@@ -130,6 +128,8 @@ def load_results(run_dir: Path | str) -> list[Result]:
         raise GestureBenchError(f"{run_dir}: no results (expected {run_dir / 'results'}"
                                 f"/**/{RESULT_FILE}; has the run finished any cell?)")
     results = [load_result(f) for f in files]
+    results = [replace(r, predictions=run_dir / r.predictions_file) if r.predictions_file
+               else r for r in results]
     if not any(r.ok for r in results):
         first = results[0]
         raise GestureBenchError(f"{run_dir}: all {len(results)} cells failed (first: "
