@@ -2,10 +2,12 @@
 colour bars on one time axis.
 
 This is where over-segmentation, missed short gestures and shifted boundaries show, which no
-table does. One figure per (experiment, task, fold, test video), written to
-``DIR/timelines/<experiment>/<task>/fold=<fold>/<video>.png``; each condition is drawn from
-its lowest seed (the caption says which). They are read from the run folder's predictions
-files (:mod:`gesturebench.segmentations`).
+table does. One figure per (table, task, fold, test video), written to
+``DIR/timelines/<table>/<task>/fold=<fold>/<video>.png``: the experiments that a suite tags
+with one ``table:`` (``3``: ``table3``) share their figures, as they share a table; an untagged
+experiment has its own (its name). Each condition is drawn from its lowest seed (the bar's
+label says which). They are read from the run folder's predictions files
+(:mod:`gesturebench.segmentations`).
 """
 
 from __future__ import annotations
@@ -73,19 +75,26 @@ def with_predictions(results: Sequence[Result]) -> list[Result]:
     return [r for r in results if r.ok and r.predictions is not None and r.predictions.is_file()]
 
 
+def figure_group(result: Result) -> str:
+    """The figures a result is drawn in: its table tag's (``table3``), else its experiment's."""
+    if result.table is None:
+        return result.experiment
+    return f"table{result.table}" if result.table.isdigit() else result.table
+
+
 def conditions_by_fold(results: Sequence[Result]) -> dict[tuple[str, str, str], list[Condition]]:
-    """(experiment, task, fold) → its conditions (in the generic table's row order), each at
+    """(figure group, task, fold) → its conditions (in the generic table's row order), each at
     its lowest seed."""
-    lowest: dict[tuple[str, str, str, str], Result] = {}
+    lowest: dict[tuple[str, str, str, str, str], Result] = {}
     for r in with_predictions(results):
-        key = (r.experiment, r.task, r.fold, r.condition)
+        key = (figure_group(r), r.task, r.fold, r.experiment, r.condition)
         if key not in lowest or r.seed < lowest[key].seed:
             lowest[key] = r
     out: dict[tuple[str, str, str], list[Condition]] = {}
     order = sorted(lowest.values(), key=lambda r: (natural_key(encoder_label(r)),
                                                    natural_key(r.condition)))
     for r in order:
-        out.setdefault((r.experiment, r.task, r.fold), []).append(
+        out.setdefault((figure_group(r), r.task, r.fold), []).append(
             Condition(generic_row_label(r), r.seed, read_segmentations(r.predictions)))
     return out
 
@@ -147,13 +156,13 @@ def write_timelines(results: Sequence[Result], out_dir: Path | str,
     colours = gesture_colours(c for conds in groups.values() for cond in conds
                               for c in cond.segmentations.classes)
     written = []
-    for (experiment, task, fold), conditions in sorted(
+    for (group, task, fold), conditions in sorted(
             groups.items(), key=lambda kv: tuple(natural_key(x) for x in kv[0])):
         videos = choice.pick([v.video for v in conditions[0].segmentations.videos])
         for video in videos:
-            title = f"{experiment} · {task.replace('_', ' ')} · fold {fold} · {video}"
+            title = f"{group} · {task.replace('_', ' ')} · fold {fold} · {video}"
             fig = timeline_figure(title, video, conditions, colours)
-            path = Path(out_dir, "timelines", slug(experiment), slug(task), slug(f"fold={fold}"),
+            path = Path(out_dir, "timelines", slug(group), slug(task), slug(f"fold={fold}"),
                         f"{slug(video)}.png")
             written.append(save_png(fig, path))
     return written
