@@ -200,3 +200,31 @@ class Browser:
 
     def __exit__(self, *_exc: object) -> None:
         self.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python tests/headless_browser.py PAGE.html SHOT.png``: a screenshot of a page's top,
+    with its console errors and broken images listed (exit 1 when there are any)."""
+    import argparse
+
+    parser = argparse.ArgumentParser(description=main.__doc__)
+    parser.add_argument("page", type=Path)
+    parser.add_argument("screenshot", type=Path)
+    args = parser.parse_args(argv)
+    executable = find_chromium()
+    if executable is None:
+        print("no chromium (Debian: apt-get install chromium)")
+        return 2
+    check = ("JSON.stringify(Array.from(document.images).filter(i => !(i.complete && "
+             "i.naturalWidth > 0)).map(i => i.alt))")
+    with Browser(executable) as browser:
+        report = browser.open(args.page.resolve().as_uri(), check, args.screenshot)
+    broken = json.loads(report.value)
+    for line in report.errors + [f"broken image: {alt}" for alt in broken]:
+        print(line)
+    print(f"screenshot: {args.screenshot}")
+    return 1 if report.errors or broken else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
