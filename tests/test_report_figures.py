@@ -85,6 +85,22 @@ def test_confusion_is_row_normalised_over_frames():
     assert m[0].tolist() == pytest.approx([1 / 3, 2 / 3, 0]) and m[2].tolist() == [0, 0, 0]
 
 
+def test_experiments_of_one_table_share_their_timelines():
+    from gesturebench.report.load import parse_result
+    from gesturebench.report.timelines import figure_group
+
+    def result(table, experiment):
+        cell = {"experiment": experiment, "table": table, "protocol": "p", "encoder": "x",
+                "head": "h", "dataset": "d", "task": "T", "fold": "B", "seed": 0,
+                "condition": "p/x"}
+        return parse_result({"schema_version": 2, "cell": cell, "metrics": {"pooled": {}}},
+                            Path("r.json"))
+
+    assert figure_group(result("3", "a")) == figure_group(result("3", "b")) == "table3"
+    assert figure_group(result(None, "a")) == "a"
+    assert figure_group(result("open-vocabulary", "a")) == "open-vocabulary"
+
+
 def test_video_choice():
     vids = ["v10", "v2", "v1"]
     assert VideoChoice.parse(None).pick(vids) == ["v1", "v2"]
