@@ -288,7 +288,10 @@ class Table:
     def significance_sentence(self) -> str:
         """What the ``--significance`` marker means (the caption says it once per table)."""
         tests = [c.test for r in self.rows for c in r.cells.values() if c.test is not None]
-        alpha = tests[0].alpha if tests else 0.05
+        if not tests:
+            return (f"Significance: no cell of another row shares folds with the baseline row "
+                    f"{self.baseline}; nothing was tested.")
+        alpha = tests[0].alpha
         exact = "exact " if all(t.exact for t in tests) else ""
         return (f"*: differs from the baseline row {self.baseline} (two-sided paired "
                 f"{exact}sign-flip test over folds of the row − baseline differences, seeds "
