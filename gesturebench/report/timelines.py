@@ -125,7 +125,8 @@ def timeline_figure(title: str, video: str, conditions: Sequence[Condition],
         if seg is not None:
             bars.append((f"{c.label} (seed {c.seed})", seg, seg.prediction, c.segmentations))
     fig = Figure(figsize=(11.0, 1.6 + 0.42 * len(bars)))
-    ax = fig.add_axes((0.2, 0.42, 0.77, 0.46))
+    left = min(0.5, 0.03 + 0.0062 * max(len(b[0]) for b in bars))  # room for the bar labels
+    ax = fig.add_axes((left, 0.42, 0.97 - left, 0.46))
     used: dict[str, str] = {}
     for k, (_label, seg, labels, segs) in enumerate(bars):
         y = len(bars) - 1 - k
