@@ -24,7 +24,7 @@ body { font-family: system-ui, sans-serif; margin: 1.5em; color: #222; max-width
 h1 { font-size: 1.4em; } h2 { font-size: 1.15em; margin-top: 2em; } h3 { font-size: 1em; }
 table.results { border-collapse: collapse; font-size: 0.85em; margin: 0.5em 0; }
 table.results th, table.results td { border-bottom: 1px solid #ddd; padding: 0.25em 0.6em;
-  text-align: right; vertical-align: top; }
+  text-align: right; vertical-align: top; white-space: nowrap; }
 table.results th.row, table.results td.row { text-align: left; }
 table.results tr.block-start td { border-top: 3px double #888; }
 table.results tr.reference td { color: #555; font-style: italic; }
