@@ -37,6 +37,7 @@ from gesturebench.results import (
     slug,
     write_result,
 )
+from gesturebench.segmentations import write_segmentations
 from gesturebench.stages.guard import (
     LOGS_DIR,
     StageGuard,
@@ -189,7 +190,7 @@ def weights_files(plan: Plan) -> list[tuple[Path, str, bool]]:
 
 
 def _result_doc(plan: Plan, cell: Cell, cache: Cache, worker: StageWorker,
-                error: str | None) -> dict[str, Any]:
+                error: str | None, run_dir: Path | None = None) -> dict[str, Any]:
     up = cell.upstream
     score_stage = plan.stages[cell.score]
     extract_stage = plan.stages[up["extract"]]
@@ -242,6 +243,9 @@ def _result_doc(plan: Plan, cell: Cell, cache: Cache, worker: StageWorker,
         if fp.unseen:  # generalised zero-shot's S, U and H, from the per-class recall
             doc["metrics"]["seen_unseen"] = metrics.seen_unseen_harmonic(
                 scores.get("per_gesture_recall", {}), doc["gestures"]["seen"], fp.unseen)
+        if run_dir is not None:  # the report draws timelines from the run folder alone
+            doc["predictions"] = write_segmentations(run_dir, cache, dataset,
+                                                     score_stage.payload, cell.score)
     return doc
 
 
@@ -377,7 +381,7 @@ def _run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str,
                                   highlight=False)
             bar.advance(overall)
             for cell in cells_of.get(stage.id, []):
-                doc = _result_doc(plan, cell, cache, worker, cell_error(cell))
+                doc = _result_doc(plan, cell, cache, worker, cell_error(cell), run_dir)
                 write_result(run_dir, doc)
                 statuses[cell.name] = doc["status"]
 

@@ -11,6 +11,7 @@ import argparse
 import os
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from rich.console import Console
 
@@ -37,8 +38,14 @@ from gesturebench.report.layouts import (
 )
 from gesturebench.report.reference import with_reference
 
+if TYPE_CHECKING:  # matplotlib loads slowly: the figure modules are imported when used
+    from gesturebench.report.html import Figure
+    from gesturebench.report.timelines import VideoChoice
+
 _BY_EXTENSION = {ext: fmt for fmt, ext in EXTENSIONS.items()} | {".latex": "latex",
-                                                                  ".markdown": "markdown"}
+                                                                  ".markdown": "markdown",
+                                                                  ".htm": "html"}
+HTML_PAGE = "index.html"  #: ``--format html --out DIR`` writes DIR/index.html
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -52,7 +59,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", metavar="FILE|DIR",  # a str: Path() would drop a trailing "/"
                    help="write to FILE (all tables) or to an existing DIR or one ending in / "
                         "(one file per table)")
-    p.add_argument("--plots", type=Path, metavar="DIR", help="write PNG plots into DIR")
+    p.add_argument("--plots", type=Path, metavar="DIR",
+                   help="write PNG plots into DIR: fold box plots, per-gesture bars, "
+                        "segmentation timelines and confusion matrices")
+    p.add_argument("--videos", metavar="N|all|ID,...",
+                   help="timelines: the first N test videos of each fold (default 2), all, "
+                        "or these video ids")
     p.add_argument("--standalone", action="store_true",
                    help="LaTeX: a complete document instead of a fragment to \\input")
     p.add_argument("--pooling", choices=("pooled", "per_video"), default="pooled",
@@ -73,6 +85,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="only this table: a paper number (3), an id (table3) or an experiment "
                         "name; repeatable")
     p.add_argument("--decimals", type=int, default=2, help="decimals shown (default 2)")
+    p.add_argument("--significance", nargs="?", const="", default=None, metavar="BASELINE",
+                   help="test each row against the row labelled BASELINE (default: each "
+                        "table's first row): paired exact sign-flip test over folds, seeds "
+                        "averaged within a fold; * marks p < 0.05; p and the bootstrap 95%% CI "
+                        "of the mean difference go to CSV and HTML")
     p.set_defaults(func=run)
 
 
@@ -118,6 +135,63 @@ def _reference_values(layouts: list[tuple[str, TableLayout]], name: str | None
     return list(having[name].reference_values())
 
 
+def segmentation_plots(results: list[Result], out: Path, videos: VideoChoice, err: Console
+                       ) -> list[Path]:
+    """Timelines and confusion matrices, from the run folder's predictions files."""
+    from gesturebench.report.confusion import write_confusions
+    from gesturebench.report.timelines import with_predictions, write_timelines
+
+    if not with_predictions(results):
+        err.print("note: no predictions files in this run (run by an older gesturebench?): "
+                  "no timelines or confusion matrices", markup=False)
+        return []
+    return write_timelines(results, out, videos) + write_confusions(results, out)
+
+
+def _figures(tables: list[Table], results: list[Result], out: Path, videos: VideoChoice,
+             err: Console) -> list[Figure]:
+    """Every figure of the HTML page, drawn into ``out``."""
+    from gesturebench.report.html import Figure
+    from gesturebench.report.plots import write_plots
+
+    figures: list[Figure] = []
+    for path in write_plots(tables, out):
+        for suffix, what in (("_boxplots.png", "fold box plots"),
+                             ("_per_gesture.png", "per-gesture scores")):
+            if path.name.endswith(suffix):
+                figures.append(Figure("Box plots", what, path, table=path.name[:-len(suffix)]))
+    for path in segmentation_plots(results, out, videos, err):
+        rel = path.relative_to(out)
+        section = "Timelines" if rel.parts[0] == "timelines" else "Confusion matrices"
+        figures.append(Figure(section, " · ".join((*rel.parts[1:-1], rel.stem)), path))
+    return figures
+
+
+def write_html(args: argparse.Namespace, shown: list[Table], plain: list[Table],
+               results: list[Result], videos: VideoChoice, err: Console) -> int:
+    """``--format html``: one self-contained page (figures embedded) at ``--out``."""
+    import tempfile
+
+    from gesturebench.report.html import render_page
+
+    target = Path(args.out) / HTML_PAGE if _is_dir_target(args.out) else Path(args.out)
+    picked = {t.id for t in shown}
+    with tempfile.TemporaryDirectory() as scratch:
+        figure_dir = args.plots if args.plots is not None else Path(scratch)
+        figures = _figures([t for t in plain if t.id in picked], results, figure_dir, videos,
+                           err)
+        run_dir = Path(args.run_dir)
+        suites = sorted({str(r.raw.get("suite", "")) for r in results} - {""})
+        page = render_page(shown, title=f"gesturebench report: {run_dir.resolve().name}",
+                           results=results, figures=figures, run_dir=run_dir,
+                           notes=[f"Run folder {run_dir}; suite {', '.join(suites) or '?'}; "
+                                  f"{sum(r.ok for r in results)} of {len(results)} cells ok."])
+    atomic_write_text(target, page)
+    err.print(f"wrote {len(shown)} table(s) and {len(figures)} figure(s) to {target}",
+              markup=False)
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     fmt = _format(args)
     if args.standalone and fmt != "latex":
@@ -126,15 +200,32 @@ def run(args: argparse.Namespace) -> int:
         raise GestureBenchError(f"--decimals {args.decimals}: use 0 to 6")
     if args.compare is not None and args.reference is not None:
         raise GestureBenchError("--compare and --reference: choose one")
+    if args.compare is not None and args.significance is not None:
+        raise GestureBenchError("--compare and --significance: choose one (the test compares "
+                                "rows of one run)")
     err = make_console(stderr=True, highlight=False, soft_wrap=True)
     layouts = registered_layouts()
     references = _reference_values(layouts, args.reference)
 
-    def tables_of(run_dir: Path) -> list[Table]:
-        return build_tables(_load(run_dir, err), args.pooling, args.decimals,
-                            per_gesture=args.per_gesture, full=args.full, layouts=layouts)
+    def tables_of(run_dir: Path, results: list[Result] | None = None) -> list[Table]:
+        return build_tables(results if results is not None else _load(run_dir, err),
+                            args.pooling, args.decimals, per_gesture=args.per_gesture,
+                            full=args.full, layouts=layouts)
 
-    plain = tables_of(args.run_dir)
+    draws = args.plots is not None or (fmt == "html" and args.out is not None)
+    if args.videos is not None and not draws:
+        raise GestureBenchError("--videos applies to --plots and --format html")
+    videos = None
+    if draws:  # matplotlib loads slowly: only when figures are drawn
+        from gesturebench.report.timelines import VideoChoice
+
+        videos = VideoChoice.parse(args.videos)
+    results = _load(args.run_dir, err)
+    plain = tables_of(args.run_dir, results)
+    if args.significance is not None:
+        from gesturebench.report.significance import apply_significance
+
+        plain = apply_significance(plain, args.significance or None)
     built = plain if references is None else with_reference(plain, references, args.reference)
     tables = select_tables(built, args.table)
     other: list[Table] | None = None
@@ -147,6 +238,8 @@ def run(args: argparse.Namespace) -> int:
             other = [t for t in other if t.id in ids]
         labels = _run_labels(args.run_dir, args.compare)
         shown = compare(tables, other, *labels)
+    if fmt == "html" and args.out is not None:
+        return write_html(args, shown, plain, results, videos, err)
     if args.out is None:
         if fmt == "terminal":
             from gesturebench.report import terminal
@@ -168,5 +261,6 @@ def run(args: argparse.Namespace) -> int:
         picked = {t.id for t in tables}
         written = write_plots([t for t in plain if t.id in picked], args.plots, other=other,
                               run_labels=labels)
+        written += segmentation_plots(results, args.plots, videos, err)
         err.print(f"wrote {len(written)} plot(s) to {args.plots}", markup=False)
     return 0
