@@ -33,6 +33,58 @@ def test_tap_conv_gradients_are_exact(shifts, batch):
         lambda x, w, b: kernels.TapConv.apply(x, w, b, shifts, torch.float64), (x, w, b))
 
 
+@pytest.mark.parametrize("shifts", [(-1, 0, 1), (0, -2, 2, -8, 8), (-9, 0, 9)])
+@pytest.mark.parametrize("batch", [1, 2])
+@pytest.mark.parametrize("pointwise", [True, False])
+@pytest.mark.parametrize("dropout", [True, False])
+def test_residual_layer_gradients_are_exact(shifts, batch, pointwise, dropout):
+    """gradcheck of the whole-layer node (stacked taps, ReLU, optional 1×1 and dropout mask,
+    residual), with shifts shorter and longer than the video."""
+    torch.manual_seed(0)
+    c, frames = 3, 9
+    x = torch.randn(batch, c, frames, dtype=torch.float64, requires_grad=True)
+    taps = torch.randn(c, len(shifts) * c, dtype=torch.float64, requires_grad=True)
+    b = torch.randn(c, dtype=torch.float64, requires_grad=True)
+    w1 = torch.randn(c, c, dtype=torch.float64, requires_grad=True) if pointwise else None
+    b1 = torch.randn(c, dtype=torch.float64, requires_grad=True) if pointwise else None
+    keep = (torch.rand(batch, c, frames) > 0.5).double() * 2 if dropout else None
+    inputs = tuple(t for t in (x, taps, b, w1, b1) if t is not None)
+
+    def layer(*args):
+        x, taps, b, *rest = args
+        w1, b1 = rest if rest else (None, None)
+        return kernels.ResidualTapLayer.apply(x, taps, b, w1, b1, keep, shifts)
+
+    assert torch.autograd.gradcheck(layer, inputs)
+
+
+@pytest.mark.parametrize("dropout", [0.5, 0.3])
+def test_stacked_layers_follow_the_tap_conv_path_with_dropout(dropout):
+    """With dropout on, the whole-layer nodes draw the same masks as the per-op fused path
+    (the random stream is consumed in the same order) and compute the same outputs and
+    gradients."""
+    head = gesturebench.create_head("mstcn++", in_dim=6, num_classes=4, dropout=dropout,
+                                    num_layers_pg=4, num_layers_r=3).double().train()
+    x = torch.randn(1, 6, 50, dtype=torch.float64)
+    y = torch.randint(0, 4, (1, 50))
+    results = []
+    for stacked in (True, False):
+        head.zero_grad()
+        original = kernels.stacks_taps
+        kernels.stacks_taps = lambda _x, s=stacked: s  # the per-op path for the second run
+        try:
+            torch.manual_seed(3)
+            out = head(x, None)
+            head.loss(out, y, None).backward()
+        finally:
+            kernels.stacks_taps = original
+        results.append((out.detach(), {k: p.grad.clone() for k, p in head.named_parameters()}))
+    (out_s, grad_s), (out_t, grad_t) = results
+    torch.testing.assert_close(out_s, out_t)
+    for key in grad_t:
+        torch.testing.assert_close(grad_s[key], grad_t[key], msg=key)
+
+
 @pytest.mark.parametrize("dilation", [1, 2, 8, 16])
 def test_dilated_conv_equals_conv1d(dilation):
     torch.manual_seed(0)

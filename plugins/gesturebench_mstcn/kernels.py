@@ -17,6 +17,7 @@ are the same whichever kernels trained them.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -81,6 +82,102 @@ class TapConv(torch.autograd.Function):
         if ctx.needs_input_grad[2]:
             grad_b = grad.sum(dim=(0, 2)).to(w_dtype)
         return grad_x, grad_w, grad_b, None, None
+
+
+class ResidualTapLayer(torch.autograd.Function):
+    """A whole residual layer in one node: ``out = x + keep ⊙ (W₁ · relu(conv(x)) + b₁)``.
+
+    ``conv(x)[:, t] = b + Σ_j W_j x[:, t + shifts[j]]`` (zero outside ``[0, T)``) with
+    ``taps = [W_0 | W_1 | …]`` stacked along the *input* side, ``(C, J·C)``: the input is
+    copied once into its shifted stack ``X = [x(·+s_0); x(·+s_1); …]`` and the conv is one
+    GEMM ``taps @ X`` whose inner dimension is ``J·C`` (192 or 320) rather than ``C`` (64),
+    the shape at which BLAS runs near its peak on every CPU measured; the backward is the same
+    shape (``Wᵀ``'s blocks times the shifted stack of the gradient), and ``X`` is saved for the
+    weight gradient. ``w1 is None`` leaves out the 1×1 (the dual-dilated layer, whose 1×1 is
+    already folded into ``taps``); ``keep is None`` leaves out dropout. fp32 / fp64 only.
+    """
+
+    @staticmethod
+    def forward(ctx: Any, x: torch.Tensor, taps: torch.Tensor, bias: torch.Tensor,
+                w1: torch.Tensor | None, b1: torch.Tensor | None, keep: torch.Tensor | None,
+                shifts: tuple[int, ...]) -> torch.Tensor:
+        c_in = x.shape[1]
+        stack = _shifted_stack(x, shifts)
+        active = _active(shifts, x.shape[-1])
+        w = taps.view(taps.shape[0], len(shifts), c_in)[:, list(active)].reshape(
+            taps.shape[0], len(active) * c_in)
+        hidden = _affine(bias[:, None], w, stack).relu_()
+        if w1 is not None:
+            out = _affine(b1[:, None], w1, hidden)
+            if keep is not None:
+                out.mul_(keep)
+        else:
+            out = hidden.clone() if keep is None else hidden * keep
+        out.add_(x)
+        ctx.save_for_backward(stack, w, hidden, w1, keep)
+        ctx.layout = (shifts, active, c_in)
+        return out
+
+    @staticmethod
+    def backward(ctx: Any, grad: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
+        stack, w, hidden, w1, keep = ctx.saved_tensors
+        shifts, active, c_in = ctx.layout
+        c_out = w.shape[0]
+        g_out = grad if keep is None else grad * keep
+        grad_w1 = grad_b1 = None
+        if w1 is not None:
+            grad_w1 = _matmul_nt(g_out, hidden)
+            grad_b1 = g_out.sum(dim=(0, 2))
+            g_out = _matmul(w1.t(), g_out)
+        g_hidden = torch.ops.aten.threshold_backward(g_out, hidden, 0)
+        g_active = _matmul_nt(g_hidden, stack)  # (C_out, J'·C_in)
+        grad_taps = g_active.new_zeros((c_out, len(shifts), c_in))
+        grad_taps[:, list(active)] = g_active.view(c_out, len(active), c_in)
+        # dx[u] = Σ_j W_jᵀ dh[u - s_j]: the gradient's shifted stack times the blocks W_jᵀ
+        w_t = w.view(c_out, len(active), c_in).permute(2, 1, 0).reshape(c_in, -1)
+        grad_x = _affine(grad, w_t, _shifted_stack(g_hidden, tuple(-s for s in shifts)))
+        return (grad_x, grad_taps.view(c_out, -1), g_hidden.sum(dim=(0, 2)), grad_w1, grad_b1,
+                None, None)
+
+
+def _active(shifts: tuple[int, ...], frames: int) -> tuple[int, ...]:
+    """The taps that read at least one frame of a ``frames``-long video."""
+    return tuple(j for j, s in enumerate(shifts) if abs(s) < frames)
+
+
+def _shifted_stack(x: torch.Tensor, shifts: tuple[int, ...]) -> torch.Tensor:
+    """``(B, J'·C, T)``: block ``k`` is ``x[..., t + s]`` for the ``k``-th active shift ``s``."""
+    batch, channels, frames = x.shape
+    active = _active(shifts, frames)
+    stack = x.new_empty((batch, len(active) * channels, frames))
+    for k, j in enumerate(active):
+        _set_shifted(stack[:, k * channels:(k + 1) * channels], x, -shifts[j])
+    return stack
+
+
+def _affine(base: torch.Tensor, w: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+    """``base + w @ x[b]`` for every ``b`` (``base`` a column or a ``(B, M, T)`` tensor)."""
+    if x.shape[0] == 1:
+        return torch.addmm(base[0] if base.dim() == 3 else base, w, x[0])[None]
+    return torch.matmul(w, x).add_(base)
+
+
+def residual_layer(x: torch.Tensor, taps: torch.Tensor, bias: torch.Tensor,
+                   shifts: tuple[int, ...], pointwise_conv: torch.nn.Conv1d | None,
+                   p: float, training: bool) -> torch.Tensor:
+    """``x + dropout(pointwise(relu(conv(x))))`` through :class:`ResidualTapLayer`; the keep
+    mask is drawn as :func:`dropout` draws it, so the random stream is the same."""
+    w1 = b1 = None
+    if pointwise_conv is not None:
+        w1, b1 = pointwise_conv.weight[:, :, 0], pointwise_conv.bias
+    keep = keep_mask(x.shape, p, x.device, x.dtype) if training and p > 0 else None
+    return ResidualTapLayer.apply(x, taps, bias, w1, b1, keep, shifts)
+
+
+def stacks_taps(x: torch.Tensor) -> bool:
+    """Whether :class:`ResidualTapLayer` computes ``x``'s layers: fp32 / fp64 outside
+    autocast (under autocast the GEMMs run in its dtype through :class:`TapConv`)."""
+    return compute_dtype(x) == x.dtype and x.dtype in (torch.float32, torch.float64)
 
 
 def _matmul(w: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
@@ -158,27 +255,50 @@ def fused_dual_conv(x: torch.Tensor, conv_a: torch.nn.Conv1d, conv_b: torch.nn.C
     return TapConv.apply(x, torch.cat(weights), bias, shifts, compute_dtype(x))
 
 
+def dual_conv_taps(conv_a: torch.nn.Conv1d, conv_b: torch.nn.Conv1d, fuse: torch.nn.Conv1d
+                   ) -> tuple[torch.Tensor, torch.Tensor, tuple[int, ...]]:
+    """``fuse(cat(conv_a(x), conv_b(x)))`` as one convolution: its taps stacked along the input
+    side ``(C_out, J·C_in)`` (see :class:`ResidualTapLayer`), its bias and its shifts."""
+    c = conv_a.out_channels
+    f = fuse.weight[:, :, 0]
+    f_a, f_b = f[:, :c], f[:, c:]
+    taps_a = torch.einsum("oc,cik->koi", f_a, conv_a.weight)
+    taps_b = torch.einsum("oc,cik->koi", f_b, conv_b.weight)
+    bias = f_a @ conv_a.bias + f_b @ conv_b.bias + fuse.bias
+    da, db = conv_a.dilation[0], conv_b.dilation[0]
+    if da == db:
+        return torch.cat(list(taps_a + taps_b), dim=1), bias, (-da, 0, da)
+    weights = [taps_a[1] + taps_b[1], taps_a[0], taps_a[2], taps_b[0], taps_b[2]]
+    return torch.cat(weights, dim=1), bias, (0, -da, da, -db, db)
+
+
 def pointwise(x: torch.Tensor, conv: torch.nn.Conv1d) -> torch.Tensor:
     """A 1×1 ``nn.Conv1d`` as a matrix product (the conv path is slower for 1×1)."""
     return torch.matmul(conv.weight[:, :, 0], x) + conv.bias[:, None]
 
 
 def dropout(x: torch.Tensor, p: float, training: bool) -> torch.Tensor:
-    """Inverted dropout whose keep mask costs one random bit per element at ``p = 0.5``.
+    """Inverted dropout whose keep mask costs one random bit per element at ``p = 0.5``."""
+    if not training or p == 0:
+        return x
+    return x * keep_mask(x.shape, p, x.device, x.dtype)
+
+
+def keep_mask(shape: torch.Size, p: float, device: torch.device, dtype: torch.dtype
+              ) -> torch.Tensor:
+    """Inverted dropout's multiplier: ``1 / (1 - p)`` with probability ``1 - p``, else 0.
 
     ``bernoulli_`` draws a float per element, the single most expensive op of a CPU step.
     A random byte holds eight fair coin flips, so ``p = 0.5`` unpacks bytes into bits: an exact
     Bernoulli(0.5) mask. Other rates compare uniform floats against ``p``.
     """
-    if not training or p == 0:
-        return x
     if p == 0.5:
-        n = x.numel()
-        bits = torch.randint(0, 256, ((n + 7) // 8,), dtype=torch.uint8, device=x.device)
-        keep = _bit_table(x.device, x.dtype).index_select(0, bits.long())
-        return x * keep.view(-1)[:n].view(x.shape)
-    keep = torch.rand(x.shape, device=x.device) >= p
-    return x * (keep.to(x.dtype) * (1.0 / (1.0 - p)))
+        n = math.prod(shape)
+        bits = torch.randint(0, 256, ((n + 7) // 8,), dtype=torch.uint8, device=device)
+        keep = _bit_table(device, dtype).index_select(0, bits.long())
+        return keep.view(-1)[:n].view(shape)
+    keep = torch.rand(shape, device=device) >= p
+    return keep.to(dtype) * (1.0 / (1.0 - p))
 
 
 _BIT_TABLES: dict[tuple[torch.device, torch.dtype], torch.Tensor] = {}

@@ -40,6 +40,10 @@ class DualDilatedLayer(nn.Module):
         self.dropout = nn.Dropout(dropout)
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+        if self.fused and kernels.stacks_taps(x):
+            taps, bias, shifts = kernels.dual_conv_taps(self.conv_a, self.conv_b, self.fuse)
+            return masked(kernels.residual_layer(x, taps, bias, shifts, None, self.dropout.p,
+                                                 self.training), mask)
         if self.fused:
             out = kernels.fused_dual_conv(x, self.conv_a, self.conv_b, self.fuse)
             return masked(x + kernels.dropout(F.relu(out), self.dropout.p, self.training),
@@ -59,6 +63,12 @@ class DilatedResidualLayer(nn.Module):
         self.dropout = nn.Dropout(dropout)
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+        if self.fused and kernels.stacks_taps(x):
+            conv = self.conv_dilated
+            taps = conv.weight.permute(0, 2, 1).reshape(conv.out_channels, -1)
+            shifts = (-conv.dilation[0], 0, conv.dilation[0])
+            return masked(kernels.residual_layer(x, taps, conv.bias, shifts, self.conv_1x1,
+                                                 self.dropout.p, self.training), mask)
         if self.fused:
             hidden = F.relu(kernels.dilated_conv(x, self.conv_dilated))
             out = kernels.dropout(kernels.pointwise(hidden, self.conv_1x1), self.dropout.p,
