@@ -15,6 +15,21 @@ random stream changes) and ``batch4`` (batches of four with masks).
 
     .venv/bin/python bench/head.py                      # 30 videos x ~2000 frames x 768-D
     .venv/bin/python bench/head.py --epochs 1 --videos 6 --frames 500   # a quick look
+    MSTCN2_DIR=~/MS-TCN2 .venv/bin/python bench/head.py --variants upstream --threads 1
+
+``upstream`` runs the real MS-TCN2 training loop beside gesturebench's fit, in one process:
+``MSTCN2_DIR`` names a checkout of https://github.com/sj-li/MS-TCN2 (nothing of it is copied
+here). Its ``main.py --action train`` and then ``--action predict`` run as they are, on the
+fold written in its layout (``data/<dataset>/features``, ``groundTruth``, ``mapping.txt``,
+``splits``), with its own seed, model, loss, Adam and per-epoch checkpoints; its ``model.py``
+imports ``loguru`` (``pip install loguru``). One line of that ``model.py`` is broken:
+``MS_TCN.__init__`` calls ``super(MS_TCB, self)`` (a stray ``MS_TCB`` for ``MS_TCN``; line 86
+of the version read here, reported as line 14 elsewhere). Python parses the file and only
+``MS_TCN`` (which ``main.py``'s MS-TCN++ never builds) would fail, but mend it in your
+checkout (``MS_TCB`` -> ``MS_TCN``) before running. The bench prints the fit ratio and the
+fraction of the FLOP floor each fit reaches: the GEMM FLOPs of one MS-TCN++ training pass
+over the fold (forward and backward, the dual-dilated layer counted at its five taps) at the
+sgemm rate this CPU reaches with the same threads, measured in the same run.
 
 Figures go to ``bench/figures/head.md`` (with the machine description).
 """
@@ -22,9 +37,12 @@ Figures go to ``bench/figures/head.md`` (with the machine description).
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import os
 import platform
 import random
+import runpy
 import subprocess
 import sys
 import tempfile
@@ -364,6 +382,195 @@ def export_rows(args: argparse.Namespace, console: Console) -> tuple[list[dict],
 
 
 # --------------------------------------------------------------------------------------------
+# The real MS-TCN2 loop (sj-li/MS-TCN2 main.py from the checkout MSTCN2_DIR names)
+# --------------------------------------------------------------------------------------------
+
+
+UPSTREAM_DATASET = "gesturebench"
+
+
+def write_upstream_layout(root: Path, train: tuple[list[np.ndarray], list[np.ndarray]],
+                          test: tuple[list[np.ndarray], list[np.ndarray]], classes: int
+                          ) -> list[str]:
+    """The fold as MS-TCN2's ``main.py`` reads it, under ``root/data/<dataset>``: ``(D, T)``
+    float32 ``.npy`` features, one class name per line, ``mapping.txt`` and split 1's
+    bundles. Returns the test videos' names."""
+    data = root / "data" / UPSTREAM_DATASET
+    for sub in ("features", "groundTruth", "splits"):
+        (data / sub).mkdir(parents=True)
+    (data / "mapping.txt").write_text("".join(f"{c} G{c + 1}\n" for c in range(classes)))
+    names: dict[str, list[str]] = {"train": [], "test": []}
+    for side, (feats, labels) in (("train", train), ("test", test)):
+        for i, (f, y) in enumerate(zip(feats, labels, strict=True)):
+            vid = f"{side}_{i:03d}"
+            np.save(data / "features" / f"{vid}.npy",
+                    np.ascontiguousarray(f.T, dtype=np.float32))
+            (data / "groundTruth" / f"{vid}.txt").write_text("".join(f"G{c + 1}\n" for c in y))
+            names[side].append(vid)
+        (data / "splits" / f"{side}.split1.bundle").write_text(
+            "".join(f"{v}.txt\n" for v in names[side]))
+    return names["test"]
+
+
+def run_upstream_main(checkout: Path, root: Path, action: str, args: argparse.Namespace,
+                      dim: int) -> float:
+    """``python main.py --action ACTION ...`` of the checkout, in this process (so that the
+    torch threads and the warm-up are those of gesturebench's fit), from ``root``. Returns
+    the seconds it took."""
+    argv = [str(checkout / "main.py"), "--action", action, "--dataset", UPSTREAM_DATASET,
+            "--split", "1", "--features_dim", str(dim), "--num_epochs", str(args.epochs),
+            "--num_layers_PG", "11", "--num_layers_R", "10", "--num_R", "3"]
+    saved_argv, saved_cwd = sys.argv, Path.cwd()
+    sys.path.insert(0, str(checkout))
+    try:
+        sys.argv = argv
+        os.chdir(root)
+        with contextlib.redirect_stdout(io.StringIO()):  # its loguru epoch lines
+            t0 = time.perf_counter()
+            runpy.run_path(str(checkout / "main.py"), run_name="__main__")
+            return time.perf_counter() - t0
+    finally:
+        sys.argv = saved_argv
+        os.chdir(saved_cwd)
+        sys.path.remove(str(checkout))
+
+
+def read_upstream_predictions(root: Path, names: list[str], lengths: list[int]
+                              ) -> list[np.ndarray]:
+    """The recognitions ``main.py --action predict`` wrote, as class ids."""
+    out = []
+    for vid, n in zip(names, lengths, strict=True):
+        path = root / "results" / UPSTREAM_DATASET / "split_1" / vid
+        text = path.read_text().split("\n", 1)[1].split()
+        out.append(np.array([int(c[1:]) - 1 for c in text], dtype=np.int64)[:n])
+    return out
+
+
+def training_flops(lengths: list[int], dim: int, classes: int, maps: int = 64,
+                   layers_pg: int = 11, layers_r: int = 10, stages_r: int = 3,
+                   five_taps: bool = True) -> float:
+    """GEMM FLOPs of one MS-TCN++ training pass (forward and backward) over videos of
+    ``lengths`` frames. A dilated tap that reads no frame of a video is not counted (neither
+    kernel computes it); ``five_taps`` counts the dual-dilated layer as one five-tap conv
+    (gesturebench), otherwise as two three-tap convs and a 1x1 fusion (the reference code).
+    The backward of a product costs twice its forward (input and weight gradients), except
+    for the first 1x1, whose input needs no gradient."""
+    total = 0.0
+    for t in lengths:
+        def taps(*dilations: int, t: int = t) -> int:
+            return 1 + sum(2 for d in dilations if d < t)
+
+        fwd_in = 2 * dim * maps * t
+        pg = 0
+        for i in range(layers_pg):
+            a, b = 2 ** (layers_pg - 1 - i), 2 ** i
+            if five_taps:
+                pg += 2 * (taps(a) if a == b else taps(a, b)) * maps * maps * t
+            else:
+                pg += 2 * (taps(a) + taps(b) + 2) * maps * maps * t
+        r = sum(2 * (taps(2 ** i) + 1) * maps * maps * t for i in range(layers_r))
+        ends = 2 * maps * classes * t * (1 + 2 * stages_r)  # PG's 1x1 out, each R's in and out
+        forward = fwd_in + pg + stages_r * r + ends
+        total += forward + 2 * (forward - fwd_in) + fwd_in
+    return total
+
+
+def sgemm_rate(repeats: int = 5, n: int = 1024) -> float:
+    """The fp32 matrix-product rate torch reaches on this CPU per CPU-second (FLOP per second
+    of one thread's time): the best of ``repeats`` products of two ``n x n`` matrices, timed
+    in process CPU time, which other users of a shared machine disturb far less than wall
+    time. Times the current thread count, it is the machine's rate when those cores are
+    free."""
+    a, b = torch.randn(n, n), torch.randn(n, n)
+    a @ b
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.process_time()
+        a @ b
+        best = min(best, time.process_time() - t0)
+    return 2 * n ** 3 / best
+
+
+def upstream_rows(args: argparse.Namespace, console: Console, new_head: Any,
+                  train: tuple[list[np.ndarray], list[np.ndarray]],
+                  test: tuple[list[np.ndarray], list[np.ndarray]]) -> list[str]:
+    """The real MS-TCN2 ``main.py`` and gesturebench's default fit, alternately
+    ``args.repeats`` times on the same fold; the table's lines."""
+    checkout = Path(os.environ.get("MSTCN2_DIR", "")).expanduser()
+    if not (checkout / "main.py").is_file():
+        raise SystemExit("bench/head.py: upstream: set MSTCN2_DIR to a checkout of "
+                         "sj-li/MS-TCN2 (its main.py was not found)")
+    lengths = [len(y) for y in train[1]]
+    flops = training_flops(lengths, args.dim, args.classes) * args.epochs
+    flops_up = training_flops(lengths, args.dim, args.classes, five_taps=False) * args.epochs
+    runs: dict[str, list[tuple[float, float]]] = {"upstream": [], "ours": []}
+    rates, loads = [], [os.getloadavg()[0]]
+    results: dict[str, Any] = {}
+    with tempfile.TemporaryDirectory(prefix="gesturebench-head-upstream-") as tmp:
+        root = Path(tmp)
+        names = write_upstream_layout(root, train, test, args.classes)
+        for repeat in range(args.repeats):
+            rates.append(sgemm_rate())
+            console.print(f"[{repeat + 1}/{args.repeats}] MS-TCN2 main.py --action train "
+                          f"({len(lengths)} videos x {args.epochs} epochs) ...")
+            cpu = time.process_time()
+            seconds = run_upstream_main(checkout, root, "train", args, args.dim)
+            runs["upstream"].append((seconds, time.process_time() - cpu))
+            console.print(f"[{repeat + 1}/{args.repeats}] gesturebench fit (defaults) ...")
+            head = new_head()
+            wall, cpu = time.perf_counter(), time.process_time()
+            stats = head.fit(*train, seed=args.seed, device=args.device)
+            runs["ours"].append((time.perf_counter() - wall, time.process_time() - cpu))
+            results["numerics"] = stats["numerics"]
+            loads.append(os.getloadavg()[0])
+        run_upstream_main(checkout, root, "predict", args, args.dim)
+        results["upstream"] = score(read_upstream_predictions(
+            root, names, [len(y) for y in test[1]]), test[1])
+        results["ours"] = score(head.predict(test[0], device=args.device), test[1])
+    rate = max(rates)
+    floor = flops / rate  # CPU-seconds; / threads for the wall floor on free cores
+    best = {k: min(v) for k, v in runs.items()}
+    lines = [
+        "## gesturebench's fit beside the real MS-TCN2 training loop",
+        "",
+        f"`MSTCN2_DIR=... bench/head.py --variants upstream`: sj-li/MS-TCN2's own `main.py "
+        f"--action train` (then `--action predict`) from a checkout, in the same process as "
+        f"gesturebench's default fit, alternately {args.repeats} times each on the same fold "
+        f"({len(lengths)} training videos, {sum(lengths)} frames, {args.dim}-D, "
+        f"{args.classes} classes, {args.epochs} epochs, batch 1; fastest run kept, every "
+        f"run's wall seconds in brackets). Load average (1 min) during the runs: "
+        f"{min(loads):.1f}-{max(loads):.1f}. *Floor*: {flops / 1e12:.2f} TFLOP of GEMMs "
+        f"(MS-TCN++ forward and backward, five-tap dual-dilated layers; the reference code's "
+        f"own formulation is {flops_up / 1e12:.2f} TFLOP) at the best sgemm rate measured "
+        f"beside the runs, {rate / 1e9:.0f} GFLOP per CPU-second = {floor:.1f} CPU-s "
+        f"({floor / torch.get_num_threads():.1f} s on {torch.get_num_threads()} free "
+        f"core(s)); *floor reached* = floor / the fit's CPU seconds. gesturebench's kernel: "
+        f"`{results['numerics']}`.",
+        "",
+        "| variant | fit wall s (runs) | CPU s | ratio wall / CPU | floor reached | Acc | Edit "
+        "| F1@10 / 25 / 50 |",
+        "|---|---:|---:|---:|---:|---:|---:|---|",
+    ]
+    for key, label in (("upstream", "MS-TCN2 `main.py` (real loop, upstream code)"),
+                       ("ours", "gesturebench fit (defaults)")):
+        wall, cpu = best[key]
+        m = rounded(results[key])
+        every = ", ".join(f"{w:.1f}" for w, _ in runs[key])
+        lines.append(
+            f"| {label} | {wall:.1f} ({every}) | {cpu:.1f} | "
+            f"{best['upstream'][0] / wall:.2f}x / {best['upstream'][1] / cpu:.2f}x | "
+            f"{100 * floor / cpu:.0f}% | {m['acc']:.1f} | {m['edit']:.1f} | "
+            f"{m['f1@10']:.1f} / {m['f1@25']:.1f} / {m['f1@50']:.1f} |")
+    ratio = best["upstream"][0] / best["ours"][0]
+    ratio_cpu = best["upstream"][1] / best["ours"][1]
+    console.print(f"upstream / gesturebench fit: {ratio:.2f}x wall, {ratio_cpu:.2f}x CPU; "
+                  f"floor {floor:.1f} CPU-s reached {100 * floor / best['ours'][1]:.0f}% "
+                  f"(gesturebench) and {100 * floor / best['upstream'][1]:.0f}% (MS-TCN2) "
+                  f"on {machine()}")
+    return [*lines, ""]
+
+
+# --------------------------------------------------------------------------------------------
 # Runs
 # --------------------------------------------------------------------------------------------
 
@@ -450,7 +657,10 @@ def main(argv: list[str] | None = None) -> None:
                              "seed (defaults with the next seed), batch4 (batch size 4 with "
                              "masks), mstcn2 (the MS-TCN2 main.py training structure against "
                              "gesturebench's fit, both on features written by `gesturebench "
-                             "extract --format mstcn`); empty for none")
+                             "extract --format mstcn`), upstream (the real MS-TCN2 main.py "
+                             "from the checkout MSTCN2_DIR names, beside gesturebench's fit; "
+                             "alone, only that comparison runs and goes to "
+                             "figures/head-upstream.md); empty for none")
     parser.add_argument("--export-users", type=int, default=6,
                         help="mstcn2: users of the generated dataset (5 trials each); fold B "
                              "is tested")
@@ -480,6 +690,17 @@ def main(argv: list[str] | None = None) -> None:
                                         **options, **extra)
 
     warm_up(new_head, train, args.device, "bf16" in args.variants)
+    extra = {v.strip() for v in args.variants.split(",") if v.strip()}
+    if extra == {"upstream"}:
+        lines = upstream_rows(args, console, new_head, train, test)
+        out = args.out if args.out != FIGURES else FIGURES.with_name("head-upstream.md")
+        atomic_write_text(out, "\n".join([
+            "# MS-TCN++ fit: gesturebench against the real MS-TCN2 loop", "",
+            f"Written by `bench/head.py {' '.join(argv if argv is not None else sys.argv[1:])}`"
+            f" on {time.strftime('%Y-%m-%d %H:%M')}.", "",
+            f"- Machine: {machine()}; device `{args.device}`.", "", *lines]))
+        console.print(f"wrote {out}")
+        return
     load_before = os.getloadavg()
     rows: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory(prefix="gesturebench-head-bench-") as tmp:
@@ -518,7 +739,6 @@ def main(argv: list[str] | None = None) -> None:
     timing, head = min(ours_runs, key=lambda r: r[0]["seconds"])
     add_row("gesturebench fit (defaults: fused kernels, batch 1, fp32)", timing, head)
     rows[-1]["runs"] = [r[0]["seconds"] for r in ours_runs]
-    extra = {v.strip() for v in args.variants.split(",") if v.strip()}
     variants: list[tuple[str, dict[str, Any]]] = []
     if "reference" in extra:
         variants.append(("gesturebench fit, reference kernels, fp32", {"kernels": "reference"}))
@@ -540,6 +760,8 @@ def main(argv: list[str] | None = None) -> None:
     if "mstcn2" in extra:
         export, info = export_rows(args, console)
         export_lines = export_table(export, info, args)
+    if "upstream" in extra:
+        export_lines += upstream_rows(args, console, new_head, train, test)
     load_after = os.getloadavg()
 
     base, base_cpu = rows[0]["seconds"], rows[0]["cpu_seconds"]

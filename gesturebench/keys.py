@@ -27,8 +27,9 @@ from gesturebench.weights import weights_kind
 
 #: Bump a stage's version when a code change changes what it produces.
 #: tune 2 / fit 3 / score 2: keys from content (this module); extract 3: the same, and
-#: resize_crop crops before it shrinks (2).
-STAGE_VERSIONS = {"tune": 2, "extract": 3, "fit": 3, "score": 2}
+#: resize_crop crops before it shrinks (2). fit 4: MS-TCN layers sum their taps in another
+#: order (stacked-tap GEMMs), and the fit records its numerics.
+STAGE_VERSIONS = {"tune": 2, "extract": 3, "fit": 4, "score": 2}
 #: Bump when a change in the extract stage's code changes the features an encoder produces.
 EXTRACTOR_VERSION = 3
 

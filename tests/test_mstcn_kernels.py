@@ -59,7 +59,7 @@ def test_residual_layer_gradients_are_exact(shifts, batch, pointwise, dropout):
 
 
 @pytest.mark.parametrize("dropout", [0.5, 0.3])
-def test_stacked_layers_follow_the_tap_conv_path_with_dropout(dropout):
+def test_stacked_layers_follow_the_tap_conv_path_with_dropout(dropout, monkeypatch):
     """With dropout on, the whole-layer nodes draw the same masks as the per-op fused path
     (the random stream is consumed in the same order) and compute the same outputs and
     gradients."""
@@ -70,14 +70,10 @@ def test_stacked_layers_follow_the_tap_conv_path_with_dropout(dropout):
     results = []
     for stacked in (True, False):
         head.zero_grad()
-        original = kernels.stacks_taps
-        kernels.stacks_taps = lambda _x, s=stacked: s  # the per-op path for the second run
-        try:
-            torch.manual_seed(3)
-            out = head(x, None)
-            head.loss(out, y, None).backward()
-        finally:
-            kernels.stacks_taps = original
+        monkeypatch.setattr(kernels, "stacks_taps", lambda _x, s=stacked: s)
+        torch.manual_seed(3)
+        out = head(x, None)
+        head.loss(out, y, None).backward()
         results.append((out.detach(), {k: p.grad.clone() for k, p in head.named_parameters()}))
     (out_s, grad_s), (out_t, grad_t) = results
     torch.testing.assert_close(out_s, out_t)
@@ -172,3 +168,15 @@ def test_dropout_is_the_identity_when_evaluating():
 def test_kernels_option_is_checked():
     with pytest.raises(GestureBenchError, match="kernels must be one of"):
         gesturebench.create_head("mstcn++", in_dim=6, num_classes=4, kernels="cuda")
+
+
+def test_the_fit_records_which_kernels_computed_it():
+    head = gesturebench.create_head("mstcn++", in_dim=6, num_classes=3, epochs=1,
+                                    num_layers_pg=2, num_layers_r=2, num_r=1)
+    stats = head.fit([torch.randn(20, 6).numpy()], [torch.randint(0, 3, (20,)).numpy()])
+    numerics = stats["numerics"]
+    assert numerics["conv"] == "stacked-taps, fp32 GEMMs" and numerics["precision"] == "fp32"
+    assert numerics["dispatch"] == torch.backends.cpu.get_cpu_capability()
+    assert kernels.numerics("fused", "bf16", torch.device("cpu"))["conv"] == (
+        "tap-conv, bf16 GEMMs")
+    assert kernels.numerics("reference", "fp32", torch.device("cpu"))["conv"] == "nn.Conv1d"

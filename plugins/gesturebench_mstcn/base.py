@@ -27,7 +27,7 @@ from gesturebench.errors import DataError, GestureBenchError
 from gesturebench.interfaces import Head, iter_batches
 from gesturebench.plugins import unknown_message
 
-from .kernels import KERNELS
+from .kernels import KERNELS, numerics
 from .loss import segmentation_loss
 
 #: Options every head understands, with their defaults (notes §2).
@@ -157,7 +157,8 @@ class TemporalHead(nn.Module, Head):
         self.eval()
         return {"epochs": cfg["epochs"], "steps": steps, "loss": losses,
                 "videos": len(videos), "frames": int(sum(len(v[1]) for v in videos)),
-                "seconds": time.perf_counter() - started, "device": str(dev)}
+                "seconds": time.perf_counter() - started, "device": str(dev),
+                "numerics": numerics(cfg["kernels"], cfg["precision"], dev)}
 
     def loss(self, logits: torch.Tensor, targets: torch.Tensor,
              mask: torch.Tensor | None) -> torch.Tensor:

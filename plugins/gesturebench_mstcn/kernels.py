@@ -1,18 +1,24 @@
-"""Fused kernels for the MS-TCN layers: one GEMM per dilated convolution, cheap dropout masks.
+"""Fused kernels for the MS-TCN layers: one node and one GEMM per dilated convolution, cheap
+dropout masks.
 
 Why: at batch size 1 a training step is compute-bound on the CPU, and much of it is spent
 outside the arithmetic: ``nn.Conv1d`` runs each dilated convolution and each 1×1 as its own
 convolution primitive, the dual-dilated layer computes three products where one suffices, and
-``bernoulli_`` draws one float per dropout element (a fifth of a reference step). Here a
-kernel-3 convolution with dilation ``d`` is one matrix product of the stacked taps with the
-input, ``z = [W_0; W_1; W_2] @ x``, followed by shifted adds,
-``y[t] = z_1[t] + z_0[t - d] + z_2[t + d] + b``, with a hand-written backward that does the
-same in reverse (two more GEMMs, no autograd bookkeeping for the shifts). The GEMMs run in the
-autocast dtype when autocast is on (bf16 on CPUs with AMX), the shifted sums in float32.
+``bernoulli_`` draws one float per dropout element (a fifth of a reference step).
+
+In fp32 (the default) each residual layer is one autograd node, :class:`ResidualTapLayer`: a
+kernel-3 convolution with dilation ``d`` is one matrix product of the taps stacked along the
+input side with the input's shifted copies, ``y = [W_0 | W_1 | W_2] @ [x(·-d); x; x(·+d)]``,
+so that the GEMM's inner dimension is 3·C (5·C for the dual-dilated layer, whose two convs and
+1×1 fusion fold into five taps), then ReLU, the 1×1, dropout and the residual, with a
+hand-written backward of the same shapes. Under autocast (bf16) the layers go through
+:class:`TapConv` instead: the taps stacked along the output side,
+``z = [W_0; W_1; W_2] @ x`` in the autocast dtype, then shifted adds in float32.
 
 The maths is that of ``nn.Conv1d`` with zero padding ``d``; only the float rounding differs
 (tests compare the two). The parameters stay in their ``nn.Conv1d`` modules, so checkpoints
-are the same whichever kernels trained them.
+are the same whichever kernels trained them. A fit records which of these computed it
+(:func:`numerics`).
 """
 
 from __future__ import annotations
@@ -25,6 +31,19 @@ import torch
 
 #: kernel implementations a head can be asked for
 KERNELS = ("fused", "reference")
+
+
+def numerics(kernels: str, precision: str, device: torch.device) -> dict[str, str]:
+    """What computed a fit, for its record: the kernels, how the temporal convolutions ran
+    (stacked taps in fp32, :class:`TapConv` with bf16 GEMMs under autocast, or
+    ``nn.Conv1d``) and the CPU capability torch dispatched to."""
+    if kernels == "reference":
+        conv = "nn.Conv1d"
+    else:
+        conv = "tap-conv, bf16 GEMMs" if precision == "bf16" else "stacked-taps, fp32 GEMMs"
+    where = (torch.backends.cpu.get_cpu_capability() if device.type == "cpu"
+             else device.type)
+    return {"kernels": kernels, "conv": conv, "precision": precision, "dispatch": where}
 
 
 def compute_dtype(x: torch.Tensor) -> torch.dtype:
@@ -91,10 +110,11 @@ class ResidualTapLayer(torch.autograd.Function):
     ``taps = [W_0 | W_1 | …]`` stacked along the *input* side, ``(C, J·C)``: the input is
     copied once into its shifted stack ``X = [x(·+s_0); x(·+s_1); …]`` and the conv is one
     GEMM ``taps @ X`` whose inner dimension is ``J·C`` (192 or 320) rather than ``C`` (64),
-    the shape at which BLAS runs near its peak on every CPU measured; the backward is the same
-    shape (``Wᵀ``'s blocks times the shifted stack of the gradient), and ``X`` is saved for the
-    weight gradient. ``w1 is None`` leaves out the 1×1 (the dual-dilated layer, whose 1×1 is
-    already folded into ``taps``); ``keep is None`` leaves out dropout. fp32 / fp64 only.
+    a shape at which BLAS runs faster; the backward is the same shape (``Wᵀ``'s blocks times
+    the shifted stack of the gradient), and ``X`` is saved for the weight gradient. Shifts
+    come in runs of equal spacing (``-d, 0, d``), each copied by one strided view of the
+    zero-padded input. ``w1 is None`` leaves out the 1×1 (the dual-dilated layer, whose 1×1
+    is already folded into ``taps``); ``keep is None`` leaves out dropout. fp32 / fp64 only.
     """
 
     @staticmethod
@@ -102,10 +122,10 @@ class ResidualTapLayer(torch.autograd.Function):
                 w1: torch.Tensor | None, b1: torch.Tensor | None, keep: torch.Tensor | None,
                 shifts: tuple[int, ...]) -> torch.Tensor:
         c_in = x.shape[1]
-        stack = _shifted_stack(x, shifts)
         active = _active(shifts, x.shape[-1])
-        w = taps.view(taps.shape[0], len(shifts), c_in)[:, list(active)].reshape(
-            taps.shape[0], len(active) * c_in)
+        w = taps if len(active) == len(shifts) else taps.view(
+            taps.shape[0], len(shifts), c_in)[:, list(active)].reshape(taps.shape[0], -1)
+        stack = _shifted_stack(x, tuple(shifts[j] for j in active))
         hidden = _affine(bias[:, None], w, stack).relu_()
         if w1 is not None:
             out = _affine(b1[:, None], w1, hidden)
@@ -130,14 +150,19 @@ class ResidualTapLayer(torch.autograd.Function):
             grad_b1 = g_out.sum(dim=(0, 2))
             g_out = _matmul(w1.t(), g_out)
         g_hidden = torch.ops.aten.threshold_backward(g_out, hidden, 0)
-        g_active = _matmul_nt(g_hidden, stack)  # (C_out, J'·C_in)
-        grad_taps = g_active.new_zeros((c_out, len(shifts), c_in))
-        grad_taps[:, list(active)] = g_active.view(c_out, len(active), c_in)
+        grad_taps = _matmul_nt(g_hidden, stack)  # (C_out, J'·C_in)
+        if len(active) != len(shifts):
+            full = grad_taps.new_zeros((c_out, len(shifts), c_in))
+            full[:, list(active)] = grad_taps.view(c_out, len(active), c_in)
+            grad_taps = full.view(c_out, -1)
         # dx[u] = Σ_j W_jᵀ dh[u - s_j]: the gradient's shifted stack times the blocks W_jᵀ
-        w_t = w.view(c_out, len(active), c_in).permute(2, 1, 0).reshape(c_in, -1)
-        grad_x = _affine(grad, w_t, _shifted_stack(g_hidden, tuple(-s for s in shifts)))
-        return (grad_x, grad_taps.view(c_out, -1), g_hidden.sum(dim=(0, 2)), grad_w1, grad_b1,
-                None, None)
+        # (each run of shifts reversed, so that the negated shifts run upwards again)
+        order = [k for start, run, _ in _runs(tuple(shifts[j] for j in active))
+                 for k in reversed(range(start, start + run))]
+        w_t = w.view(c_out, len(active), c_in)[:, order].permute(2, 1, 0).reshape(c_in, -1)
+        g_stack = _shifted_stack(g_hidden, tuple(-shifts[active[k]] for k in order))
+        grad_x = _affine(grad, w_t, g_stack)
+        return grad_x, grad_taps, g_hidden.sum(dim=(0, 2)), grad_w1, grad_b1, None, None
 
 
 def _active(shifts: tuple[int, ...], frames: int) -> tuple[int, ...]:
@@ -146,13 +171,34 @@ def _active(shifts: tuple[int, ...], frames: int) -> tuple[int, ...]:
 
 
 def _shifted_stack(x: torch.Tensor, shifts: tuple[int, ...]) -> torch.Tensor:
-    """``(B, J'·C, T)``: block ``k`` is ``x[..., t + s]`` for the ``k``-th active shift ``s``."""
+    """``(B, J·C, T)``: block ``j`` is ``x[..., t + shifts[j]]``, zero outside ``[0, T)``.
+
+    One zero-padded copy of ``x``, then one strided copy per run of equally spaced shifts
+    (``-d, 0, d`` is one run, the dual-dilated ``-a, 0, a, -b, b`` two)."""
     batch, channels, frames = x.shape
-    active = _active(shifts, frames)
-    stack = x.new_empty((batch, len(active) * channels, frames))
-    for k, j in enumerate(active):
-        _set_shifted(stack[:, k * channels:(k + 1) * channels], x, -shifts[j])
-    return stack
+    margin = max(abs(s) for s in shifts)
+    padded = torch.nn.functional.pad(x, (margin, margin)) if margin else x
+    row, col = padded.stride(0), padded.stride(1)
+    stack = x.new_empty((batch, len(shifts), channels, frames))
+    for start, run, step in _runs(shifts):
+        view = padded.as_strided((batch, run, channels, frames), (row, step, col, 1),
+                                 padded.storage_offset() + margin + shifts[start])
+        stack[:, start:start + run].copy_(view)
+    return stack.view(batch, len(shifts) * channels, frames)
+
+
+def _runs(shifts: tuple[int, ...]) -> list[tuple[int, int, int]]:
+    """``(start, length, step)`` of the maximal runs of ``shifts`` that rise by equal steps."""
+    runs, start = [], 0
+    while start < len(shifts):
+        run, step = 1, 0
+        if start + 1 < len(shifts) and shifts[start + 1] > shifts[start]:
+            step = shifts[start + 1] - shifts[start]
+            while start + run < len(shifts) and shifts[start + run] - shifts[start + run - 1] == step:
+                run += 1
+        runs.append((start, run, step))
+        start += run
+    return runs
 
 
 def _affine(base: torch.Tensor, w: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
@@ -268,8 +314,8 @@ def dual_conv_taps(conv_a: torch.nn.Conv1d, conv_b: torch.nn.Conv1d, fuse: torch
     da, db = conv_a.dilation[0], conv_b.dilation[0]
     if da == db:
         return torch.cat(list(taps_a + taps_b), dim=1), bias, (-da, 0, da)
-    weights = [taps_a[1] + taps_b[1], taps_a[0], taps_a[2], taps_b[0], taps_b[2]]
-    return torch.cat(weights, dim=1), bias, (0, -da, da, -db, db)
+    weights = [taps_a[0], taps_a[1] + taps_b[1], taps_a[2], taps_b[0], taps_b[2]]
+    return torch.cat(weights, dim=1), bias, (-da, 0, da, -db, db)
 
 
 def pointwise(x: torch.Tensor, conv: torch.nn.Conv1d) -> torch.Tensor:
@@ -294,8 +340,9 @@ def keep_mask(shape: torch.Size, p: float, device: torch.device, dtype: torch.dt
     """
     if p == 0.5:
         n = math.prod(shape)
-        bits = torch.randint(0, 256, ((n + 7) // 8,), dtype=torch.uint8, device=device)
-        keep = _bit_table(device, dtype).index_select(0, bits.long())
+        # int64 draws the same bytes as uint8 from the same state, and indexes directly
+        bits = torch.randint(0, 256, ((n + 7) // 8,), dtype=torch.int64, device=device)
+        keep = _bit_table(device, dtype).index_select(0, bits)
         return keep.view(-1)[:n].view(shape)
     keep = torch.rand(shape, device=device) >= p
     return keep.to(dtype) * (1.0 / (1.0 - p))

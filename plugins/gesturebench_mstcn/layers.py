@@ -9,7 +9,7 @@ closes the one leak it leaves, the bias at padded frames.)
 
 Each layer computes either through ``nn.Conv1d`` / ``nn.Dropout`` (``fused=False``, the plain
 PyTorch formulation of the reference code) or through :mod:`.kernels` (``fused=True``, the
-default): the same parameters and the same maths, a fit about 1.8× faster on a CPU.
+default): the same parameters and the same maths, a fit faster on a CPU (BENCHMARKS.md).
 """
 
 from __future__ import annotations
