@@ -33,8 +33,9 @@ from gesturebench.weights import weights_kind
 #: (G14's JIGSAWS text, Bridge-Prompt positives by label id, "the step is {}" without a full
 #: stop, jitter switched per clip, I3D's native-resolution crop). fit 4: text-matching heads
 #: get only the frames they may see (no unseen gesture's position); score 3: per-class
-#: recall, per-video scores.
-STAGE_VERSIONS = {"tune": 3, "extract": 4, "fit": 4, "score": 3}
+#: recall, per-video scores. fit 5: MS-TCN layers sum their taps in another order
+#: (stacked-tap GEMMs), and the fit records its numerics.
+STAGE_VERSIONS = {"tune": 3, "extract": 4, "fit": 5, "score": 3}
 #: Bump when a change in the extract stage's code changes the features an encoder produces.
 EXTRACTOR_VERSION = 3
 
