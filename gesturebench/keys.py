@@ -27,7 +27,8 @@ from gesturebench.weights import weights_kind
 
 #: Bump a stage's version when a code change changes what it produces.
 #: tune 2 / fit 3 / score 2: keys from content (this module); extract 3: the same, and
-#: resize_crop crops before it shrinks (2).
+#: resize_crop crops before it shrinks (2). Tune keys since come from the tuning set alone
+#: (:func:`tune_inputs`): new inputs, so new keys, and the same weights (no version bump).
 STAGE_VERSIONS = {"tune": 2, "extract": 3, "fit": 3, "score": 2}
 #: Bump when a change in the extract stage's code changes the features an encoder produces.
 EXTRACTOR_VERSION = 3
@@ -121,6 +122,43 @@ def head_identity(name: str, options: dict[str, Any]) -> dict[str, Any]:
     probe = create_head(name, in_dim=1, num_classes=2, **options)
     config = {k: v for k, v in probe.config().items() if k not in ("in_dim", "num_classes")}
     return {"name": name, "config": config, "plugin": plugin_identity("heads", name)}
+
+
+def tuning_set_inputs(*, videos: dict[str, dict[str, Any]], vocabularies: dict[str, list[str]],
+                      gestures: list[str] | None, texts: list[list[str]], lead_in: str | None,
+                      tail: str | None, strides: list[int], window: int,
+                      dataset: str | None = None) -> dict[str, Any]:
+    """What a tune stage learns from, and nothing else: each tuning video (sorted by id) with
+    its fingerprint, labels digest, frame count and own task, the vocabulary its labels index,
+    the gestures kept (``None``: all), the texts the kept labels are written with, and the
+    clip windows (length and strides). ``dataset`` only where videos are keyed by name."""
+    out: dict[str, Any] = {"videos": {v: videos[v] for v in sorted(videos)},
+                           "vocabularies": {t: list(ids) for t, ids in sorted(vocabularies.items())},
+                           "gestures": gestures, "texts": [list(t) for t in texts],
+                           "lead_in": lead_in, "tail": tail,
+                           "strides": [int(d) for d in strides], "window": int(window)}
+    if dataset is not None:
+        out["dataset"] = dataset
+    return out
+
+
+def tune_inputs(encoder: str, mode: str, seed: int, tuning_set: dict[str, Any]) -> dict[str, Any]:
+    """The key inputs of a tune stage: the untuned encoder's key (its resolved config, weights
+    and plugin), its tuning mode, the seed and the tuning set (:func:`tuning_set_inputs`).
+    Never the task or fold of a cell that asks for it: cells that tune on the same data share
+    one stage."""
+    return {"encoder": encoder, "mode": mode, "seed": int(seed), "tuning_set": tuning_set}
+
+
+def legacy_tune_key(encoder: str, mode: str, seed: int, dataset: dict[str, Any],
+                    tuning: dict[str, Any], videos: dict[str, dict[str, Any]]) -> str:
+    """A tune stage's key as it was computed before tune keys came from the tuning set alone
+    (it had the target task, the fold's tuning plan and the dataset's config): used only to
+    find cache entries written then and re-key them (:mod:`gesturebench.stages.rekey`)."""
+    plan = {k: (list(v) if isinstance(v, tuple) else v) for k, v in tuning.items()
+            if k != "held_out"}
+    return content_key({"kind": "tune", "v": 2, "encoder": encoder, "dataset": dataset,
+                        "tuning": plan, "videos": videos, "seed": seed, "mode": mode})
 
 
 def stage_key(kind: str, inputs: dict[str, Any]) -> str:

@@ -35,6 +35,8 @@ from gesturebench.report.table import natural_key
 
 #: strides (in frames) used when a dataset declares none: the paper's JIGSAWS setting
 DEFAULT_STRIDES: tuple[int, ...] = (4, 8, 16)
+#: frames of one tuning window (the paper's clip length)
+WINDOW_FRAMES = 16
 
 
 def sample_clips(labels_by_video: Mapping[str, np.ndarray], *, frames: int = 16,
@@ -101,7 +103,22 @@ def tuning_set_hash(data: TuningData) -> str:
                         "tail": data.vocabulary.tail})
 
 
-def make_tuning_data(dataset: Dataset, plan: TuningPlan, *, frames: int = 16,
+def tuning_vocabulary(dataset: Dataset, video_ids: Sequence[str],
+                      gestures: Sequence[str] | None) -> tuple[list[str], Vocabulary,
+                                                               Vocabulary, list[str]]:
+    """``(tasks, full, kept, absent)`` of a tuning set: the sorted tasks of its videos, their
+    vocabulary (one task's, or the union in natural id order), the subset the texts may name,
+    and the requested gestures no pooled task has. Made from the videos alone, never from the
+    task a fold evaluates, so two folds that tune on the same videos tune on the same labels."""
+    tasks = sorted({dataset.video(v).task for v in video_ids})
+    full = dataset.vocabulary(tasks[0]) if len(tasks) == 1 else \
+        _union_vocabulary(dataset, tasks)
+    if gestures is None:
+        return tasks, full, full, []
+    return tasks, full, full.subset(gestures), [g for g in gestures if g not in full.ids]
+
+
+def make_tuning_data(dataset: Dataset, plan: TuningPlan, *, frames: int = WINDOW_FRAMES,
                      strides: Sequence[int] | None = None, size: int, seed: int = 0) -> TuningData:
     """The clips a tuning stage may see for ``plan``: its tuning videos only, its gestures only.
 
@@ -119,25 +136,16 @@ def make_tuning_data(dataset: Dataset, plan: TuningPlan, *, frames: int = 16,
     if not plan.video_ids:
         raise GestureBenchError(f"tuning plan for {plan.task} has no videos")
     videos = [dataset.video(v) for v in sorted(set(plan.video_ids))]
-    tasks = [plan.task] + sorted({v.task for v in videos} - {plan.task})
-    own = dataset.vocabulary(plan.task)
-    full = own if len(tasks) == 1 else _union_vocabulary(dataset, tasks)
-
-    absent: list[str] = []
-    if plan.gestures is None:
-        vocabulary = full
-    else:
-        absent = [g for g in plan.gestures if g not in full.ids]
-        vocabulary = full.subset(plan.gestures)
-        if not len(vocabulary):
-            raise GestureBenchError(f"{dataset.name}: none of the tuning gestures "
-                                    f"{', '.join(plan.gestures)} occurs in {', '.join(tasks)} "
-                                    f"(their gestures: {', '.join(full.ids)})")
+    tasks, full, vocabulary, absent = tuning_vocabulary(dataset, plan.video_ids, plan.gestures)
+    if plan.gestures is not None and not len(vocabulary):
+        raise GestureBenchError(f"{dataset.name}: none of the tuning gestures "
+                                f"{', '.join(plan.gestures)} occurs in {', '.join(tasks)} "
+                                f"(their gestures: {', '.join(full.ids)})")
 
     labels_by_video = {}
     for v in videos:
         labels = dataset.labels(v)
-        if v.task != plan.task or full is not own:  # remap to the union's label values
+        if len(tasks) > 1:  # remap to the union's label values
             local = dataset.vocabulary(v.task)
             table = np.array([full.index(g) for g in local.ids] + [UNLABELED], dtype=np.int64)
             labels = table[labels]  # UNLABELED (-1) picks the last entry

@@ -27,7 +27,7 @@ from gesturebench import __version__
 from gesturebench.cache import Cache, content_key
 from gesturebench.device import resolve_precision
 from gesturebench.errors import GestureBenchError
-from gesturebench.interfaces import Dataset, FoldPlan, Protocol
+from gesturebench.interfaces import Dataset, FoldPlan, Protocol, TuningPlan
 from gesturebench.plugins import registry
 from gesturebench.suite import (
     DatasetConfig,
@@ -377,6 +377,71 @@ def _texts_id(c: _CellSpec, encoder_key: str) -> str | None:
     return texts_key(encoder_key, c.texts["gestures"], c.texts["label_text"])
 
 
+def _tuning_set(c: _CellSpec) -> tuple[TuningPlan, dict[str, Any]]:
+    """What a cell's tune stage computes from, as the stage runs it, and as its key reads it.
+
+    The stage's tuning plan is made from the tuning set alone: its task is the tuning videos'
+    (``A+B+C`` for a pool of several), its gestures the subset as resolved on their vocabulary
+    (``None`` when that keeps every gesture), nothing held out (the cells it serves are checked
+    against its videos, :func:`check_tuning_leak`). So the fold and task a cell evaluates never
+    reach the tuning, and cells that tune on the same data share one stage."""
+    from gesturebench.data.clips import DEFAULT_STRIDES, WINDOW_FRAMES, tuning_vocabulary
+    from gesturebench.keys import tuning_set_inputs
+
+    tp = c.fold_plan.tuning
+    assert tp is not None
+    video_ids = tuple(sorted(set(tp.video_ids)))
+    tasks, full, kept, _ = tuning_vocabulary(c.dataset, video_ids, tp.gestures)
+    gestures = None if tp.gestures is None or list(kept.ids) == list(full.ids) else \
+        tuple(kept.ids)
+    stage_plan = TuningPlan(task="+".join(tasks), video_ids=video_ids, gestures=gestures,
+                            label_text=tp.label_text)
+    vocabularies = {t: list(c.dataset.vocabulary(t).ids) for t in tasks}
+    texts = [[g.id, g.text(tp.label_text)] for g in kept.gestures]
+    tuning_set = tuning_set_inputs(
+        videos={v: {**c.videos(v), "task": c.dataset.video(v).task} for v in video_ids},
+        vocabularies=vocabularies, gestures=None if gestures is None else list(gestures),
+        texts=texts, lead_in=kept.lead_in, tail=kept.tail,
+        strides=list(c.dataset.default_strides or DEFAULT_STRIDES), window=WINDOW_FRAMES,
+        dataset=None if c.videos.available else c.dataset.name)
+    return stage_plan, tuning_set
+
+
+def _add_tune(plan: Plan, c: _CellSpec) -> str:
+    """The cell's tune stage, keyed by the encoder, its seed and the tuning set only
+    (:func:`gesturebench.keys.tune_inputs`); the key it had before that is kept in the
+    payload (``rekey_from``), so a cache written then is re-keyed, not recomputed."""
+    from gesturebench.keys import legacy_tune_key, stage_key, tune_inputs
+
+    fp, seed = c.fold_plan, c.seed
+    tp = fp.tuning
+    assert tp is not None
+    stage_plan, tuning_set = _tuning_set(c)
+    inputs = tune_inputs(c.encoder.key, c.encoder.mode, seed, tuning_set)
+    tune_id = stage_key("tune", inputs)
+    users = sorted({c.dataset.video(v).user for v in stage_plan.video_ids})
+    subset = c.protocol_obj.axis_text("gestures", list(stage_plan.gestures)) \
+        if stage_plan.gestures else "all"
+    payload_plan = {k: (list(v) if isinstance(v, tuple) else v)
+                    for k, v in asdict(stage_plan).items()}
+    plan.add(Stage(tune_id, "tune", (), f"tune {c.display} on {stage_plan.task} users "
+                   f"{','.join(users)} ({len(stage_plan.video_ids)} videos) [{subset}, "
+                   f"{stage_plan.label_text}] seed {seed}",
+                   {"encoder": c.entry.model_dump(), "dataset": c.dcfg.model_dump(),
+                    "plan": payload_plan, "seed": seed, "tuning": c.encoder.mode,
+                    "split_hash": stage_plan.split_hash, "rekey_from": []},
+                   inputs=inputs, error=c.encoder.error))
+    if c.videos.available:  # the key a cache written before tune keys left the cell out
+        legacy = legacy_tune_key(c.encoder.key, c.encoder.mode, seed, c.dataset.config(),
+                                 asdict(tp), {v: c.videos(v) for v in tp.video_ids})
+        known = plan.stages[tune_id].payload["rekey_from"]
+        if legacy not in known:
+            known.append(legacy)
+    check_tuning_leak(plan.stages[tune_id].payload["plan"]["video_ids"], fp.fold.test,
+                      f"{c.experiment}: {fp.name} seed {seed}")
+    return tune_id
+
+
 def _add_features(plan: Plan, c: _CellSpec) -> tuple[str | None, str, dict[str, str], str]:
     """The tune (if any) and extract stages of a cell: ``(tune id, encoder key, feature key
     per video, extract id)``. A combined entry gets its parts' stages (shared with the cells
@@ -387,27 +452,13 @@ def _add_features(plan: Plan, c: _CellSpec) -> tuple[str | None, str, dict[str, 
         from gesturebench.stages.combine import add_combined_features
 
         return add_combined_features(plan, dataclasses.replace(c, texts=None), _add_features)
-    fp, seed, ex = c.fold_plan, c.seed, c.extract
-    dataset_id = c.dataset.config()
+    fp, ex = c.fold_plan, c.extract
     dataset_cfg = c.dcfg.model_dump()
     error = c.encoder.error
     tune_id = None
     encoder_key = c.encoder.key
     if fp.tuning is not None:
-        tp = fp.tuning
-        tuning = {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(tp).items()}
-        tune_inputs = {"encoder": c.encoder.key, "dataset": dataset_id,
-                       "tuning": {k: v for k, v in tuning.items() if k != "held_out"},
-                       "videos": {v: c.videos(v) for v in tp.video_ids}, "seed": seed,
-                       "mode": c.encoder.mode}
-        tune_id = stage_key("tune", tune_inputs)
-        plan.add(Stage(tune_id, "tune", (), f"tune {c.display} on {tp.task} "
-                       f"[{c.protocol_obj.axis_text('gestures', tp.gestures) if tp.gestures else 'all'}, "
-                       f"{tp.label_text}] for {fp.name} seed {seed}",
-                       {"encoder": c.entry.model_dump(), "dataset": dataset_cfg,
-                        "plan": tuning, "seed": seed, "tuning": c.encoder.mode,
-                        "split_hash": tp.split_hash},
-                       inputs=tune_inputs, error=error))
+        tune_id = _add_tune(plan, c)
         encoder_key = tuned_encoder_key(c.encoder.key, tune_id)
     videos = sorted(set(fp.fold.train) | set(fp.fold.test))
     features = {v: features_key(encoder_key, c.videos(v)["video"], ex.stride,
@@ -428,6 +479,16 @@ def _add_features(plan: Plan, c: _CellSpec) -> tuple[str | None, str, dict[str, 
                     "texts": None if texts_id is None else {**c.texts, "key": texts_id}},
                    inputs={**extract_inputs, "encoder": c.encoder.identity}, error=error))
     return tune_id, encoder_key, features, extract_id
+
+
+def check_tuning_leak(tuned_on: Any, test: Any, where: str) -> None:
+    """Refuse to serve a tuned encoder to a cell whose test videos it was tuned on: a shared
+    tune stage is keyed by its data, so this is what proves that sharing leaks nothing."""
+    leaked = sorted(set(tuned_on) & set(test))
+    if leaked:
+        raise GestureBenchError(f"{where}: its tuned encoder was tuned on {len(leaked)} of its "
+                                f"test videos ({', '.join(leaked[:3])}"
+                                f"{', ...' if len(leaked) > 3 else ''}); refusing to use it")
 
 
 def _add_cell(plan: Plan, c: _CellSpec) -> None:
@@ -523,13 +584,19 @@ def _tune_users(plan: Plan) -> dict[str, dict[tuple[str, str], list[Cell]]]:
 
 
 def shared_tune_stages(plan: Plan) -> list[dict[str, Any]]:
-    """Tune stages that serve more than one suite condition (they are run once), with the
-    conditions that share each: identical tuning data, whatever the suite called them."""
+    """Tune stages that serve more than one suite condition or task (they are run once), with
+    what shares each (``experiment/condition``, ``on TASK`` where one condition's tasks
+    share it) and the cells it serves: identical tuning data, whatever asked for it."""
     out = []
     for tune, conditions in _tune_users(plan).items():
-        if len(conditions) > 1:
+        served = [(e, c, t) for (e, c), cells in conditions.items()
+                  for t in dict.fromkeys(cell.doc["task"] for cell in cells)]
+        if len(served) > 1:
+            many = {(e, c) for e, c, _ in served if sum(1 for x in served if x[:2] == (e, c)) > 1}
             out.append({"tune": tune, "label": plan.stages[tune].label,
-                        "conditions": [f"{e}/{c}" for e, c in conditions]})
+                        "conditions": [f"{e}/{c}" + (f" on {t}" if (e, c) in many else "")
+                                       for e, c, t in served],
+                        "cells": [cell.name for cells in conditions.values() for cell in cells]})
     return out
 
 
