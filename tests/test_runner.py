@@ -15,6 +15,7 @@ import pytest
 
 from gesturebench import create_dataset
 from gesturebench.cache import Cache
+from gesturebench.interfaces import split_hash
 from gesturebench.results import load_results
 from gesturebench.runner import plan_suite, run_plan
 
@@ -121,12 +122,20 @@ def test_split_hashes_and_unseen_gestures(finished):
 
 def test_no_test_user_in_any_tuning_set(finished):
     _, _, run_dir, _ = finished
+    ds = create_dataset("synthetic", root="auto", users=3, trials=1, min_seconds=6,
+                        max_seconds=8, width=64, height=48)
     tuned = [d for d in load_results(run_dir) if d["tuning"] is not None]
     assert len(tuned) == 4 + 2
     for d in tuned:
         assert d["cell"]["fold"] not in d["tuning"]["users"]
         assert not set(d["tuning"]["video_ids"]) & set(d["fold"]["test"])
-        assert d["tuning_split_hash"] == d["tuning"]["split_hash"]
+        # the cell's own record: its tuning videos against its test videos; the tuned
+        # encoder's: its tuning set alone (a shared stage serves several cells)
+        tuned_on = d["tuning"]["video_ids"]
+        tasks = "+".join(sorted({ds.video(v).task for v in tuned_on}))
+        tuned_task = d["cell"]["axes"].get("source_task") or d["cell"]["task"]
+        assert d["tuning_split_hash"] == split_hash(tuned_task, tuned_on, d["fold"]["test"])
+        assert d["tuning"]["split_hash"] == split_hash(tasks, tuned_on, ())
         if d["cell"]["protocol"] == "cross-task":
             src = d["cell"]["axes"]["source_task"]
             assert all(v.startswith(src) for v in d["tuning"]["video_ids"])

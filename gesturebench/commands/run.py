@@ -53,7 +53,10 @@ def run(args: argparse.Namespace) -> int:
         raise GestureBenchError(f"--only {args.only!r} matches no cell")
     device = plan.device
     console = Console()
+    from gesturebench.stages.rekey import legacy_tunings, rekey_tunings
+
     if args.dry_run:
+        rekeyable = legacy_tunings(plan, cache) if plan.data_available else []
         if args.json:
             from gesturebench.runner import weights_files
             from gesturebench.stages.plan import describe
@@ -65,9 +68,15 @@ def run(args: argparse.Namespace) -> int:
                 from gesturebench.estimate import estimates_for
 
                 doc["estimate"] = [e.to_json() for e in estimates_for(plan, args.estimate)[0]]
+            doc["rekey_tune"] = [{"tune": s.id, "from": old} for s, old in rekeyable]
             print(json.dumps(doc, indent=2))
         else:
             print_plan(plan, cache, device, console)
+            if rekeyable:
+                console.print(f"note: {len(rekeyable)} tuned encoders are cached under the keys "
+                              "of an earlier gesturebench (before tune stages were keyed by "
+                              "their tuning set alone): a run re-keys them instead of tuning "
+                              "again", highlight=False)
             if args.estimate:
                 from gesturebench.estimate import estimates_for, print_estimate
 
@@ -76,6 +85,8 @@ def run(args: argparse.Namespace) -> int:
         return 0
     if args.estimate:
         raise GestureBenchError("--estimate goes with --dry-run")
+    for line in rekey_tunings(plan, cache):
+        console.print(f"note: {line}", markup=False, highlight=False)
     run_dir = args.out or default_run_dir(suite)
     progress = not args.no_progress and not os.environ.get("GESTUREBENCH_NO_PROGRESS")
     return run_plan(plan, run_dir=run_dir, cache=cache, device=device,

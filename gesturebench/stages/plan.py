@@ -491,6 +491,19 @@ def check_tuning_leak(tuned_on: Any, test: Any, where: str) -> None:
                                 f"{', ...' if len(leaked) > 3 else ''}); refusing to use it")
 
 
+def _upstream_tunes(plan: Plan, stage_id: str) -> list[str]:
+    """The tune stages a stage's features come from (a combination's parts' too): the score
+    stage checks what they were tuned on against its test videos before it scores."""
+    found: dict[str, None] = {}
+    todo = [stage_id]
+    while todo:
+        stage = plan.stages[todo.pop()]
+        if stage.kind == "tune":
+            found[stage.id] = None
+        todo.extend(stage.deps)
+    return list(found)
+
+
 def _add_cell(plan: Plan, c: _CellSpec) -> None:
     from gesturebench.keys import stage_key
 
@@ -533,7 +546,8 @@ def _add_cell(plan: Plan, c: _CellSpec) -> None:
                     "fit": fit_id, "head": c.head.model_dump(),
                     "features": {v: features[v] for v in fp.fold.test},
                     "stride": ex.stride, "head_gestures": head_gestures,
-                    "label_texts": reads_texts, "texts": texts_ref},
+                    "label_texts": reads_texts, "texts": texts_ref,
+                    "tunes": _upstream_tunes(plan, extract_id)},
                    gpu=False, inputs=score_inputs))
     # the axes as the protocol resolved them (a gesture range as its ids), written back by it
     cell_axes = {k: list(v) if isinstance(v, tuple) else v for k, v in fp.axes.items()}

@@ -28,7 +28,7 @@ from gesturebench.interfaces import (
     TuningPlan,
     Vocabulary,
 )
-from gesturebench.stages.plan import CACHE_KIND, Stage
+from gesturebench.stages.plan import CACHE_KIND, Stage, check_tuning_leak
 
 
 def head_labels(labels: np.ndarray, policy: str, n_classes: int) -> np.ndarray:
@@ -119,7 +119,7 @@ class StageWorker:
         stats = encoder.tune(data, workdir, device=self.device, progress=self.progress) or {}
         users = sorted({dataset.video(v).user for v in plan.video_ids})
         meta = {"stats": stats, "split_hash": plan.split_hash, "video_ids": list(plan.video_ids),
-                "held_out": list(plan.held_out), "users": users, "gestures": p["plan"]["gestures"],
+                "users": users, "gestures": p["plan"]["gestures"],
                 "label_text": plan.label_text, "n_clips": len(data.clips),
                 "seconds": time.perf_counter() - t0}
         if int(os.environ.get("RANK", "0")) != 0:
@@ -270,6 +270,9 @@ class StageWorker:
     def _score(self, stage: Stage, cache: Cache) -> None:
         p = stage.payload
         t0 = time.perf_counter()
+        for tune in p.get("tunes") or ():  # what was really tuned on, as its entry records it
+            check_tuning_leak((tuned_meta(cache, tune) or {}).get("video_ids", ()), p["test"],
+                              stage.label)
         dataset = self.dataset(p["dataset"])
         vocab, n_classes = self._n_classes(dataset, p["task"])
         fit_entry = cache.get("heads", p["fit"])
