@@ -219,6 +219,17 @@ def _decode_alone(args: tuple[str, int]) -> int:
     return sum(1 for _ in iter_frames(args[0], size=args[1]))
 
 
+#: the bare decoders' gain below which a worker count's ratio is noise: the machine's other
+#: load took the cores the extra decoders needed
+MIN_BARE_GAIN = 1.5
+
+
+def measurable(row: dict, workers: int) -> bool:
+    """Whether a worker count's ratio says something about the pipeline: its own control (the
+    same number of bare decoders) gained at least :data:`MIN_BARE_GAIN`."""
+    return row["bare"][workers] >= MIN_BARE_GAIN
+
+
 def bare_decode_rate(paths: list[Path], workers: int, size: int, pool: object) -> float:
     """Frames/s of ``workers`` bare decoders (processes, no model) on ``paths`` at once: how
     much parallel decoding the machine has to give right now."""
@@ -295,8 +306,14 @@ def main_workers(args: argparse.Namespace) -> int:
                "threads": stats["model_threads"]}
         rows.append(row)
         print(f"{name} ({preset}): " + "; ".join(
-            f"{w} workers {row['rates'][w]:.0f} frames/s (x{row['ratio'][w]:.2f}; bare "
-            f"decoders x{row['bare'][w]:.2f})" for w in args.workers), flush=True)
+            f"{w} workers {row['rates'][w]:.0f} frames/s ("
+            + (f"x{row['ratio'][w]:.2f}" if measurable(row, w) else "no ratio")
+            + f"; bare decoders x{row['bare'][w]:.2f})" for w in args.workers), flush=True)
+        for w in args.workers[1:]:
+            if not measurable(row, w):
+                print(f"  {w} workers: the bare decoders gained only x{row['bare'][w]:.2f} "
+                      f"(< x{MIN_BARE_GAIN}): the machine had no free core to give, so no "
+                      "ratio is reported", flush=True)
         del enc
     rss_rows = []
     if args.rss_frames:
@@ -330,7 +347,9 @@ def main_workers(args: argparse.Namespace) -> int:
         "- *bare decoders*: in each round, the same videos decoded by as many processes with "
         "no model and nothing else (their frames/s ratio): how much parallel decoding the "
         "machine had to give at that moment. On a shared machine it is below the worker "
-        "count, and it bounds the pipeline's ratio.",
+        "count, and it bounds the pipeline's ratio. Where it is below "
+        f"x{MIN_BARE_GAIN}, the machine had no free core to give and no ratio is reported "
+        "(it would measure the load, not the pipeline).",
         "",
         "| encoder | input | batch | model threads | " + " | ".join(
             f"{w} workers frames/s" for w in args.workers)
@@ -343,9 +362,11 @@ def main_workers(args: argparse.Namespace) -> int:
         lines.append(f"| {r['encoder']} ({r['preset']}) | {shape} | {r['batch']} | "
                      f"{r['threads']} | "
                      + " | ".join(f"{r['rates'][w]:.0f}" for w in args.workers) + " | "
-                     + " | ".join(f"**{r['ratio'][w]:.2f}** ("
-                                  + ", ".join(f"{x:.2f}" for x in r["ratios"][w])
-                                  + f") | {r['bare'][w]:.2f}" for w in args.workers[1:]) + " |")
+                     + " | ".join((f"**{r['ratio'][w]:.2f}** ("
+                                   + ", ".join(f"{x:.2f}" for x in r["ratios"][w]) + ")"
+                                   if measurable(r, w) else
+                                   f"not reported (bare decoders below x{MIN_BARE_GAIN})")
+                                  + f" | {r['bare'][w]:.2f}" for w in args.workers[1:]) + " |")
     if rss_rows:
         lines += ["", "Peak RSS of the process tree (model process + decoders; fresh process, "
                   "320x240 videos, one per worker):", "",
