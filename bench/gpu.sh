@@ -18,6 +18,12 @@ FIG=bench/figures
 "$PY" bench/extract.py --device cuda --precision bf16 --workers 1 4 8 --preset full \
     --repeats 3 --out "$FIG/extract-workers-cuda.md"
 "$PY" bench/bridge_prompt.py --device cuda --vision full --amp bf16 --out "$FIG/bridge_prompt-cuda.md"
-# this GPU's throughputs, for `gesturebench run SUITE --dry-run --estimate`
-"$PY" -m gesturebench calibrate --device cuda --out "$FIG/calibration-cuda.json"
-echo "figures: $FIG/*-cuda.md, $FIG/calibration-cuda.json"
+# this GPU's throughputs, for `gesturebench run SUITE --dry-run --estimate`: a measured GPU
+# class file (every figure "basis": "measured", with the card's name), named after the card
+CLASS=$("$PY" -c "import re, torch; n = torch.cuda.get_device_name(0).lower(); \
+m = re.search(r'(h100|h200|a100|a40|a10|l40s|l40|l4|v100|t4)', n); \
+print((m.group(1) if m else re.sub(r'[^a-z0-9]+', '-', n).strip('-')) + '-measured')")
+"$PY" -m gesturebench calibrate suites/paper.yaml --device cuda --full --class-name "$CLASS" \
+    --out "$FIG/$CLASS.json"
+echo "figures: $FIG/*-cuda.md, $FIG/$CLASS.json (copy it to gesturebench/calibration/ for" \
+     "run --dry-run --estimate $CLASS)"

@@ -12,13 +12,19 @@ The work of a stage, and the throughput that divides it:
 - **tune**: the clip windows of its tuning videos, in window frames (each video gives
   ``frames x sum(1/stride)`` per epoch, the sampling of :mod:`gesturebench.data.clips`),
   times the epochs. Rate ``tune:<mode>:<encoder>`` (window frames/s per GPU), else
-  ``tune:<mode>``, else ``train:<encoder>`` (a training step of the encoder's model, which
-  ``gesturebench calibrate`` measures); a ``torchrun: N`` stage has N GPUs.
-- **fit**: training frames times epochs. Rate ``fit:<head>`` (frame-epochs/s).
+  ``tune:<mode>``: a fixed cost per stage (``fixed_s``) plus a cost per window frame
+  (``per_frame_s``, else one over ``value``). ``gesturebench calibrate`` measures both from
+  the encoder's own tuning (every part its step trains) at two lengths; a ``torchrun: N``
+  stage has N GPUs.
+- **fit**: a fixed cost, plus per epoch a cost per optimiser step (one per ``batch_size``
+  training videos, ``per_step_s``) and per training frame (``per_frame_s``, else one over
+  ``value`` in frame-epochs/s). ``calibrate`` measures the three from fits of two lengths
+  and two epoch counts.
 - **score**: test frames. Rate ``predict:<head>`` (frames/s).
 
 A calibration file is JSON: ``{"schema": 1, "device": ..., "workers": N, "rates": {KEY:
-{"value": ..., "unit": ..., "source": ...}}}``. ``gesturebench calibrate`` writes one for
+{"value": ..., "unit": ..., "basis": "measured" | "assumed", "source": ...}}}``, where the
+source says where a measured figure was measured and what an assumed one is assumed from. ``gesturebench calibrate`` writes one for
 this machine (``$GESTUREBENCH_CALIBRATION``, default
 ``~/.cache/gesturebench/calibration.json``); named GPU classes ship in
 ``gesturebench/calibration/<name>.json``, each figure with its source.
@@ -64,10 +70,15 @@ class Calibration:
 
     def rate(self, *keys: str) -> tuple[float, str] | None:
         """``(value, key)`` of the first of ``keys`` this calibration has."""
+        found = self.entry(*keys)
+        return None if found is None else (float(found[0]["value"]), found[1])
+
+    def entry(self, *keys: str) -> tuple[dict[str, Any], str] | None:
+        """``(entry, key)`` of the first of ``keys`` this calibration has."""
         for key in keys:
             entry = self.rates.get(key)
             if entry and float(entry.get("value") or 0) > 0:
-                return float(entry["value"]), key
+                return entry, key
         return None
 
 
@@ -222,16 +233,24 @@ def _work(s: Any, frames: _Frames, default_strides: tuple[int, ...]) -> dict[str
                 "window_frames": sum(counts) * sum(1.0 / int(d) for d in strides) * epochs,
                 "gpus": int(p["encoder"].get("torchrun") or 1)}
     if s.kind == "fit":
-        epochs = float(_options("heads", p["head"]).get("epochs") or 1)
+        options = _options("heads", p["head"])
+        epochs = float(options.get("epochs") or 1)
         train = sum(math.ceil(n / int(p["stride"])) for n in frames(p["dataset"], p["train"]))
+        batch = int(options.get("batch_size") or 1)
         return {"head": p["head"]["name"], "frames": train, "frame_epochs": train * epochs,
-                "epochs": epochs,
+                "epochs": epochs, "steps": epochs * math.ceil(len(p["train"]) / batch),
                 "variant": variant(p["head"]["name"], entry_options("heads", p["head"]))}
     if s.kind == "score":
         test = sum(math.ceil(n / int(p["stride"])) for n in frames(p["dataset"], p["test"]))
         return {"head": p["head"]["name"], "frames": test,
                 "variant": variant(p["head"]["name"], entry_options("heads", p["head"]))}
     return {"uncounted": True}
+
+
+def _per_frame(entry: dict[str, Any]) -> float:
+    """Seconds per frame of a rate: its measured slope, else one over its throughput."""
+    slope = entry.get("per_frame_s")
+    return float(slope) if isinstance(slope, (int, float)) else 1.0 / float(entry["value"])
 
 
 def stage_seconds(work: dict[str, Any], cal: Calibration) -> tuple[float | None, str | None]:
@@ -251,14 +270,22 @@ def stage_seconds(work: dict[str, Any], cal: Calibration) -> tuple[float | None,
         convert_s = work["converted"] * max(0.0, 1 / decode[0] - (1 / grab[0] if grab else 0))
         return max((grab_s + convert_s) / workers, work["inputs"] / model[0]), None
     if kind == "tune":
-        rate = cal.rate(f"tune:{work['mode']}:{work['encoder']}", f"tune:{work['mode']}",
-                        f"train:{work['variant']}", f"train:{work['encoder']}")
-        if rate is None:
-            return None, f"tune:{work['mode']}:{work['encoder']}"
-        return work["window_frames"] / (rate[0] * work["gpus"]), None
+        mode = work["mode"]
+        found = cal.entry(f"tune:{mode}:{work['variant']}", f"tune:{mode}:{work['encoder']}",
+                          f"tune:{mode}")
+        if found is None:
+            return None, f"tune:{mode}:{work['encoder']}"
+        entry = found[0]
+        return float(entry.get("fixed_s") or 0.0) + work["window_frames"] * \
+            _per_frame(entry) / work["gpus"], None
     if kind == "fit":
-        rate = cal.rate(f"fit:{work['variant']}", f"fit:{work['head']}")
-        return (work["frame_epochs"] / rate[0], None) if rate else (None, f"fit:{work['head']}")
+        found = cal.entry(f"fit:{work['variant']}", f"fit:{work['head']}")
+        if found is None:
+            return None, f"fit:{work['head']}"
+        entry = found[0]
+        return (float(entry.get("fixed_s") or 0.0)
+                + work.get("steps", 0) * float(entry.get("per_step_s") or 0.0)
+                + work["frame_epochs"] * _per_frame(entry)), None
     if kind != "score":
         return None, f"a {kind} stage"
     rate = cal.rate(f"predict:{work['variant']}", f"predict:{work['head']}")

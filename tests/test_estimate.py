@@ -129,31 +129,108 @@ def test_bad_calibration_files_are_one_line_errors(tmp_path) -> None:
     bad.write_text(json.dumps({"schema": 1, "rates": {"decode": {"value": "fast"}}}))
     with pytest.raises(GestureBenchError, match=r"rates\.decode: needs a numeric"):
         load_calibration(bad)
-    with pytest.raises(GestureBenchError, match="unknown GPU class 'h900'; known: a40"):
+    with pytest.raises(GestureBenchError, match="unknown GPU class 'h900'; known: a40, h100"):
         gpu_class("h900")
 
 
 def test_calibrate_writes_a_file_the_estimate_reads(tmp_path, tiny_jigsaws_root,
                                                     monkeypatch, capsys) -> None:
+    bp = {"name": "bridge-prompt-vit-b16", "weights": "random", "preset": "tiny", "epochs": 1,
+          "batch_size": 2, "warmup_epochs": 0}
     suite = write_tiny_suite(tmp_path / "suite.yaml",
-                             [{"name": "clip-vit-b16", "weights": "random", "preset": "tiny"}],
+                             [{"name": "clip-vit-b16", "weights": "random", "preset": "tiny"}, bp],
                              dataset={"name": "jigsaws", "root": str(tiny_jigsaws_root),
                                       "tasks": ["Suturing"]}, head_epochs=1)
     out = tmp_path / "cal.json"
     assert main(["calibrate", str(suite), "--device", "cpu", "--seconds", "0.05",
                  "--encoder-option", "preset=tiny", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    # off a terminal: one line per measurement, as it goes
+    assert [line.split(":")[1].strip() for line in err.splitlines()
+            if line.startswith("calibrate: ") and "encoders," not in line] == [
+        "decode", "encoder clip-vit-b16", "tuning clip-vit-b16", "encoder bridge-prompt-vit-b16",
+        "tuning bridge-prompt-vit-b16", "head mstcn++"]
     cal = load_calibration(out)
-    assert cal.device == "cpu" and cal.workers >= 1
+    doc = json.loads(out.read_text())
+    assert cal.device == "cpu" and cal.workers >= 1 and doc["complete"] and doc["set"] == "quick"
     tiny = variant("clip-vit-b16", {"preset": "tiny"})  # the suite's entry, as measured
+    tiny_bp = variant("bridge-prompt-vit-b16", {**bp, "preset": "tiny"})
     assert tiny.startswith("clip-vit-b16[") and variant("mstcn++", {"epochs": 1}) == "mstcn++"
-    for key in ("grab", "decode", f"encode:{tiny}", f"train:{tiny}", "fit:mstcn++",
-                "predict:mstcn++"):
+    for key in ("grab", "decode", f"encode:{tiny}", f"tune:bridge-prompt:{tiny_bp}",
+                "fit:mstcn++", "predict:mstcn++"):
         assert cal.rates[key]["value"] > 0, key
+        assert cal.rates[key]["basis"] == "measured" and "measured on" in \
+            cal.rates[key]["source"]
+    assert not any(k.startswith("train:") for k in cal.rates)  # the image tower alone: gone
+    tune = cal.rates[f"tune:bridge-prompt:{tiny_bp}"]
+    assert tune["fixed_s"] >= 0 and tune["per_frame_s"] >= 0
+    fit = cal.rates["fit:mstcn++"]
+    assert {"fixed_s", "per_step_s", "per_frame_s"} <= set(fit)
     assert cal.rates["grab"]["value"] > cal.rates["decode"]["value"]  # grab is part of decode
     monkeypatch.setenv("GESTUREBENCH_CALIBRATION", str(out))
     capsys.readouterr()
     assert main(["run", str(suite), "--dry-run", "--estimate", "--json"]) == 0
     mine, a40 = json.loads(capsys.readouterr().out)["estimate"]
     assert mine["calibration"] == "this machine" and not mine["missing_rates"]
+    assert mine["kinds"]["tune"]["hours"] > 0
     assert mine["hours"] > 0 and a40["calibration"] == "a40"
     assert main(["run", str(suite), "--estimate"]) == 2  # only with --dry-run
+
+
+def test_an_interrupted_calibration_keeps_what_it_measured(tmp_path, tiny_jigsaws_root,
+                                                           monkeypatch) -> None:
+    from gesturebench.commands import calibrate
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(calibrate, "measure_head", interrupted)
+    suite = write_tiny_suite(tmp_path / "suite.yaml",
+                             [{"name": "clip-vit-b16", "weights": "random", "preset": "tiny"}],
+                             dataset={"name": "jigsaws", "root": str(tiny_jigsaws_root),
+                                      "tasks": ["Suturing"]}, head_epochs=1)
+    out = tmp_path / "cal.json"
+    with pytest.raises(KeyboardInterrupt):
+        main(["calibrate", str(suite), "--device", "cpu", "--seconds", "0.05", "--out",
+              str(out)])
+    doc = json.loads(out.read_text())
+    assert doc["complete"] is False and "interrupted" in " ".join(doc["notes"])
+    assert {"grab", "decode"} <= set(doc["rates"])
+    assert any(k.startswith("encode:clip-vit-b16") for k in doc["rates"])
+    assert load_calibration(out).rate("decode") is not None  # --estimate reads it as it is
+
+
+def test_shipped_gpu_classes_mark_every_figure() -> None:
+    from gesturebench.estimate import gpu_classes
+
+    assert {"a40", "h100"} <= set(gpu_classes())
+    for name in gpu_classes():
+        for key, entry in gpu_class(name).rates.items():
+            assert entry.get("basis") in ("measured", "assumed"), (name, key)
+            assert len(entry.get("source", "")) > 20, (name, key)
+    assert "text tower dominates" not in json.dumps(gpu_class("a40").rates)
+
+
+def test_paper_estimate_on_the_h100_class(no_calibration) -> None:
+    _, plan = plan_suite(ROOT / "suites" / "paper.yaml", dry_run=True)
+    work = stage_work(plan)
+    a40, h100 = (estimate_plan(plan, gpu_class(n), work) for n in ("a40", "h100"))
+    assert not h100.missing and 0 < h100.hours < a40.hours
+
+
+def test_fit_and_tune_are_modelled_per_step(tiny_plan) -> None:
+    """A fixed cost per stage, per optimiser step and per frame: a longer fit costs the
+    slope, and a many-video fit pays the per-step cost for each video."""
+    cal = Calibration("test", "cpu", 1, {
+        "fit:mstcn++": {"value": 1000.0, "fixed_s": 2.0, "per_step_s": 0.5,
+                        "per_frame_s": 0.001},
+        "predict:mstcn++": {"value": 1.0}, "decode": {"value": 1.0},
+        "encode:clip-vit-b16": {"value": 1.0}})
+    work = stage_work(tiny_plan)
+    for w in work.values():
+        if w["kind"] == "fit":
+            videos = len(tiny_plan.stages[next(k for k, v in work.items() if v is w)]
+                         .payload["train"])
+            assert w["steps"] == 3 * videos
+            assert stage_seconds(w, cal)[0] == pytest.approx(
+                2.0 + 0.5 * w["steps"] + 0.001 * w["frame_epochs"])

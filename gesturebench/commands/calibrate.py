@@ -35,12 +35,18 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("suite", nargs="?", help="only the encoders and heads this suite names "
                                             "(default: every installed one)")
     p.add_argument("--device", default="auto", help="auto, cpu or cuda[:N]")
-    p.add_argument("--seconds", type=float, default=1.0,
-                   help="timed seconds per measurement (default 1)")
+    p.add_argument("--seconds", type=float, default=None,
+                   help="timed seconds per measurement (default 1, quick set 0.3)")
+    p.add_argument("--full", action=argparse.BooleanOptionalAction, default=None,
+                   help="the full set: longer tuning and fit runs (default on a GPU; on a "
+                        "CPU the quick set, a few minutes)")
     p.add_argument("--encoder-option", action="append", default=[], metavar="K=V",
                    help="an option for every encoder (YAML value), e.g. preset=tiny: the "
                         "figures are then those of that variant, and serve suite entries "
                         "written with it")
+    p.add_argument("--class-name", default=None, metavar="NAME",
+                   help="write a GPU class file named NAME (for run --estimate NAME once it "
+                        "is in gesturebench/calibration/), not this machine's file")
     p.add_argument("--out", type=Path, default=None,
                    help="calibration file (default $GESTUREBENCH_CALIBRATION or "
                         "~/.cache/gesturebench/calibration.json)")
@@ -89,10 +95,8 @@ def measure_decode(seconds: float) -> dict[str, float]:
 def measure_encoder(name: str, device: str, precision: str, seconds: float,
                     options: dict[str, Any] | None = None, key: str | None = None,
                     batch_size: int | None = None) -> dict[str, tuple[float, str]]:
-    """``encode:<key>`` (inputs/s at the extraction batch size) and ``train:<key>``: a
-    training step of its model, in window frames/s (each frame of a 16-frame window through
-    a frame encoder, as prompt tuning does; one clip per window through a clip encoder, as
-    supervised tuning does)."""
+    """``encode:<key>``: inputs/s at the extraction batch size (how tuning costs is measured
+    by :func:`measure_tune`, through the encoder's own tuning)."""
     import torch
 
     from gesturebench import create_encoder
@@ -111,7 +115,6 @@ def measure_encoder(name: str, device: str, precision: str, seconds: float,
     # batches would pay far more often), capped on a CPU
     bs = int(batch_size or enc.batch_size or 64)
     bs = max(1, min(bs, (4 if clip else 32) if cpu else 256))
-    train_bs = max(1, min(bs, (1 if clip else 8) if cpu else (8 if clip else 192)))
     side = spec.input_size
     module = enc.module.to(device).eval()
     fmt = _channels_last(module) if spec.channels_last else None
@@ -135,65 +138,128 @@ def measure_encoder(name: str, device: str, precision: str, seconds: float,
         sync()
 
     key = key or name
-    out = {f"encode:{key}": (bs / _timed(infer, seconds),
-                             f"measured, batch {bs}, {precision}")}
-    # tuning trains the model: every weight takes a gradient (frozen ones too, for the figure)
-    frozen = [p for p in module.parameters() if not p.requires_grad]
-    for p in frozen:
-        p.requires_grad_(True)
-    module.train()
-    xt = batch(train_bs)
+    return {f"encode:{key}": (bs / _timed(infer, seconds), f"batch {bs}, {precision}")}
 
-    def train() -> None:
-        module.zero_grad(set_to_none=True)
-        with torch.enable_grad(), autocast(device, precision):
-            y = enc.encode(xt)
-            if not y.requires_grad:  # an encode() that detaches: its model directly
-                y = module(xt)
-        y = y[0] if isinstance(y, (tuple, list)) else y
-        y.float().pow(2).mean().backward()
-        sync()
 
-    try:
-        per_step = _timed(train, seconds)
-        frames = train_bs * (WINDOW if clip else 1)
-        how = ("one clip per 16-frame window" if clip else
-               "each window frame; a text tower or fusion module is not counted")
-        out[f"train:{key}"] = (frames / per_step, f"measured forward+backward of the model, "
-                                                   f"batch {train_bs}, {how}")
-    except (RuntimeError, TypeError, AttributeError) as exc:  # no training figure, then
-        out[f"skip:train:{key}"] = (0.0, str(exc).splitlines()[0] if str(exc) else "failed")
-    finally:
-        for p in frozen:
-            p.requires_grad_(False)
-        module.eval()
-    return out
+def _line(t: tuple[float, float], lengths: tuple[float, float]) -> tuple[float, float]:
+    """``(intercept, slope)`` of the line through two ``(length, seconds)`` measurements;
+    neither is negative (timing noise on a loaded machine can tilt a short line)."""
+    slope = max(0.0, (t[1] - t[0]) / (lengths[1] - lengths[0]))
+    return max(0.0, t[0] - slope * lengths[0]), slope
 
 
 def measure_head(name: str, device: str, seconds: float, options: dict[str, Any] | None = None,
-                 key: str | None = None) -> dict[str, tuple[float, str]]:
-    """``fit:<key>`` (frame-epochs/s) and ``predict:<key>`` (frames/s)."""
+                 key: str | None = None, *, lengths: tuple[int, int] = (300, 900)
+                 ) -> dict[str, dict[str, Any]]:
+    """``fit:<key>``: a fit as a fixed cost plus, per epoch, a cost per optimiser step and per
+    frame, from fits of two videos at two lengths (one epoch) and of the shorter at two
+    epochs; ``predict:<key>`` (frames/s)."""
     import numpy as np
 
     from gesturebench import create_head
 
-    rng = np.random.default_rng(0)
-    feats = [rng.normal(size=(n, 768)).astype(np.float32) for n in (400, 600)]
-    labels = [np.repeat(np.arange(10), -(-len(f) // 10))[:len(f)].astype(np.int64)
-              for f in feats]
-    frames = sum(len(f) for f in feats)
     options = {k: v for k, v in (options or {}).items() if k != "epochs"}
-    try:
-        head = create_head(name, in_dim=768, num_classes=10, **options, epochs=1)
-    except GestureBenchError:  # a head without epochs (or that needs more): its defaults
-        head = create_head(name, in_dim=768, num_classes=10, **options)
+    batch = int(options.get("batch_size") or 1)
+    steps = -(-2 // batch)  # two videos per epoch
+
+    def data(n: int) -> tuple[list[Any], list[Any]]:
+        rng = np.random.default_rng(n)
+        feats = [rng.normal(size=(n, 768)).astype(np.float32) for _ in range(2)]
+        labels = [np.repeat(np.arange(10), -(-n // 10))[:n].astype(np.int64) for _ in range(2)]
+        return feats, labels
+
+    def fit(n: int, epochs: int) -> float:
+        feats, labels = data(n)
+        try:
+            head = create_head(name, in_dim=768, num_classes=10, **options, epochs=epochs)
+        except GestureBenchError:  # a head without epochs: its defaults, one fit
+            head = create_head(name, in_dim=768, num_classes=10, **options)
+        return _timed(lambda: head.fit(feats, labels, seed=0, device=device, progress=None),
+                      0.0, warm_up=False)
+
+    fit(lengths[0], 1)  # kernels, allocator
+    short1, short2, long1 = fit(lengths[0], 1), fit(lengths[0], 2), fit(lengths[1], 1)
+    epoch_short = max(0.0, short2 - short1)
+    fixed = max(0.0, short1 - epoch_short)
+    per_step, per_frame = _line((epoch_short, max(0.0, long1 - fixed)),
+                                (2.0 * lengths[0], 2.0 * lengths[1]))
+    per_step = per_step / steps  # the line's intercept is the epoch's steps' fixed cost
+    feats, _ = data(lengths[0])
+    head = create_head(name, in_dim=768, num_classes=10, **options)
+    head.fit(feats, data(lengths[0])[1], seed=0, device=device, progress=None)
+    predict = _timed(lambda: head.predict(feats, device=device), seconds)
     key = key or name
-    fit = _timed(lambda: head.fit(feats, labels, seed=0, device=device, progress=None),
-                 seconds / 2, warm_up=False)  # a fit is long: its first epoch is the figure
-    predict = _timed(lambda: head.predict(feats, device=device), seconds / 2)
-    return {f"fit:{key}": (frames / fit, "measured, 1 epoch on 2 videos x ~500 frames x "
-                                         "768-D"),
-            f"predict:{key}": (frames / predict, "measured on the same videos")}
+    frames = 2 * lengths[0]
+    return {f"fit:{key}": {"value": 1.0 / per_frame if per_frame > 0 else frames / epoch_short,
+                           "fixed_s": fixed, "per_step_s": per_step, "per_frame_s": per_frame,
+                           "source": f"fits of 2 videos x {lengths[0]} and {lengths[1]} frames "
+                                     f"x 768-D (1 epoch) and x {lengths[0]} (2 epochs), "
+                                     f"batch {batch}: fixed + per step + per frame"},
+            f"predict:{key}": {"value": frames / predict,
+                               "source": f"2 videos x {lengths[0]} frames"}}
+
+
+def synthetic_tuning(n_clips: int, size: int, seed: int = 0) -> Any:
+    """Tuning data of ``n_clips`` 16-frame windows of random pixels over a 10-gesture
+    vocabulary: what an encoder's own tuning is timed on (no dataset is read)."""
+    import numpy as np
+
+    from gesturebench.data.clips import WINDOW_FRAMES, sample_clips
+    from gesturebench.interfaces import UNLABELED, Gesture, TuningData, Vocabulary
+
+    vocab = Vocabulary(tuple(Gesture(f"G{i}", f"performing motion number {i} with the tools",
+                                     f"Gesture {i}") for i in range(1, 11)),
+                       "the tools approach the tissue", "the tools withdraw")
+    rng = np.random.default_rng(seed)
+    parts = [np.full(60, UNLABELED)]
+    while sum(len(x) for x in parts) < n_clips * WINDOW_FRAMES * 16:
+        parts.append(np.full(int(rng.integers(30, 200)), int(rng.integers(0, len(vocab)))))
+    labels = np.concatenate(parts).astype(np.int64)
+    clips = sample_clips({"video0": labels}, frames=WINDOW_FRAMES, strides=(4, 8, 16))
+    clips = [clips[i] for i in np.random.default_rng(seed).permutation(len(clips))[:n_clips]]
+
+    def read_clip(clip: Any, size: int = size) -> Any:
+        g = np.random.default_rng(clip.frames[0])
+        return g.integers(0, 256, (len(clip.frames), size, size, 3), dtype=np.uint8)
+
+    return TuningData("calibration", "calibration", vocab, vocab, clips, "description",
+                      ("video0",), "calibration", read_clip, seed=seed,
+                      meta={"frames": WINDOW_FRAMES, "strides": [4, 8, 16]})
+
+
+def measure_tune(name: str, device: str, options: dict[str, Any] | None = None,
+                 key: str | None = None, *, clips: int = 4) -> dict[str, dict[str, Any]]:
+    """``tune:<mode>:<key>``: the encoder's own tuning (every part its step trains: for
+    Bridge-Prompt the image and text towers and the fusion), as the suite writes it, on
+    ``clips`` synthetic windows for one and for two epochs: a fixed cost per stage and a cost
+    per window frame (16 per clip per epoch)."""
+    from gesturebench import create_encoder
+    from gesturebench.data.clips import WINDOW_FRAMES
+    from gesturebench.plugins import registry
+
+    options = {**(options or {}), "weights": "random"}
+    mode = registry("encoders").get(name).tuning_mode(options)
+    if mode == "none":
+        return {}
+
+    def tune(epochs: int) -> float:
+        enc = create_encoder(name, **{**options, "epochs": epochs})
+        data = synthetic_tuning(clips, enc.spec.input_size)
+        with tempfile.TemporaryDirectory(prefix="gesturebench-calibrate-") as tmp:
+            t0 = time.perf_counter()
+            enc.tune(data, Path(tmp), device=device, progress=None)
+            _sync(device)()
+            return time.perf_counter() - t0
+
+    tune(1)  # kernels, tokenizer, allocator
+    one, two = tune(1), tune(2)
+    fixed, per_frame = _line((one, two), (clips * WINDOW_FRAMES, 2 * clips * WINDOW_FRAMES))
+    key = key or name
+    return {f"tune:{mode}:{key}": {
+        "value": 1.0 / per_frame if per_frame > 0 else clips * WINDOW_FRAMES / one,
+        "fixed_s": fixed, "per_frame_s": per_frame,
+        "source": f"the encoder's own tuning ({mode}) on {clips} synthetic 16-frame clips, 1 "
+                  "and 2 epochs: fixed + per window frame"}}
 
 
 def _wanted(suite: str | None) -> tuple[list[tuple[str, dict[str, Any]]],
@@ -233,8 +299,6 @@ def run(args: argparse.Namespace) -> int:
     from gesturebench.estimate import SCHEMA, calibration_path, variant
     from gesturebench.stages.extract import default_workers
 
-    if args.seconds <= 0:
-        raise GestureBenchError(f"--seconds must be positive, got {args.seconds}")
     options = {}
     for item in args.encoder_option:
         key, sep, value = item.partition("=")
@@ -242,6 +306,11 @@ def run(args: argparse.Namespace) -> int:
             raise GestureBenchError(f"--encoder-option: expected K=V, got {item!r}")
         options[key.strip()] = yaml.safe_load(value)
     device = resolve_device(args.device)
+    full = args.full if args.full is not None else device != "cpu"
+    seconds = args.seconds if args.seconds is not None else (1.0 if full else 0.3)
+    if seconds <= 0:
+        raise GestureBenchError(f"--seconds must be positive, got {seconds}")
+    tune_clips = 24 if full else 4
     precision = resolve_precision(device, "auto")
     console = Console(stderr=True)
     encoders, heads, batch_size = _wanted(args.suite)
@@ -249,64 +318,90 @@ def run(args: argparse.Namespace) -> int:
     skipped: list[str] = []
     t0 = time.perf_counter()
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
-
-    def keep(found: dict[str, tuple[float, str]], unit: dict[str, str]) -> None:
-        for key, (value, source) in found.items():
-            if key.startswith("skip:"):
-                skipped.append(f"{key[5:]}: {source}")
-                continue
-            rates[key] = {"value": round(value, 3), "unit": unit[key.split(":")[0]],
-                          "source": source}
-
-    units = {"grab": "frames/s per decode worker (grab only)",
-             "decode": "frames/s per decode worker (640x480 -> 224)",
-             "encode": f"inputs/s ({precision})", "train": "window frames/s per device",
-             "fit": "frame-epochs/s", "predict": "frames/s"}
-    with console.status("decoding") as status:
-        keep({k: (v, "measured: synthetic 640x480 MJPG") for k, v in
-              measure_decode(args.seconds).items()}, units)
-        for name, written in encoders:
-            status.update(f"encoder {name}")
-            try:
-                chosen = {**written, **options}
-                keep(measure_encoder(name, device, precision, args.seconds, chosen,
-                                     variant(name, chosen), batch_size), units)
-            except Exception as exc:  # noqa: BLE001 - one encoder must not stop the rest
-                skipped.append(f"encoder {name}: {str(exc).splitlines()[0] if str(exc) else exc}")
-            finally:
-                if device.startswith("cuda"):
-                    torch.cuda.empty_cache()
-        for name, written in heads:
-            status.update(f"head {name}")
-            try:
-                keep(measure_head(name, device, args.seconds, written, variant(name, written)),
-                     units)
-            except Exception as exc:  # noqa: BLE001
-                skipped.append(f"head {name}: {str(exc).splitlines()[0] if str(exc) else exc}")
     machine = (torch.cuda.get_device_name(0) if device.startswith("cuda") else
                f"{platform.processor() or platform.machine()} CPU")
-    doc = {"schema": SCHEMA, "name": "this machine", "device": device, "machine": machine,
-           "precision": precision, "workers": default_workers(device),
-           "date": datetime.datetime.now().isoformat(timespec="seconds"),
-           "gesturebench": __version__, "torch": torch.__version__,
-           "torch_threads": torch.get_num_threads(), "seconds": time.perf_counter() - t0,
-           "encoder_options": options,
-           "load_average": [load, os.getloadavg()[0] if load is not None else None],
-           "notes": [f"measured by gesturebench calibrate on {machine} ({device})"
-                     + (f" with encoder options {options}" if options else "")
-                     + (f", load average {load:.1f} at the start (other work on the machine "
-                        "slows every figure)" if load is not None else "")]
-                    + [f"skipped {s}" for s in skipped],
-           "rates": rates}
     out = args.out or calibration_path()
-    atomic_write_json(out, doc)
+    units = {"grab": "frames/s per decode worker (grab only)",
+             "decode": "frames/s per decode worker (640x480 -> 224)",
+             "encode": f"inputs/s ({precision})", "tune": "window frames/s per device",
+             "fit": "frame-epochs/s", "predict": "frames/s"}
+
+    def write(complete: bool) -> dict[str, Any]:
+        """The file as measured so far: an interrupted calibration keeps what it measured."""
+        doc = {"schema": SCHEMA, "name": args.class_name or "this machine",
+               "device": f"{machine} (measured)" if args.class_name else device,
+               "machine": machine,
+               "precision": precision, "workers": default_workers(device),
+               "date": datetime.datetime.now().isoformat(timespec="seconds"),
+               "gesturebench": __version__, "torch": torch.__version__,
+               "torch_threads": torch.get_num_threads(), "seconds": time.perf_counter() - t0,
+               "set": "full" if full else "quick", "complete": complete,
+               "encoder_options": options,
+               "load_average": [load, os.getloadavg()[0] if load is not None else None],
+               "notes": [f"measured by gesturebench calibrate on {machine} ({device}, "
+                         f"{'full' if full else 'quick'} set)"
+                         + (f" with encoder options {options}" if options else "")
+                         + (f", load average {load:.1f} at the start (other work on the "
+                            "machine slows every figure)" if load is not None else "")]
+                        + ([] if complete else ["interrupted: not every rate was measured"])
+                        + [f"skipped {s}" for s in skipped],
+               "rates": rates}
+        atomic_write_json(out, doc)
+        return doc
+
+    def keep(what: str, found: dict[str, Any], started: float) -> None:
+        """Record one measurement, say it in one line, and write the file."""
+        for key, entry in found.items():
+            entry = {"value": entry[0], "source": entry[1]} if isinstance(entry, tuple) \
+                else dict(entry)
+            rates[key] = {**{k: round(v, 6) if isinstance(v, float) else v
+                             for k, v in entry.items()},
+                          "unit": units[key.split(":")[0]], "basis": "measured",
+                          "source": f"measured on {machine} ({device}): {entry['source']}"}
+        shown = "; ".join(f"{k} {rates[k]['value']:,.1f}" + (
+            f" (fixed {rates[k]['fixed_s']:.2f} s)" if "fixed_s" in rates[k] else "")
+            for k in found) or "nothing to measure"
+        console.print(f"calibrate: {escape(what)}: {escape(shown)} "
+                      f"({time.perf_counter() - started:.1f} s)", highlight=False)
+        write(False)
+
+    def attempt(what: str, measure: Any) -> None:
+        started = time.perf_counter()
+        try:
+            keep(what, measure(), started)
+        except Exception as exc:  # noqa: BLE001 - one model must not stop the rest
+            line = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            skipped.append(f"{what}: {line}")
+            console.print(f"calibrate: {escape(what)}: [yellow]skipped[/yellow] "
+                          f"{escape(line)}", highlight=False)
+            write(False)
+        finally:
+            if device.startswith("cuda"):
+                torch.cuda.empty_cache()
+
+    console.print(f"calibrate: {len(encoders)} encoders, {len(heads)} heads on {machine} "
+                  f"({device}, {'full' if full else 'quick'} set, {seconds:g} s per "
+                  f"measurement); writing {out} as it goes", highlight=False)
+    attempt("decode", lambda: {k: (v, "synthetic 640x480 MJPG")
+                               for k, v in measure_decode(seconds).items()})
+    for name, written in encoders:
+        chosen = {**written, **options}
+        key = variant(name, chosen)
+        attempt(f"encoder {name}", lambda n=name, c=chosen, k=key: measure_encoder(
+            n, device, precision, seconds, c, k, batch_size))
+        attempt(f"tuning {name}", lambda n=name, c=chosen, k=key: measure_tune(
+            n, device, c, k, clips=tune_clips))
+    for name, written in heads:
+        attempt(f"head {name}", lambda n=name, w=written: measure_head(
+            n, device, seconds, w, variant(n, w),
+            lengths=(300, 900) if full else (150, 450)))
+    doc = write(True)
     table = Table(title=f"calibration of {machine} ({device}, {precision})")
     for col in ("rate", "value", "unit"):
         table.add_column(col, justify="right" if col == "value" else "left")
     for key, entry in rates.items():
         table.add_row(key, f"{entry['value']:,.1f}", entry["unit"])
-    Console().print(table)
-    for line in skipped:
-        console.print(f"[yellow]skipped[/yellow] {escape(line)}", highlight=False)
+    if console.is_terminal:
+        Console().print(table)
     console.print(f"wrote {out} ({doc['seconds']:.0f} s)", highlight=False)
     return 0
