@@ -1,12 +1,15 @@
 """``gesturebench calibrate``: measure this machine's throughputs for ``run --estimate``.
 
-In a few minutes (less on a GPU) it times, on the chosen device: decoding (a synthetic 640x480
-video, per decode worker), each encoder's model (full size, random weights: frames or clips
-per second), a training step of its model (forward and backward: window frames per second),
-and each head's fit and prediction (frame-epochs and frames per second). A suite limits it to
-the encoders and heads the suite names, as it writes them. Everything goes to one JSON file
-(:func:`gesturebench.estimate.calibration_path`), which ``run SUITE --dry-run --estimate``
-reads.
+It times, on the chosen device: decoding (a synthetic 640x480 video, per decode worker), each
+encoder's inference (as the suite writes it, random weights: frames or clips per second), each
+tuning encoder's own ``tune()`` on synthetic clips for one and for two epochs (a fixed cost
+and a cost per window frame; for Bridge-Prompt that is the image and text towers and the
+fusion), and each head's fit at two lengths and two epoch counts (a fixed cost, a cost per
+optimiser step and per frame) and prediction. A suite limits it to the encoders and heads the
+suite names. It says each measurement in one line as it goes and rewrites its JSON file
+(:func:`gesturebench.estimate.calibration_path`) after each, so an interrupted calibration
+keeps what it measured (``"complete": false``). On a CPU the default is the quick set (fewer
+clips and frames, shorter timings); ``--full`` is the default on a GPU.
 """
 
 from __future__ import annotations
@@ -168,16 +171,20 @@ def measure_head(name: str, device: str, seconds: float, options: dict[str, Any]
         labels = [np.repeat(np.arange(10), -(-n // 10))[:n].astype(np.int64) for _ in range(2)]
         return feats, labels
 
+    fitted: list[Any] = []
+
     def fit(n: int, epochs: int) -> float:
         feats, labels = data(n)
         try:
             head = create_head(name, in_dim=768, num_classes=10, **options, epochs=epochs)
         except GestureBenchError:  # a head without epochs: its defaults, one fit
             head = create_head(name, in_dim=768, num_classes=10, **options)
+        fitted[:] = [head]
         return _timed(lambda: head.fit(feats, labels, seed=0, device=device, progress=None),
                       0.0, warm_up=False)
 
-    fit(lengths[0], 1)  # kernels, allocator
+    fit(lengths[0], 1)  # kernels, allocator; the head that predicts below
+    head = fitted[0]
     short1, short2, long1 = fit(lengths[0], 1), fit(lengths[0], 2), fit(lengths[1], 1)
     epoch_short = max(0.0, short2 - short1)
     fixed = max(0.0, short1 - epoch_short)
@@ -185,8 +192,6 @@ def measure_head(name: str, device: str, seconds: float, options: dict[str, Any]
                                 (2.0 * lengths[0], 2.0 * lengths[1]))
     per_step = per_step / steps  # the line's intercept is the epoch's steps' fixed cost
     feats, _ = data(lengths[0])
-    head = create_head(name, in_dim=768, num_classes=10, **options)
-    head.fit(feats, data(lengths[0])[1], seed=0, device=device, progress=None)
     predict = _timed(lambda: head.predict(feats, device=device), seconds)
     key = key or name
     frames = 2 * lengths[0]
@@ -362,7 +367,8 @@ def run(args: argparse.Namespace) -> int:
             f" (fixed {rates[k]['fixed_s']:.2f} s)" if "fixed_s" in rates[k] else "")
             for k in found) or "nothing to measure"
         console.print(f"calibrate: {escape(what)}: {escape(shown)} "
-                      f"({time.perf_counter() - started:.1f} s)", highlight=False)
+                      f"({time.perf_counter() - started:.1f} s)", highlight=False,
+                      soft_wrap=True)
         write(False)
 
     def attempt(what: str, measure: Any) -> None:
@@ -373,7 +379,7 @@ def run(args: argparse.Namespace) -> int:
             line = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             skipped.append(f"{what}: {line}")
             console.print(f"calibrate: {escape(what)}: [yellow]skipped[/yellow] "
-                          f"{escape(line)}", highlight=False)
+                          f"{escape(line)}", highlight=False, soft_wrap=True)
             write(False)
         finally:
             if device.startswith("cuda"):
@@ -381,7 +387,7 @@ def run(args: argparse.Namespace) -> int:
 
     console.print(f"calibrate: {len(encoders)} encoders, {len(heads)} heads on {machine} "
                   f"({device}, {'full' if full else 'quick'} set, {seconds:g} s per "
-                  f"measurement); writing {out} as it goes", highlight=False)
+                  f"measurement); writing {out} as it goes", highlight=False, soft_wrap=True)
     attempt("decode", lambda: {k: (v, "synthetic 640x480 MJPG")
                                for k, v in measure_decode(seconds).items()})
     for name, written in encoders:
