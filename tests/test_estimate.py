@@ -154,7 +154,7 @@ def test_calibrate_writes_a_file_the_estimate_reads(tmp_path, tiny_jigsaws_root,
     doc = json.loads(out.read_text())
     assert cal.device == "cpu" and cal.workers >= 1 and doc["complete"] and doc["set"] == "quick"
     tiny = variant("clip-vit-b16", {"preset": "tiny"})  # the suite's entry, as measured
-    tiny_bp = variant("bridge-prompt-vit-b16", {**bp, "preset": "tiny"})
+    tiny_bp = variant("bridge-prompt-vit-b16", {k: v for k, v in bp.items() if k != "name"})
     assert tiny.startswith("clip-vit-b16[") and variant("mstcn++", {"epochs": 1}) == "mstcn++"
     for key in ("grab", "decode", f"encode:{tiny}", f"tune:bridge-prompt:{tiny_bp}",
                 "fit:mstcn++", "predict:mstcn++"):
@@ -190,9 +190,8 @@ def test_an_interrupted_calibration_keeps_what_it_measured(tmp_path, tiny_jigsaw
                              dataset={"name": "jigsaws", "root": str(tiny_jigsaws_root),
                                       "tasks": ["Suturing"]}, head_epochs=1)
     out = tmp_path / "cal.json"
-    with pytest.raises(KeyboardInterrupt):
-        main(["calibrate", str(suite), "--device", "cpu", "--seconds", "0.05", "--out",
-              str(out)])
+    assert main(["calibrate", str(suite), "--device", "cpu", "--seconds", "0.05", "--out",
+                 str(out)]) == 130  # Ctrl-C
     doc = json.loads(out.read_text())
     assert doc["complete"] is False and "interrupted" in " ".join(doc["notes"])
     assert {"grab", "decode"} <= set(doc["rates"])
