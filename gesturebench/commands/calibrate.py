@@ -185,8 +185,13 @@ def measure_head(name: str, device: str, seconds: float, options: dict[str, Any]
 
     fit(lengths[0], 1)  # kernels, allocator; the head that predicts below
     head = fitted[0]
-    short1, short2, long1 = fit(lengths[0], 1), fit(lengths[0], 2), fit(lengths[1], 1)
-    epoch_short = max(0.0, short2 - short1)
+
+    def best(n: int, epochs: int) -> float:  # the least of two: a fit's start-up is noisy
+        return min(fit(n, epochs), fit(n, epochs))
+
+    many = 3  # epochs of the second short fit: the per-epoch cost stands out of the noise
+    short1, short_many, long1 = best(lengths[0], 1), best(lengths[0], many), best(lengths[1], 1)
+    epoch_short = max(0.0, (short_many - short1) / (many - 1))
     fixed = max(0.0, short1 - epoch_short)
     per_step, per_frame = _line((epoch_short, max(0.0, long1 - fixed)),
                                 (2.0 * lengths[0], 2.0 * lengths[1]))
@@ -198,7 +203,8 @@ def measure_head(name: str, device: str, seconds: float, options: dict[str, Any]
     return {f"fit:{key}": {"value": 1.0 / per_frame if per_frame > 0 else frames / epoch_short,
                            "fixed_s": fixed, "per_step_s": per_step, "per_frame_s": per_frame,
                            "source": f"fits of 2 videos x {lengths[0]} and {lengths[1]} frames "
-                                     f"x 768-D (1 epoch) and x {lengths[0]} (2 epochs), "
+                                     f"x 768-D (1 epoch) and x {lengths[0]} ({many} epochs), "
+                                     "the least of two each, "
                                      f"batch {batch}: fixed + per step + per frame"},
             f"predict:{key}": {"value": frames / predict,
                                "source": f"2 videos x {lengths[0]} frames"}}
