@@ -34,7 +34,8 @@ from gesturebench.weights import weights_kind
 #: stop, jitter switched per clip, I3D's native-resolution crop). fit 4: text-matching heads
 #: get only the frames they may see (no unseen gesture's position); score 3: per-class
 #: recall, per-video scores. fit 5: MS-TCN layers sum their taps in another order
-#: (stacked-tap GEMMs), and the fit records its numerics.
+#: (stacked-tap GEMMs), and the fit records its numerics. Tune keys also come from the
+#: tuning set alone (:func:`tune_inputs`).
 STAGE_VERSIONS = {"tune": 3, "extract": 4, "fit": 5, "score": 3}
 #: Bump when a change in the extract stage's code changes the features an encoder produces.
 EXTRACTOR_VERSION = 3
@@ -158,6 +159,48 @@ def head_identity(name: str, options: dict[str, Any]) -> dict[str, Any]:
     config = {k: v for k, v in json_config(probe.config(), "heads", name).items()
               if k not in ("in_dim", "num_classes")}
     return {"name": name, "config": config, "plugin": plugin_identity("heads", name)}
+
+
+def tuning_set_inputs(*, videos: dict[str, dict[str, Any]], vocabularies: dict[str, list[str]],
+                      gestures: list[str] | None, texts: list[list[str]], lead_in: str | None,
+                      tail: str | None, strides: list[int], window: int,
+                      dataset: str | None = None) -> dict[str, Any]:
+    """What a tune stage learns from, and nothing else: each tuning video (sorted by id) with
+    its fingerprint, labels digest, frame count and own task, the vocabulary its labels index,
+    the gestures kept (``None``: all), the texts the kept labels are written with, and the
+    clip windows (length and strides). ``dataset`` only where videos are keyed by name."""
+    out: dict[str, Any] = {"videos": {v: videos[v] for v in sorted(videos)},
+                           "vocabularies": {t: list(ids) for t, ids in sorted(vocabularies.items())},
+                           "gestures": gestures, "texts": [list(t) for t in texts],
+                           "lead_in": lead_in, "tail": tail,
+                           "strides": [int(d) for d in strides], "window": int(window)}
+    if dataset is not None:
+        out["dataset"] = dataset
+    return out
+
+
+def tune_inputs(encoder: str, mode: str, seed: int, tuning_set: dict[str, Any]) -> dict[str, Any]:
+    """The key inputs of a tune stage: the untuned encoder's key (its resolved config, weights
+    and plugin), its tuning mode, the seed and the tuning set (:func:`tuning_set_inputs`).
+    Never the task or fold of a cell that asks for it: cells that tune on the same data share
+    one stage."""
+    return {"encoder": encoder, "mode": mode, "seed": int(seed), "tuning_set": tuning_set}
+
+
+#: the tune version whose entries :func:`legacy_tune_key` finds: once the tuning computes
+#: something else (a version bump), such entries are tuned again, never re-keyed
+LEGACY_TUNE_VERSION = 2
+
+
+def legacy_tune_key(encoder: str, mode: str, seed: int, dataset: dict[str, Any],
+                    tuning: dict[str, Any], videos: dict[str, dict[str, Any]]) -> str:
+    """A tune stage's key as it was computed before tune keys came from the tuning set alone
+    (it had the target task, the fold's tuning plan and the dataset's config): used only to
+    find cache entries written then and re-key them (:mod:`gesturebench.stages.rekey`)."""
+    plan = {k: (list(v) if isinstance(v, tuple) else v) for k, v in tuning.items()
+            if k != "held_out"}
+    return content_key({"kind": "tune", "v": LEGACY_TUNE_VERSION, "encoder": encoder, "dataset": dataset,
+                        "tuning": plan, "videos": videos, "seed": seed, "mode": mode})
 
 
 def stage_key(kind: str, inputs: dict[str, Any]) -> str:
