@@ -274,6 +274,18 @@ def dilated_conv(x: torch.Tensor, conv: torch.nn.Conv1d) -> torch.Tensor:
     return TapConv.apply(x, taps, conv.bias, shifts, compute_dtype(x))
 
 
+def _fused_branch_taps(conv_a: torch.nn.Conv1d, conv_b: torch.nn.Conv1d,
+                       fuse: torch.nn.Conv1d) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Each branch's taps through the 1×1 fusion, ``taps[k] = F · W[:, :, k]``
+    (``(3, C_out, C_in)`` each), and the fused bias."""
+    c = conv_a.out_channels
+    f = fuse.weight[:, :, 0]
+    f_a, f_b = f[:, :c], f[:, c:]
+    taps_a = torch.einsum("oc,cik->koi", f_a, conv_a.weight)
+    taps_b = torch.einsum("oc,cik->koi", f_b, conv_b.weight)
+    return taps_a, taps_b, f_a @ conv_a.bias + f_b @ conv_b.bias + fuse.bias
+
+
 def fused_dual_conv(x: torch.Tensor, conv_a: torch.nn.Conv1d, conv_b: torch.nn.Conv1d,
                     fuse: torch.nn.Conv1d) -> torch.Tensor:
     """``fuse(cat(conv_a(x), conv_b(x)))`` as one :class:`TapConv`.
@@ -283,13 +295,7 @@ def fused_dual_conv(x: torch.Tensor, conv_a: torch.nn.Conv1d, conv_b: torch.nn.C
     weights ``F_a W_a`` and ``F_b W_b`` are computed from the parameters (tiny 64×64 products,
     differentiated by autograd), and the big product runs once instead of three times.
     """
-    c = conv_a.out_channels
-    f = fuse.weight[:, :, 0]
-    f_a, f_b = f[:, :c], f[:, c:]
-    # taps[k] = F · W[:, :, k]: (3, C_out, C_in) for each branch
-    taps_a = torch.einsum("oc,cik->koi", f_a, conv_a.weight)
-    taps_b = torch.einsum("oc,cik->koi", f_b, conv_b.weight)
-    bias = f_a @ conv_a.bias + f_b @ conv_b.bias + fuse.bias
+    taps_a, taps_b, bias = _fused_branch_taps(conv_a, conv_b, fuse)
     da, db = conv_a.dilation[0], conv_b.dilation[0]
     if da == db:
         weights: Sequence[torch.Tensor] = [taps_a[0] + taps_b[0], taps_a[1] + taps_b[1],
@@ -305,12 +311,7 @@ def dual_conv_taps(conv_a: torch.nn.Conv1d, conv_b: torch.nn.Conv1d, fuse: torch
                    ) -> tuple[torch.Tensor, torch.Tensor, tuple[int, ...]]:
     """``fuse(cat(conv_a(x), conv_b(x)))`` as one convolution: its taps stacked along the input
     side ``(C_out, J·C_in)`` (see :class:`ResidualTapLayer`), its bias and its shifts."""
-    c = conv_a.out_channels
-    f = fuse.weight[:, :, 0]
-    f_a, f_b = f[:, :c], f[:, c:]
-    taps_a = torch.einsum("oc,cik->koi", f_a, conv_a.weight)
-    taps_b = torch.einsum("oc,cik->koi", f_b, conv_b.weight)
-    bias = f_a @ conv_a.bias + f_b @ conv_b.bias + fuse.bias
+    taps_a, taps_b, bias = _fused_branch_taps(conv_a, conv_b, fuse)
     da, db = conv_a.dilation[0], conv_b.dilation[0]
     if da == db:
         return torch.cat(list(taps_a + taps_b), dim=1), bias, (-da, 0, da)
