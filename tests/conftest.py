@@ -5,6 +5,8 @@ from __future__ import annotations
 import os
 import shutil
 import tempfile
+from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -24,3 +26,27 @@ def pytest_configure(config: pytest.Config) -> None:
 def pytest_unconfigure(config: pytest.Config) -> None:
     for path in _MADE:
         shutil.rmtree(path, ignore_errors=True)
+
+
+@pytest.fixture(scope="module")
+def pooled_jigsaws_root(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A small synthetic JIGSAWS tree for tuning-pool tests: 4 users, Knot Tying and
+    Suturing, and a Needle Passing that only tuning pools read (one per test module)."""
+    from gesturebench import create_dataset
+
+    base = tmp_path_factory.mktemp("pooled")
+    create_dataset("synthetic", root=str(base / "JIGSAWS"), users=4,
+                   tasks=["Knot_Tying", "Suturing"], extra_tasks=["Needle_Passing"], trials=1,
+                   min_seconds=6, max_seconds=7, width=48, height=36,
+                   cache_root=str(base / "cache"))
+    return base / "JIGSAWS"
+
+
+@pytest.fixture(scope="module")
+def pooled_jigsaws(pooled_jigsaws_root: Path) -> Any:
+    """That tree read back by the ``jigsaws`` loader, Knot Tying and Suturing only."""
+    from gesturebench import create_dataset
+
+    return create_dataset("jigsaws", root=str(pooled_jigsaws_root),
+                          tasks=["Knot_Tying", "Suturing"],
+                          cache_root=str(pooled_jigsaws_root.parent / "cache"))

@@ -14,7 +14,6 @@ from pathlib import Path
 
 import pytest
 
-from gesturebench import create_dataset
 from gesturebench.cache import Cache
 from gesturebench.data.clips import make_tuning_data, tuning_set_hash
 from gesturebench.errors import GestureBenchError
@@ -48,18 +47,13 @@ experiments:
 
 
 @pytest.fixture(scope="module")
-def root(tmp_path_factory) -> Path:
-    base = tmp_path_factory.mktemp("keys")
-    create_dataset("synthetic", root=str(base / "JIGSAWS"), users=4, tasks=TASKS,
-                   extra_tasks=["Needle_Passing"], trials=1, min_seconds=6, max_seconds=7,
-                   width=48, height=36, cache_root=str(base / "cache"))
-    return base / "JIGSAWS"
+def root(pooled_jigsaws_root: Path) -> Path:
+    return pooled_jigsaws_root
 
 
 @pytest.fixture(scope="module")
-def ds(root):
-    return create_dataset("jigsaws", root=str(root), tasks=TASKS,
-                          cache_root=str(root.parent / "cache"))
+def ds(pooled_jigsaws):
+    return pooled_jigsaws
 
 
 def planned(tmp_path: Path, root: Path, only: str | None = None):

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from gesturebench import create_dataset, create_protocol
+from gesturebench import create_protocol
 from gesturebench.cli import main
 from gesturebench.data.clips import compact_timeline, make_tuning_data, tuning_set_hash
 from gesturebench.errors import GestureBenchError
@@ -31,18 +31,13 @@ G1_10 = tuple(f"G{i}" for i in range(1, 11))
 
 
 @pytest.fixture(scope="module")
-def root(tmp_path_factory) -> Path:
-    base = tmp_path_factory.mktemp("pools")
-    create_dataset("synthetic", root=str(base / "JIGSAWS"), users=4, tasks=TASKS,
-                   extra_tasks=["Needle_Passing"], trials=1, min_seconds=6, max_seconds=7,
-                   width=48, height=36, cache_root=str(base / "cache"))
-    return base / "JIGSAWS"
+def root(pooled_jigsaws_root: Path) -> Path:
+    return pooled_jigsaws_root
 
 
 @pytest.fixture(scope="module")
-def ds(root):
-    return create_dataset("jigsaws", root=str(root), tasks=TASKS,
-                          cache_root=str(root.parent / "cache"))
+def ds(pooled_jigsaws):
+    return pooled_jigsaws
 
 
 def plans(ds, protocol, task, **options):
