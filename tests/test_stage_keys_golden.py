@@ -7,7 +7,9 @@ and says so in its commit.
 
 The plan is made for ``--device cuda`` on a machine where CUDA is not visible, which plans
 bf16 extraction whatever the CPU, so the keys are the same on every machine; without data or
-weights they are derived from names and options.
+weights they are derived from names and options. Each plugin's code fingerprint is held fixed:
+an edited plugin moves its stages' keys by design (``tests/test_trust.py`` and
+``tests/test_installed_plugins.py`` check that), so the golden file pins what every stage is keyed *by*, not the plugins' bytes.
 """
 
 from __future__ import annotations
@@ -34,6 +36,8 @@ def _paper_plan(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
     monkeypatch.setenv("GESTUREBENCH_WEIGHTS", str(tmp_path / "no-weights"))
     monkeypatch.setenv("GESTUREBENCH_CACHE", str(tmp_path / "cache"))
     monkeypatch.setattr("torch.cuda.is_available", lambda: False)
+    monkeypatch.setattr("gesturebench.plugins.Entry.source_fingerprint",
+                        lambda entry: f"fixed:{entry.plugin}")
     capsys.readouterr()
     assert main(["run", str(suite), "--dry-run", "--json", "--device", "cuda"]) == 0
     return json.loads(capsys.readouterr().out)
