@@ -25,7 +25,10 @@ def test_within_task_tunes_on_training_users_of_the_task(ds):
         assert p.fold.name not in tuning_users
         assert {ds.video(v).task for v in p.tuning.video_ids} == {"Suturing"}
         assert not set(p.tuning.video_ids) & set(p.fold.test)
-        assert p.tuning.split_hash != p.fold.split_hash or p.tuning.video_ids == p.fold.train
+        # with the defaults (target task, fold users) the tuning set is exactly the fold's
+        # training videos: every one of them, and nothing of another task or user
+        assert p.tuning.video_ids == tuple(sorted(p.fold.train))
+        assert p.tuning.held_out == p.fold.test
 
 
 def test_paper_tuning_users_reproduces_the_leak_on_request(ds):
