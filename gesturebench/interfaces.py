@@ -445,6 +445,10 @@ class Head(abc.ABC):
 
     Built-in heads are also ``torch.nn.Module`` subclasses. Training uses a fixed number of
     epochs: a head must never select a model on the test videos.
+
+    Its options are checked by the options model it is registered with, before any work and
+    without importing the head: a combination of options that no single field can refuse is
+    a ``model_validator`` of that model, so ``validate`` reports it at the head's file:line.
     """
 
     #: the resolved hyper-parameters that :meth:`config` reports (subclasses set it)
@@ -486,14 +490,6 @@ class Head(abc.ABC):
         out of a calibration, say); only heads registered with the capability
         ``"video-users"`` are called, before :meth:`fit`."""
         raise NotImplementedError(f"{type(self).__name__} does not read video users")
-
-    @classmethod
-    def check_options(cls, options: dict[str, Any]) -> None:
-        """Raise :class:`~gesturebench.errors.GestureBenchError` if one of a suite's head
-        ``options`` is unknown or has a bad value. ``validate`` and the planner call it one
-        option at a time before any work, so a typo fails at its file:line, not after hours
-        of extraction. The default accepts everything."""
-        return None
 
 
 # --------------------------------------------------------------------------------------------
