@@ -5,7 +5,8 @@ provides. Factories are called lazily, when a user asks for that name, so a plug
 import nothing heavy (torch models, open_clip, pytorchvideo) at import time.
 
 ``register(name, factory, summary="", *, options=None, label=None, family=None,
-tuning="none", capabilities=(), catalogue=None, weights_files=None, override=False)``:
+tuning="none", capabilities=(), catalogue=None, weights_files=None, override=False,
+needs=())``:
 
 - ``name``: the public, kebab-case name, global per kind.
 - ``factory``: a callable returning the object (its keyword arguments are the user's options),
@@ -17,13 +18,23 @@ tuning="none", capabilities=(), catalogue=None, weights_files=None, override=Fal
 - ``label``: the display label in reports; ``family``: a group of related entries.
 - ``tuning`` (encoders): ``"none"`` or the name of the tuning phase, or a callable
   ``(options) -> mode`` (or ``"module:attr"``) when the options decide it.
-- ``capabilities``: strings naming optional features the object has (for example ``"text"``
-  for an encoder with ``embed_texts``, ``"in-process"`` for an executor that runs stages in
-  the calling process).
+- ``capabilities``: names of optional features the object has (for example ``"text"`` for an
+  encoder with ``embed_texts``, ``"in-process"`` for an executor that runs stages in the
+  calling process). The set is closed: :data:`gesturebench.capabilities.CAPABILITIES` holds
+  every name, what it promises and which kinds may declare it; ``register`` raises a one-line
+  :class:`~gesturebench.plugins.PluginError` (with "did you mean") for any other name, which
+  marks the plugin broken.
 - ``catalogue`` (datasets): a factory of the dataset's catalogue (folds and vocabularies
   without the data), so that ``--dry-run`` plans without data.
 - ``override``: ``True`` to take a name another plugin registers too (a built-in keeps its
   names otherwise).
+- ``needs``: the other plugins (entry-point names, as ``gesturebench plugins`` lists them)
+  whose modules this entry's code imports, e.g. ``needs=("clip",)``. A plugin's needs are the
+  union over its entries, because its modules share their imports: when one of them is
+  disabled (``GESTUREBENCH_DISABLE_PLUGINS``), broken or not installed, the whole plugin is
+  disabled too, transitively, and ``gesturebench plugins`` says so ("disabled: needs 'clip',
+  which is disabled"); only its registration module was imported. Importing another plugin
+  without declaring it fails ``tests/test_plugin_needs.py``.
 
 Every hook must be decorated with ``@hookimpl`` (below): pluggy never calls a function
 without it, and ``gesturebench plugins`` says so.

@@ -1,7 +1,9 @@
 """Plugin discovery and the lazy, typed registries behind ``create_*``.
 
 Entry points of the ``gesturebench`` group are loaded one by one; one that raises is recorded
-as broken and the others load on. ``GESTUREBENCH_DISABLE_PLUGINS=a,b`` skips plugins by name.
+as broken and the others load on. ``GESTUREBENCH_DISABLE_PLUGINS=a,b`` skips plugins by name
+(their modules are never imported), and with them every plugin that declares it ``needs`` one
+of them (their entries are dropped before anything but their registration module is imported).
 Registering stores factories and their declared metadata only: nothing heavy is imported until
 an object is created, so listing plugins and validating suites never import torch.
 """
@@ -24,6 +26,7 @@ from typing import Any, Generic, TypeVar
 import pluggy
 
 from gesturebench import hookspecs
+from gesturebench.capabilities import capability_problem
 from gesturebench.errors import GestureBenchError, GestureBenchWarning, UnknownNameError
 
 KINDS = ("encoders", "heads", "datasets", "protocols", "executors", "tables")
@@ -73,6 +76,10 @@ class PluginInfo:
     #: names this plugin claims that another plugin claims too (one line each: who, and how
     #: to choose)
     conflicts: list[str] = field(default_factory=list)
+    #: the other plugins its registrations declare they need
+    needs: tuple[str, ...] = ()
+    #: why it is disabled although it loaded (a plugin it needs is disabled, broken or absent)
+    disabled: str | None = None
 
 
 @dataclass
@@ -98,6 +105,8 @@ class Entry:
     weights_files: Any = None
     #: True: this entry replaces another plugin's entry of the same name (a built-in's, say)
     override: bool = False
+    #: the other plugins (their entry-point names) whose modules this entry's code imports
+    needs: tuple[str, ...] = ()
 
     @property
     def factory_ref(self) -> str:
@@ -205,7 +214,7 @@ class Entry:
         return {"name": self.name, "plugin": self.plugin, "summary": self.summary,
                 "label": self.label, "family": self.family,
                 "tuning": self.tuning if isinstance(self.tuning, str) else "by options",
-                "capabilities": sorted(self.capabilities),
+                "capabilities": sorted(self.capabilities), "needs": list(self.needs),
                 "options": sorted(getattr(self.options_model(), "model_fields", {}) or {}),
                 "option_fields": option_fields(self.options_model())}
 
@@ -356,7 +365,7 @@ def did_you_mean(name: str, known: list[str]) -> str:
 
 
 _METADATA = ("options", "label", "family", "tuning", "capabilities", "catalogue",
-             "weights_files", "override")
+             "weights_files", "override", "needs")
 
 
 class PluginHost:
@@ -368,11 +377,14 @@ class PluginHost:
         self.plugins: list[PluginInfo] = []
         self.registries: dict[str, Registry[Any]] = {kind: Registry(kind) for kind in KINDS}
         self._collected = False
+        #: plugin names that GESTUREBENCH_DISABLE_PLUGINS skipped
+        self.disabled: frozenset[str] = frozenset()
         if load_entry_points:
             self._load_entry_points()
 
     def _load_entry_points(self) -> None:
         disabled = {n.strip() for n in os.environ.get(DISABLE_ENV, "").split(",") if n.strip()}
+        self.disabled = frozenset(disabled)
         seen: set[str] = set()
         for ep in sorted(metadata.entry_points(group=hookspecs.PROJECT), key=lambda e: e.name):
             if ep.name in seen or ep.name in disabled:
@@ -408,40 +420,78 @@ class PluginHost:
         if self._collected:
             return
         self._collected = True
+        staged: list[Entry] = []
         for kind in KINDS:
             hook = getattr(self.pm.hook, f"gesturebench_register_{kind}")
-            registry = self.registries[kind]
             for impl in hook.get_hookimpls():
                 plugin_name = self.pm.get_name(impl.plugin) or "?"
-                before = set(registry.entries)
+                entries: list[Entry] = []
                 try:
                     with plugin_stdout():
-                        impl.function(register=self._registrar(kind, plugin_name, registry))
+                        impl.function(register=self._registrar(kind, plugin_name, entries))
                 except Exception as exc:
                     # a hook that raises half-way registers nothing: what it did register
                     # might be half-configured, and would pass `validate` as if it worked
-                    for name in set(registry.entries) - before:
-                        del registry.entries[name]
-                        for info in self.plugins:
-                            if info.name == plugin_name:
-                                info.registered -= 1
-                    self._mark_broken(plugin_name, f"{kind} hook failed: {_cause(exc)}")
+                    self._mark_broken(plugin_name, str(exc) if isinstance(exc, PluginError)
+                                      else f"{kind} hook failed: {_cause(exc)}",
+                                      keep_first=True)
+                    continue
+                staged.extend(entries)
+        self._disable_dependants(staged)
+        for entry in staged:
+            if any(info.name == entry.plugin and info.disabled for info in self.plugins):
+                continue
+            claimed = self.registries[entry.kind].add(entry)
+            for info in self.plugins:
+                if info.name == entry.plugin:
+                    info.registered += 1
+                if claimed and info.name in claimed[1]:
+                    info.conflicts.append(claimed[0])
 
-    def _registrar(self, kind: str, plugin: str, registry: Registry[Any]) -> Callable[..., None]:
+    def _disable_dependants(self, staged: list[Entry]) -> None:
+        """Record each plugin's needs (the union over its entries: a plugin's modules share
+        their imports) and disable, transitively, each plugin that needs one that is
+        disabled, broken or not installed, so that nothing imports the missing one."""
+        infos = {info.name: info for info in self.plugins}
+        for info in self.plugins:
+            info.needs = tuple(sorted({n for e in staged if e.plugin == info.name
+                                       for n in e.needs}))
+        changed = True
+        while changed:
+            changed = False
+            for info in self.plugins:
+                if info.disabled:
+                    continue
+                for need in info.needs:
+                    other = infos.get(need)
+                    why = ("disabled" if need in self.disabled or (other and other.disabled)
+                           else "not installed" if other is None
+                           else "broken" if other.error else None)
+                    if why:
+                        info.disabled = f"disabled: needs {need!r}, which is {why}"
+                        changed = True
+                        break
+
+    def _registrar(self, kind: str, plugin: str, staged: list[Entry]) -> Callable[..., None]:
         def register(name: str, factory: Callable[..., Any] | str, summary: str = "",
                      **declared: Any) -> None:
             unknown = sorted(set(declared) - set(_METADATA))
             if unknown:
                 raise TypeError(f"register() got unknown field {unknown[0]!r}"
                                 f"{did_you_mean(unknown[0], list(_METADATA))}")
+            where = f"plugin {plugin!r}: {kind[:-1]} {name!r}"
             if "capabilities" in declared:
+                problem = capability_problem(kind, declared["capabilities"] or ())
+                if problem:
+                    raise PluginError(f"{where}: {problem}")
                 declared["capabilities"] = frozenset(declared["capabilities"] or ())
-            claimed = registry.add(Entry(name, factory, plugin, kind, summary, **declared))
-            for info in self.plugins:
-                if info.name == plugin:
-                    info.registered += 1
-                if claimed and info.name in claimed[1]:
-                    info.conflicts.append(claimed[0])
+            if "needs" in declared:
+                needs = declared["needs"] or ()
+                if isinstance(needs, str) or not all(isinstance(n, str) for n in needs):
+                    raise PluginError(f"{where}: needs={needs!r} is not a tuple of plugin "
+                                      "names (entry-point names, e.g. needs=('clip',))")
+                declared["needs"] = tuple(needs)
+            staged.append(Entry(name, factory, plugin, kind, summary, **declared))
         return register
 
     def _mark_broken(self, plugin: str, error: str, *, keep_first: bool = False) -> None:
@@ -458,6 +508,8 @@ class PluginHost:
         self._collect()
         if info.error:
             return info.error
+        if info.disabled:
+            return info.disabled
         unmarked = unmarked_hooks(self.pm.get_plugin(info.name))
         if unmarked:
             return unmarked_message(unmarked)
@@ -493,18 +545,19 @@ class PluginHost:
                 except PluginError as exc:
                     rows.append({"name": e.name, "plugin": e.plugin, "summary": e.summary,
                                  "label": e.label, "family": e.family, "tuning": None,
-                                 "capabilities": sorted(e.capabilities), "options": [],
+                                 "capabilities": sorted(e.capabilities),
+                                 "needs": list(e.needs), "options": [],
                                  "error": str(exc)})
                     self._mark_broken(e.plugin, str(exc), keep_first=True)
             kinds[kind] = rows
         doc: dict[str, Any] = {"plugins": [
             {"name": p.name, "version": p.version, "error": p.error,
-             "problem": self.problems(p)} for p in self.plugins]}
+             "problem": self.problems(p), "needs": list(p.needs)} for p in self.plugins]}
         doc.update(kinds)
         return doc
 
     def versions(self) -> dict[str, str | None]:
-        return {p.name: p.version for p in self.plugins if p.error is None}
+        return {p.name: p.version for p in self.plugins if p.error is None and not p.disabled}
 
     def check_resolves(self, kind: str, name: str) -> None:
         """Import ``name``'s factory and check its interface now (before any work)."""

@@ -24,6 +24,7 @@ from rich.table import Table
 
 from gesturebench import __version__, create_executor, faults, metrics
 from gesturebench.cache import Cache, atomic_write_json, content_key
+from gesturebench.capabilities import IN_PROCESS
 from gesturebench.console import make_console
 from gesturebench.device import numerics_record, resolve_device
 from gesturebench.errors import GestureBenchError
@@ -106,7 +107,7 @@ def planned_device(suite: Suite, device: str | None, executor: str | None = None
     the executor) resolves it here."""
     requested = (device or suite.config.device or "auto").strip().lower()
     name, options = executor_choice(suite, executor, executor_options)
-    remote = not here and "in-process" not in registry("executors").get(name).capabilities
+    remote = not here and IN_PROCESS not in registry("executors").get(name).capabilities
     if remote and requested == "auto":
         check_executor_options(name, options)
         found = create_executor(name, **options).planned_device(requested)
@@ -294,7 +295,7 @@ def _run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str,
     name, options = executor_choice(plan.suite, executor, executor_options)
     check_executor_options(name, options)
     ex = create_executor(name, **options)
-    in_process = "in-process" in registry("executors").get(name).capabilities
+    in_process = IN_PROCESS in registry("executors").get(name).capabilities
     requested = (device or "auto").strip().lower()
     target = None if in_process else ex.planned_device(requested)
     if target is None:

@@ -30,6 +30,7 @@ from pydantic import (
     model_validator,
 )
 
+from gesturebench.capabilities import DEFAULT
 from gesturebench.errors import GestureBenchError
 from gesturebench.plugins import did_you_mean
 
@@ -514,7 +515,7 @@ def _fill_defaults(suite: Suite) -> None:
 
 
 def _default(reg: Any, suite: Suite, at: Path_) -> str:
-    names = [e.name for e in reg if "default" in e.capabilities]
+    names = [e.name for e in reg if DEFAULT in e.capabilities]
     if len(names) != 1:
         raise suite.error(at, f"name a {reg.kind[:-1]}: installed plugins declare "
                               f"{len(names)} defaults ({', '.join(names) or 'none'})")

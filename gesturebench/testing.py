@@ -32,6 +32,8 @@ from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from gesturebench import capabilities
+
 if TYPE_CHECKING:  # pragma: no cover - typing only
     import torch
 
@@ -315,6 +317,7 @@ def _check_config(config: Callable[[], Any], name: str) -> str:
 
 _LAZY_PROBE = r"""
 import importlib, json, sys
+from gesturebench.capabilities import capability_problem
 from gesturebench.plugins import options_model_problem, unmarked_hooks, unmarked_message
 module = importlib.import_module(sys.argv[1])
 unmarked = unmarked_hooks(module)
@@ -327,7 +330,10 @@ for kind in sys.argv[3].split(","):
     if hook is None:
         continue
     names = registered.setdefault(kind, [])
-    def register(name, factory, summary="", _names=names, **declared):
+    def register(name, factory, summary="", _names=names, _kind=kind, **declared):
+        problem = capability_problem(_kind, declared.get("capabilities") or ())
+        if problem:  # the runtime's words
+            raise SystemExit("%s %r: %s" % (_kind[:-1], name, problem))
         if isinstance(factory, str) and ":" not in factory:
             raise SystemExit("factory %r of %r is not a 'module:attr' string" % (factory, name))
         if not isinstance(factory, str) and not callable(factory):
@@ -682,7 +688,7 @@ def make_tiny_jigsaws(out: Path, *, seed: int = 0) -> Path:
 
 
 #: The registration capability of a dataset whose class ships a real-layout fixture writer.
-FIXTURE_CAPABILITY = "fixture"
+FIXTURE_CAPABILITY = capabilities.FIXTURE
 
 
 def write_fixture(dataset: str, out: Path, **options: Any) -> Path:
@@ -713,7 +719,8 @@ def write_tiny_suite(path: Path, encoders: Sequence[str | dict[str, Any]], *,
     from gesturebench.plugins import registry
 
     if protocol is None:
-        protocol = next(e.name for e in registry("protocols") if "default" in e.capabilities)
+        protocol = next(e.name for e in registry("protocols")
+                        if capabilities.DEFAULT in e.capabilities)
 
     suite = {
         "name": name,

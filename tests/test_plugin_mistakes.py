@@ -113,3 +113,52 @@ def test_a_name_two_plugins_claim_is_an_error_naming_both() -> None:
     assert problems["first"] == problems["second"] == want
     with pytest.raises(PluginError, match="registered by both 'first' and 'second'"):
         host.registry("heads").get("gru")
+
+
+def test_a_misspelt_capability_fails_a_built_in_style_registration() -> None:
+    host = PluginHost(load_entry_points=False)
+    host.register(_claimer("heads", "matcher", capabilities=("label-text",)), name="mine")
+    message = host.describe()["plugins"][0]["error"]
+    assert message == ("plugin 'mine': head 'matcher': unknown capability 'label-text' (did you "
+                       "mean 'label-texts'?); heads may declare: default, label-texts, "
+                       "video-users")
+    assert "matcher" not in host.registry("heads")
+
+
+def test_a_third_party_plugin_with_bad_capabilities_is_broken_in_one_line_each() -> None:
+    host = PluginHost(load_entry_points=False)
+    host.register(importlib.import_module("gbfix_bad_capability"), name="bad_capability")
+    (listed,) = host.describe()["plugins"]
+    # both hooks fail; the first (in hook order) is the plugin's error
+    assert listed["error"] == (
+        "plugin 'bad_capability': encoder 'typo-encoder': unknown capability 'txet' (did you "
+        "mean 'text'?); encoders may declare: no-pixels, reads-files, text")
+    assert not host.registry("encoders").names() and not host.registry("heads").names()
+    with pytest.raises(AssertionError) as kit:
+        check_plugin_is_lazy("gbfix_bad_capability")
+    assert "encoder 'typo-encoder': unknown capability 'txet' (did you mean 'text'?)" in \
+        str(kit.value)
+
+
+def test_a_capability_of_another_kind_is_refused() -> None:
+    from gesturebench.capabilities import capability_problem
+
+    assert capability_problem("heads", ("in-process",)) == (
+        "capability 'in-process' is for executors, not heads; heads may declare: default, "
+        "label-texts, video-users")
+    assert capability_problem("encoders", "text") == (
+        "capabilities='text' is a string, not a tuple of names: write capabilities=('text',)")
+    assert capability_problem("encoders", ("text", "no-pixels")) is None
+
+
+def test_every_capability_is_in_the_table_and_the_built_ins_declare_only_those() -> None:
+    from gesturebench.capabilities import CAPABILITIES, markdown_table
+
+    table = markdown_table()
+    for name, cap in CAPABILITIES.items():
+        assert f"| `{name}` | {', '.join(sorted(cap.kinds))} | {cap.meaning} |" in table
+    host = PluginHost()
+    doc = host.describe()
+    assert all(p["error"] is None for p in doc["plugins"]), doc["plugins"]
+    declared = {c for kind in plugins.KINDS for e in doc[kind] for c in e["capabilities"]}
+    assert declared == set(CAPABILITIES)  # each one is used, so none is dead

@@ -87,7 +87,8 @@ def test_plugins_json_shape(listing: dict[str, Any]) -> None:
     doc = listing["doc"]
     assert set(doc) == {"plugins", *KINDS}
     for p in doc["plugins"]:
-        assert set(p) == {"name", "version", "error", "problem"}
+        assert set(p) == {"name", "version", "error", "problem", "needs"}
+        assert all(isinstance(n, str) for n in p["needs"])
         assert isinstance(p["name"], str) and p["name"]
         assert p["version"] is None or isinstance(p["version"], str)
         assert p["error"] is None or isinstance(p["error"], str)
@@ -108,7 +109,8 @@ def test_broken_plugin_is_listed_with_its_error_and_the_others_load(
     assert broken["error"] == ("cannot import entry point fixture_broken = 'gb_fixture_broken': "
                                "RuntimeError: fixture plugin exploded on import")
     good = plugins_by_name["fixture_good"]
-    assert good == {"name": "fixture_good", "version": "0.2.0", "error": None, "problem": None}
+    assert good == {"name": "fixture_good", "version": "0.2.0", "error": None, "problem": None,
+                    "needs": []}
     assert {"name": "fixture-encoder", "plugin": "fixture_good",
             "summary": "fixture encoder"} in [
         {k: e[k] for k in ("name", "plugin", "summary")} for e in listing["doc"]["encoders"]]

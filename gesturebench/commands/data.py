@@ -9,11 +9,9 @@ from typing import Any
 
 import yaml
 
+from gesturebench.capabilities import DEFAULT, GENERATE
 from gesturebench.errors import GestureBenchError
 from gesturebench.report.table import natural_key
-
-#: the registration capability of a dataset whose class can generate data
-GENERATE = "generate"
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -66,7 +64,7 @@ def generating_dataset(name: str | None = None) -> Any:
             raise GestureBenchError(unknown_message("generating dataset", name, able))
         return reg.get(name)
     if len(able) > 1:  # several layouts: the one its plugin declares the default
-        able = [n for n in able if "default" in reg.get(n).capabilities] or able
+        able = [n for n in able if DEFAULT in reg.get(n).capabilities] or able
     if len(able) != 1:
         raise GestureBenchError("data synth: " + (
             f"choose one with --dataset ({', '.join(able)})" if able

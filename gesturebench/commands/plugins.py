@@ -10,6 +10,7 @@ import json
 from rich.markup import escape
 from rich.table import Table
 
+from gesturebench.capabilities import markdown_table
 from gesturebench.console import make_console
 from gesturebench.plugins import KINDS, builtin_plugins, host
 
@@ -65,7 +66,17 @@ def reference_markdown() -> str:
     lines = ["# Built-in plugins", "",
              "What the built-in plugins register, read from their registrations and options "
              "models. Generated:", "`gesturebench plugins --markdown > docs/plugins.md` "
-             "(a test fails when this page is stale).", ""]
+             "(a test fails when this page is stale).", "",
+             "## Capabilities", "",
+             "What a registration may declare in `capabilities=` (`register()` rejects any "
+             "other name, and a name meant for another kind):", "", markdown_table()]
+    needs = {p["name"]: p["needs"] for p in doc["plugins"] if p["name"] in builtin}
+    lines += ["## Dependencies", "",
+              "Plugins whose code imports another plugin's declare it (`needs=`); disabling "
+              "that one disables them too:", ""]
+    lines += [f"- `{name}` needs {', '.join(f'`{n}`' for n in needs[name])}"
+              for name in sorted(needs) if needs[name]]
+    lines.append("")
     for kind in KINDS:
         rows = [e for e in doc[kind] if e["plugin"] in builtin]
         if not rows:
@@ -82,6 +93,8 @@ def reference_markdown() -> str:
                 facts.append(f"tuning `{e.get('tuning')}`")
             if e.get("capabilities"):
                 facts.append("capabilities " + ", ".join(f"`{c}`" for c in e["capabilities"]))
+            if e.get("needs"):
+                facts.append("needs plugin " + ", ".join(f"`{n}`" for n in e["needs"]))
             lines += [f"{e['summary'] or '(no summary)'}", "", "; ".join(facts) + ".", ""]
             fields = e.get("option_fields") or []
             if not fields:

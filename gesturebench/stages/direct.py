@@ -14,10 +14,9 @@ from typing import Any
 
 import numpy as np
 
+from gesturebench.capabilities import NO_PIXELS
 from gesturebench.errors import GestureBenchError
 from gesturebench.interfaces import Video
-
-NO_PIXELS = "no-pixels"
 
 
 def reads_pixels(name: str) -> bool:

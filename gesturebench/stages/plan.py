@@ -28,6 +28,7 @@ from pydantic import ValidationError
 
 from gesturebench import __version__
 from gesturebench.cache import Cache, content_key
+from gesturebench.capabilities import LABEL_TEXTS, READS_FILES, TEXT, VIDEO_USERS
 from gesturebench.device import planned_precision
 from gesturebench.errors import DataError, GestureBenchError
 from gesturebench.interfaces import (
@@ -136,7 +137,7 @@ class EncoderInfo:
 
 
 #: An encoder that reads files besides the video's frames (kinematics, ...), and says which.
-ENCODER_FILES = "reads-files"
+ENCODER_FILES = READS_FILES
 
 
 def files_read(info: EncoderInfo, dataset: Dataset, available: bool, vid: str) -> str | None:
@@ -409,9 +410,9 @@ class _CellSpec:
 
 #: The capabilities that link a head to its encoder: a head that matches frames to label
 #: texts, and an encoder that embeds texts in its features' space.
-HEAD_TEXTS, ENCODER_TEXTS = "label-texts", "text"
+HEAD_TEXTS, ENCODER_TEXTS = LABEL_TEXTS, TEXT
 #: A head that reads which user each training video is of (to hold one out, say).
-HEAD_USERS = "video-users"
+HEAD_USERS = VIDEO_USERS
 
 
 def _label_texts_spec(c: _CellSpec) -> tuple[dict[str, Any] | None, str | None]:

@@ -10,14 +10,10 @@ from __future__ import annotations
 
 from typing import Any
 
+from gesturebench.capabilities import LABEL_TEXTS, VIDEO_USERS
 from gesturebench.hookspecs import hookimpl
 
 __version__ = "0.1.0"
-
-#: what a head declares when it needs the classes' label-text embeddings
-LABEL_TEXTS = "label-texts"
-#: what a head declares when it reads which user each training video is of
-VIDEO_USERS = "video-users"
 
 
 @hookimpl
@@ -38,6 +34,7 @@ def gesturebench_register_heads(register: Any) -> None:
 def gesturebench_register_protocols(register: Any) -> None:
     register("open-vocabulary", "gesturebench_openvocab.protocol:OpenVocabulary",
              options="gesturebench_openvocab.options:OpenVocabularyOptions",
+             needs=("protocols",),  # it is the zero-shot protocol, with its options
              summary="tune on a gesture subset as zero-shot; the head sees only its labels; "
                      "scored on every gesture")
 

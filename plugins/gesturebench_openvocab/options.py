@@ -6,6 +6,7 @@ from typing import Any, Literal
 
 from pydantic import Field, field_validator
 
+from gesturebench.capabilities import LABEL_TEXTS
 from gesturebench.options import PluginOptions, option_problems
 from gesturebench_protocols.options import ZeroShotOptions
 
@@ -57,7 +58,7 @@ class GzslOptions(PluginOptions):
         if name not in heads:
             raise ValueError(unknown_message("head", name, heads.names()))
         entry = heads.get(name)
-        if "label-texts" in entry.capabilities:
+        if LABEL_TEXTS in entry.capabilities:
             raise ValueError(f"seen_head {name!r} reads label texts itself; name a supervised "
                              "head (mstcn++)")
         options = {k: v for k, v in value.items() if k != "name"}

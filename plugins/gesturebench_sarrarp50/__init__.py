@@ -25,6 +25,7 @@ def gesturebench_register_datasets(register: Any) -> None:
              options="gesturebench_sarrarp50.options:SarRarp50Options", label="SAR-RARP50",
              family="rarp", catalogue="gesturebench_sarrarp50.catalogue:sarrarp50_catalogue",
              capabilities=("generate", "fixture"),
+             needs=("jigsaws",),  # the dataset base, the RARP-45 vocabulary
              summary="SAR-RARP50 (EndoVis 2022) RARP suturing, 10 Hz labels on 60 fps video, "
                      "official train/test split or k-fold CV")
 
