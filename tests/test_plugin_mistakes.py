@@ -10,10 +10,12 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from pydantic import model_validator
 
 from gesturebench import plugins
 from gesturebench.errors import GestureBenchWarning, UnknownNameError
 from gesturebench.hookspecs import hookimpl
+from gesturebench.options import PluginOptions
 from gesturebench.plugins import PluginError, PluginHost
 from gesturebench.testing import check_plugin_is_lazy
 
@@ -162,3 +164,41 @@ def test_every_capability_is_in_the_table_and_the_built_ins_declare_only_those()
     assert all(p["error"] is None for p in doc["plugins"]), doc["plugins"]
     declared = {c for kind in plugins.KINDS for e in doc[kind] for c in e["capabilities"]}
     assert declared == set(CAPABILITIES)  # each one is used, so none is dead
+
+
+class _WindowOptions(PluginOptions):
+    """A head whose two options must agree: no single field can refuse the pair."""
+
+    window: int = 4
+    stride: int = 1
+
+    @model_validator(mode="after")
+    def _stride_fits(self) -> _WindowOptions:
+        if self.stride > self.window:
+            raise ValueError(f"stride {self.stride} is longer than the window {self.window}")
+        return self
+
+
+def test_a_head_refuses_an_option_combination_at_validate_without_being_imported(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from gesturebench.cli import main
+
+    host = PluginHost()
+    host.register(_claimer("heads", "windowed", options=_WindowOptions), name="windowed")
+    plugins.reset(host)
+    suite = tmp_path / "suite.yaml"
+    suite.write_text(f"name: combo\ndataset: {{name: jigsaws, root: {tmp_path / 'none'}}}\n"
+                     "folds: [B]\n"
+                     "head: {name: windowed, window: 2, stride: 3}\n"
+                     "experiments:\n  - name: e\n    protocol: within-task\n"
+                     "    encoders: [clip-vit-b16]\n")
+    sys.modules.pop("gbfix_objects", None)
+    capsys.readouterr()
+    assert main(["validate", str(suite)]) == 2
+    out = capsys.readouterr()
+    assert (out.out + out.err).strip().splitlines() == [
+        f"error: {suite}:4: head: head 'windowed' option (options): stride 3 is longer than "
+        "the window 2 (plugin 'windowed')"]
+    assert "gbfix_objects" not in sys.modules  # refused from the options model alone
+    suite.write_text(suite.read_text().replace("stride: 3", "stride: 2"))
+    assert main(["validate", str(suite)]) == 0
