@@ -7,8 +7,9 @@ needed, and kept; frames are never loaded, only decoded on demand by the consume
 from __future__ import annotations
 
 import difflib
+import hashlib
 import json
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -17,7 +18,7 @@ import numpy as np
 from gesturebench.cache import Cache
 from gesturebench.data.video import cached_frame_count
 from gesturebench.errors import GestureBenchError
-from gesturebench.interfaces import Dataset, Video
+from gesturebench.interfaces import Dataset, Fold, Video, Vocabulary
 
 UNLABELED_POLICIES = ("drop", "class")
 
@@ -185,6 +186,80 @@ class LoadedDataset(Dataset):
         if task not in self.tasks:
             raise GestureBenchError(f"{self.name}: no task {task!r} here; tasks: "
                                     f"{', '.join(self.tasks) or '(none)'}")
+
+
+class OneTaskDataset(LoadedDataset):
+    """A dataset of one task released as an official train/test split (RARP-45, SAR-RARP50):
+    the task, its vocabulary, each video's split, the one-fold rule, the release's frame rate
+    and the digest of the label files that :meth:`config` keys by.
+
+    ``_load`` fills ``_split`` (video id → ``train`` or ``test``) and ``_label_files`` (video
+    id → the file its labels were read from) besides what :class:`LoadedDataset` needs.
+    """
+
+    #: the one task's name
+    task = "RARP"
+    #: the release's name and frame rate, for the warning about a container that disagrees
+    release = ""
+    release_fps = 60.0
+
+    def __init__(self, root: Path, cache_root: Path | str | None) -> None:
+        super().__init__(root, cache_root)
+        self._split: dict[str, str] = {}
+        self._label_files: dict[str, Path] = {}
+
+    @property
+    def tasks(self) -> tuple[str, ...]:
+        return (self.task,)
+
+    def vocabulary(self, task: str) -> Vocabulary:
+        self._check_task(task)
+        return self.full_vocabulary()
+
+    def full_vocabulary(self) -> Vocabulary:
+        raise NotImplementedError
+
+    def split_of(self, video: Video) -> str:
+        """``train`` or ``test``: the official split of the folder the video was found in."""
+        self.load()
+        return self._split[video.id]
+
+    def _frame_rate(self, path: Path, fps: float, warnings: list[str], mismatch: str) -> float:
+        """The container's frame rate ``fps`` of ``path``, or the release's where it gives
+        none; a rate that differs from the release's is warned about, ending in
+        ``mismatch`` (what that means for this dataset's labels)."""
+        if not fps > 0:
+            warnings.append(f"{path}: container gives no frame rate; assuming "
+                            f"{self.release_fps:g}")
+            return self.release_fps
+        if abs(fps - self.release_fps) > 0.01:
+            warnings.append(f"{path}: container says {fps:g} fps, {self.release} is "
+                            f"{self.release_fps:g}; {mismatch}")
+        return fps
+
+    def _one_fold(self, task: str, scheme: str, train: Sequence[str],
+                  test: Iterable[str]) -> list[Fold]:
+        """The fold ``scheme`` of ``train`` against ``test``; a split with an empty side
+        gives no fold, and a warning."""
+        test = tuple(sorted(test))
+        if not train or not test:
+            side = "test" if not test else "train"
+            note = f"{self.name}: the {scheme} split has no {side} video; no fold"
+            if note not in self._warnings:
+                self._warnings.append(note)
+            return []
+        return [Fold(scheme, task, tuple(train), test, scheme=scheme)]
+
+    def _label_files_digest(self) -> str:
+        """sha256 over every video's id, split, frame count and label file's bytes."""
+        self.load()
+        assert self._videos is not None
+        h = hashlib.sha256()
+        for vid in sorted(self._label_files):
+            h.update(f"{vid}\0{self._split[vid]}\0{self._videos[vid].n_frames}\0".encode())
+            h.update(self._label_files[vid].read_bytes())
+            h.update(b"\0")
+        return h.hexdigest()
 
 
 def progress_bar(enabled: bool, description: str, total: int) -> Any:

@@ -6,7 +6,6 @@ layout is partly inferred; its patterns live in :mod:`gesturebench_jigsaws.layou
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 from typing import Any
 
@@ -16,7 +15,7 @@ from gesturebench.interfaces import Fold, Video, Vocabulary
 
 from . import layouts
 from .base import (
-    LoadedDataset,
+    OneTaskDataset,
     as_name_list,
     check_int,
     check_unlabeled,
@@ -27,12 +26,10 @@ from .catalogue import rarp45_catalogue
 from .gestures import RARP45_IDS, rarp45_vocabulary
 from .transcripts import fit_to_frames, parse_rarp45_segments, segments_to_labels
 
-RARP45_FPS = 60.0
-TASK = "RARP"
 SCHEMES = ("official", "explicit")
 
 
-class Rarp45Dataset(LoadedDataset):
+class Rarp45Dataset(OneTaskDataset):
     """RARP-45 videos with per-frame labels and one fold.
 
     The fold is ``official`` (the ``RARP-45_train`` folder trains, ``RARP-45_test`` tests), or,
@@ -41,6 +38,7 @@ class Rarp45Dataset(LoadedDataset):
     """
 
     name = "rarp45"
+    release = "RARP-45"
     default_strides = (6, 15, 30)
     #: a data-free stand-in with the standard folds, for planning without the data
     catalogue = staticmethod(rarp45_catalogue)
@@ -61,8 +59,6 @@ class Rarp45Dataset(LoadedDataset):
         self.test_videos = as_name_list(test_videos)
         if self.test_videos is not None and not self.test_videos:
             raise GestureBenchError(f"{self.name}: test_videos is empty")
-        self._split: dict[str, str] = {}
-        self._segment_files: dict[str, Path] = {}
 
     def _load(self, progress: bool) -> None:
         found = layouts.find_rarp45_videos(self.root)
@@ -83,19 +79,12 @@ class Rarp45Dataset(LoadedDataset):
                 n_frames = self._count_frames(f.video)
                 if n_frames == 0:
                     raise VideoDecodeError(f.video, "no frame decodes")
-                fps = info.fps
-                if not fps > 0:
-                    warnings.append(f"{f.video}: container gives no frame rate; assuming "
-                                    f"{RARP45_FPS:g}")
-                    fps = RARP45_FPS
-                elif abs(fps - RARP45_FPS) > 0.01:
-                    warnings.append(f"{f.video}: container says {fps:g} fps, RARP-45 is "
-                                    f"{RARP45_FPS:g}; using the container's")
+                fps = self._frame_rate(f.video, info.fps, warnings, "using the container's")
                 segs = fit_to_frames(segs, n_frames, self.tolerance, warnings)
-                videos[f.id] = Video(f.id, TASK, f.id, "", f.video, fps, n_frames)
+                videos[f.id] = Video(f.id, self.task, f.id, "", f.video, fps, n_frames)
                 self._labels[f.id] = segments_to_labels(segs, n_frames, index)
                 self._split[f.id] = f.split
-                self._segment_files[f.id] = f.segments
+                self._label_files[f.id] = f.segments
         finally:
             bar.close()
         if not videos:
@@ -108,14 +97,6 @@ class Rarp45Dataset(LoadedDataset):
         self._warnings = warnings
         self._videos = videos
 
-    @property
-    def tasks(self) -> tuple[str, ...]:
-        return (TASK,)
-
-    def vocabulary(self, task: str) -> Vocabulary:
-        self._check_task(task)
-        return rarp45_vocabulary()
-
     def full_vocabulary(self) -> Vocabulary:
         return rarp45_vocabulary()
 
@@ -123,11 +104,6 @@ class Rarp45Dataset(LoadedDataset):
         """G1..G7: segment id ``n`` is ``Gn``; id 0 ("Other") is unlabeled, so the paper
         code's ``keep_labels 3`` keeps Other, G1 and G2."""
         return tuple(g for g in RARP45_IDS.values() if g is not None)
-
-    def split_of(self, video: Video) -> str:
-        """``train`` or ``test``: the official folder the video was found in."""
-        self.load()
-        return self._split[video.id]
 
     def folds(self, task: str, scheme: str | None = None) -> list[Fold]:
         """One fold: ``official`` (by folder) or ``explicit`` (``test_videos``; the default
@@ -144,22 +120,9 @@ class Rarp45Dataset(LoadedDataset):
             test = {i for i in ids if self._split[i] == "test"}
         else:
             test = set(self.test_videos or ())
-        train = tuple(i for i in ids if i not in test)
-        if not train or not test:
-            side = "test" if not test else "train"
-            note = f"{self.name}: the {scheme} split has no {side} video; no fold"
-            if note not in self._warnings:
-                self._warnings.append(note)
-            return []
-        return [Fold(scheme, task, train, tuple(sorted(test)), scheme=scheme)]
+        return self._one_fold(task, scheme, [i for i in ids if i not in test], test)
 
     def config(self) -> dict[str, Any]:
-        self.load()
-        h = hashlib.sha256()
-        for vid in sorted(self._segment_files):
-            h.update(f"{vid}\0{self._split[vid]}\0{self._videos[vid].n_frames}\0".encode())  # type: ignore[index]
-            h.update(self._segment_files[vid].read_bytes())
-            h.update(b"\0")
         return {"name": self.name, "unlabeled": self.unlabeled, "tolerance": self.tolerance,
                 "test_videos": sorted(self.test_videos) if self.test_videos else None,
-                "segments": h.hexdigest()}
+                "segments": self._label_files_digest()}

@@ -11,7 +11,6 @@ challenge scores it (8 classes); only the frames no annotation covers are unlabe
 
 from __future__ import annotations
 
-import hashlib
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -22,7 +21,7 @@ from gesturebench.data.video import VideoDecodeError, probe
 from gesturebench.errors import DataError, GestureBenchError
 from gesturebench.interfaces import Fold, Video, Vocabulary
 from gesturebench_jigsaws.base import (
-    LoadedDataset,
+    OneTaskDataset,
     check_int,
     check_unlabeled,
     progress_bar,
@@ -71,7 +70,7 @@ def cv_folds(task: str, train_ids: list[str], k: int) -> list[Fold]:
     return folds
 
 
-class SarRarp50Dataset(LoadedDataset):
+class SarRarp50Dataset(OneTaskDataset):
     """SAR-RARP50 videos with per-frame labels; the ``official`` split, or k-fold CV.
 
     ``cv_folds: k`` makes ``cv`` (folds ``cv1``..``cvk`` over the training videos; the
@@ -82,6 +81,7 @@ class SarRarp50Dataset(LoadedDataset):
     """
 
     name = "sar-rarp50"
+    task, release, release_fps = TASK, "SAR-RARP50", FPS
     default_strides = (6, 15, 30)
     OPTIONS = ("root", "unlabeled", "other", "tolerance", "cv_folds", "cache_root")
 
@@ -100,8 +100,6 @@ class SarRarp50Dataset(LoadedDataset):
         self.tolerance = check_int(self.name, "tolerance", tolerance, minimum=0)
         self.cv_folds = None if cv_folds is None else check_int(self.name, "cv_folds",
                                                                 cv_folds, minimum=2)
-        self._split: dict[str, str] = {}
-        self._files: dict[str, Path] = {}
 
     def _load(self, progress: bool) -> None:
         found = layout.find_videos(self.root)
@@ -117,34 +115,20 @@ class SarRarp50Dataset(LoadedDataset):
                 bar.advance()
                 annotations = L.parse_action_discrete(f.labels)
                 fps = probe(f.video).fps
-                if not fps > 0:
-                    warnings.append(f"{f.video}: container gives no frame rate; assuming "
-                                    f"{FPS:g}")
-                    fps = FPS
-                elif abs(fps - FPS) > 0.01:
-                    warnings.append(f"{f.video}: container says {fps:g} fps, SAR-RARP50 is "
-                                    f"{FPS:g}; one annotation holds {L.annotation_period(fps)} "
-                                    "frames")
+                fps = self._frame_rate(f.video, fps, warnings, "one annotation holds "
+                                       f"{L.annotation_period(fps)} frames")
                 n_frames = self._count_frames(f.video)
                 if n_frames == 0:
                     raise VideoDecodeError(f.video, "no frame decodes")
                 ids = L.expand(annotations, f.labels, n_frames, fps, self.tolerance, warnings)
-                videos[f.id] = Video(f.id, TASK, f.id, "", f.video, fps, n_frames)
+                videos[f.id] = Video(f.id, self.task, f.id, "", f.video, fps, n_frames)
                 self._labels[f.id] = L.to_labels(ids, index)
                 self._split[f.id] = f.split
-                self._files[f.id] = f.labels
+                self._label_files[f.id] = f.labels
         finally:
             bar.close()
         self._warnings = warnings
         self._videos = videos
-
-    @property
-    def tasks(self) -> tuple[str, ...]:
-        return (TASK,)
-
-    def vocabulary(self, task: str) -> Vocabulary:
-        self._check_task(task)
-        return vocabulary(self.other)
 
     def full_vocabulary(self) -> Vocabulary:
         return vocabulary(self.other)
@@ -152,11 +136,6 @@ class SarRarp50Dataset(LoadedDataset):
     def gesture_ids(self) -> tuple[str, ...]:
         """G0 ("other", under ``other: class``) and G1..G7: class id ``n`` is ``Gn``."""
         return vocabulary(self.other).ids
-
-    def split_of(self, video: Video) -> str:
-        """``train`` or ``test``: the official split of the folder it was found in."""
-        self.load()
-        return self._split[video.id]
 
     def folds(self, task: str, scheme: str | None = None) -> list[Fold]:
         """``official`` (test folders test, the rest train) or ``cv`` (``cv_folds`` folds of
@@ -172,26 +151,13 @@ class SarRarp50Dataset(LoadedDataset):
             if not self.cv_folds:
                 raise GestureBenchError(f"{self.name}: fold scheme 'cv' needs cv_folds")
             return cv_folds(task, train, self.cv_folds)
-        test = tuple(i for i in ids if self._split[i] == "test")
-        if not train or not test:
-            note = (f"{self.name}: the official split has no {'test' if not test else 'train'} "
-                    "video; no fold")
-            if note not in self._warnings:
-                self._warnings.append(note)
-            return []
-        return [Fold("official", task, tuple(train), test, scheme="official")]
+        test = [i for i in ids if self._split[i] == "test"]
+        return self._one_fold(task, "official", train, test)
 
     def config(self) -> dict[str, Any]:
-        self.load()
-        assert self._videos is not None
-        h = hashlib.sha256()
-        for vid in sorted(self._files):
-            h.update(f"{vid}\0{self._split[vid]}\0{self._videos[vid].n_frames}\0".encode())
-            h.update(self._files[vid].read_bytes())
-            h.update(b"\0")
         return {"name": self.name, "unlabeled": self.unlabeled, "other": self.other,
                 "tolerance": self.tolerance, "cv_folds": self.cv_folds,
-                "labels": h.hexdigest()}
+                "labels": self._label_files_digest()}
 
     # ---- generated data ---------------------------------------------------------------------
 
