@@ -420,6 +420,8 @@ class PluginHost:
         if self._collected:
             return
         self._collected = True
+        for info in self.plugins:  # all recomputed below (a register() collects anew)
+            info.registered, info.conflicts, info.disabled = 0, [], None
         staged: list[Entry] = []
         for kind in KINDS:
             hook = getattr(self.pm.hook, f"gesturebench_register_{kind}")

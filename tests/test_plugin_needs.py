@@ -73,6 +73,15 @@ def test_a_plugin_that_needs_an_absent_one_is_disabled_and_its_dependants_too() 
     assert set(host.versions()) == {"base", "fine"}
 
 
+def test_registering_what_was_missing_enables_the_dependant() -> None:
+    host = PluginHost(load_entry_points=False)
+    host.register(_plugin("heads", "leans", needs=("late",)), name="early")
+    assert _problems(host)["early"] == "disabled: needs 'late', which is not installed"
+    host.register(_plugin("heads", "late-head"), name="late")
+    assert _problems(host) == {"early": None, "late": None}
+    assert host.registry("heads").names() == ["late-head", "leans"]
+
+
 def test_a_plugin_that_needs_a_broken_one_is_disabled() -> None:
     host = PluginHost(load_entry_points=False)
     host.register(_raises("heads"), name="broken")
