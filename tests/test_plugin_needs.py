@@ -122,6 +122,19 @@ def _list_with_disabled(plugin: str, module: str) -> dict[str, Any]:
     return report
 
 
+def test_disabling_clip_imports_none_of_it_and_disables_bridge_prompt() -> None:
+    report = _list_with_disabled("clip", "gesturebench_clip")
+    assert report["imported"] == []
+    listed = {p["name"]: p for p in report["doc"]["plugins"]}
+    assert "clip" not in listed
+    assert listed["bridge_prompt"]["problem"] == "disabled: needs 'clip', which is disabled"
+    assert listed["papercode"]["problem"] == (
+        "disabled: needs 'bridge_prompt', which is disabled")
+    encoders = {e["name"] for e in report["doc"]["encoders"]}
+    assert "i3d-r50" in encoders  # the others still work
+    assert not {"clip-vit-b16", "bridge-prompt-vit-b16", "i3d-inception"} & encoders
+
+
 def test_disabling_protocols_imports_none_of_it_and_disables_openvocab() -> None:
     report = _list_with_disabled("protocols", "gesturebench_protocols")
     assert report["imported"] == []
@@ -184,7 +197,7 @@ def test_the_scan_sees_the_known_cross_plugin_imports() -> None:
 
 #: Undeclared uses still to be declared, each with why it waits: declaring one edits the
 #: plugin's code, whose fingerprint keys its stages.
-PENDING = {("bridge_prompt", "clip"): "re-keys the paper's Bridge-Prompt cells"}
+PENDING: dict[tuple[str, str], str] = {}
 
 
 def test_no_plugin_imports_another_that_it_does_not_declare() -> None:
