@@ -22,8 +22,8 @@ needs=())``:
   encoder with ``embed_texts``, ``"in-process"`` for an executor that runs stages in the
   calling process). The set is closed: :data:`gesturebench.capabilities.CAPABILITIES` holds
   every name, what it promises and which kinds may declare it; ``register`` raises a one-line
-  :class:`~gesturebench.plugins.PluginError` (with "did you mean") for any other name, which
-  marks the plugin broken.
+  :class:`~gesturebench.plugins.PluginError` (with "did you mean") for any other name, or one
+  meant for another kind, and the plugin is listed as broken.
 - ``catalogue`` (datasets): a factory of the dataset's catalogue (folds and vocabularies
   without the data), so that ``--dry-run`` plans without data.
 - ``override``: ``True`` to take a name another plugin registers too (a built-in keeps its
@@ -33,8 +33,8 @@ needs=())``:
   union over its entries, because its modules share their imports: when one of them is
   disabled (``GESTUREBENCH_DISABLE_PLUGINS``), broken or not installed, the whole plugin is
   disabled too, transitively, and ``gesturebench plugins`` says so ("disabled: needs 'clip',
-  which is disabled"); only its registration module was imported. Importing another plugin
-  without declaring it fails ``tests/test_plugin_needs.py``.
+  which is disabled"); only its registration module was imported. A built-in that imports
+  another plugin without declaring it fails ``tests/test_plugin_needs.py``.
 
 Every hook must be decorated with ``@hookimpl`` (below): pluggy never calls a function
 without it, and ``gesturebench plugins`` says so.
