@@ -5,7 +5,9 @@ towers and a fusion module train); afterwards both towers are kept (the fusion m
 dropped): the image tower encodes frames one at a time exactly like the CLIP encoders
 (``feature: pre_proj|proj``), and the text tower embeds label texts
 (:meth:`BridgePromptEncoder.embed_texts`) with the prompt templates tuning used. Before tuning
-(or without it) it encodes with the base CLIP weights.
+(or without it) it encodes with the base CLIP weights. The image tower is the clip plugin's
+(:class:`gesturebench_clip.encoder.ClipEncoder`: the model, its frozen parameters, the feature
+rule, ``module`` and ``encode``), so the two encode frames by the same code.
 
 ``config()`` lists every option (see :mod:`.options`); it describes the encoder, not its
 tuning run, so it is the same before and after :meth:`tune`. What changes is
@@ -15,6 +17,7 @@ towers' tensors.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import io
 from collections.abc import Mapping, Sequence
@@ -26,16 +29,13 @@ import torch
 
 from gesturebench.cache import atomic_write_bytes
 from gesturebench.errors import GestureBenchError
-from gesturebench.interfaces import Encoder, EncoderSpec, Gesture, LabelText, TuningData
-from gesturebench_clip.encoder import clip_weights_files
+from gesturebench.interfaces import Gesture, LabelText, TuningData
+from gesturebench_clip.encoder import ClipEncoder, clip_weights_files
 from gesturebench_clip.models import (
     Arch,
-    build_clip,
     clip_preprocess_spec,
     clip_weights,
     clip_weights_sha256,
-    feature_dim,
-    image_features,
     is_vit,
 )
 
@@ -70,8 +70,9 @@ def state_sha256(state: dict[str, torch.Tensor]) -> str:
     return h.hexdigest()
 
 
-class BridgePromptEncoder(Encoder):
-    """CLIP prompt-tuned with Bridge-Prompt, used as a frame encoder."""
+class BridgePromptEncoder(ClipEncoder):
+    """CLIP prompt-tuned with Bridge-Prompt, used as a frame encoder: the CLIP encoder's
+    image tower, with tuning, the tuned text tower and their weights on top."""
 
     @classmethod
     def weights_files(cls, options: Mapping[str, Any]) -> list[tuple[Path, str]]:
@@ -80,22 +81,13 @@ class BridgePromptEncoder(Encoder):
 
     def __init__(self, arch: Arch, name: str, **options: Any) -> None:
         opts = BridgePromptOptions.from_kwargs(**options)
-        self.arch = arch
-        self.model = build_clip(arch, str(opts.weights), preset=opts.preset,
-                                cache_dir=opts.cache_dir, quick_gelu=opts.quick_gelu,
-                                seed=int(opts.seed))
-        self._freeze()
-        size, mean, std = clip_preprocess_spec(self.model)
+        super().__init__(arch, name, weights=str(opts.weights), feature=opts.feature,
+                         preset=opts.preset, cache_dir=opts.cache_dir,
+                         quick_gelu=opts.quick_gelu, seed=int(opts.seed))
+        self.spec = dataclasses.replace(self.spec, tuning="bridge-prompt")
         self.options = opts.resolve(embed_dim=int(self.model.embed_dim),
                                     text_width=int(self.model.transformer.width),
-                                    input_size=size)
-        # RN50 has one image feature whatever is asked for: keep the cache key honest.
-        self.feature = opts.feature if is_vit(self.model) else "attnpool"
-        self.spec = EncoderSpec(
-            name=name, feature_dim=feature_dim(self.model, arch, opts.feature),  # type: ignore[arg-type]
-            input_size=size, mean=mean, std=std, weights=str(opts.weights),
-            frames_per_clip=1, clip_stride=1, tuning="bridge-prompt",
-            channels_last=not is_vit(self.model))
+                                    input_size=self.spec.input_size)
         self._tuned_sha: str | None = None
         self._text_tuned = True  #: False after loading a tuned file without its text tower
         self.last_stats: dict[str, Any] | None = None
@@ -104,17 +96,7 @@ class BridgePromptEncoder(Encoder):
         for p in self.model.parameters():
             p.requires_grad_(False)
 
-    # ---- encoding --------------------------------------------------------------------------
-
-    @property
-    def module(self) -> torch.nn.Module:
-        """The image tower (the text tower and fusion module are tuning-only)."""
-        return self.model.visual
-
-    def encode(self, batch: torch.Tensor) -> torch.Tensor:
-        """``(N, 3, H, W)`` normalised frames -> ``(N, feature_dim)``."""
-        feature = "proj" if self.feature == "proj" else "pre_proj"
-        return image_features(self.model, batch, feature)  # type: ignore[arg-type]
+    # ---- what keys the features (the image tower encodes: ClipEncoder.encode) ---------------
 
     def config(self) -> dict[str, Any]:
         resolved = clip_weights(self.model)
