@@ -103,10 +103,6 @@ class TemporalHead(nn.Module, Head):
             config[key] = _check_option(cls.name, key, options.get(key, default), default)
         return config
 
-    @classmethod
-    def check_options(cls, options: dict[str, Any]) -> None:
-        cls._resolve(1, 1, options)
-
     # ---- training -------------------------------------------------------------------------
 
     def reset_parameters(self) -> None:
