@@ -1,18 +1,17 @@
-"""Suite files: the YAML schema (pydantic v2) and loading with ``file:line: key.path: message``.
+"""Suite files: the schema (pydantic v2) and its checks, with ``file:line: key.path: message``.
 
 A suite names a dataset, folds, seeds, a head and a list of experiments; each experiment names a
 protocol, encoders and an optional ``grid`` of axes whose cartesian product gives its cells.
 ``${VAR}`` in a string is replaced by that environment variable (``${VAR:-default}`` too); an
 unset variable is an error when the value is needed, and only a note for ``validate`` and
-``--dry-run``.
+``--dry-run``. Reading the file (YAML with the line of every key, ``${VAR}``) is
+:mod:`gesturebench.suite_yaml`'s job; this module says what the keys mean.
 """
 
 from __future__ import annotations
 
-import datetime
 import difflib
 import itertools
-import os
 import re
 import typing
 from collections.abc import Iterator
@@ -20,7 +19,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-import yaml
 from pydantic import (
     BaseModel,
     ConfigDict,
@@ -32,13 +30,13 @@ from pydantic import (
 
 from gesturebench.errors import GestureBenchError
 from gesturebench.plugins import did_you_mean
-
-_ENV = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_]*)(?::-([^}]*))?\}")
-
-
-class SuiteError(GestureBenchError):
-    """A suite file is invalid; the message starts with ``file:line:``."""
-
+from gesturebench.suite_yaml import (
+    Path_,
+    SuiteError,
+    format_path,
+    load_yaml_mapping,
+    substitute_env,
+)
 
 # --------------------------------------------------------------------------------------------
 # Schema
@@ -192,114 +190,6 @@ class SuiteConfig(_Strict):
         return v
 
 
-# --------------------------------------------------------------------------------------------
-# Loading with line numbers
-# --------------------------------------------------------------------------------------------
-
-
-Path_ = tuple[str | int, ...]
-
-
-#: A suite that uses anchors for shared options repeats a few hundred values at most; a YAML
-#: "billion laughs" file repeats billions. Alias expansion past this bound is refused.
-MAX_ALIAS_VALUES = 10_000
-MAX_DEPTH = 64  #: nesting of mappings and lists
-MAX_SUITE_BYTES = 4 << 20
-_MAP_TAG = "tag:yaml.org,2002:map"
-_SEQ_TAG = "tag:yaml.org,2002:seq"
-_MERGE_TAG = "tag:yaml.org,2002:merge"
-_PLAIN_TYPES = (str, int, float, bool, type(None))
-
-
-@dataclass
-class _Budget:
-    """Nodes already built (a second visit is an alias expanding) and the current branch."""
-
-    seen: set[int] = field(default_factory=set)
-    branch: set[int] = field(default_factory=set)
-    expanded: int = 0
-
-
-def _construct(node: yaml.Node, path: Path_, lines: dict[Path_, int],
-               loader: yaml.SafeLoader, budget: _Budget | None = None) -> Any:
-    """Build Python data from a composed YAML node, recording the line of every key path.
-
-    Only plain data: mappings with plain keys (``<<`` merges included), lists, strings,
-    numbers, booleans and null (a date stays the text it was written as). Aliases may repeat
-    at most :data:`MAX_ALIAS_VALUES` values in all, and never contain themselves."""
-    budget = budget if budget is not None else _Budget()
-    line = node.start_mark.line + 1
-    lines.setdefault(path, line)
-    where = f"{{file}}:{line}: {_fmt(path)}"
-    if id(node) in budget.branch:
-        raise SuiteError(f"{where}: a YAML alias that contains itself")
-    if id(node) in budget.seen:
-        budget.expanded += 1
-        if budget.expanded > MAX_ALIAS_VALUES:
-            raise SuiteError(f"{where}: YAML aliases expand to more than {MAX_ALIAS_VALUES} "
-                             "values; refused (write the repeated part out, or alias less)")
-    budget.seen.add(id(node))
-    if len(path) > MAX_DEPTH:
-        raise SuiteError(f"{where}: nested more than {MAX_DEPTH} levels deep")
-    if isinstance(node, (yaml.MappingNode, yaml.SequenceNode)):
-        if node.tag not in (_MAP_TAG, _SEQ_TAG):
-            raise SuiteError(f"{where}: unsupported YAML tag {node.tag!r}")
-        budget.branch.add(id(node))
-        try:
-            if isinstance(node, yaml.SequenceNode):
-                return [_construct(v, path + (i,), lines, loader, budget)
-                        for i, v in enumerate(node.value)]
-            return _construct_mapping(node, path, lines, loader, budget)
-        finally:
-            budget.branch.discard(id(node))
-    try:
-        value = loader.construct_object(node, deep=True)
-    except yaml.YAMLError as exc:
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise SuiteError(f"{where}: {problem}") from None
-    if isinstance(value, (datetime.date, datetime.datetime)):
-        return node.value  # `seed: 2024-01-01` means the text, not a timestamp
-    if not isinstance(value, _PLAIN_TYPES):
-        raise SuiteError(f"{where}: unsupported YAML value of type {type(value).__name__} "
-                         f"({node.tag})")
-    return value
-
-
-def _construct_mapping(node: yaml.MappingNode, path: Path_, lines: dict[Path_, int],
-                       loader: yaml.SafeLoader, budget: _Budget) -> dict[str, Any]:
-    merged: dict[str, Any] = {}
-    out: dict[str, Any] = {}
-    for key_node, value_node in node.value:
-        line = key_node.start_mark.line + 1
-        if key_node.tag == _MERGE_TAG:  # `<<: *defaults` (explicit keys win)
-            sources = value_node.value if isinstance(value_node, yaml.SequenceNode) \
-                else [value_node]
-            for source in sources:
-                value = _construct(source, path, lines, loader, budget)
-                if not isinstance(value, dict):
-                    raise SuiteError(f"{{file}}:{line}: {_fmt(path)}: `<<` merges a mapping, "
-                                     f"not {type(value).__name__}")
-                for k, v in value.items():
-                    merged.setdefault(k, v)
-            continue
-        if not isinstance(key_node, yaml.ScalarNode):
-            raise SuiteError(f"{{file}}:{line}: {_fmt(path)}: a key must be a plain name, not "
-                             "a list or a mapping")
-        key = str(_construct(key_node, path + ("<key>",), {}, loader, budget))
-        lines[path + (key,)] = line
-        if key in out:
-            raise SuiteError(f"{{file}}:{line}: {_fmt(path + (key,))}: duplicate key")
-        out[key] = _construct(value_node, path + (key,), lines, loader, budget)
-    return {**{k: v for k, v in merged.items() if k not in out}, **out}
-
-
-def _fmt(path: Path_) -> str:
-    out = ""
-    for part in path:
-        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
-    return out or "(top)"
-
-
 @dataclass
 class Suite:
     """A validated suite with the line of every key, for later error messages."""
@@ -318,85 +208,18 @@ class Suite:
         return str(self.path)
 
     def error(self, path: Path_, message: str) -> SuiteError:
-        return SuiteError(f"{self.where(path)}: {_fmt(path)}: {message}")
+        return SuiteError(f"{self.where(path)}: {format_path(path)}: {message}")
 
     def experiments(self) -> Iterator[tuple[int, ExperimentConfig]]:
         yield from enumerate(self.config.experiments)
 
 
-def _substitute_env(obj: Any, path: Path_, lines: dict[Path_, int], unresolved: list,
-                    strict: bool, file: Path) -> Any:
-    if isinstance(obj, dict):
-        return {k: _substitute_env(v, path + (k,), lines, unresolved, strict, file)
-                for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_substitute_env(v, path + (i,), lines, unresolved, strict, file)
-                for i, v in enumerate(obj)]
-    if not isinstance(obj, str) or "${" not in obj:
-        return obj
-
-    def repl(m: re.Match[str]) -> str:
-        var, default = m.group(1), m.group(2)
-        value = os.environ.get(var) or default
-        if value is None:
-            line = lines.get(path, 0)
-            if strict:
-                raise SuiteError(f"{file}:{line}: {_fmt(path)}: environment variable {var} is "
-                                 f"not set (export {var}=/path/to/data)")
-            unresolved.append((var, line))
-            return m.group(0)
-        return value
-
-    return _ENV.sub(repl, obj)
-
-
-def _read_text(path: Path) -> str:
-    """The suite's text: UTF-8, at most :data:`MAX_SUITE_BYTES`; one-line errors."""
-    try:
-        with open(path, "rb") as f:
-            data = f.read(MAX_SUITE_BYTES + 1)
-    except OSError as exc:
-        raise SuiteError(f"{path}: cannot read suite: "
-                         f"{(exc.strerror or str(exc)).lower()}") from None
-    if len(data) > MAX_SUITE_BYTES:
-        raise SuiteError(f"{path}: larger than {MAX_SUITE_BYTES >> 20} MiB: not a suite file")
-    try:
-        return data.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        line = data.count(b"\n", 0, exc.start) + 1
-        raise SuiteError(f"{path}:{line}: not UTF-8 text (byte 0x{data[exc.start]:02x}); "
-                         "save the suite as UTF-8") from None
-
-
 def load_suite(path: str | Path, *, strict_env: bool = True, check_plugins: bool = True) -> Suite:
     """Parse and validate a suite file. Every error is a one-line :class:`SuiteError`."""
     path = Path(path)
-    text = _read_text(path)
-    lines: dict[Path_, int] = {}
-    try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        position = getattr(exc, "position", None)  # a ReaderError (a control character)
-        line = f":{mark.line + 1}" if mark else (
-            f":{text.count(chr(10), 0, position) + 1}" if isinstance(position, int) else "")
-        problem = getattr(exc, "problem", None) or getattr(exc, "reason", None) or \
-            str(exc).splitlines()[0]
-        raise SuiteError(f"{path}{line}: invalid YAML: {problem}") from None
-    except RecursionError:
-        raise SuiteError(f"{path}: invalid YAML: nested too deeply") from None
-    if node is None:
-        raise SuiteError(f"{path}:1: the suite is empty")
-    try:
-        raw = _construct(node, (), lines, yaml.SafeLoader(""))
-    except SuiteError as exc:
-        raise SuiteError(str(exc).replace("{file}", str(path))) from None
-    except RecursionError:
-        raise SuiteError(f"{path}: invalid YAML: nested too deeply") from None
-    if not isinstance(raw, dict):
-        raise SuiteError(f"{path}:1: a suite is a mapping (name, dataset, experiments, ...)")
+    raw, lines = load_yaml_mapping(path)
     unresolved: list[tuple[str, int]] = []
-    data = _substitute_env(raw, (), lines, unresolved, strict_env, path)
+    data = substitute_env(raw, (), lines, unresolved, strict_env, path)
     try:
         config = SuiteConfig.model_validate(data)
     except ValidationError as exc:
@@ -487,7 +310,7 @@ def _validation_error(exc: ValidationError, path: Path, lines: dict[Path_, int])
             known = sorted(model.model_fields) if model is not None else []
             meant.update(loc[:-1] + (k,) for k in
                          difflib.get_close_matches(str(loc[-1]), known, n=1, cutoff=0.5))
-            unknown.append(f"{path}:{_line(lines, loc)}: {_fmt(loc)}: unknown key "
+            unknown.append(f"{path}:{_line(lines, loc)}: {format_path(loc)}: unknown key "
                            f"{loc[-1]!r}{did_you_mean(str(loc[-1]), known)}")
             continue
         if err["type"] == "missing":
@@ -496,7 +319,7 @@ def _validation_error(exc: ValidationError, path: Path, lines: dict[Path_, int])
             msg = f"missing required key {loc[-1]!r}"
         else:
             msg = err["msg"].removeprefix("Value error, ")
-        other.append(f"{path}:{_line(lines, loc)}: {_fmt(loc)}: {msg}")
+        other.append(f"{path}:{_line(lines, loc)}: {format_path(loc)}: {msg}")
     return SuiteError("\n".join(dict.fromkeys(unknown + other)))
 
 
