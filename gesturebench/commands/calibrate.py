@@ -23,9 +23,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from gesturebench import __version__
+from gesturebench.commands.pairs import add_pairs_option
 from gesturebench.errors import GestureBenchError
 
 #: frames of a tuning window (the clip sampler's default)
@@ -43,8 +42,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--full", action=argparse.BooleanOptionalAction, default=None,
                    help="the full set: longer tuning and fit runs (default on a GPU; on a "
                         "CPU the quick set, a few minutes)")
-    p.add_argument("--encoder-option", action="append", default=[], metavar="K=V",
-                   help="an option for every encoder (YAML value), e.g. preset=tiny: the "
+    add_pairs_option(p, "--encoder-option",
+                     help="an option for every encoder (YAML value), e.g. preset=tiny: the "
                         "figures are then those of that variant, and serve suite entries "
                         "written with it")
     p.add_argument("--class-name", default=None, metavar="NAME",
@@ -310,12 +309,7 @@ def run(args: argparse.Namespace) -> int:
     from gesturebench.estimate import SCHEMA, calibration_path, variant
     from gesturebench.stages.extract import default_workers
 
-    options = {}
-    for item in args.encoder_option:
-        key, sep, value = item.partition("=")
-        if not sep or not key.strip():
-            raise GestureBenchError(f"--encoder-option: expected K=V, got {item!r}")
-        options[key.strip()] = yaml.safe_load(value)
+    options = dict(args.encoder_option)
     device = resolve_device(args.device)
     full = args.full if args.full is not None else device != "cpu"
     seconds = args.seconds if args.seconds is not None else (1.0 if full else 0.3)

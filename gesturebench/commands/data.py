@@ -7,8 +7,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-import yaml
-
+from gesturebench.commands.pairs import add_pairs_option
 from gesturebench.errors import GestureBenchError
 from gesturebench.report.table import natural_key
 
@@ -32,8 +31,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--dataset", "--layout", dest="dataset", default=None,
                    help="which generating dataset, i.e. which layout (default: the only one "
                         "installed, or the one declared 'default')")
-    s.add_argument("--set", dest="options", action="append", default=[], metavar="KEY=VALUE",
-                   help="generator option, value in YAML; repeatable")
+    add_pairs_option(s, "--set", dest="options",
+                     help="generator option, value in YAML; repeatable")
     s.add_argument("--overwrite", action="store_true", help="replace a non-empty OUT")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=run_synth)
@@ -41,8 +40,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     i = data_sub.add_parser("inspect", help="list a dataset's videos, gestures and folds")
     i.add_argument("--dataset", required=True, help="dataset name (jigsaws, rarp45, synthetic)")
     i.add_argument("--root", required=True, help="dataset folder ('auto' for synthetic)")
-    i.add_argument("--set", dest="options", action="append", default=[], metavar="KEY=VALUE",
-                   help="dataset option, value in YAML (e.g. --set tasks=[Suturing])")
+    add_pairs_option(i, "--set", dest="options",
+                     help="dataset option, value in YAML (e.g. --set tasks=[Suturing])")
     i.add_argument("--scheme", default=None, help="fold scheme (default: the dataset's)")
     i.add_argument("--json", action="store_true", help="machine-readable output")
     i.set_defaults(func=run_inspect)
@@ -82,23 +81,9 @@ def generate_dataset(out: Path, options: dict[str, Any], *, dataset: str | None 
 
 
 def run_synth(args: argparse.Namespace) -> int:
-    print(generate_dataset(args.out, _parse_options(args.options), dataset=args.dataset,
+    print(generate_dataset(args.out, args.options, dataset=args.dataset,
                            progress=not args.quiet, overwrite=args.overwrite))
     return 0
-
-
-def _parse_options(pairs: list[str]) -> dict[str, Any]:
-    options: dict[str, Any] = {}
-    for pair in pairs:
-        key, sep, value = pair.partition("=")
-        if not sep or not key.strip():
-            raise GestureBenchError(f"--set expects KEY=VALUE, got {pair!r}")
-        try:
-            options[key.strip()] = yaml.safe_load(value)
-        except yaml.YAMLError as exc:
-            raise GestureBenchError(f"--set {key}: not valid YAML ({exc.__class__.__name__})") \
-                from None
-    return options
 
 
 def inspect_document(dataset: Any, scheme: str | None = None) -> dict[str, Any]:
@@ -136,7 +121,7 @@ def run_inspect(args: argparse.Namespace) -> int:
     from gesturebench import create_dataset
     from gesturebench.plugins import plugin_stdout
 
-    options = _parse_options(args.options)
+    options = args.options
     with plugin_stdout():  # a dataset plugin's prints never mix with the JSON on stdout
         dataset = create_dataset(args.dataset, root=args.root, **options)
         dataset.load(progress=not args.json)  # frame counting can take a while

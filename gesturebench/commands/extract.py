@@ -16,38 +16,26 @@ from __future__ import annotations
 import argparse
 import io
 from pathlib import Path
-from typing import Any
 
 import numpy as np
-import yaml
 
 from gesturebench.cache import Cache, atomic_write_bytes, atomic_write_text
+from gesturebench.commands.pairs import add_pairs_option
 from gesturebench.errors import GestureBenchError
 from gesturebench.interfaces import UNLABELED, Dataset, Video, Vocabulary
 
 BACKGROUND = "background"
 
 
-def _kv(text: str) -> tuple[str, Any]:
-    key, sep, value = text.partition("=")
-    if not sep or not key.strip():
-        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
-    try:
-        return key.strip(), yaml.safe_load(value)
-    except yaml.YAMLError:
-        raise argparse.ArgumentTypeError(f"{key}: value is not valid YAML") from None
-
-
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("extract", help="extract (and cache) frame features of a dataset")
     p.add_argument("--encoder", required=True, help="encoder name (gesturebench plugins)")
     p.add_argument("--weights", default=None, help="random, a tag (e.g. openai) or a file path")
-    p.add_argument("--option", action="append", type=_kv, default=[], metavar="K=V",
-                   help="encoder option (YAML value), e.g. preset=tiny, feature=proj")
+    add_pairs_option(p, "--option",
+                     help="encoder option (YAML value), e.g. preset=tiny, feature=proj")
     p.add_argument("--dataset", required=True, help="dataset name (jigsaws, synthetic, ...)")
     p.add_argument("--root", required=True, help="dataset folder ('auto' for synthetic)")
-    p.add_argument("--dataset-option", action="append", type=_kv, default=[], metavar="K=V",
-                   help="dataset option (YAML value), e.g. capture=1")
+    add_pairs_option(p, "--dataset-option", help="dataset option (YAML value), e.g. capture=1")
     p.add_argument("--task", action="append", default=[], help="only this task (repeatable)")
     p.add_argument("--stride", type=int, default=1, help="a feature every N frames (default 1)")
     p.add_argument("--batch-size", type=int, default=None, help="frames (clips) per batch")
@@ -73,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
     options = dict(args.option)
     if args.weights is not None:
         options["weights"] = args.weights
-    dataset: Dataset = create_dataset(args.dataset, root=args.root, **dict(args.dataset_option))
+    dataset: Dataset = create_dataset(args.dataset, root=args.root, **args.dataset_option)
     tasks = _tasks(dataset, args.task)
     videos = [v for v in dataset.videos() if v.task in tasks]
     if not videos:

@@ -10,19 +10,10 @@ from pathlib import Path
 from typing import TextIO
 
 from gesturebench.cache import Cache
+from gesturebench.commands.pairs import add_pairs_option
 from gesturebench.console import make_console
 from gesturebench.errors import GestureBenchError
 from gesturebench.runner import default_run_dir, plan_suite, print_plan, run_plan
-
-
-def _kv(text: str) -> tuple[str, object]:
-    key, sep, value = text.partition("=")
-    if not sep:
-        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
-    try:
-        return key, json.loads(value)
-    except ValueError:
-        return key, value
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -32,8 +23,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--dry-run", action="store_true", help="print the plan and exit")
     p.add_argument("--only", metavar="PATTERN", help="run only cells matching this glob")
     p.add_argument("--executor", help="local or slurm (default: the suite's, else local)")
-    p.add_argument("--executor-option", action="append", type=_kv, default=[], metavar="K=V",
-                   help="executor option, e.g. partition=gpu, gpus=2, time=240, mem=64")
+    add_pairs_option(p, "--executor-option",
+                     help="executor option, e.g. partition=gpu, gpus=2, time=240, mem=64")
     p.add_argument("--device", choices=("auto", "cpu", "cuda"), default=None,
                    help="where models run (default: the suite's, else auto)")
     p.add_argument("--cache", type=Path, help="cache directory (default: $GESTUREBENCH_CACHE "
@@ -58,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace, out: TextIO) -> int:
     cache = Cache(args.cache)
-    options = dict(args.executor_option)
+    options = args.executor_option
     suite, plan = plan_suite(args.suite, dry_run=args.dry_run, only=args.only,
                              device=args.device, out=args.out, cache=cache,
                              executor=args.executor, executor_options=options)
