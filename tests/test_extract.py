@@ -14,16 +14,15 @@ import torch
 from gesturebench import create_encoder, plugins
 from gesturebench.cache import Cache
 from gesturebench.cli import main
+from gesturebench.data.decoder_pool import clip_indices, output_indices
 from gesturebench.data.video import read_frames
 from gesturebench.errors import GestureBenchError
 from gesturebench.hookspecs import hookimpl
 from gesturebench.interfaces import UNLABELED, Dataset, Fold, Gesture, Video, Vocabulary
 from gesturebench.stages.extract import (
     FeatureStore,
-    clip_indices,
     encoder_key,
     extract_video,
-    output_indices,
 )
 
 NAMES = ("clip-vit-b16", "clip-rn50", "i3d-r50", "resnet3d")
@@ -143,13 +142,25 @@ def test_video_modes_extract_per_frame(video: Video) -> None:
         assert cosine(feats[1:2], want).min() > 0.999
 
 
-def test_bad_device_and_precision_are_one_line_errors(video: Video) -> None:
+def test_bad_device_and_precision_are_one_line_errors(video: Video,
+                                                     monkeypatch: pytest.MonkeyPatch) -> None:
     enc = tiny("clip-rn50")
     with pytest.raises(GestureBenchError, match="precision"):
         extract_video(enc, video, precision="fp8")
-    if not torch.cuda.is_available():
-        with pytest.raises(GestureBenchError, match="no CUDA GPU"):
-            extract_video(enc, video, device="cuda")
+    with pytest.raises(GestureBenchError, match="unknown device 'tpu'"):
+        extract_video(enc, video, device="tpu")
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)  # any machine, GPU or not
+    with pytest.raises(GestureBenchError, match="'cuda' requested but no CUDA GPU is visible"):
+        extract_video(enc, video, device="cuda")
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA GPU")
+def test_extraction_on_a_gpu_gives_the_cpu_features(video: Video) -> None:
+    enc = tiny("clip-rn50")
+    cpu = extract_video(enc, video, precision="fp32")
+    gpu = extract_video(enc, video, device="cuda", precision="fp32")
+    assert gpu.shape == cpu.shape and np.isfinite(gpu).all()
+    assert cosine(gpu, cpu).min() > 0.999
 
 
 def test_empty_video_gives_no_rows(video: Video) -> None:

@@ -484,9 +484,9 @@ def test_a_run_refused_for_bad_input_leaves_no_folder(env, data_root, capsys, ba
 
 def test_a_dead_decoder_worker_is_blamed_on_the_core_not_the_encoder(env, data_root,  # noqa: F811
                                                                      capsys, monkeypatch):
-    from gesturebench.stages import extract
+    from gesturebench.data import decoder_pool
 
-    real_run = extract._ProcessPool.run
+    real_run = decoder_pool.ProcessPool.run
 
     def killed_first(self, tasks):  # the OOM killer takes the decoders
         for proc in self.procs:
@@ -494,7 +494,7 @@ def test_a_dead_decoder_worker_is_blamed_on_the_core_not_the_encoder(env, data_r
             proc.wait()
         return real_run(self, tasks)
 
-    monkeypatch.setattr(extract._ProcessPool, "run", killed_first)
+    monkeypatch.setattr(decoder_pool.ProcessPool, "run", killed_first)
     suite = write_suite(env / "s.yaml", data_root, folds="[B]").read_text()
     (env / "s.yaml").write_text(suite.replace("extract: {workers: 1}", "extract: {workers: 2}"))
     code, out, _ = cli(capsys, "run", str(env / "s.yaml"), "--out", "run")

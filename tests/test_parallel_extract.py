@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from gesturebench import create_encoder
+from gesturebench.data.decoder_pool import DECODE_CHUNK
 from gesturebench.errors import DataError, GestureBenchError
 from gesturebench.interfaces import Video
 from gesturebench.stages import extract as ex
@@ -91,12 +92,12 @@ def test_memory_is_bounded_by_workers_and_depth_not_video_length(name, tmp_path)
         out, stats = run(enc, pair, batch_size=4, precision="fp32", workers=2, depth=2)
         assert all(len(f) == n for f in out.values())
         # what the queues can hold: workers x depth chunks, set before anything is decoded
-        assert stats.frames_in_flight == 2 * 2 * ex.DECODE_CHUNK
+        assert stats.frames_in_flight == 2 * 2 * DECODE_CHUNK
         peaks[n] = stats.peak_frames_held
     # what this process holds: one batch, and per video a clip's span plus one chunk (how
     # close it comes depends on how the two decoders' messages interleave)
     span = (spec.frames_per_clip - 1) * spec.clip_stride + 1 if spec.frames_per_clip > 1 else 0
-    bound = 4 * spec.frames_per_clip + 2 * (span + ex.DECODE_CHUNK)
+    bound = 4 * spec.frames_per_clip + 2 * (span + DECODE_CHUNK)
     assert 0 < peaks[40] <= bound and 0 < peaks[400] <= bound < 400
 
 

@@ -21,7 +21,6 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import os
-import queue
 import re
 import threading
 from collections.abc import Iterable, Iterator, Sequence
@@ -33,6 +32,7 @@ from typing import Any, TypeVar
 import cv2
 import numpy as np
 
+from gesturebench.data.handoff import Handoff
 from gesturebench.errors import DataError
 
 __all__ = ["IMAGE_SUFFIXES", "VideoDecodeError", "VideoInfo", "cached_frame_count",
@@ -427,17 +427,8 @@ def prefetch(iterable: Iterable[T], depth: int = 64) -> Iterator[T]:
     """
     if depth < 1:
         raise ValueError(f"prefetch depth must be >= 1, got {depth}")
-    q: queue.Queue[Any] = queue.Queue(maxsize=depth)
-    stop = threading.Event()
-
-    def put(item: Any) -> bool:
-        while not stop.is_set():
-            try:
-                q.put(item, timeout=0.05)
-                return True
-            except queue.Full:
-                continue
-        return False
+    q: Handoff[Any] = Handoff(depth)
+    put = q.put
 
     def produce() -> None:
         it = iter(iterable)
@@ -466,10 +457,7 @@ def prefetch(iterable: Iterable[T], depth: int = 64) -> Iterator[T]:
                 raise item.exc
             yield item
     finally:
-        stop.set()
-        with contextlib.suppress(queue.Empty):
-            while True:
-                q.get_nowait()
+        q.stop()
         thread.join()
 
 
