@@ -150,6 +150,27 @@ def error_line(exc: BaseException) -> str:
     return _one_line(str(exc)) or type(exc).__name__
 
 
+def read_state_dict(path: Path, wrappers: tuple[str, ...] = ("state_dict", "model_state_dict",
+                                                              "model_state")) -> dict[str, Any]:
+    """The state dict in a ``torch.save`` file: a plain one, or the first of ``wrappers``
+    that holds one (``{"model_state": ...}`` as the pytorchvideo zoo and ``save_tuned`` write
+    it), ``module.`` prefixes (``DataParallel``) removed. One-line errors naming the file."""
+    import torch
+
+    try:
+        ckpt = torch.load(str(path), map_location="cpu", weights_only=True)
+    except Exception as exc:
+        raise GestureBenchError(f"{path}: cannot read weights ({error_line(exc)})") from None
+    if isinstance(ckpt, dict):
+        for key in wrappers:
+            if isinstance(ckpt.get(key), dict):
+                ckpt = ckpt[key]
+                break
+    if not isinstance(ckpt, dict):
+        raise GestureBenchError(f"{path}: not a state dict (found {type(ckpt).__name__})")
+    return {(k[7:] if k.startswith("module.") else k): v for k, v in ckpt.items()}
+
+
 def load_state_strictly(module: Any, state: dict[str, Any], *, path: Path, what: str) -> None:
     """Load ``state`` into ``module``; any missing, unexpected or misshapen key is a one-line
     error naming the file, never a silently half-loaded model."""

@@ -266,6 +266,33 @@ def test_an_unreadable_checkpoint_falls_back_to_the_last_good_one(tmp_path):
         assert load_checkpoint(path, lambda b: b.decode("ascii").split()[1]) is None
 
 
+def test_a_torch_checkpoint_that_is_damaged_or_incomplete_is_never_resumed(tmp_path):
+    import torch
+
+    from gesturebench.checkpoints import load_torch_checkpoint, save_torch_checkpoint
+    from gesturebench.errors import GestureBenchError
+
+    path = tmp_path / "state.pt"
+    for step in (1, 2):
+        save_torch_checkpoint(path, {"step": step, "net": {"w": torch.full((2,), step)}})
+    state = load_torch_checkpoint(path, ("step", "net"))
+    assert state["step"] == 2 and state["net"]["w"].tolist() == [2, 2]
+    _damage(path)
+    with pytest.warns(GestureBenchWarning, match="damaged checkpoint"):
+        assert load_torch_checkpoint(path, ("step", "net"))["step"] == 1  # the one before
+    save_torch_checkpoint(path, {"step": 3})  # loads, but lacks what the run needs
+    with pytest.warns(GestureBenchWarning, match="not a tuning checkpoint"):
+        assert load_torch_checkpoint(path, ("step", "net"))["step"] == 1
+    assert not path.exists()
+
+    def another_run(state):
+        raise GestureBenchError("checkpoint of another run")
+
+    with pytest.raises(GestureBenchError, match="another run"):  # raised, not skipped
+        load_torch_checkpoint(path, ("step",), check=another_run)
+    assert load_torch_checkpoint(tmp_path / "none.pt", ("step",)) is None
+
+
 def test_supervised_tuning_resumes_from_the_checkpoint_before_a_damaged_one(tmp_path):
     from gesturebench import create_encoder
     from gesturebench.interfaces import UNLABELED, Clip, Gesture, TuningData, Vocabulary

@@ -20,7 +20,6 @@ paper's code did (:mod:`.numerics`).
 from __future__ import annotations
 
 import contextlib
-import io
 import math
 import os
 import random
@@ -35,7 +34,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from gesturebench.cache import content_key, load_checkpoint, write_checkpoint
+from gesturebench.cache import content_key
+from gesturebench.checkpoints import load_torch_checkpoint, save_torch_checkpoint
 from gesturebench.device import resolve_precision
 from gesturebench.errors import GestureBenchError
 from gesturebench.interfaces import TuningData
@@ -366,26 +366,20 @@ class BridgePromptTrainer:
             "model": self.model.state_dict(), "optimizer": self.optimizer.state_dict(),
             "scheduler": self.scheduler.state_dict(), "rng": _rng_state(),
         }
-        buf = io.BytesIO()
-        torch.save(state, buf)
-        write_checkpoint(Path(workdir) / CHECKPOINT, buf.getbuffer())
+        save_torch_checkpoint(Path(workdir) / CHECKPOINT, state)
 
     def try_resume(self, workdir: Path) -> bool:
         """Resume from the newest readable checkpoint (a damaged one is skipped, with a
         warning, for the one before it, or tuning starts from scratch)."""
         path = Path(workdir) / CHECKPOINT
 
-        def read(data: bytes) -> dict[str, Any]:
-            state = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
-            if not isinstance(state, dict) or not {"model", "optimizer", "scheduler", "rng",
-                                                   "epoch"} <= set(state):
-                raise ValueError("not a tuning checkpoint")
+        def same_run(state: dict[str, Any]) -> None:
             if state.get("format") != CHECKPOINT_FORMAT or state.get("run_key") != self.run_key():
                 raise GestureBenchError(f"{path}: checkpoint of another tuning run (different "
                                         "options or data); delete it or use another workdir")
-            return state
 
-        state = load_checkpoint(path, read)
+        state = load_torch_checkpoint(path, ("model", "optimizer", "scheduler", "rng", "epoch"),
+                                      check=same_run)
         if state is None:
             return False
         self.model.load_state_dict(state["model"])

@@ -32,7 +32,7 @@ from torch import nn
 from gesturebench.cache import atomic_write_bytes
 from gesturebench.errors import GestureBenchError
 from gesturebench.interfaces import Encoder, EncoderSpec, TuningData
-from gesturebench.weights import weights_file_sha256, weights_kind
+from gesturebench.weights import read_state_dict, weights_file_sha256, weights_kind
 from gesturebench_papercode import weights as W
 from gesturebench_papercode.i3d import InceptionI3d
 from gesturebench_papercode.options import (
@@ -145,7 +145,7 @@ class PaperCodeEncoder(Encoder):
     # ---- weights -------------------------------------------------------------------------
 
     def _load(self, path: Path) -> None:
-        state = W.read_state(path)
+        state = read_state_dict(path, W.WRAPPERS)
         n = self.classifier_size(state)
         if n is not None and n != self.net.num_classes:
             self.resize_classifier(n)  # a fine-tuned file (15 gestures, ...) has its own head

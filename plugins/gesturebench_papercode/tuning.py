@@ -19,7 +19,7 @@ batches are an endless stream of epochs (each shuffled), so accumulation runs ac
 boundary where the code dropped the partial step; training stops at exactly ``steps`` (the code
 overshot to the end of the epoch but extracted from the checkpoint of step 2500).
 
-Resumable and reproducible: the state is checkpointed (``gesturebench.cache.write_checkpoint``:
+Resumable and reproducible: the state is checkpointed (``gesturebench.checkpoints``:
 atomic, checksummed, the previous one kept) every ``checkpoint_every`` steps and at the end; batch ``b`` draws its clips, crops, flips and dropout from seeds derived
 from ``(seed, b)`` only, so a resumed run ends where an uninterrupted one does, and a longer
 ``steps`` continues a shorter run's checkpoint. Clip decoding and augmentation reuse
@@ -29,7 +29,6 @@ from ``(seed, b)`` only, so a resumed run ends where an uninterrupted one does, 
 
 from __future__ import annotations
 
-import io
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -40,7 +39,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from gesturebench.cache import load_checkpoint, write_checkpoint
+from gesturebench.checkpoints import load_torch_checkpoint, save_torch_checkpoint
 from gesturebench.data.video import NATIVE_MARGIN, scale_up
 from gesturebench.device import autocast, resolve_precision
 from gesturebench.errors import GestureBenchError
@@ -161,18 +160,8 @@ def recipe_loss(logits: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor,
     return 0.5 * loc + 0.5 * cls
 
 
-def _save(path: Path, state: dict[str, Any]) -> None:
-    buf = io.BytesIO()
-    torch.save(state, buf)
-    write_checkpoint(path, buf.getbuffer())
-
-
-def _read(data: bytes) -> dict[str, Any]:
-    state = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
-    if not isinstance(state, dict) or not {"resume_key", "step", "net", "optimizer",
-                                           "scheduler"} <= set(state):
-        raise ValueError("not a tuning checkpoint")
-    return state
+#: what a checkpoint must hold to be resumed from
+STATE_KEYS = ("resume_key", "step", "net", "optimizer", "scheduler")
 
 
 def step_tune(net: nn.Module, logits: Callable[[torch.Tensor], torch.Tensor], data: TuningData,
@@ -204,7 +193,7 @@ def step_tune(net: nn.Module, logits: Callable[[torch.Tensor], torch.Tensor], da
                   "size": spec.input_size, "clips": len(clips)}
     step, losses, resumed = 0, [], 0
     # a damaged checkpoint is skipped with a warning (the one before it, or from scratch)
-    state = load_checkpoint(state_path, _read)
+    state = load_torch_checkpoint(state_path, STATE_KEYS)
     if state is not None and state["resume_key"] == resume_key and state["step"] <= recipe.steps:
         net.load_state_dict(state["net"])
         opt.load_state_dict(state["optimizer"])
@@ -224,7 +213,7 @@ def step_tune(net: nn.Module, logits: Callable[[torch.Tensor], torch.Tensor], da
         return [clips[j] for j in order[i * recipe.clip_batch:(i + 1) * recipe.clip_batch]]
 
     def save() -> None:
-        _save(state_path, {"resume_key": resume_key, "step": step, "losses": losses,
+        save_torch_checkpoint(state_path, {"resume_key": resume_key, "step": step, "losses": losses,
                            "net": net.state_dict(), "optimizer": opt.state_dict(),
                            "scheduler": sched.state_dict()})
 

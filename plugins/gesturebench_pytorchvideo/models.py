@@ -20,8 +20,8 @@ from gesturebench.errors import GestureBenchError
 from gesturebench.weights import (
     ResolvedWeights,
     download,
-    error_line,
     load_state_strictly,
+    read_state_dict,
     require_file,
     weights_kind,
 )
@@ -118,27 +118,9 @@ def build_video_model(arch: VideoArch, weights: str = "kinetics400", *,
     return net, resolved
 
 
-def read_model_state(path: Path) -> dict[str, Any]:
-    """The state dict inside a zoo checkpoint, a :meth:`save_tuned` file or a plain dict."""
-    import torch
-
-    try:
-        ckpt = torch.load(str(path), map_location="cpu", weights_only=True)
-    except Exception as exc:
-        raise GestureBenchError(f"{path}: cannot read weights ({error_line(exc)})") from None
-    if isinstance(ckpt, dict):
-        for key in ("model_state", "state_dict", "model_state_dict"):
-            if isinstance(ckpt.get(key), dict):
-                ckpt = ckpt[key]
-                break
-    if not isinstance(ckpt, dict):
-        raise GestureBenchError(f"{path}: not a state dict (found {type(ckpt).__name__})")
-    return {(k[7:] if k.startswith("module.") else k): v for k, v in ckpt.items()}
-
-
 def load_video_state(net: torch.nn.Module, path: Path, *, arch: str = "model") -> None:
     """Load ``path`` into ``net`` strictly; one-line errors naming the file."""
-    state = read_model_state(path)
+    state = read_state_dict(path, ("model_state", "state_dict", "model_state_dict"))
     load_state_strictly(net, state, path=path, what=arch)
 
 

@@ -14,7 +14,6 @@ that never stopped, and asking for more epochs later continues where it left off
 
 from __future__ import annotations
 
-import io
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
@@ -23,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from gesturebench.cache import load_checkpoint, write_checkpoint
+from gesturebench.checkpoints import load_torch_checkpoint, save_torch_checkpoint
 from gesturebench.device import autocast, resolve_precision
 from gesturebench.errors import GestureBenchError
 from gesturebench.interfaces import UNLABELED, Clip, TuningData
@@ -107,22 +106,8 @@ def clip_tensor(frames: np.ndarray, spec: TuneInput, rng: np.random.Generator) -
     return (out - mean) / std
 
 
-def _save_state(path: Path, state: dict[str, Any]) -> None:
-    import torch
-
-    buf = io.BytesIO()
-    torch.save(state, buf)
-    write_checkpoint(path, buf.getbuffer())
-
-
-def _read_state(data: bytes) -> dict[str, Any]:
-    import torch
-
-    state = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
-    if not isinstance(state, dict) or not {"net", "classifier", "optimizer", "scheduler",
-                                           "epoch"} <= set(state):
-        raise ValueError("not a tuning checkpoint")
-    return state
+#: what a checkpoint must hold to be resumed from
+STATE_KEYS = ("net", "classifier", "optimizer", "scheduler", "epoch")
 
 
 def supervised_tune(net: Any, features: Any, feature_dim: int, data: TuningData, workdir: Path,
@@ -161,7 +146,7 @@ def supervised_tune(net: Any, features: Any, feature_dim: int, data: TuningData,
                   "num_classes": num_classes, "seed": seed}
     start, losses, steps = 0, [], 0
     # a damaged checkpoint is skipped with a warning (the one before it, or from scratch)
-    state = load_checkpoint(state_path, _read_state)
+    state = load_torch_checkpoint(state_path, STATE_KEYS)
     if state is not None and state.get("resume_key") == resume_key:
         net.load_state_dict(state["net"])
         classifier.load_state_dict(state["classifier"])
@@ -203,7 +188,7 @@ def supervised_tune(net: Any, features: Any, feature_dim: int, data: TuningData,
             if task is not None:
                 progress.advance(task)
         losses.append(epoch_loss / max(n, 1))
-        _save_state(state_path, {
+        save_torch_checkpoint(state_path, {
             "resume_key": resume_key, "epoch": epoch + 1, "steps": steps, "losses": losses,
             "net": net.state_dict(), "classifier": classifier.state_dict(),
             "optimizer": opt.state_dict(), "scheduler": sched.state_dict()})
