@@ -124,6 +124,33 @@ def atomic_write_json(path: Path, obj: Any) -> None:
                       + "\n")
 
 
+@contextlib.contextmanager
+def atomic_folder(out: Path, *, overwrite: bool = False, what: str = "write") -> Iterator[Path]:
+    """A scratch folder beside ``out`` to fill; when the block ends without an error it
+    becomes ``out`` in one rename (an existing ``out`` is swapped out, then removed), so an
+    interrupted writer leaves nothing half-written. ``out`` must not exist or be an empty
+    folder unless ``overwrite``; ``what`` starts the one-line error that says so."""
+    out = Path(out).expanduser()
+    if out.exists() and (not out.is_dir() or any(out.iterdir())) and not overwrite:
+        raise GestureBenchError(f"{what}: {out} already exists and is not empty "
+                                "(choose another folder or pass --overwrite)")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    scratch = out.parent / f".{out.name}.tmp-{uuid.uuid4().hex[:8]}"
+    scratch.mkdir()
+    try:
+        yield scratch
+        if out.exists():
+            old = out.parent / f".{out.name}.old-{uuid.uuid4().hex[:8]}"
+            os.replace(out, old)
+            os.replace(scratch, out)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(scratch, out)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            shutil.rmtree(scratch)
+
+
 # ---- manifests -------------------------------------------------------------------------------
 
 #: (file, expected sha256) -> the file's stat when it last matched, so that a file checked once

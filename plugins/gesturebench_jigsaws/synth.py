@@ -14,12 +14,8 @@ folder and renamed into place, so an interrupted run leaves nothing half-written
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
-import os
-import shutil
-import uuid
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -28,6 +24,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from gesturebench.cache import atomic_folder
 from gesturebench.errors import GestureBenchError
 
 from . import layouts
@@ -646,23 +643,5 @@ def generate(out: Path | str, params: SynthParams, *, progress: bool = False,
 
     ``out`` must not exist or be an empty folder, unless ``overwrite`` replaces it.
     """
-    out = Path(out).expanduser()
-    if out.exists() and (not out.is_dir() or any(out.iterdir())) and not overwrite:
-        raise GestureBenchError(f"synth: {out} already exists and is not empty "
-                                    "(choose another folder or pass --overwrite)")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    scratch = out.parent / f".{out.name}.tmp-{uuid.uuid4().hex[:8]}"
-    scratch.mkdir()
-    try:
-        summary = write_tree(scratch, params, progress=progress)
-        if out.exists():
-            old = out.parent / f".{out.name}.old-{uuid.uuid4().hex[:8]}"
-            os.replace(out, old)
-            os.replace(scratch, out)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(scratch, out)
-    finally:
-        with contextlib.suppress(FileNotFoundError):
-            shutil.rmtree(scratch)
-    return summary
+    with atomic_folder(Path(out), overwrite=overwrite, what="synth") as scratch:
+        return write_tree(scratch, params, progress=progress)

@@ -12,12 +12,8 @@ renamed into place, and carries ``synthetic.json`` so that results on it are mar
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
-import os
-import shutil
-import uuid
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -25,6 +21,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from gesturebench.cache import atomic_folder
 from gesturebench.errors import GestureBenchError
 from gesturebench_jigsaws.base import GENERATED_MARKER, check_int, reject_unknown_options
 
@@ -154,24 +151,8 @@ def generate(out: Path, options: dict[str, Any], *, progress: bool = False,
     """Write the tree at ``out`` atomically; returns a one-line summary."""
     p = _params(options)
     out = Path(out).expanduser()
-    if out.exists() and (not out.is_dir() or any(out.iterdir())) and not overwrite:
-        raise GestureBenchError(f"synth: {out} already exists and is not empty "
-                                "(choose another folder or pass --overwrite)")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    scratch = out.parent / f".{out.name}.tmp-{uuid.uuid4().hex[:8]}"
-    scratch.mkdir()
-    try:
+    with atomic_folder(out, overwrite=overwrite, what="synth") as scratch:
         summary = write_tree(scratch, p)
-        if out.exists():
-            old = out.parent / f".{out.name}.old-{uuid.uuid4().hex[:8]}"
-            os.replace(out, old)
-            os.replace(scratch, out)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(scratch, out)
-    finally:
-        with contextlib.suppress(FileNotFoundError):
-            shutil.rmtree(scratch)
     frames = sum(v["n_frames"] for v in summary["videos"])
     return (f"wrote {p['train']} training and {p['test']} test videos in the SAR-RARP50 layout "
             f"({frames / p['fps'] / 60:.1f} min at {p['fps']:g} fps) to {out}")
