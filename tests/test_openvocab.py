@@ -507,7 +507,7 @@ def test_a_text_head_needs_an_encoder_that_embeds_texts(colour, tmp_path):
 
 def test_the_report_puts_the_papers_rows_beside_the_run(aligned):
     from gesturebench.report import build_tables
-    from gesturebench.report import load_results as load_report
+    from gesturebench.report import load_report_results as load_report
 
     run_dir, _ = aligned
     tables = {t.id: t for t in build_tables(load_report(run_dir))}

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from gesturebench.cli import main
-from gesturebench.report import build_tables, load_results, render
+from gesturebench.report import build_tables, load_report_results, render
 from gesturebench.report.reference import with_reference
 from gesturebench_protocols.tables import PUBLISHED_FILE, published_values
 
@@ -131,7 +131,7 @@ def test_published_values_are_typed_by_column() -> None:
 
 
 def test_reference_puts_every_published_value_beside_the_run() -> None:
-    results = load_results(RUN_A)
+    results = load_report_results(RUN_A)
     tables = with_reference(build_tables(results), published_values(), "paper")
     ids = [t.id for t in tables]
     assert ids[:6] == ["table1", "table2", "table3", "table4", "table5", "table7"]

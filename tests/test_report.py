@@ -21,7 +21,7 @@ import pytest
 
 from gesturebench.cli import main
 from gesturebench.errors import GestureBenchError
-from gesturebench.report import build_tables, compare, load_results, render
+from gesturebench.report import build_tables, compare, load_report_results, render
 from gesturebench.report import csv as report_csv
 from gesturebench.report.latex import escape as latex_escape
 from gesturebench.report.load import parse_result
@@ -49,7 +49,7 @@ def check_golden(name: str, text: str) -> None:
 
 @pytest.fixture(scope="module")
 def results_a():
-    return load_results(RUN_A)
+    return load_report_results(RUN_A)
 
 
 @pytest.fixture(scope="module")
@@ -59,7 +59,7 @@ def tables_a(results_a):
 
 @pytest.fixture(scope="module")
 def tables_b():
-    return build_tables(load_results(RUN_B))
+    return build_tables(load_report_results(RUN_B))
 
 
 def by_id(tables, table_id):
@@ -268,7 +268,7 @@ def test_table4_shows_only_the_papers_subset_rows(tmp_path):
         path = tmp_path / "results" / name / "result.json"
         path.parent.mkdir(parents=True)
         path.write_text(json.dumps(d))
-    results = load_results(tmp_path)
+    results = load_report_results(tmp_path)
     t = by_id(build_tables(results), "table4")
     assert [r.label for r in t.rows] == ["3 gestures"]  # keep_labels 3 counts Other, G1, G2
     assert "2 condition(s) that the paper's table does not have" in t.caption()
@@ -330,7 +330,7 @@ def test_two_different_results_for_one_cell_are_refused(tmp_path):
         path.parent.mkdir(parents=True)
         path.write_text(json.dumps(d))
     with pytest.raises(GestureBenchError, match="second, different result"):
-        build_tables(load_results(tmp_path))
+        build_tables(load_report_results(tmp_path))
 
 
 def test_compare_rows_and_delta(tables_a, tables_b):
@@ -469,7 +469,7 @@ def test_all_failed_is_an_error(tmp_path):
     path.parent.mkdir(parents=True)
     path.write_text(json.dumps(d))
     with pytest.raises(GestureBenchError, match="all 1 cells failed.*boom"):
-        load_results(tmp_path)
+        load_report_results(tmp_path)
 
 
 def test_table2_single_task_layout_and_decimals(tmp_path):
@@ -480,7 +480,7 @@ def test_table2_single_task_layout_and_decimals(tmp_path):
         path = tmp_path / "results" / encoder / "result.json"
         path.parent.mkdir(parents=True)
         path.write_text(json.dumps(d))
-    tables = build_tables(load_results(tmp_path), decimals=1)
+    tables = build_tables(load_report_results(tmp_path), decimals=1)
     t = by_id(tables, "table2")
     assert [r.label for r in t.rows] == ["I3D", "BP-ViT"] and {r.group for r in t.rows} == {0}
     assert shown(t, "BP-ViT", "RARP45", "acc").mean == "77.4"

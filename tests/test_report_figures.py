@@ -17,7 +17,7 @@ import pytest
 from matplotlib.image import imread
 
 from gesturebench.cli import main
-from gesturebench.report import build_tables, load_results
+from gesturebench.report import build_tables, load_report_results
 from gesturebench.report.confusion import confusion_counts, row_normalised
 from gesturebench.report.palette import gesture_colours
 from gesturebench.report.timelines import VideoChoice, runs, write_timelines
@@ -131,12 +131,12 @@ def test_plots_write_timelines_and_confusion_matrices(run_dir, tmp_path, capsys)
     colours = gesture_colours(CLASSES)
     for gesture in CLASSES:  # every gesture of the ground truth is drawn in its colour
         assert _has_colour(out / timelines[0], colours[gesture])
-    one = write_timelines(load_results(run_dir), tmp_path / "one", VideoChoice.parse("T_C003"))
+    one = write_timelines(load_report_results(run_dir), tmp_path / "one", VideoChoice.parse("T_C003"))
     assert [p.name for p in one] == ["T_C003.png"]
 
 
 def test_predictions_file_round_trip(run_dir):
-    result = next(r for r in load_results(run_dir) if r.encoder == "bad")
+    result = next(r for r in load_report_results(run_dir) if r.encoder == "bad")
     seg = read_segmentations(result.predictions)
     assert seg.classes == tuple(CLASSES) and seg.texts[0] == TEXTS[0]
     assert set(seg.videos[0].prediction.tolist()) == {1}
@@ -182,7 +182,7 @@ def test_html_page_is_self_contained(run_dir, page):
     text = page.read_text()
     parsed = _Page()
     parsed.feed(text)
-    tables = build_tables(load_results(run_dir))
+    tables = build_tables(load_report_results(run_dir))
     assert parsed.tables == len(tables) == 1
     # box plots + 4 timelines + 2 confusion matrices, all embedded
     assert len(parsed.images) == 7 and all(s.startswith("data:image/png;base64,")
@@ -211,7 +211,7 @@ def test_html_marks_significant_cells(tmp_path):
             target = path.parents[1] / f"fold={new['cell']['fold']}" / path.parent.name
             target.mkdir(parents=True, exist_ok=True)
             (target / "result.json").write_text(json.dumps(new))
-    (table,) = apply_significance(build_tables(load_results(run)), "bad")
+    (table,) = apply_significance(build_tables(load_report_results(run)), "bad")
     text = render_table(table)
     assert text.count('class="sig"') == 2  # good's Acc. and Edit: p = 2/256
     assert "differs from the baseline row bad" in text
@@ -260,7 +260,7 @@ def test_html_renders_in_a_headless_browser(browser, run_dir, page, tmp_path):
     if os.environ.get("GESTUREBENCH_HTML_RUN"):
         run = Path(os.environ["GESTUREBENCH_HTML_RUN"])
         page = html_report(run, tmp_path / "html", "--significance")
-    tables = build_tables(load_results(run))
+    tables = build_tables(load_report_results(run))
     artifacts = Path(os.environ.get("GESTUREBENCH_ARTIFACTS") or tmp_path)
     artifacts.mkdir(parents=True, exist_ok=True)
     if artifacts != tmp_path:  # CI keeps the page beside its screenshot

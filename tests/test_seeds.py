@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from gesturebench.report import build_tables, load_results, render
+from gesturebench.report import build_tables, load_report_results, render
 from gesturebench.runner import plan_suite
 
 SUITE = """\
@@ -68,7 +68,7 @@ def test_tables_average_seeds_within_a_fold_then_over_folds(tmp_path):
         out = tmp_path / "results" / fold / str(seed)
         out.mkdir(parents=True)
         (out / "result.json").write_text(json.dumps(_result(fold, seed, acc)))
-    (table,) = build_tables(load_results(tmp_path))
+    (table,) = build_tables(load_report_results(tmp_path))
     cell = table.rows[0].cells["T/acc"]
     assert cell.values == (20.0, 60.0) and cell.n_seeds == (3, 3)
     assert cell.mean == pytest.approx(40.0)

@@ -26,7 +26,7 @@ from gesturebench.report import (
     Table,
     build_tables,
     compare,
-    load_results,
+    load_report_results,
     render,
     select_tables,
 )
@@ -115,7 +115,7 @@ def _run_labels(a: Path, b: Path) -> tuple[str, str]:
 
 
 def _load(run_dir: Path, err: Console) -> list[Result]:
-    results = load_results(run_dir)
+    results = load_report_results(run_dir)
     failed = [r for r in results if not r.ok]
     if failed:
         err.print(f"warning: {run_dir}: {len(failed)} failed cell(s) are left out (first: "

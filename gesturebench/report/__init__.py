@@ -3,8 +3,8 @@ plots.
 
 It only reads ``RUN_DIR/results/**/result.json``; it never runs a model. Typical use::
 
-    from gesturebench.report import load_results, build_tables, render
-    tables = build_tables(load_results("runs/demo"), pooling="pooled")
+    from gesturebench.report import load_report_results, build_tables, render
+    tables = build_tables(load_report_results("runs/demo"), pooling="pooled")
     print(render(tables, "markdown"))
 
 Plots live in :mod:`gesturebench.report.plots` (imported on demand: matplotlib is slow to load).
@@ -16,7 +16,7 @@ from collections.abc import Sequence
 
 from gesturebench.report.compare import compare
 from gesturebench.report.layouts import build_tables, select_tables
-from gesturebench.report.load import Result, load_result, load_results
+from gesturebench.report.load import Result, load_report_results, load_result
 from gesturebench.report.table import Cell, Column, Row, Table
 
 FORMATS: tuple[str, ...] = ("terminal", "latex", "markdown", "csv", "html")
@@ -24,7 +24,7 @@ EXTENSIONS: dict[str, str] = {"latex": ".tex", "markdown": ".md", "csv": ".csv",
                               "terminal": ".txt", "html": ".html"}
 
 __all__ = ["EXTENSIONS", "FORMATS", "Cell", "Column", "Result", "Row", "Table", "build_tables",
-           "compare", "load_result", "load_results", "render", "select_tables"]
+           "compare", "load_result", "load_report_results", "render", "select_tables"]
 
 
 def render(tables: Sequence[Table], fmt: str, standalone: bool = False) -> str:

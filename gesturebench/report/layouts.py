@@ -269,7 +269,9 @@ def generic_table(results: Sequence[Result], options: LayoutOptions, *, table_id
                  pooling=options.pooling, decimals=options.decimals, notes=table_notes(results))
 
 
-def slug(text: str) -> str:
+def table_id_part(text: str) -> str:
+    """``text`` as part of a table id (a file name in ``--out DIR``): other characters than
+    letters, digits and ``._-`` become ``-``."""
     return re.sub(r"[^A-Za-z0-9._-]+", "-", text).strip("-") or "table"
 
 
@@ -301,7 +303,8 @@ def build_tables(results: Sequence[Result], pooling: str = "pooled", decimals: i
         rows = generic[name]
         tag = {r.table for r in rows} - {None}
         title = f"Experiment {name}" + (f" (table {', '.join(sorted(tag))})" if tag else "")
-        tables.append(generic_table(rows, options, table_id=f"exp-{slug(name)}", title=title))
+        tables.append(generic_table(rows, options, table_id=f"exp-{table_id_part(name)}",
+                                    title=title))
     return tables
 
 

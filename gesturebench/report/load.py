@@ -53,7 +53,7 @@ class Result:
     error: str | None = None
     raw: Mapping[str, Any] = field(default_factory=dict, repr=False, compare=False)
     #: the cell's segmentations (:mod:`gesturebench.segmentations`), relative to the run
-    #: folder, and (read by :func:`load_results`) its path; ``None``: not kept
+    #: folder, and (read by :func:`load_report_results`) its path; ``None``: not kept
     predictions_file: str | None = None
     predictions: Path | None = None
 
@@ -149,7 +149,7 @@ def result_files(run_dir: Path) -> list[Path]:
     return [p for p in found if p in keep]
 
 
-def load_results(run_dir: Path | str) -> list[Result]:
+def load_report_results(run_dir: Path | str) -> list[Result]:
     """All results of a run, failed cells included (``Result.ok`` is false; they carry no
     metrics). A run without any successful result is a user error (one line)."""
     run_dir = Path(run_dir)

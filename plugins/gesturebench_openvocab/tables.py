@@ -18,6 +18,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from gesturebench.report.layouts import (
+    PER_GESTURE,
     LayoutOptions,
     ReferenceValue,
     TableLayout,
@@ -26,7 +27,7 @@ from gesturebench.report.layouts import (
     metric_columns,
     order_tasks,
     per_gesture_values,
-    slug,
+    table_id_part,
     table_notes,
 )
 from gesturebench.report.load import Result
@@ -36,7 +37,6 @@ TAG = "open-vocabulary"
 #: the paper's per-gesture tables (by the ids its published values carry)
 PAPER_TABLES = ("table5", "table7")
 TASK_ORDER = ("Knot_Tying", "Suturing", "Needle_Passing")
-KINDS = ("frame", "f1@10")
 
 
 def paper_values() -> list[ReferenceValue]:
@@ -165,7 +165,7 @@ def metrics_table(dataset: str, results: Sequence[Result], options: LayoutOption
                  if (cell := _cell(rs, c, options.pooling)) is not None}
         group = groups.setdefault(subset_text(rs[0]), len(groups))
         rows.append(Row(label=label, key=key, cells=cells, group=group, meta=_meta(rs)))
-    return Table(id=f"openvocab-{slug(dataset)}",
+    return Table(id=f"openvocab-{table_id_part(dataset)}",
                  title=f"Open-vocabulary gesture recognition on {dataset}: text matching "
                        "(no label of an unseen gesture reaches a trained part) beside the "
                        "paper's supervised head (every label)",
@@ -232,7 +232,8 @@ def per_gesture_table(dataset: str, results: Sequence[Result], options: LayoutOp
         notes.append("The paper printed frame-wise F1 (--per-gesture frame shows its rows "
                      "beside this run's).")
     what = "frame-wise F1" if kind == "frame" else "segmental F1@10"
-    return Table(id=f"openvocab-{slug(dataset)}-{'frame' if kind == 'frame' else 'f1at10'}",
+    suffix = "frame" if kind == "frame" else "f1at10"
+    return Table(id=f"openvocab-{table_id_part(dataset)}-{suffix}",
                  title=f"Open-vocabulary score per unseen gesture on {dataset} ({what}); "
                        "– where the row's encoder or head saw the gesture",
                  columns=columns, rows=tuple(rows + quoted), kind="per_gesture",
@@ -258,7 +259,7 @@ class OpenVocabularyTables(TableLayout):
             tasks = {r.task for r in rs}
             values = [v for v in published if v.task in tasks]
             tables.append(metrics_table(dataset, rs, options))
-            for kind in ([options.per_gesture] if options.per_gesture else KINDS):
+            for kind in ([options.per_gesture] if options.per_gesture else PER_GESTURE):
                 table = per_gesture_table(dataset, rs, options, kind, values)
                 if table.columns:
                     tables.append(table)
