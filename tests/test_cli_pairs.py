@@ -3,6 +3,7 @@ values typed as a suite file types them."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -76,3 +77,15 @@ def test_no_pair_given_is_an_empty_dict() -> None:
     assert args.options == {}
     again = build_parser().parse_args(["data", "synth", "out", "--set", "a=1"])
     assert again.options == {"a": 1} and args.options == {}  # no dict shared between parses
+
+
+def test_typed_values_reach_the_plugin(tmp_path: Path) -> None:
+    """``data synth --set``: the values arrive typed (``tasks`` as the text ``[Knot_Tying]``
+    would be refused as an unknown task)."""
+    out = tmp_path / "synth"
+    sets = ["users=2", "tasks=[Knot_Tying]", "trials=1", "min_seconds=4", "max_seconds=4.5",
+            "width=48", "height=36"]
+    assert main(["data", "synth", str(out), "--quiet", *(a for s in sets for a in ("--set", s))]) \
+        == 0
+    params = json.loads((out / "synthetic.json").read_text())["params"]
+    assert (params["users"], params["tasks"], params["max_seconds"]) == (2, ["Knot_Tying"], 4.5)
