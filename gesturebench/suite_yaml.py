@@ -111,14 +111,14 @@ def _construct_mapping(node: yaml.MappingNode, path: Path_, lines: dict[Path_, i
             for source in sources:
                 value = _construct(source, path, lines, loader, budget)
                 if not isinstance(value, dict):
-                    raise SuiteError(f"{{file}}:{line}: {format_path(path)}: `<<` merges a mapping, "
-                                     f"not {type(value).__name__}")
+                    raise SuiteError(f"{{file}}:{line}: {format_path(path)}: `<<` merges a "
+                                     f"mapping, not {type(value).__name__}")
                 for k, v in value.items():
                     merged.setdefault(k, v)
             continue
         if not isinstance(key_node, yaml.ScalarNode):
-            raise SuiteError(f"{{file}}:{line}: {format_path(path)}: a key must be a plain name, not "
-                             "a list or a mapping")
+            raise SuiteError(f"{{file}}:{line}: {format_path(path)}: a key must be a plain "
+                             "name, not a list or a mapping")
         key = str(_construct(key_node, path + ("<key>",), {}, loader, budget))
         lines[path + (key,)] = line
         if key in out:
@@ -152,8 +152,8 @@ def substitute_env(obj: Any, path: Path_, lines: dict[Path_, int], unresolved: l
         if value is None:
             line = lines.get(path, 0)
             if strict:
-                raise SuiteError(f"{file}:{line}: {format_path(path)}: environment variable {var} is "
-                                 f"not set (export {var}=/path/to/data)")
+                raise SuiteError(f"{file}:{line}: {format_path(path)}: environment variable "
+                                 f"{var} is not set (export {var}=/path/to/data)")
             unresolved.append((var, line))
             return m.group(0)
         return value

@@ -2,8 +2,9 @@
 
 Speed (see ``bench/extract.py``): decoding is the bottleneck of a fast model, so several
 videos are decoded at once, by ``workers`` processes that each take a whole video (one decoder
-is a thread of this process: :mod:`gesturebench.data.decoder_pool`), while one model fills fixed-shape batches with frames from any
-of them; each frame is decoded once, in order, resized and centre-cropped by its decoder.
+is a thread of this process; :mod:`gesturebench.data.decoder_pool`), while one model fills
+fixed-shape batches with frames from any of them; each frame is decoded once, in order,
+resized and centre-cropped by its decoder.
 Batches go through the encoder under ``torch.inference_mode`` with bf16 autocast where the
 hardware has it, and CNNs get channels_last inputs and weights. Clip encoders
 (``frames_per_clip > 1``) keep, per video, a ring buffer of the decoded frames its next clips
