@@ -125,15 +125,16 @@ def atomic_write_json(path: Path, obj: Any) -> None:
 
 
 @contextlib.contextmanager
-def atomic_folder(out: Path, *, overwrite: bool = False, what: str = "write") -> Iterator[Path]:
+def atomic_folder(out: Path, *, overwrite: bool = False, what: str = "write",
+                  hint: str = "choose another folder") -> Iterator[Path]:
     """A scratch folder beside ``out`` to fill; when the block ends without an error it
     becomes ``out`` in one rename (an existing ``out`` is swapped out, then removed), so an
     interrupted writer leaves nothing half-written. ``out`` must not exist or be an empty
-    folder unless ``overwrite``; ``what`` starts the one-line error that says so."""
+    folder unless ``overwrite``; ``what`` starts the one-line error that says so, ``hint``
+    ends it."""
     out = Path(out).expanduser()
     if out.exists() and (not out.is_dir() or any(out.iterdir())) and not overwrite:
-        raise GestureBenchError(f"{what}: {out} already exists and is not empty "
-                                "(choose another folder or pass --overwrite)")
+        raise GestureBenchError(f"{what}: {out} already exists and is not empty ({hint})")
     out.parent.mkdir(parents=True, exist_ok=True)
     scratch = out.parent / f".{out.name}.tmp-{uuid.uuid4().hex[:8]}"
     scratch.mkdir()

@@ -643,5 +643,6 @@ def generate(out: Path | str, params: SynthParams, *, progress: bool = False,
 
     ``out`` must not exist or be an empty folder, unless ``overwrite`` replaces it.
     """
-    with atomic_folder(Path(out), overwrite=overwrite, what="synth") as scratch:
+    with atomic_folder(Path(out), overwrite=overwrite, what="synth",
+                       hint="choose another folder or pass --overwrite") as scratch:
         return write_tree(scratch, params, progress=progress)

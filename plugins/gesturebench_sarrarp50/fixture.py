@@ -12,15 +12,12 @@ unpacks them, and one video folder also holds the toolkit's ``rgb/`` frames.
 
 from __future__ import annotations
 
-import contextlib
-import os
-import shutil
-import uuid
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from gesturebench.cache import atomic_folder
 from gesturebench.errors import GestureBenchError
 
 from .layout import LABELS_FILE, VIDEO_FILE
@@ -67,17 +64,6 @@ def write_tree(dest: Path) -> None:
 def write_fixture(out: Path) -> Path:
     """Write the fixture tree at ``out`` (which must not exist or be empty), atomically."""
     out = Path(out)
-    if out.exists() and (not out.is_dir() or any(out.iterdir())):
-        raise GestureBenchError(f"fixture: {out} exists and is not empty")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    scratch = out.parent / f".{out.name}.tmp-{uuid.uuid4().hex[:8]}"
-    scratch.mkdir()
-    try:
+    with atomic_folder(out, what="fixture") as scratch:
         write_tree(scratch)
-        if out.exists():
-            out.rmdir()
-        os.replace(scratch, out)
-    finally:
-        with contextlib.suppress(FileNotFoundError):
-            shutil.rmtree(scratch)
     return out

@@ -151,7 +151,8 @@ def generate(out: Path, options: dict[str, Any], *, progress: bool = False,
     """Write the tree at ``out`` atomically; returns a one-line summary."""
     p = _params(options)
     out = Path(out).expanduser()
-    with atomic_folder(out, overwrite=overwrite, what="synth") as scratch:
+    with atomic_folder(out, overwrite=overwrite, what="synth",
+                       hint="choose another folder or pass --overwrite") as scratch:
         summary = write_tree(scratch, p)
     frames = sum(v["n_frames"] for v in summary["videos"])
     return (f"wrote {p['train']} training and {p['test']} test videos in the SAR-RARP50 layout "
