@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gesturebench.cache import Cache, atomic_write_json, canonical_json, content_key
+from gesturebench.cache import Cache, atomic_folder, atomic_write_json, canonical_json, content_key
+from gesturebench.errors import GestureBenchError
 
 
 def test_keys_are_content_hashes_independent_of_order():
@@ -62,3 +63,21 @@ def test_atomic_write_has_normal_permissions(tmp_path):
     os.umask(umask)
     assert target.stat().st_mode & 0o777 == 0o666 & ~umask
     assert [p.name for p in target.parent.iterdir()] == ["doc.json"]
+
+
+def test_a_folder_is_written_whole_or_not_at_all(tmp_path):
+    out = tmp_path / "tree"
+    with pytest.raises(RuntimeError), atomic_folder(out) as scratch:
+        (scratch / "half.txt").write_text("x")
+        raise RuntimeError("interrupted")
+    assert list(tmp_path.iterdir()) == []  # no out, no scratch left
+    with atomic_folder(out) as scratch:
+        (scratch / "a.txt").write_text("1")
+    assert [p.name for p in out.iterdir()] == ["a.txt"]
+    with pytest.raises(GestureBenchError, match="synth: .*tree already exists and is not empty"), \
+            atomic_folder(out, what="synth"):
+        pass
+    with atomic_folder(out, overwrite=True) as scratch:
+        (scratch / "b.txt").write_text("2")
+    assert [p.name for p in out.iterdir()] == ["b.txt"]  # replaced, not merged
+    assert [p.name for p in tmp_path.iterdir()] == ["tree"]
