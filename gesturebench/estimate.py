@@ -131,22 +131,16 @@ class _Frames:
         self.datasets: dict[str, Any] = {}
         self.counts: dict[str, dict[str, int]] = {}
 
-    def dataset(self, cfg: dict[str, Any]) -> Any:
-        from gesturebench.cache import content_key
+    def dataset(self, ref: Any) -> Any:
         from gesturebench.stages.plan import open_dataset
-        from gesturebench.suite import DatasetConfig
 
-        key = content_key(cfg)
-        if key not in self.datasets:
-            self.datasets[key] = open_dataset(DatasetConfig.model_validate(cfg),
-                                              allow_catalogue=self.allow_catalogue)[0]
-        return self.datasets[key]
+        if ref.key not in self.datasets:
+            self.datasets[ref.key] = open_dataset(ref, allow_catalogue=self.allow_catalogue)[0]
+        return self.datasets[ref.key]
 
-    def __call__(self, cfg: dict[str, Any], video_ids: Any) -> list[int]:
-        from gesturebench.cache import content_key
-
-        ds = self.dataset(cfg)
-        key = content_key(cfg)
+    def __call__(self, ref: Any, video_ids: Any) -> list[int]:
+        ds = self.dataset(ref)
+        key = ref.key
         if key not in self.counts:
             listed = ds.pool_videos()
             self.counts[key] = {v.id: int(v.n_frames) for v in listed}
@@ -178,14 +172,15 @@ def entry_options(kind: str, entry: dict[str, Any]) -> dict[str, Any]:
         return {k: v for k, v in entry.items() if k != "name"}
 
 
-def _options(kind: str, entry: dict[str, Any]) -> dict[str, Any]:
-    """A suite entry's plugin options with the declared defaults filled in."""
+def _options(kind: str, entry: Any) -> dict[str, Any]:
+    """A suite entry's plugin options (an :class:`~gesturebench.stages.specs.EncoderRef` or
+    ``HeadRef``) with the declared defaults filled in."""
     from gesturebench.options import resolved_options
     from gesturebench.plugins import registry
 
-    options = entry_options(kind, entry)
+    options = entry.options
     try:
-        return resolved_options(registry(kind).get(entry["name"]).options_model(), options)
+        return resolved_options(registry(kind).get(entry.name).options_model(), options)
     except Exception:  # noqa: BLE001 - an undeclared or odd plugin: the options as written
         return options
 
@@ -209,41 +204,47 @@ def stage_work(plan: Any) -> dict[str, dict[str, Any]]:
 
 def _work(s: Any, frames: _Frames, default_strides: tuple[int, ...]) -> dict[str, Any]:
     """The work of one stage (see the module docstring)."""
-    p = s.payload
-    if s.kind == "extract":
-        stride = int(p["extract"]["stride"])
-        per_input = int(_options("encoders", p["encoder"]).get("frames_per_clip") or 1)
-        counts = frames(p["dataset"], p["videos"])
+    from gesturebench.stages.specs import (
+        CombineSpec,
+        ExtractSpec,
+        FitSpec,
+        ScoreSpec,
+        TuneSpec,
+    )
+
+    p = s.spec
+    if isinstance(p, (ExtractSpec, CombineSpec)):
+        stride = p.extract.stride
+        per_input = int(_options("encoders", p.encoder).get("frames_per_clip") or 1)
+        counts = frames(p.dataset, p.videos)
         outputs = sum(math.ceil(n / stride) for n in counts)
-        return {"encoder": p["encoder"]["name"], "frames": sum(counts), "inputs": outputs,
-                "variant": variant(p["encoder"]["name"], entry_options("encoders",
-                                                                       p["encoder"])),
+        return {"encoder": p.encoder.name, "frames": sum(counts), "inputs": outputs,
+                "variant": variant(p.encoder.name, p.encoder.options),
                 "converted": min(sum(counts), outputs * per_input),
-                "workers": p["extract"].get("workers")}
-    if s.kind == "tune":
-        options = _options("encoders", p["encoder"])
-        strides = (options.get("strides") or frames.dataset(p["dataset"]).default_strides
+                "workers": p.extract.workers}
+    if isinstance(p, TuneSpec):
+        options = _options("encoders", p.encoder)
+        strides = (options.get("strides") or frames.dataset(p.dataset).default_strides
                    or default_strides)
-        counts = frames(p["dataset"], p["plan"]["video_ids"])
+        counts = frames(p.dataset, p.plan.video_ids)
         epochs = float(options.get("epochs") or 1)
-        return {"encoder": p["encoder"]["name"], "mode": p.get("tuning") or "none",
-                "variant": variant(p["encoder"]["name"], entry_options("encoders",
-                                                                       p["encoder"])),
+        return {"encoder": p.encoder.name, "mode": p.mode or "none",
+                "variant": variant(p.encoder.name, p.encoder.options),
                 "frames": sum(counts), "epochs": epochs,
                 "window_frames": sum(counts) * sum(1.0 / int(d) for d in strides) * epochs,
-                "gpus": int(p["encoder"].get("torchrun") or 1)}
-    if s.kind == "fit":
-        options = _options("heads", p["head"])
+                "gpus": int(p.encoder.torchrun or 1)}
+    if isinstance(p, FitSpec):
+        options = _options("heads", p.head)
         epochs = float(options.get("epochs") or 1)
-        train = sum(math.ceil(n / int(p["stride"])) for n in frames(p["dataset"], p["train"]))
+        train = sum(math.ceil(n / p.stride) for n in frames(p.dataset, p.train))
         batch = int(options.get("batch_size") or 1)
-        return {"head": p["head"]["name"], "frames": train, "frame_epochs": train * epochs,
-                "epochs": epochs, "steps": epochs * math.ceil(len(p["train"]) / batch),
-                "variant": variant(p["head"]["name"], entry_options("heads", p["head"]))}
-    if s.kind == "score":
-        test = sum(math.ceil(n / int(p["stride"])) for n in frames(p["dataset"], p["test"]))
-        return {"head": p["head"]["name"], "frames": test,
-                "variant": variant(p["head"]["name"], entry_options("heads", p["head"]))}
+        return {"head": p.head.name, "frames": train, "frame_epochs": train * epochs,
+                "epochs": epochs, "steps": epochs * math.ceil(len(p.train) / batch),
+                "variant": variant(p.head.name, p.head.options)}
+    if isinstance(p, ScoreSpec):
+        test = sum(math.ceil(n / p.stride) for n in frames(p.dataset, p.test))
+        return {"head": p.head.name, "frames": test,
+                "variant": variant(p.head.name, p.head.options)}
     return {"uncounted": True}
 
 
@@ -333,8 +334,7 @@ def estimate_plan(plan: Any, cal: Calibration,
             row["gpu_hours"] += s * w["gpus"] / 3600
     unshared = 0.0
     for cell in plan.cells:
-        up = cell.upstream
-        for sid in (up.get("tune"), up.get("extract"), up.get("fit"), cell.score):
+        for sid in cell.upstream.ids().values():
             if sid:
                 unshared += seconds.get(sid, 0.0)
     return Estimate(cal, kinds, sum(r["hours"] for r in kinds.values()),

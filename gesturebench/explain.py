@@ -15,7 +15,7 @@ from typing import Any
 
 from gesturebench.cache import Cache, canonical_json
 from gesturebench.errors import GestureBenchError
-from gesturebench.stages.plan import CACHE_KIND
+from gesturebench.stages.specs import CACHE_KIND
 
 
 def recorded(cache: Cache) -> list[dict[str, Any]]:

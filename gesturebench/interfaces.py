@@ -9,7 +9,8 @@ from __future__ import annotations
 import abc
 import hashlib
 import json
-from collections.abc import Iterator, Mapping, Sequence
+import typing
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
@@ -228,8 +229,6 @@ class Dataset(abc.ABC):
         paper code's MS-TCN++ classes, G7 included though no transcription uses it); a
         suite's ``scoring: {classes: dataset}`` sizes the head by it. Default: the union of
         the tasks' vocabularies, in natural id order."""
-        from gesturebench.data.clips import union_vocabulary
-
         return union_vocabulary(self, sorted({v.task for v in self.pool_videos()}))
 
     def config(self) -> dict[str, Any]:
@@ -605,9 +604,58 @@ class Protocol(abc.ABC):
         return {"name": self.name or type(self).__name__}
 
 
+def union_vocabulary(dataset: Dataset, tasks: Sequence[str]) -> Vocabulary:
+    """The gestures of several tasks, in natural id order (for pools that mix tasks)."""
+    from gesturebench.report.table import natural_key
+
+    by_id = {}
+    for task in tasks:
+        for g in dataset.vocabulary(task).gestures:
+            by_id.setdefault(g.id, g)
+    first = dataset.vocabulary(tasks[0])
+    ordered = sorted(by_id.values(), key=lambda g: natural_key(g.id))
+    return Vocabulary(tuple(ordered), first.lead_in, first.tail)
+
+
 # --------------------------------------------------------------------------------------------
 # Executor
 # --------------------------------------------------------------------------------------------
+
+
+class StageRef(typing.Protocol):
+    """What an executor reads of a stage (:class:`gesturebench.stages.specs.Stage`): its key,
+    the keys it runs after, its kind, a label for people, and whether it wants a GPU."""
+
+    @property
+    def id(self) -> str: ...
+
+    @property
+    def deps(self) -> tuple[str, ...]: ...
+
+    @property
+    def kind(self) -> str: ...
+
+    @property
+    def label(self) -> str: ...
+
+    @property
+    def gpu(self) -> bool: ...
+
+
+@typing.runtime_checkable
+class Work(typing.Protocol):
+    """What an executor runs each stage with (the runner gives a
+    :class:`gesturebench.stages.guard.StageGuard`; picklable for out-of-process executors).
+
+    ``work(stage)`` computes the stage's cache entry, unless it is already there, under the
+    stage key's lock; it raises when the stage fails (its traceback already logged).
+    ``work.is_done(stage)`` says whether the entry is already cached: an executor that starts
+    a job per stage need not start one for it (it still reports it done through ``on_done``).
+    """
+
+    def __call__(self, stage: StageRef) -> Any: ...
+
+    def is_done(self, stage: StageRef) -> bool: ...
 
 
 class Executor(abc.ABC):
@@ -618,11 +666,13 @@ class Executor(abc.ABC):
     """
 
     @abc.abstractmethod
-    def run(self, stages: Sequence[Any], work: Any,
-            on_done: Any = None) -> dict[str, str]:
-        """Call ``work(stage)`` for every stage after the stages in its ``deps``; a failed
-        stage fails only its dependents. Call ``on_done(stage, error_or_None)`` as each ends.
-        Return the failed or skipped stages' ids mapped to one-line errors."""
+    def run(self, stages: Sequence[StageRef], work: Work,
+            on_done: Callable[[StageRef, str | None], None] | None = None
+            ) -> dict[str, str]:
+        """Call ``work(stage)`` (:class:`Work`) for every stage after the stages in its
+        ``deps``; a failed stage fails only its dependents. Call ``on_done(stage,
+        error_or_None)`` as each ends. Return the failed or skipped stages' ids mapped to
+        one-line errors."""
 
     def config(self) -> dict[str, Any]:
         return {}

@@ -206,3 +206,60 @@ def legacy_tune_key(encoder: str, mode: str, seed: int, dataset: dict[str, Any],
 def stage_key(kind: str, inputs: dict[str, Any]) -> str:
     """The key of a stage of ``kind`` from its inputs, with the stage's version."""
     return content_key({"kind": kind, "v": STAGE_VERSIONS[kind], **inputs})
+
+
+def extract_inputs(features: dict[str, str], texts: str | None = None) -> dict[str, Any]:
+    """The key inputs of an extract stage: each video's features key and, for a
+    text-matching head, the label-text embeddings' key (only then: other keys stay)."""
+    inputs: dict[str, Any] = {"features": features}
+    if texts is not None:
+        inputs["texts"] = texts
+    return inputs
+
+
+def combine_inputs(features: dict[str, str], how: str, parts: list[str]) -> dict[str, Any]:
+    """The key inputs of a stage that joins a combined encoder's parts' features: the
+    joined features' keys, how they are joined and the parts' extract stages."""
+    return {"features": features, "how": how, "parts": parts}
+
+
+def fit_inputs(*, head: dict[str, Any], dataset: dict[str, Any], task: str,
+               train: dict[str, list[str]], unlabeled: str, stride: int, seed: int,
+               head_gestures: list[str] | None = None, texts: str | None = None,
+               classes: str | None = None) -> dict[str, Any]:
+    """The key inputs of a fit stage: the head's identity (:func:`head_identity`), the
+    dataset's ``config()``, the task, each training video's ``[features key, labels
+    fingerprint]``, the unlabeled policy, stride and seed; the gestures whose labels the head
+    may see, the label texts' key and the class count only where set (other keys stay)."""
+    inputs: dict[str, Any] = {"head": head, "dataset": dataset, "task": task, "train": train,
+                              "unlabeled": unlabeled, "stride": stride, "seed": seed}
+    if head_gestures is not None:
+        inputs["head_gestures"] = head_gestures
+    if texts is not None:
+        inputs["texts"] = texts
+    if classes is not None:
+        inputs["classes"] = classes
+    return inputs
+
+
+def score_inputs(fit: str, test: dict[str, list[str]],
+                 scoring: dict[str, Any]) -> dict[str, Any]:
+    """The key inputs of a score stage: the fit stage, each test video's ``[features key,
+    labels fingerprint]`` and the scoring settings that differ from the defaults (only
+    then: the keys of other cells stay)."""
+    inputs: dict[str, Any] = {"fit": fit, "test": test}
+    if scoring:
+        inputs["scoring"] = scoring
+    return inputs
+
+
+def combined_encoder_key(parts: list[str], how: str) -> str:
+    """The key of a combined encoder: its parts' (tuned) encoder keys and how their features
+    are joined."""
+    return content_key({"combine": parts, "how": how})
+
+
+def parts_fingerprint(part_features: list[str]) -> str:
+    """The ``files`` of a joined video's features key: its parts' features keys, which carry
+    any file a part reads (kinematics), so an edited file re-keys the joined features too."""
+    return content_key({"parts": part_features})

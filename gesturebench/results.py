@@ -11,7 +11,7 @@ import json
 import platform
 import re
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
@@ -105,6 +105,42 @@ class ResultDoc(_Doc):
         return self.model_dump(mode="json", by_alias=True)
 
 
+class ManifestCell(_Doc):
+    """One cell of a run: its name, how it ended and its result file (relative to the run)."""
+
+    model_config = ConfigDict(extra="allow")
+    name: str
+    status: str
+    result: str
+
+
+class RunManifest(_Doc):
+    """``RUN_DIR/manifest.json``: the run's record, written by the runner as it starts
+    (``running``: a killed run leaves it so, and ``report`` says the run is unfinished), and
+    again when it is ``interrupted`` or ``finished``."""
+
+    suite: str
+    suite_file: str
+    suite_config: dict[str, Any]
+    gesturebench: str = __version__
+    device: str
+    executor: str
+    cache: str
+    seconds: float
+    stages: dict[str, int]  #: stages per kind
+    state: Literal["running", "interrupted", "finished"]
+    cells: list[ManifestCell]  #: the cells ``report`` shows
+    failed_stages: dict[str, str] = Field(default_factory=dict)  #: stage key → one-line error
+    #: the stages computed by this run (``None``: an executor that runs them elsewhere)
+    executed_stages: list[str] | None = None
+    key_inputs: dict[str, dict[str, Any]] = Field(default_factory=dict)
+    warnings: list[str] = Field(default_factory=list)
+    logs: dict[str, str] = Field(default_factory=dict)  #: failed stage key → its log file
+
+    def to_json(self) -> dict[str, Any]:
+        return self.model_dump(mode="json")
+
+
 def upgrade(data: dict[str, Any]) -> dict[str, Any]:
     """Map an older result document onto the current schema (version 1 lacks only optional
     fields)."""
@@ -176,10 +212,10 @@ def environment_versions(plugins: dict[str, str | None]) -> dict[str, Any]:
     return out
 
 
-def write_result(run_dir: Path, doc: dict[str, Any]) -> Path:
-    """Validate ``doc`` through :class:`ResultDoc` and write it atomically."""
-    checked = ResultDoc.model_validate(doc).to_json()
-    path = result_path(run_dir, doc["cell"])
+def write_result(run_dir: Path, doc: ResultDoc | dict[str, Any]) -> Path:
+    """Write ``doc`` (validated through :class:`ResultDoc`) atomically."""
+    checked = (doc if isinstance(doc, ResultDoc) else ResultDoc.model_validate(doc)).to_json()
+    path = result_path(run_dir, checked["cell"])
     atomic_write_json(path, checked)
     return path
 

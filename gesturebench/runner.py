@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from rich.console import Console
 from rich.markup import escape
@@ -22,7 +22,7 @@ from rich.progress import (
 )
 from rich.table import Table
 
-from gesturebench import __version__, create_executor, faults, metrics
+from gesturebench import create_executor, faults, metrics
 from gesturebench.cache import Cache, atomic_write_json, content_key
 from gesturebench.console import make_console
 from gesturebench.device import numerics_record, resolve_device
@@ -32,6 +32,12 @@ from gesturebench.plugins import host, registry
 from gesturebench.results import (
     MANIFEST,
     SCHEMA_VERSION,
+    CellDoc,
+    GesturesDoc,
+    ManifestCell,
+    MetricsDoc,
+    ResultDoc,
+    RunManifest,
     environment_versions,
     result_path,
     slug,
@@ -49,7 +55,17 @@ from gesturebench.stages.guard import (
     is_generated,
     log_path,
 )
-from gesturebench.stages.plan import CACHE_KIND, Cell, Plan, Stage, build_plan, describe
+from gesturebench.stages.plan import build_plan, describe, weights_files
+from gesturebench.stages.specs import (
+    CACHE_KIND,
+    KINDS,
+    Cell,
+    CombineSpec,
+    ExtractSpec,
+    Plan,
+    ScoreSpec,
+    Stage,
+)
 from gesturebench.stages.work import StageWorker, read_score, stage_seconds, tuned_meta
 from gesturebench.suite import Suite, load_suite
 
@@ -167,86 +183,60 @@ def print_plan(plan: Plan, cache: Cache, device: str, console: Console) -> dict[
     return info
 
 
-def weights_files(plan: Plan) -> list[tuple[Path, str, bool]]:
-    """``(path, note, present)`` for every weights file the plan's encoders read, each once,
-    without building them: a plugin declares them with ``register(..., weights_files=...)``."""
-    from gesturebench.suite import EncoderConfig
-
-    out: dict[Path, tuple[Path, str, bool]] = {}
-    for stage in plan.stages.values():
-        if stage.kind != "extract":
-            continue
-        entry = EncoderConfig.model_validate(stage.payload["encoder"])
-        if entry.name not in registry("encoders"):
-            continue  # a combined entry: its parts are listed under their own names
-        try:
-            found = registry("encoders").get(entry.name).needed_files(entry.options)
-        except GestureBenchError:  # a broken plugin: its cells already fail with the reason
-            continue
-        for path, note in found:
-            full = Path(path).expanduser()
-            out.setdefault(full, (full, note, full.is_file()))
-    return sorted(out.values(), key=lambda item: str(item[0]))
-
-
 def _result_doc(plan: Plan, cell: Cell, cache: Cache, worker: StageWorker,
-                error: str | None, run_dir: Path | None = None) -> dict[str, Any]:
+                error: str | None, run_dir: Path | None = None) -> ResultDoc:
     up = cell.upstream
-    score_stage = plan.stages[cell.score]
-    extract_stage = plan.stages[up["extract"]]
-    dataset = worker.dataset(score_stage.payload["dataset"])
+    score = plan.stages[cell.score].spec
+    extract = plan.stages[up.extract].spec
+    assert isinstance(score, ScoreSpec) and isinstance(extract, (ExtractSpec, CombineSpec))
+    dataset = worker.dataset(score.dataset)
     fp = cell.fold_plan
     vocab_ids = list(dataset.vocabulary(fp.task).ids)
-    tuned = tuned_meta(cache, up["tune"])
-    doc: dict[str, Any] = {
-        "schema_version": SCHEMA_VERSION, "suite": plan.suite.config.name, "status": "ok",
-        "cell": cell.doc, "cell_key": content_key({"cell": cell.doc, "score": cell.score}),
-        "config": {"encoder": extract_stage.payload["encoder"],
-                   "head": score_stage.payload["head"],
-                   "dataset": score_stage.payload["dataset"],
-                   "extract": extract_stage.payload["extract"],
-                   "tuning_mode": up["tuning_mode"], "unlabeled": dataset.unlabeled},
-        "gestures": {"seen": [g for g in vocab_ids if g not in fp.unseen],
-                     "unseen": list(fp.unseen), "all_seen": not fp.unseen},
-        "split_hash": fp.fold.split_hash,
-        "fold": {"train": list(fp.fold.train), "test": list(fp.fold.test)},
-        "tuning_split_hash": fp.tuning.split_hash if fp.tuning else None,
-        "tuning": None if tuned is None else {k: tuned[k] for k in
-                                              ("video_ids", "users", "held_out", "split_hash",
-                                               "n_clips", "stats") if k in tuned},
-        "upstream": {k: up[k] for k in ("tune", "encoder", "extract", "fit", "score")},
-        "features": up["features"],
-        "weights_sha256": up["encoder_identity"].get("weights_sha256"),
-        "keyed_by_name": bool(up["encoder_identity"].get("by_name")),
-        "weights": extract_stage.payload["encoder"].get("weights"),
-        "versions": environment_versions(host().versions()),
-        "timings": {"tune_s": stage_seconds(cache, "tune", up["tune"]),
-                    "extract_s": stage_seconds(cache, "extract", up["extract"]),
-                    "fit_s": stage_seconds(cache, "fit", up["fit"]),
-                    "score_s": stage_seconds(cache, "score", up["score"])},
-        "synthetic": is_generated(dataset), "n_test_videos": len(fp.fold.test),
-        "numerics": {**numerics_record(plan.device),
-                     "extract": extract_stage.payload["extract"].get("precision"),
-                     "tune": ((tuned or {}).get("stats") or {}).get("precision")},
-    }
+    tuned = tuned_meta(cache, up.tune)
+    seen = [g for g in vocab_ids if g not in fp.unseen]
+    encoder = extract.encoder.entry()
+    doc = ResultDoc(
+        schema_version=SCHEMA_VERSION, suite=plan.suite.config.name, status="ok",
+        cell=CellDoc.model_validate(cell.doc),
+        cell_key=content_key({"cell": cell.doc, "score": cell.score}),
+        config={"encoder": encoder, "head": score.head.entry(),
+                "dataset": score.dataset.entry(), "extract": extract.extract.model_dump(),
+                "tuning_mode": up.tuning_mode, "unlabeled": dataset.unlabeled},
+        gestures=GesturesDoc(seen=seen, unseen=list(fp.unseen), all_seen=not fp.unseen),
+        split_hash=fp.fold.split_hash,
+        fold={"train": list(fp.fold.train), "test": list(fp.fold.test)},
+        tuning_split_hash=fp.tuning.split_hash if fp.tuning else None,
+        tuning=None if tuned is None else {k: tuned[k] for k in
+                                           ("video_ids", "users", "held_out", "split_hash",
+                                            "n_clips", "stats") if k in tuned},
+        upstream={"tune": up.tune, "encoder": up.encoder, "extract": up.extract,
+                  "fit": up.fit, "score": up.score},
+        features=up.features,
+        weights_sha256=up.encoder_identity.get("weights_sha256"),
+        keyed_by_name=bool(up.encoder_identity.get("by_name")),
+        weights=encoder.get("weights"),
+        versions=environment_versions(host().versions()),
+        timings={f"{kind}_s": stage_seconds(cache, kind, sid)
+                 for kind, sid in up.ids().items()},
+        synthetic=is_generated(dataset), n_test_videos=len(fp.fold.test),
+        numerics={**numerics_record(plan.device), "extract": extract.extract.precision,
+                  "tune": ((tuned or {}).get("stats") or {}).get("precision")})
     scores = None if error else read_score(cache, cell.score)
     if scores is None:
-        doc["status"] = "failed"
-        doc["error"] = error or "score stage produced no result"
-        doc["metrics"] = None
-    else:
-        doc["metrics"] = {k: scores.get(k, {}) for k in ("pooled", "per_video",
-                                                         "per_gesture_f1@10",
-                                                         "per_gesture_frame_f1",
-                                                         "per_gesture_recall",
-                                                         "by_video")}
-        if fp.unseen:  # generalised zero-shot's S, U and H, from the per-class recall
-            doc["metrics"]["seen_unseen"] = metrics.seen_unseen_harmonic(
-                scores.get("per_gesture_recall", {}), doc["gestures"]["seen"], fp.unseen)
-        if run_dir is not None:  # the report draws timelines from the run folder alone
-            doc["predictions"] = write_segmentations(run_dir, cache, dataset,
-                                                     score_stage.payload, cell.score)
-    return doc
+        return doc.model_copy(update={"status": "failed",
+                                      "error": error or "score stage produced no result"})
+    metrics_doc = {k: scores.get(k, {}) for k in ("pooled", "per_video", "per_gesture_f1@10",
+                                                  "per_gesture_frame_f1",
+                                                  "per_gesture_recall", "by_video")}
+    if fp.unseen:  # generalised zero-shot's S, U and H, from the per-class recall
+        metrics_doc["seen_unseen"] = metrics.seen_unseen_harmonic(
+            scores.get("per_gesture_recall", {}), seen, fp.unseen)
+    predictions = None
+    if run_dir is not None:  # the report draws timelines from the run folder alone
+        predictions = write_segmentations(run_dir, cache, dataset, score.task, score.stride,
+                                          cell.score)
+    return doc.model_copy(update={"metrics": MetricsDoc.model_validate(metrics_doc),
+                                  "predictions": predictions})
 
 
 def run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str = "auto",
@@ -309,10 +299,7 @@ def _run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str,
     check_result_dirs(plan, run_dir)
     log_dir = run_dir / LOGS_DIR
     guard = StageGuard(worker, str(cache.root), str(log_dir))
-    notes = dataset_warnings({content_key(c): worker.dataset(c) for c in
-                              {content_key(s.payload["dataset"]): s.payload["dataset"]
-                               for s in plan.stages.values()
-                               if isinstance(s.payload.get("dataset"), dict)}.values()})
+    notes = dataset_warnings({key: worker.dataset(ref) for key, ref in plan.datasets().items()})
     for line in notes:
         console.print(f"[yellow]warning:[/yellow] {escape(line)}", highlight=False,
                       soft_wrap=True)
@@ -326,36 +313,34 @@ def _run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str,
     t0 = time.perf_counter()
 
     def cell_error(cell: Cell) -> str | None:
-        for sid in (cell.upstream["tune"], cell.upstream["extract"], cell.upstream["fit"],
-                    cell.score):
+        for sid in cell.upstream.ids().values():
             if sid and sid in failed_stages:
                 return failed_stages[sid]
         return None
 
     kept = earlier_cells(run_dir, plan) if keep_earlier else []
 
-    def write_manifest(state: str) -> dict[str, Any]:
-        """The run's record: ``running`` from the start (a killed run leaves it so, and
-        ``report`` says the run is unfinished), ``interrupted`` or ``finished``."""
-        manifest = {"suite": cfg.name, "suite_file": str(plan.suite.path),
-                    "suite_config": cfg.model_dump(mode="json"), "gesturebench": __version__,
-                    "device": device, "executor": name, "cache": str(cache.root),
-                    "seconds": time.perf_counter() - t0,
-                    "stages": {k: v for k, v in describe(plan, cache, device)["stages"].items()},
-                    "state": state,
-                    "cells": kept + [{"name": c.name, "status": statuses.get(c.name, "not run"),
-                                      "result": str(result_path(run_dir, c.doc)
-                                                    .relative_to(run_dir))}
-                                     for c in plan.cells],
-                    "failed_stages": failed_stages,
-                    "executed_stages": list(worker.executed) if in_process else None,
-                    "key_inputs": {s.id: {"kind": s.kind, "inputs": s.inputs}
-                                   for s in plan.stages.values()},
-                    "warnings": notes + guard.warnings,
-                    "logs": {sid: str(log_path(log_dir, plan.stages[sid]).relative_to(run_dir))
-                             for sid in failed_stages if sid in plan.stages
-                             and log_path(log_dir, plan.stages[sid]).is_file()}}
-        atomic_write_json(run_dir / MANIFEST, manifest)
+    counts = plan.counts()
+    key_inputs = {s.id: {"kind": s.kind, "inputs": s.inputs} for s in plan.stages.values()}
+
+    def write_manifest(state: Literal["running", "interrupted", "finished"]) -> RunManifest:
+        """The run's record (:class:`~gesturebench.results.RunManifest`)."""
+        manifest = RunManifest(
+            suite=cfg.name, suite_file=str(plan.suite.path),
+            suite_config=cfg.model_dump(mode="json"), device=device, executor=name,
+            cache=str(cache.root), seconds=time.perf_counter() - t0,
+            stages={k: counts.get(k, 0) for k in KINDS}, state=state,
+            cells=[ManifestCell.model_validate(c) for c in kept]
+            + [ManifestCell(name=c.name, status=statuses.get(c.name, "not run"),
+                            result=str(result_path(run_dir, c.doc).relative_to(run_dir)))
+               for c in plan.cells],
+            failed_stages=failed_stages,
+            executed_stages=list(worker.executed) if in_process else None,
+            key_inputs=key_inputs, warnings=notes + guard.warnings,
+            logs={sid: str(log_path(log_dir, plan.stages[sid]).relative_to(run_dir))
+                  for sid in failed_stages if sid in plan.stages
+                  and log_path(log_dir, plan.stages[sid]).is_file()})
+        atomic_write_json(run_dir / MANIFEST, manifest.to_json())
         return manifest
 
     write_manifest("running")
@@ -383,16 +368,16 @@ def _run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str,
             for cell in cells_of.get(stage.id, []):
                 doc = _result_doc(plan, cell, cache, worker, cell_error(cell), run_dir)
                 write_result(run_dir, doc)
-                statuses[cell.name] = doc["status"]
+                statuses[cell.name] = doc.status
 
-        def labelled(stage: Any) -> bool:  # in-process only: show which stage runs now
+        def started(stage: Stage) -> None:  # in-process only: show which stage runs now
             bar.update(overall, description=f"[{stage.kind}] {stage.label}")
-            return guard(stage)
 
         guard.notify = lambda line: console.print(line, markup=False, highlight=False,
                                                   soft_wrap=True)
+        guard.on_start = started if in_process else None
         try:
-            failed = ex.run(stages, labelled if in_process else guard, on_done=on_done)
+            failed = ex.run(stages, guard, on_done=on_done)
         except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (Slurm's time limit): a rerun resumes
             write_manifest("interrupted")
             raise
@@ -401,13 +386,13 @@ def _run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str,
         if cell.name not in statuses:
             doc = _result_doc(plan, cell, cache, worker, cell_error(cell) or "not run")
             write_result(run_dir, doc)
-            statuses[cell.name] = doc["status"]
+            statuses[cell.name] = doc.status
     manifest = write_manifest("finished")
     _print_summary(plan, cache, statuses, console)
     for line in notes + guard.warnings:
         console.print(f"[yellow]warning:[/yellow] {escape(line)}", highlight=False,
                       soft_wrap=True)
-    for sid, log in manifest["logs"].items():
+    for sid, log in manifest.logs.items():
         console.print(f"[red]failed[/red] {escape(plan.stages[sid].label)}: traceback in "
                       f"{escape(str(run_dir / log))}", highlight=False, soft_wrap=True)
     n_bad = sum(1 for s in statuses.values() if s != "ok")

@@ -13,7 +13,6 @@ from __future__ import annotations
 import io
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -64,9 +63,10 @@ def _classes(dataset: Dataset, task: str) -> tuple[list[str], list[str]]:
 
 
 def write_segmentations(run_dir: Path, cache: Cache, dataset: Dataset,
-                        payload: dict[str, Any], score_key: str) -> str | None:
-    """Copy a score stage's predictions, with their ground truth, into the run folder; return
-    the path relative to it (``None``: the cache has no predictions for this key)."""
+                        task: str, stride: int, score_key: str) -> str | None:
+    """Copy a score stage's predictions (of ``task``'s videos, every ``stride``-th frame),
+    with their ground truth, into the run folder; return the path relative to it (``None``:
+    the cache has no predictions for this key)."""
     from gesturebench.stages.work import head_labels
 
     target = Path(run_dir) / predictions_file(score_key)
@@ -75,9 +75,8 @@ def write_segmentations(run_dir: Path, cache: Cache, dataset: Dataset,
     entry = cache.get("scores", score_key)
     if entry is None or not (entry / "predictions.npz").is_file():
         return None
-    ids, texts = _classes(dataset, payload["task"])
-    n_vocab = len(dataset.vocabulary(payload["task"]))
-    stride = int(payload["stride"])
+    ids, texts = _classes(dataset, task)
+    n_vocab = len(dataset.vocabulary(task))
     arrays: dict[str, np.ndarray] = {"classes": np.array(ids), "texts": np.array(texts)}
     names, fps = [], []
     with np.load(entry / "predictions.npz") as stored:

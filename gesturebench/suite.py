@@ -717,13 +717,12 @@ def catalogue_folds(dcfg: DatasetConfig, protocol: str | None = None) -> set[str
     """Fold names from the dataset's declared catalogue (as ``protocol`` names them: a
     protocol may make folds of its own), or ``None`` if it has none."""
     from gesturebench.plugins import registry
+    from gesturebench.stages.specs import DatasetRef
 
     reg = registry("datasets")
     if dcfg.name not in reg or reg.get(dcfg.name).catalogue is None:
         return None
-    options = dcfg.options
-    if dcfg.tasks is not None:
-        options["tasks"] = dcfg.tasks
+    options = DatasetRef.of(dcfg).plugin_options()
     try:
         catalogue = open_catalogue(dcfg.name, options)
         if protocol is not None and protocol in registry("protocols"):

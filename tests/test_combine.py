@@ -13,6 +13,7 @@ import gesturebench.stages.work as work
 from gesturebench.cache import Cache
 from gesturebench.cli import main
 from gesturebench.runner import plan_suite, run_plan
+from gesturebench.stages.specs import CombineSpec
 from gesturebench.suite import EncoderConfig
 
 HEAD = "{name: mstcn++, epochs: 1, num_f_maps: 8, num_layers_pg: 3, num_layers_r: 2, num_r: 1}"
@@ -36,8 +37,8 @@ experiments:
     return path
 
 
-def extracts(plan) -> dict[str, dict]:
-    return {s.id: s.payload for s in plan.stages.values() if s.kind == "extract"}
+def extracts(plan) -> dict:
+    return {s.id: s.spec for s in plan.stages.values() if s.kind == "extract"}
 
 
 def test_a_combined_entry_is_named_by_its_parts():
@@ -72,7 +73,7 @@ def test_a_combined_cell_reuses_the_single_encoders_features(tiny_jigsaws_root, 
     _, plan_combined = plan_suite(combined, device="cpu")
     single_ids = set(extracts(plan_singles))
     assert len(single_ids) == 2
-    joins = {k: p for k, p in extracts(plan_combined).items() if "combine" in p}
+    joins = {k: p for k, p in extracts(plan_combined).items() if isinstance(p, CombineSpec)}
     assert len(joins) == 1 and set(extracts(plan_combined)) - set(joins) == single_ids
     (join_id,) = joins
     assert set(plan_combined.stages[join_id].deps) == single_ids
@@ -97,8 +98,8 @@ def test_a_combined_cell_reuses_the_single_encoders_features(tiny_jigsaws_root, 
     kinds = sorted(plan_combined.stages[s].kind for s in executed)
     assert kinds == ["extract", "fit", "score"] and join_id in executed
 
-    parts = joins[join_id]["combine"]["parts"]
-    for vid, key in joins[join_id]["features"].items():
+    parts = joins[join_id].part_features
+    for vid, key in joins[join_id].features.items():
         joined = cache.get_array("features", key)
         pieces = [cache.get_array("features", part[vid]) for part in parts]
         assert joined.shape == (pieces[0].shape[0], pieces[0].shape[1] + pieces[1].shape[1])

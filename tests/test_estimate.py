@@ -56,7 +56,7 @@ def test_paper_tuning_stage_takes_the_papers_8_hours_on_2_a40s(no_calibration) -
     work = stage_work(plan)
     a40 = gpu_class("a40")
     tunes = [w for sid, w in work.items() if w["kind"] == "tune" and w["mode"] == "bridge-prompt"
-             and plan.stages[sid].payload["dataset"]["name"] == "jigsaws"
+             and plan.stages[sid].spec.dataset.name == "jigsaws"
              and w["frames"] == max(v["frames"] for v in work.values() if v["kind"] == "tune"
                                     and v.get("epochs") == 50 and v["frames"] < 300_000)]
     assert tunes
@@ -81,14 +81,14 @@ def test_work_is_counted_from_the_real_frames(tiny_plan) -> None:
 
     work = stage_work(tiny_plan)
     stage = next(s for s in tiny_plan.stages.values() if s.kind == "extract")
-    ds = create_dataset("jigsaws", root=stage.payload["dataset"]["root"], tasks=["Suturing"])
+    ds = create_dataset("jigsaws", root=stage.spec.dataset.root, tasks=["Suturing"])
     n = {v.id: v.n_frames for v in ds.videos()}
-    assert work[stage.id]["frames"] == sum(n[v] for v in stage.payload["videos"]) > 0
+    assert work[stage.id]["frames"] == sum(n[v] for v in stage.spec.videos) > 0
     for s in tiny_plan.stages.values():
         if s.kind == "fit":
-            assert work[s.id]["frame_epochs"] == 3 * sum(n[v] for v in s.payload["train"])
+            assert work[s.id]["frame_epochs"] == 3 * sum(n[v] for v in s.spec.train)
         if s.kind == "score":
-            assert work[s.id]["frames"] == sum(n[v] for v in s.payload["test"])
+            assert work[s.id]["frames"] == sum(n[v] for v in s.spec.test)
 
 
 def test_estimate_divides_work_by_the_calibrated_rates(tiny_plan) -> None:
@@ -229,7 +229,7 @@ def test_fit_and_tune_are_modelled_per_step(tiny_plan) -> None:
     for w in work.values():
         if w["kind"] == "fit":
             videos = len(tiny_plan.stages[next(k for k, v in work.items() if v is w)]
-                         .payload["train"])
+                         .spec.train)
             assert w["steps"] == 3 * videos
             assert stage_seconds(w, cal)[0] == pytest.approx(
                 2.0 + 0.5 * w["steps"] + 0.001 * w["frame_epochs"])

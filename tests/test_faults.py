@@ -16,6 +16,7 @@ import sys
 import threading
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -33,7 +34,6 @@ from gesturebench.cli import main
 from gesturebench.errors import GestureBenchWarning
 from gesturebench.plugins import PluginHost
 from gesturebench.stages.guard import StageGuard, is_generated
-from gesturebench.stages.plan import Stage
 from gesturebench.testing import make_tiny_jigsaws
 
 FIXTURES = Path(__file__).parent / "plugins_fixtures"
@@ -420,10 +420,11 @@ def test_a_permission_error_says_permission_denied(env, data_root, monkeypatch):
 
 
 def test_two_runs_on_one_cache_compute_a_stage_once(tmp_path):
-    stage = Stage(content_key("stage"), "fit", (), "fit something", {})
+    # what the guard reads of a stage: its key, kind and label
+    stage = SimpleNamespace(id=content_key("stage"), kind="fit", label="fit something")
     computed: list[int] = []
 
-    def work(s: Stage) -> bool:
+    def work(s: SimpleNamespace) -> bool:
         cache = Cache(tmp_path)
         if cache.exists("heads", s.id):
             return False

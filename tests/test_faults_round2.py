@@ -76,7 +76,7 @@ def gpu_nodes(env, monkeypatch):  # noqa: F811 - the fixture imported above
 
 
 def feature_precisions(plan: Any) -> set[str]:
-    return {s.payload["extract"]["precision"] for s in plan.stages.values()
+    return {s.spec.extract.precision for s in plan.stages.values()
             if s.kind == "extract"}
 
 

@@ -210,14 +210,14 @@ def test_editing_a_kinematics_file_reruns_exactly_the_stages_that_read_it(
     # an encoder that reads the file reruns; "other" reads it too (other columns), so its
     # features of C re-key, as a file's content keys whatever reads it
     assert sorted(executed) == ["extract", "fit", "score", "tune"]
-    assert executed["tune"] == [by_label["z"]["tune"]]
-    assert sorted(executed["extract"]) == sorted(u["extract"] for u in by_label.values())
-    raw = again.stages[by_label["raw"]["extract"]]
+    assert executed["tune"] == [by_label["z"].tune]
+    assert sorted(executed["extract"]) == sorted(u.extract for u in by_label.values())
+    raw = again.stages[by_label["raw"].extract]
     assert cache.meta("extracted", raw.id)["computed"] == 1  # C's features only
     old = {c.doc["encoder_label"]: c.upstream for c in plan.cells}
-    assert {v for v, k in by_label["raw"]["features"].items()
-            if k != old["raw"]["features"][v]} == {"Suturing_C001"}
-    assert all(k != old["z"]["features"][v] for v, k in by_label["z"]["features"].items())
+    assert {v for v, k in by_label["raw"].features.items()
+            if k != old["raw"].features[v]} == {"Suturing_C001"}
+    assert all(k != old["z"].features[v] for v, k in by_label["z"].features.items())
 
 
 def test_non_finite_kinematics_are_refused_at_their_line(tmp_path):
@@ -252,13 +252,13 @@ def test_the_demo_has_kinematics_and_combined_cells(tmp_path, monkeypatch):
     assert labels == {"Kinematics", "CLIP-ViT+Kinematics"}
     assert {c.doc["fold"] for c in cells} == {"B", "C"}
     kin = [c for c in cells if c.doc["encoder_label"] == "Kinematics"]
-    assert all(plan.stages[c.upstream["tune"]].payload["tuning"] == "standardise" for c in kin)
-    table1 = {(c.doc["fold"], c.doc["task"]): c.upstream["extract"] for c in plan.cells
+    assert all(plan.stages[c.upstream.tune].spec.mode == "standardise" for c in kin)
+    table1 = {(c.doc["fold"], c.doc["task"]): c.upstream.extract for c in plan.cells
               if c.doc["experiment"] == "table1-jigsaws-encoders"
               and c.doc["encoder_label"] == "CLIP-ViT"}
     for c in cells:
         if c.doc["encoder_label"] == "CLIP-ViT+Kinematics":
-            join = plan.stages[c.upstream["extract"]]
+            join = plan.stages[c.upstream.extract]
             assert table1[(c.doc["fold"], "Suturing")] in join.deps
 
 

@@ -23,7 +23,7 @@ from gesturebench.cache import Cache
 from gesturebench.cli import main
 from gesturebench.data.clips import make_tuning_data
 from gesturebench.errors import DataError, GestureBenchError, GestureBenchWarning
-from gesturebench.interfaces import UNLABELED, Gesture, LabelTexts, TuningPlan
+from gesturebench.interfaces import UNLABELED, Gesture, LabelTexts
 from gesturebench.results import load_results
 from gesturebench.runner import plan_suite, run_plan
 from gesturebench_openvocab.decode import (
@@ -472,8 +472,7 @@ def test_no_label_of_an_unseen_gesture_reaches_a_trained_part(colour):
     assert {"tune", "fit"} <= kinds
     for stage in plan.stages.values():
         if stage.kind == "tune":
-            tp = TuningPlan(**{k: tuple(v) if isinstance(v, list) else v
-                               for k, v in stage.payload["plan"].items()})
+            tp = stage.spec.plan
             tuning = make_tuning_data(ds, tp, size=16, seed=0)
             assert set(tuning.vocabulary.ids) <= set(SEEN)
             given = {v for clip in tuning.clips for v in clip.labels}
@@ -485,7 +484,7 @@ def test_no_label_of_an_unseen_gesture_reaches_a_trained_part(colour):
             stats = meta["stats"]
             received = stats.get("labels_received", stats.get("labels_given"))
             assert received is not None and set(received) <= seen_values
-    heads = {s.payload["head"]["name"] for s in plan.stages.values() if s.kind == "fit"}
+    heads = {s.spec.head.name for s in plan.stages.values() if s.kind == "fit"}
     assert heads == {"text-match", "gzsl", "spy"}
     # the test fold is still scored on every gesture, the unseen ones included
     for doc in load_results(run_dir):
@@ -602,9 +601,9 @@ experiments:
     assert run_plan(plan, run_dir=tmp_path / "run", cache=cache, device="cpu",
                     progress=False) == 0
     (extract,) = [s for s in plan.stages.values() if s.kind == "extract"]
-    texts = extract.payload["texts"]
-    assert [g[0] for g in texts["gestures"]] == [*COLOURS, "unlabeled"]
-    assert cache.get_array("texts", texts["key"]).shape == (len(COLOURS) + 1, 16)
+    texts = extract.spec.texts
+    assert [g[0] for g in texts.gestures] == [*COLOURS, "unlabeled"]
+    assert cache.get_array("texts", texts.key).shape == (len(COLOURS) + 1, 16)
 
 
 def test_head_options_are_checked_at_their_line(tmp_path, capsys):
@@ -675,7 +674,7 @@ experiments:
         assert run_plan(plan, run_dir=tmp_path / f"run-{variant}", cache=cache, device="cpu",
                         progress=False) == 0
         states[variant] = {
-            s.payload["head"]["name"]: _saved_state(cache.get("heads", s.id) / "head.pt")
+            s.spec.head.name: _saved_state(cache.get("heads", s.id) / "head.pt")
             for s in plan.stages.values() if s.kind == "fit"}
     assert set(states["same"]) == {"text-match", "gzsl"}
     meta = json.loads(states["same"]["gzsl"]["meta"].decode())

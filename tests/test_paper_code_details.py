@@ -277,7 +277,7 @@ experiments:
     assert "scoring" not in a["score"].inputs and "classes" not in a["fit"].inputs
     assert b["score"].inputs["scoring"] == {"classes": "dataset", "segment_end": "last-frame",
                                             "empty": 0}
-    assert b["fit"].inputs["classes"] == "dataset" and b["score"].payload["scoring"]
+    assert b["fit"].inputs["classes"] == "dataset" and b["score"].spec.scoring.changed()
     assert a["extract"].id == b["extract"].id and a["fit"].id != b["fit"].id
 
 

@@ -9,6 +9,7 @@ import subprocess
 import sys
 from collections.abc import Iterator
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import pytest
@@ -254,15 +255,15 @@ def test_hook_gesturebench_register_protocols(fresh_host: PluginHost) -> None:
 
 
 def test_hook_gesturebench_register_executors(fresh_host: PluginHost) -> None:
-    from gesturebench.stages.plan import Stage
-
     fresh_host.register(gbfix_plugin, name="fixture")
     executor = gesturebench.create_executor("fixture-serial", folder="/tmp/unused")
-    stages = [Stage("a", "extract", (), "a", {}), Stage("b", "fit", ("a",), "b", {}),
-              Stage("c", "extract", (), "c", {}), Stage("d", "fit", ("c",), "d", {})]
+    # what an executor reads of a stage (gesturebench.interfaces.StageRef)
+    stages = [SimpleNamespace(id=i, kind=k, deps=d, label=i, gpu=True)
+              for i, k, d in [("a", "extract", ()), ("b", "fit", ("a",)), ("c", "extract", ()),
+                              ("d", "fit", ("c",))]]
     ran: list[str] = []
 
-    def work(stage: Stage) -> None:
+    def work(stage: SimpleNamespace) -> None:
         ran.append(stage.id)
         if stage.id == "c":
             raise ValueError("no frames")

@@ -16,7 +16,7 @@ import pytest
 from gesturebench import create_dataset
 from gesturebench.cache import Cache
 from gesturebench.interfaces import split_hash
-from gesturebench.results import SCHEMA_VERSION, load_results
+from gesturebench.results import SCHEMA_VERSION, RunManifest, load_results
 from gesturebench.runner import plan_suite, run_plan
 
 SYNTH = ("{name: synthetic, root: auto, users: 3, trials: 1, min_seconds: 6, max_seconds: 8, "
@@ -71,7 +71,8 @@ def test_cells_and_result_documents(finished):
     docs = load_results(run_dir)
     assert len(docs) == len(plan.cells) == 2 + 8 + 2
     written = [json.loads(p.read_text()) for p in (run_dir / "results").rglob("result.json")]
-    assert {d["schema_version"] for d in written} == {SCHEMA_VERSION}  # as written, not read
+    # as written, not read: the version ResultDoc describes (2), not a number stamped apart
+    assert {d["schema_version"] for d in written} == {SCHEMA_VERSION} == {2}
     names = {c.name for c in plan.cells}
     assert "zs/bridge-prompt-vit-b16/gestures=G1-G3/label_text=index/Suturing/B/seed=0" in names
     assert "cross/bridge-prompt-vit-b16/source_task=Knot_Tying/Suturing/B/seed=0" in names
@@ -87,6 +88,9 @@ def test_cells_and_result_documents(finished):
         assert d["versions"]["torch"]
     manifest = json.loads((run_dir / "manifest.json").read_text())
     assert all(c["status"] == "ok" for c in manifest["cells"])
+    record = RunManifest.model_validate(manifest)  # written through the model
+    assert record.state == "finished"
+    assert {k: n for k, n in record.stages.items() if n} == dict(plan.counts())
 
 
 def test_results_hold_both_per_gesture_scores_for_every_gesture(finished):

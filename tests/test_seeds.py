@@ -43,14 +43,14 @@ def test_cells_per_seed_and_shared_stages(tmp_path):
         same_fold = [c for c in untuned if c.doc["fold"] == fold]
         assert {c.doc["seed"] for c in same_fold} == {0, 1, 2}
         # a seed changes the head's fit (and so its score), not the untuned features
-        assert len({c.upstream["extract"] for c in same_fold}) == 1
-        assert len({c.upstream["fit"] for c in same_fold}) == 3
+        assert len({c.upstream.extract for c in same_fold}) == 1
+        assert len({c.upstream.fit for c in same_fold}) == 3
         assert len({c.score for c in same_fold}) == 3
         # tuning is seeded: one tuned encoder (and its features) per seed
         tuned_fold = [c for c in tuned if c.doc["fold"] == fold]
-        assert len({c.upstream["tune"] for c in tuned_fold}) == 2
+        assert len({c.upstream.tune for c in tuned_fold}) == 2
     # the features of one video are the same stage whatever the seed and fold
-    assert len({c.upstream["extract"] for c in untuned}) == 1
+    assert len({c.upstream.extract for c in untuned}) == 1
 
 
 def _result(fold: str, seed: int, acc: float) -> dict:

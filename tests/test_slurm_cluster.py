@@ -500,7 +500,7 @@ def test_a_gpu_less_submitter_plans_gpu_keys_and_each_job_resolves_its_device(
     _, plan = plan_suite(path, executor="slurm", executor_options=options)
     assert plan.device == "cuda"  # where the GPU stages will run
     assert set(plan.stages) != set(local.stages)
-    assert {s.payload["extract"]["precision"] for s in plan.stages.values()
+    assert {s.spec.extract.precision for s in plan.stages.values()
             if s.kind == "extract"} == {"bf16"}
 
     code = run_plan(plan, run_dir=env / "run", cache=cache, device="auto", executor="slurm",

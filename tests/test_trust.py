@@ -157,7 +157,7 @@ def test_editing_a_plugins_source_reruns_its_stages_only(two_plugins, tmp_path,
     _fresh_host(two_plugins)
     assert _run(suite, tmp_path, "r2") == ["extract", "fit", "score"]  # enc-b stays cached
     _, plan = plan_suite(suite)
-    rerun = {c.doc["encoder"]: c.upstream["extract"] for c in plan.cells}
+    rerun = {c.doc["encoder"]: c.upstream.extract for c in plan.cells}
     executed = json.loads((tmp_path / "r2" / "manifest.json").read_text())["executed_stages"]
     assert rerun["enc-a"] in executed and rerun["enc-b"] not in executed
 

@@ -17,10 +17,10 @@ import pytest
 from gesturebench.cache import Cache
 from gesturebench.data.clips import make_tuning_data, tuning_set_hash
 from gesturebench.errors import GestureBenchError
-from gesturebench.interfaces import TuningPlan
 from gesturebench.runner import plan_suite
-from gesturebench.stages.plan import Stage, check_tuning_leak
+from gesturebench.stages.plan import check_tuning_leak
 from gesturebench.stages.rekey import legacy_tunings, rekey_tunings
+from gesturebench.stages.specs import Stage
 from gesturebench.stages.work import StageWorker
 
 TASKS = ["Knot_Tying", "Suturing"]
@@ -73,13 +73,13 @@ def test_knot_tying_and_suturing_of_a_fold_share_one_tune_stage(tmp_path, root):
     assert len(tunes(plan)) == len(folds) * 2
     by_fold: dict[str, set[str]] = {}
     for cell in plan.cells:
-        by_fold.setdefault(cell.doc["fold"], set()).add(cell.upstream["tune"])
+        by_fold.setdefault(cell.doc["fold"], set()).add(cell.upstream.tune)
     assert {f: len(t) for f, t in by_fold.items()} == dict.fromkeys(folds, 2)
     for stage in tunes(plan):
-        served = {c.doc["task"] for c in plan.cells if c.upstream["tune"] == stage.id}
+        served = {c.doc["task"] for c in plan.cells if c.upstream.tune == stage.id}
         assert served == set(TASKS)
-        assert stage.payload["plan"]["task"] == "Knot_Tying+Needle_Passing+Suturing"
-        assert stage.payload["plan"]["held_out"] == []
+        assert stage.spec.plan.task == "Knot_Tying+Needle_Passing+Suturing"
+        assert stage.spec.plan.held_out == ()
 
 
 def test_no_two_tune_stages_train_on_the_same_data(tmp_path, root, ds):
@@ -87,10 +87,9 @@ def test_no_two_tune_stages_train_on_the_same_data(tmp_path, root, ds):
     same encoder and seed), so no stage computes what another does."""
     seen = {}
     for stage in tunes(planned(tmp_path, root)):
-        tp = TuningPlan(**{k: tuple(v) if isinstance(v, list) else v
-                           for k, v in stage.payload["plan"].items()})
-        data = make_tuning_data(ds, tp, size=8, seed=stage.payload["seed"])
-        ident = (stage.inputs["encoder"], stage.payload["seed"], tuning_set_hash(data))
+        tp = stage.spec.plan
+        data = make_tuning_data(ds, tp, size=8, seed=stage.spec.seed)
+        ident = (stage.inputs["encoder"], stage.spec.seed, tuning_set_hash(data))
         assert ident not in seen, (stage.label, seen.get(ident))
         seen[ident] = stage.label
         assert data.task == tp.task  # the tuning set's tasks, never a cell's
@@ -98,19 +97,19 @@ def test_no_two_tune_stages_train_on_the_same_data(tmp_path, root, ds):
 
 def test_the_target_task_does_not_reach_the_key(tmp_path, root):
     """Planned for Knot Tying alone or for Suturing alone: the same tune stages, the same
-    payloads (what the tuning is given)."""
+    specs (what the tuning is given)."""
     kt, su = planned(tmp_path, root, "/Knot_Tying/"), planned(tmp_path, root, "/Suturing/")
     assert {s.id for s in tunes(kt)} == {s.id for s in tunes(su)}
     for stage in tunes(kt):
         other = su.stages[stage.id]
-        assert stage.payload["plan"] == other.payload["plan"]
+        assert stage.spec.plan == other.spec.plan
         assert "Knot_Tying/" not in json.dumps(stage.inputs)  # no fold name ("Task/B")
 
 
 def test_a_shared_tuned_encoder_never_saw_its_cells_test_users(tmp_path, root, ds):
     plan = planned(tmp_path, root)
     for cell in plan.cells:
-        tuned_on = plan.stages[cell.upstream["tune"]].payload["plan"]["video_ids"]
+        tuned_on = plan.stages[cell.upstream.tune].spec.plan.video_ids
         test_users = {ds.video(v).user for v in cell.fold_plan.fold.test}
         assert test_users and not test_users & {ds.video(v).user for v in tuned_on}
         assert not set(tuned_on) & set(cell.fold_plan.fold.test)
@@ -128,13 +127,13 @@ def test_the_score_stage_refuses_an_encoder_tuned_on_its_test_videos(tmp_path, r
     plan = planned(tmp_path, root)
     cell = plan.cells[0]
     score = plan.stages[cell.score]
-    assert score.payload["tunes"] == [cell.upstream["tune"]]
+    assert score.spec.tunes == (cell.upstream.tune,)
     cache = Cache(tmp_path / "cache")
-    with cache.writer("tuned", cell.upstream["tune"],
+    with cache.writer("tuned", cell.upstream.tune,
                       {"video_ids": list(cell.fold_plan.fold.test)}) as d:
         (d / "weights.pt").write_bytes(b"x")
     with pytest.raises(GestureBenchError, match="refusing to use it"):
-        StageWorker(str(cache.root))._score(score, cache)
+        StageWorker(str(cache.root))._score(score, score.spec, cache)
 
 
 def test_tunings_cached_before_the_tuning_changed_are_never_re_keyed(tmp_path, root):
@@ -144,7 +143,7 @@ def test_tunings_cached_before_the_tuning_changed_are_never_re_keyed(tmp_path, r
 
     assert STAGE_VERSIONS["tune"] != LEGACY_TUNE_VERSION  # the tuning has changed since
     plan = planned(tmp_path, root)
-    assert all(s.payload["rekey_from"] == [] for s in tunes(plan))
+    assert all(s.spec.rekey_from == () for s in tunes(plan))
 
 
 def test_a_tuning_cached_under_its_old_key_is_re_keyed_not_rerun(tmp_path, root,
@@ -155,16 +154,16 @@ def test_a_tuning_cached_under_its_old_key_is_re_keyed_not_rerun(tmp_path, root,
     monkeypatch.setitem(keys.STAGE_VERSIONS, "tune", keys.LEGACY_TUNE_VERSION)
     plan = planned(tmp_path, root)
     stage = tunes(plan)[0]
-    old = stage.payload["rekey_from"]
+    old = stage.spec.rekey_from
     assert len(old) == 2  # the Knot Tying cell's and the Suturing cell's old keys
     cache = Cache(tmp_path / "cache")
-    p = stage.payload["plan"]
-    with cache.writer("tuned", old[1], {"video_ids": p["video_ids"], "held_out": ["x"],
-                                        "label_text": p["label_text"]}) as d:
+    p = stage.spec.plan
+    with cache.writer("tuned", old[1], {"video_ids": list(p.video_ids), "held_out": ["x"],
+                                        "label_text": p.label_text}) as d:
         (d / "weights.pt").write_bytes(b"tuned weights")
     wrong = tunes(plan)[1]  # an old entry that says it saw other videos is left alone
-    with cache.writer("tuned", wrong.payload["rekey_from"][0],
-                      {"video_ids": ["other"], "label_text": p["label_text"]}) as d:
+    with cache.writer("tuned", wrong.spec.rekey_from[0],
+                      {"video_ids": ["other"], "label_text": p.label_text}) as d:
         (d / "weights.pt").write_bytes(b"other")
     assert [(s.id, k) for s, k in legacy_tunings(plan, cache)] == [(stage.id, old[1])]
     lines = rekey_tunings(plan, cache)

@@ -71,8 +71,7 @@ def _run(args: argparse.Namespace, out: TextIO) -> int:
     if args.dry_run:
         rekeyable = legacy_tunings(plan, cache) if plan.data_available else []
         if args.json:
-            from gesturebench.runner import weights_files
-            from gesturebench.stages.plan import describe
+            from gesturebench.stages.plan import describe, weights_files
 
             doc = describe(plan, cache, device)
             doc["weights_files"] = [{"path": str(path), "note": note, "present": present}

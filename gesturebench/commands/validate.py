@@ -21,6 +21,7 @@ def check_tasks(suite: Suite) -> None:
     answers without reading the data; without one, the data is opened where it is present."""
     from gesturebench.plugins import did_you_mean, registry
     from gesturebench.stages.plan import open_dataset
+    from gesturebench.stages.specs import DatasetRef
     from gesturebench.suite import open_catalogue
 
     known: dict[str, list[str] | None] = {}
@@ -30,12 +31,13 @@ def check_tasks(suite: Suite) -> None:
         dcfg = exp.dataset or suite.config.dataset
         key = dcfg.model_dump_json()
         if key not in known:
-            options = dict(dcfg.options, **({"tasks": dcfg.tasks} if dcfg.tasks else {}))
+            ref = DatasetRef.of(dcfg)
+            options = ref.plugin_options()
             try:
                 if registry("datasets").get(dcfg.name).catalogue is not None:
                     tasks = list(open_catalogue(dcfg.name, options).tasks)
                 else:
-                    tasks = list(open_dataset(dcfg, allow_catalogue=False)[0].tasks)
+                    tasks = list(open_dataset(ref, allow_catalogue=False)[0].tasks)
             except GestureBenchError:
                 tasks = None  # no data here to ask: `run` checks the tasks
             known[key] = tasks

@@ -21,7 +21,7 @@ from typing import Any
 from gesturebench import faults
 from gesturebench.cache import Cache
 from gesturebench.errors import GestureBenchError, GestureBenchWarning
-from gesturebench.stages.plan import CACHE_KIND, Plan, Stage
+from gesturebench.stages.specs import CACHE_KIND, FitSpec, Plan, ScoreSpec, Stage
 from gesturebench.suite import Suite, SuiteError, bf16_requests
 
 LOGS_DIR = "logs"
@@ -35,11 +35,11 @@ def stage_plugin(stage: Stage) -> str | None:
     """The plugin a stage runs: its encoder's for tune and extract, its head's otherwise."""
     from gesturebench.plugins import registry
 
-    kind, field_name = (("encoders", "encoder") if stage.kind in ("tune", "extract")
-                        else ("heads", "head"))
-    entry = stage.payload.get(field_name) or {}
+    spec = stage.spec
+    kind, name = (("heads", spec.head.name) if isinstance(spec, (FitSpec, ScoreSpec))
+                  else ("encoders", spec.encoder.name))
     try:
-        return registry(kind).get(entry.get("name")).plugin
+        return registry(kind).get(name).plugin
     except Exception:  # noqa: BLE001 - naming the plugin must not raise
         return None
 
@@ -55,11 +55,13 @@ class StageGuard:
     log_dir: str
     #: called with a line for the user (a warning, waiting for a lock); in-process only
     notify: Callable[[str], None] | None = field(default=None, repr=False)
+    #: called with each stage as it starts (the progress bar shows it); in-process only
+    on_start: Callable[[Stage], None] | None = field(default=None, repr=False)
     warnings: list[str] = field(default_factory=list, repr=False)
 
     def __getstate__(self) -> dict[str, Any]:
         return {"work": self.work, "cache_root": self.cache_root, "log_dir": self.log_dir,
-                "notify": None, "warnings": []}
+                "notify": None, "on_start": None, "warnings": []}
 
     def _say(self, line: str) -> None:
         if self.notify is not None:
@@ -72,6 +74,8 @@ class StageGuard:
         return Cache(self.cache_root).exists(CACHE_KIND[stage.kind], stage.id)
 
     def __call__(self, stage: Stage) -> Any:
+        if self.on_start is not None:
+            self.on_start(stage)
         log = log_path(self.log_dir, stage)
         cache = Cache(self.cache_root)
         caught: list[warnings.WarningMessage] = []
@@ -121,17 +125,10 @@ class StageGuard:
 
 def open_datasets(plan: Plan) -> dict[str, Any]:
     """Every dataset the plan's stages read, opened once (content key of the config → it)."""
-    from gesturebench.cache import content_key
     from gesturebench.stages.plan import open_dataset
-    from gesturebench.suite import DatasetConfig
 
-    out: dict[str, Any] = {}
-    for stage in plan.stages.values():
-        cfg = stage.payload.get("dataset")
-        if isinstance(cfg, dict) and content_key(cfg) not in out:
-            out[content_key(cfg)] = open_dataset(DatasetConfig.model_validate(cfg),
-                                                 allow_catalogue=not plan.data_available)[0]
-    return out
+    return {key: open_dataset(ref, allow_catalogue=not plan.data_available)[0]
+            for key, ref in plan.datasets().items()}
 
 
 def dataset_warnings(datasets: dict[str, Any]) -> list[str]:

@@ -1,8 +1,10 @@
 """Suite → plan: the DAG of stages (tune → extract → fit → score) and the cells they serve.
 
-Each stage's id is the content key of everything that determines its output, so identical
-stages of different cells collapse into one (one untuned CLIP extraction serves every protocol
-that uses untuned CLIP), and a stage whose id is in the cache is already done. Without the data
+:class:`Planner` walks the suite, one method per step (experiment, cell, features, tune),
+and gives each stage a typed spec (:mod:`gesturebench.stages.specs`). Each stage's id is the
+content key of everything that determines its output, so identical stages of different cells
+collapse into one (one untuned CLIP extraction serves every protocol that uses untuned CLIP),
+and a stage whose id is in the cache is already done. Without the data
 (``--dry-run`` on a machine that has none) the plan is built from the dataset's catalogue and
 ids are derived from names only; such a plan can be counted but not executed.
 
@@ -16,12 +18,10 @@ declare the capability ``text``; the embeddings are one more cache entry, keyed 
 from __future__ import annotations
 
 import dataclasses
-import fnmatch
-import functools
 from collections import Counter
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 from pydantic import ValidationError
@@ -40,6 +40,26 @@ from gesturebench.interfaces import (
     Video,
 )
 from gesturebench.plugins import registry
+from gesturebench.stages.specs import (
+    KINDS,
+    Cell,
+    CellStages,
+    CombineSpec,
+    DatasetRef,
+    EncoderRef,
+    ExtractSettings,
+    ExtractSpec,
+    FeatureStages,
+    FitSpec,
+    HeadRef,
+    Plan,
+    ScoreSpec,
+    Scoring,
+    Stage,
+    TextsRef,
+    TextsToEmbed,
+    TuneSpec,
+)
 from gesturebench.suite import (
     ENCODER_PROTOCOL_OPTIONS,
     DatasetConfig,
@@ -47,75 +67,11 @@ from gesturebench.suite import (
     ExtractConfig,
     HeadConfig,
     Suite,
+    combine_parts,
     encoder_entries,
     grid_points,
     open_catalogue,
 )
-
-StageKind = Literal["tune", "extract", "fit", "score"]
-KINDS: tuple[StageKind, ...] = ("tune", "extract", "fit", "score")
-CACHE_KIND = {"tune": "tuned", "extract": "extracted", "fit": "heads", "score": "scores"}
-
-@dataclass
-class Stage:
-    id: str
-    kind: StageKind
-    deps: tuple[str, ...]
-    label: str
-    payload: dict[str, Any]
-    gpu: bool = True
-    #: what the key was computed from (kept for ``cache explain``)
-    inputs: dict[str, Any] = field(default_factory=dict, repr=False)
-    #: set when the stage cannot run at all (its plugin cannot be built): fails its cells
-    error: str | None = None
-
-
-@dataclass
-class Cell:
-    """One result: an experiment's condition on one task, fold and seed."""
-
-    name: str
-    doc: dict[str, Any]  #: the result's ``cell`` section
-    score: str  #: id of the score stage that produces it
-    upstream: dict[str, Any]
-    fold_plan: FoldPlan
-
-
-@dataclass
-class Plan:
-    suite: Suite
-    stages: dict[str, Stage] = field(default_factory=dict)  # topological insertion order
-    cells: list[Cell] = field(default_factory=list)
-    data_available: bool = True
-    notes: list[str] = field(default_factory=list)
-    device: str = "cpu"
-
-    def add(self, stage: Stage) -> str:
-        self.stages.setdefault(stage.id, stage)
-        return stage.id
-
-    def counts(self) -> Counter[str]:
-        return Counter(s.kind for s in self.stages.values())
-
-    def cached(self, cache: Cache) -> Counter[str]:
-        return Counter(s.kind for s in self.stages.values()
-                       if cache.exists(CACHE_KIND[s.kind], s.id))
-
-    def select(self, pattern: str | None) -> Plan:
-        """The sub-plan of cells whose name matches ``pattern`` and their upstream stages."""
-        if not pattern:
-            return self
-        cells = [c for c in self.cells if fnmatch.fnmatch(c.name, f"*{pattern}*")]
-        needed: set[str] = set()
-        todo = [c.score for c in cells]
-        while todo:
-            sid = todo.pop()
-            if sid not in needed:
-                needed.add(sid)
-                todo.extend(self.stages[sid].deps)
-        return Plan(self.suite, {k: v for k, v in self.stages.items() if k in needed}, cells,
-                    self.data_available, self.notes, self.device)
-
 
 # --------------------------------------------------------------------------------------------
 
@@ -192,24 +148,23 @@ def resolve_encoder(entry: EncoderConfig, *, build: bool) -> EncoderInfo:
                        entry.label or reg_entry.label, error, reader)
 
 
-def open_dataset(cfg: DatasetConfig, *, allow_catalogue: bool) -> tuple[Dataset, bool]:
+def open_dataset(ref: DatasetRef, *, allow_catalogue: bool) -> tuple[Dataset, bool]:
     """The dataset, or (for dry runs without data) its declared catalogue."""
     reg = registry("datasets")
-    options = cfg.options
-    if cfg.tasks is not None:
-        options["tasks"] = cfg.tasks
-    missing = cfg.root is None or "${" in cfg.root or (
-        cfg.root != "auto" and not Path(cfg.root).expanduser().exists())
+    options = ref.plugin_options()
+    root = ref.root
+    missing = root is None or "${" in root or (
+        root != "auto" and not Path(root).expanduser().exists())
     if missing and allow_catalogue:
-        if reg.get(cfg.name).catalogue is None:
-            raise GestureBenchError(f"dataset {cfg.name!r} has no data at {cfg.root!r} and no "
+        if reg.get(ref.name).catalogue is None:
+            raise GestureBenchError(f"dataset {ref.name!r} has no data at {root!r} and no "
                                     "catalogue to plan from")
-        return open_catalogue(cfg.name, options), False
-    if cfg.root is None or "${" in (cfg.root or ""):
-        raise GestureBenchError(f"dataset {cfg.name!r}: root is not set ({cfg.root!r})")
+        return open_catalogue(ref.name, options), False
+    if root is None or "${" in root:
+        raise GestureBenchError(f"dataset {ref.name!r}: root is not set ({root!r})")
     if missing:
-        raise GestureBenchError(f"dataset {cfg.name!r}: root {cfg.root} does not exist")
-    return reg.create(cfg.name, root=cfg.root, **options), True
+        raise GestureBenchError(f"dataset {ref.name!r}: root {root} does not exist")
+    return reg.create(ref.name, root=root, **options), True
 
 
 def check_labelled(video: Video, labels: np.ndarray) -> None:
@@ -246,59 +201,128 @@ class _Videos:
         return self.seen[vid]
 
 
-def build_plan(suite: Suite, *, allow_catalogue: bool = False, device: str = "cpu",
-               build_encoders: bool | None = None) -> Plan:
-    """Expand every experiment × grid point × encoder × seed into cells and shared stages.
+@dataclass(frozen=True)
+class _Scope:
+    """What every cell of one experiment shares: its names, dataset, head and settings."""
 
-    Encoders are built once each (``build_encoders``, default: when the data is there) so
-    that their keys follow their resolved config and weights."""
-    from gesturebench.keys import head_identity
+    experiment: str
+    table: str | None
+    protocol: str
+    protocol_obj: Protocol  #: writes the axis values (the protocol owns their grammar)
+    dataset_ref: DatasetRef
+    dataset: Dataset
+    videos: _Videos
+    head: HeadConfig
+    head_identity: dict[str, Any]
+    extract: ExtractSettings  #: with the precision planned for the device
+    scoring: Scoring
 
-    plan = Plan(suite, device=device)
-    cfg = suite.config
-    datasets: dict[str, tuple[Dataset, _Videos]] = {}
-    encoders: dict[str, EncoderInfo] = {}
-    heads: dict[str, dict[str, Any]] = {}
 
-    def dataset_for(dcfg: DatasetConfig) -> tuple[Dataset, _Videos]:
-        key = content_key(dcfg.model_dump())
-        if key not in datasets:
-            ds, available = open_dataset(dcfg, allow_catalogue=allow_catalogue)
-            datasets[key] = (ds, _Videos(ds, available))
-        return datasets[key]
+@dataclass(frozen=True)
+class _Encoding:
+    """One encoder entry of an experiment, as its cells name and key it."""
 
-    def encoder_for(entry: EncoderConfig, build: bool) -> EncoderInfo:
+    entry: EncoderConfig
+    display: str
+    info: EncoderInfo
+
+
+@dataclass
+class CombinedInfo(EncoderInfo):
+    """A combined entry: its parts' infos, and an identity made of theirs."""
+
+    parts: list[tuple[EncoderConfig, EncoderInfo]] = field(default_factory=list)
+
+
+#: The capabilities that link a head to its encoder: a head that matches frames to label
+#: texts, and an encoder that embeds texts in its features' space.
+HEAD_TEXTS, ENCODER_TEXTS = "label-texts", "text"
+#: A head that reads which user each training video is of (to hold one out, say).
+HEAD_USERS = "video-users"
+
+#: what a cell's extract stage embeds for a text-matching head: the classes and the mode
+_Texts = tuple[tuple[tuple[str, str, str], ...], str]
+
+
+class Planner:
+    """Expands a suite into a :class:`Plan`: every experiment × grid point × encoder × seed ×
+    fold is a cell, whose stages are shared with every cell that computes the same thing.
+
+    Datasets are opened, encoders keyed and heads keyed once each. Encoders are built
+    (``build_encoders``, default: when the data is there) so that their keys follow their
+    resolved config and weights."""
+
+    def __init__(self, suite: Suite, *, allow_catalogue: bool = False, device: str = "cpu",
+                 build_encoders: bool | None = None) -> None:
+        self.suite = suite
+        self.allow_catalogue = allow_catalogue
+        self.build_encoders = build_encoders
+        self.plan = Plan(suite, device=device)
+        self._datasets: dict[str, tuple[Dataset, _Videos]] = {}
+        self._encoders: dict[str, EncoderInfo] = {}
+        self._heads: dict[str, dict[str, Any]] = {}
+
+    def build(self) -> Plan:
+        for ei, exp in self.suite.experiments():
+            self.add_experiment(ei, exp)
+        return self.plan
+
+    # ---- what the suite names, opened or keyed once each ---------------------------------
+
+    def dataset_for(self, dcfg: DatasetConfig) -> tuple[DatasetRef, Dataset, _Videos]:
+        ref = DatasetRef.of(dcfg)
+        if ref.key not in self._datasets:
+            ds, available = open_dataset(ref, allow_catalogue=self.allow_catalogue)
+            self._datasets[ref.key] = (ds, _Videos(ds, available))
+        return (ref, *self._datasets[ref.key])
+
+    def encoder_for(self, entry: EncoderConfig, build: bool) -> EncoderInfo:
         key = content_key(entry.model_dump(exclude={"label"}))
-        if key not in encoders:
-            encoders[key] = info = resolve_encoder(entry, build=build)
+        if key not in self._encoders:
+            self._encoders[key] = info = resolve_encoder(entry, build=build)
             if info.identity.get("by_name") and not info.error:
-                plan.notes.append(f"encoder {entry.name}: keyed by name (not built"
-                                  f"{'' if build else ' in a dry run'}); a real run re-keys it "
-                                  "from its config and weights")
-            if info.error and not build_all:
-                plan.notes.append(info.error)
-        return encoders[key]
+                self.plan.notes.append(f"encoder {entry.name}: keyed by name (not built"
+                                       f"{'' if build else ' in a dry run'}); a real run "
+                                       "re-keys it from its config and weights")
+            if info.error and not self.build_encoders:
+                self.plan.notes.append(info.error)
+        return self._encoders[key]
 
-    def head_for(head: HeadConfig) -> dict[str, Any]:
+    def combined_info(self, entry: EncoderConfig, build: bool) -> CombinedInfo:
+        """Key each part of a combined entry as any encoder, then the combination."""
+        parts = [(part, self.encoder_for(part, build)) for part in combine_parts(entry)]
+        identity: dict[str, Any] = {"combine": [i.identity for _, i in parts], "how": entry.how}
+        if any(i.identity.get("by_name") for _, i in parts):
+            identity["by_name"] = True
+        modes = [i.mode for _, i in parts if i.mode != "none"]
+        label = entry.label or "+".join(i.label or str(p.name) for p, i in parts)
+        error = next((i.error for _, i in parts if i.error), None)
+        return CombinedInfo(identity, content_key(identity), "+".join(modes) or "none", label,
+                            error, parts=parts)
+
+    def head_for(self, head: HeadConfig) -> dict[str, Any]:
+        from gesturebench.keys import head_identity
+
         key = content_key(head.model_dump())
-        if key not in heads:
+        if key not in self._heads:
             try:
-                heads[key] = head_identity(head.name, head.options)
+                self._heads[key] = head_identity(head.name, head.options)
             except Exception as exc:  # its fits fail (one line naming the plugin), others run
-                heads[key] = {"name": head.name, "options": head.options, "by_name": True,
-                              "error": build_error(registry("heads").get(head.name), exc)}
-                plan.notes.append(heads[key]["error"])
-        return heads[key]
+                self._heads[key] = {"name": head.name, "options": head.options,
+                                    "by_name": True,
+                                    "error": build_error(registry("heads").get(head.name), exc)}
+                self.plan.notes.append(self._heads[key]["error"])
+        return self._heads[key]
 
-    build_all = build_encoders
-    for ei, exp in suite.experiments():
-        dcfg = exp.dataset or cfg.dataset
-        dataset, videos = dataset_for(dcfg)
-        plan.data_available &= videos.available
-        build = videos.available if build_all is None else build_all
+    # ---- an experiment -------------------------------------------------------------------
+
+    def add_experiment(self, ei: int, exp: Any) -> None:
+        suite, cfg = self.suite, self.suite.config
+        dataset_ref, dataset, videos = self.dataset_for(exp.dataset or cfg.dataset)
+        self.plan.data_available &= videos.available
+        build = videos.available if self.build_encoders is None else self.build_encoders
         head: HeadConfig = exp.head or cfg.head
         extract: ExtractConfig = exp.extract or cfg.extract
-        scoring = (exp.scoring or cfg.scoring).changed()
         seeds = exp.seeds if exp.seeds is not None else cfg.seeds
         folds_spec = exp.folds if exp.folds is not None else cfg.folds
         folds = None if folds_spec == "all" else list(folds_spec)
@@ -314,22 +338,25 @@ def build_plan(suite: Suite, *, allow_catalogue: bool = False, device: str = "cp
         protocol_model = registry("protocols").get(exp.protocol).options_model()
         if folds is not None:
             _check_folds(suite, ei, exp, dataset, tasks, folds, protocol)
+        precision = planned_precision(self.plan.device, extract.precision)
+        scope = _Scope(experiment=exp.name, table=exp.table, protocol=exp.protocol,
+                       protocol_obj=protocol, dataset_ref=dataset_ref, dataset=dataset,
+                       videos=videos, head=head, head_identity=self.head_for(head),
+                       extract=ExtractSettings(**{**extract.model_dump(),
+                                                  "precision": precision}),
+                       scoring=Scoring(**(exp.scoring or cfg.scoring).changed()))
         entries = encoder_entries(exp)
         labels_used: Counter[str] = Counter()
         for entry in entries:
             labels_used[entry.label or entry.name] += 1
-        head_ident = head_for(head)
         for point in grid_points(exp):
             for ji, entry in enumerate(entries):
                 display = entry.label or entry.name
                 if labels_used[display] > 1:
                     display = f"{display}#{ji}"
-                if entry.combine is not None:  # its parts are keyed (and shared) one by one
-                    from gesturebench.stages.combine import combined_info
-
-                    info = combined_info(entry, functools.partial(encoder_for, build=build))
-                else:
-                    info = encoder_for(entry, build)
+                # a combined entry's parts are keyed (and shared) one by one
+                info = self.combined_info(entry, build) if entry.combine is not None \
+                    else self.encoder_for(entry, build)
                 options = dict(point)
                 for key in ENCODER_PROTOCOL_OPTIONS:  # e.g. one encoder asks for the code's leak
                     if key in entry.options:  # validate rejected a different experiment value
@@ -342,14 +369,246 @@ def build_plan(suite: Suite, *, allow_catalogue: bool = False, device: str = "cp
                 except GestureBenchError as exc:
                     raise suite.error(("experiments", ei), str(exc)) from None
                 if not fold_plans:
-                    plan.notes.append(f"{exp.name}: no folds match {folds_spec!r}")
+                    self.plan.notes.append(f"{exp.name}: no folds match {folds_spec!r}")
+                encoding = _Encoding(entry, str(display), info)
                 for seed in seeds:
                     for fp in fold_plans:
-                        _add_cell(plan, _CellSpec(
-                            exp.name, exp.table, exp.protocol, entry, display, info, head,
-                            head_ident, extract, dcfg, dataset, videos, fp, seed, protocol,
-                            planned_precision(device, extract.precision), scoring=scoring))
-    return plan
+                        self.add_cell(scope, encoding, fp, seed)
+
+    # ---- a cell and its stages -----------------------------------------------------------
+
+    def add_cell(self, scope: _Scope, enc: _Encoding, fp: FoldPlan, seed: int) -> None:
+        from gesturebench.keys import texts_key
+
+        texts, texts_error = self.label_texts(scope, enc, fp)
+        feats = self.add_features(scope, enc, fp, seed, texts)
+        ex = scope.extract
+        texts_ref = None if texts is None else TextsRef(
+            key=texts_key(feats.encoder_key, [list(g) for g in texts[0]], texts[1]),
+            label_text=texts[1])
+        head_gestures = None if fp.head_gestures is None else tuple(fp.head_gestures)
+        heads = registry("heads")
+        head_capabilities = (heads.get(scope.head.name).capabilities
+                             if scope.head.name in heads else frozenset())
+        reads_texts = HEAD_TEXTS in head_capabilities
+        head = HeadRef.of(scope.head)
+        labels = {v: scope.videos(v)["labels"] for v in (*fp.fold.train, *fp.fold.test)}
+        fit = self.plan.add(Stage.of(
+            FitSpec(head=head, dataset=scope.dataset_ref, task=fp.task,
+                    features={v: feats.features[v] for v in fp.fold.train},
+                    labels={v: labels[v] for v in fp.fold.train}, stride=ex.stride,
+                    head_gestures=head_gestures, reads_texts=reads_texts, texts=texts_ref,
+                    scoring=scope.scoring, head_identity=scope.head_identity,
+                    dataset_identity=scope.dataset.config(),
+                    unlabeled=scope.dataset.unlabeled, seed=seed,
+                    video_users=HEAD_USERS in head_capabilities),
+            (feats.extract,), f"fit {scope.head.name} on {enc.display} features, {fp.name} "
+            f"seed {seed}", error=scope.head_identity.get("error") or texts_error))
+        score = self.plan.add(Stage.of(
+            ScoreSpec(head=head, dataset=scope.dataset_ref, task=fp.task,
+                      features={v: feats.features[v] for v in fp.fold.test},
+                      labels={v: labels[v] for v in fp.fold.test}, stride=ex.stride,
+                      head_gestures=head_gestures, reads_texts=reads_texts, texts=texts_ref,
+                      scoring=scope.scoring, fit=fit,
+                      tunes=tuple(self.upstream_tunes(feats.extract))),
+            (fit, feats.extract), f"score {fp.name} ({enc.display})"))
+        # the axes as the protocol resolved them (a gesture range as its ids), written back by it
+        cell_axes = {k: list(v) if isinstance(v, tuple) else v for k, v in fp.axes.items()}
+        condition = "/".join([scope.protocol, enc.display]
+                             + [f"{k}={scope.protocol_obj.axis_text(k, v)}"
+                                for k, v in sorted(cell_axes.items())])
+        doc = {"experiment": scope.experiment, "table": scope.table, "protocol": scope.protocol,
+               "encoder": enc.entry.name, "encoder_label": enc.info.label,
+               "head": scope.head.name, "dataset": scope.dataset.name, "task": fp.task,
+               "fold": fp.fold.name, "seed": seed, "axes": cell_axes, "condition": condition}
+        name = (f"{scope.experiment}/{condition.split('/', 1)[1]}/{fp.task}/{fp.fold.name}/"
+                f"seed={seed}")
+        upstream = CellStages(tune=feats.tune, encoder=feats.encoder_key, extract=feats.extract,
+                              features=feats.features, fit=fit, score=score,
+                              tuning_mode=enc.info.mode, encoder_identity=enc.info.identity)
+        self.plan.cells.append(Cell(name, doc, score, upstream, fp))
+
+    def add_features(self, scope: _Scope, enc: _Encoding, fp: FoldPlan, seed: int,
+                     texts: _Texts | None) -> FeatureStages:
+        """The tune (if any) and extract stages of a cell. A combined entry gets its parts'
+        stages (shared with the cells that use each part alone) and one that joins them."""
+        from gesturebench.keys import features_key, texts_key, tuned_encoder_key
+
+        if enc.entry.combine is not None:
+            return self.add_combined_features(scope, enc, fp, seed)
+        ex = scope.extract
+        tune_id = None
+        encoder_key = enc.info.key
+        if fp.tuning is not None:
+            tune_id = self.add_tune(scope, enc, fp, seed)
+            encoder_key = tuned_encoder_key(enc.info.key, tune_id)
+        videos = sorted(set(fp.fold.train) | set(fp.fold.test))
+        features = {v: features_key(encoder_key, scope.videos(v)["video"], ex.stride,
+                                    n_frames=scope.videos(v)["n_frames"],
+                                    precision=ex.precision,
+                                    files=files_read(enc.info, scope.dataset,
+                                                     scope.videos.available, v))
+                    for v in videos}
+        to_embed = None if texts is None else TextsToEmbed(
+            key=texts_key(encoder_key, [list(g) for g in texts[0]], texts[1]),
+            label_text=texts[1], gestures=texts[0])
+        extract = self.plan.add(Stage.of(
+            ExtractSpec(encoder=EncoderRef.of(enc.entry), encoder_key=encoder_key,
+                        encoder_identity=enc.info.identity, dataset=scope.dataset_ref,
+                        videos=tuple(videos), features=features, extract=ex, tune=tune_id,
+                        texts=to_embed),
+            (tune_id,) if tune_id else (),
+            f"extract {enc.display} on {fp.task} ({len(videos)} videos)"
+            + (f" for {fp.name}" if tune_id else "") + (" + label texts" if to_embed else ""),
+            error=enc.info.error))
+        return FeatureStages(tune_id, encoder_key, features, extract)
+
+    def add_combined_features(self, scope: _Scope, enc: _Encoding, fp: FoldPlan,
+                              seed: int) -> FeatureStages:
+        """The parts' stages (exactly as when each is used alone, so they are shared) and the
+        stage that joins them (:mod:`gesturebench.stages.combine`). A part that does not
+        tune ignores the fold's tuning plan, as it would alone."""
+        from gesturebench.keys import combined_encoder_key, features_key, parts_fingerprint
+
+        info = enc.info
+        assert isinstance(info, CombinedInfo)
+        outs = [self.add_features(scope, _Encoding(part, part_info.label or str(part.name),
+                                                   part_info),
+                                  fp if part_info.mode != "none"
+                                  else dataclasses.replace(fp, tuning=None), seed, None)
+                for part, part_info in info.parts]
+        how = enc.entry.how
+        key = combined_encoder_key([o.encoder_key for o in outs], how)
+        videos = sorted(outs[0].features)
+        ex = scope.extract
+        features = {v: features_key(key, scope.videos(v)["video"], ex.stride,
+                                    n_frames=scope.videos(v)["n_frames"],
+                                    precision=ex.precision,
+                                    files=parts_fingerprint([o.features[v] for o in outs]))
+                    for v in videos}
+        extract = self.plan.add(Stage.of(
+            CombineSpec(encoder=EncoderRef.of(enc.entry), encoder_key=key,
+                        encoder_identity=info.identity, dataset=scope.dataset_ref,
+                        videos=tuple(videos), features=features, extract=ex, how=how,
+                        part_stages=tuple(o.extract for o in outs),
+                        part_features=tuple(o.features for o in outs)),
+            tuple(o.extract for o in outs),
+            f"combine {enc.display} on {fp.task} ({len(videos)} videos, {how})",
+            error=info.error))
+        # No tune stage of its own: the parts' tune stages are upstream of the joining stage
+        # (they fail it if they fail), and they are not the combination's grid point.
+        return FeatureStages(None, key, features, extract)
+
+    def add_tune(self, scope: _Scope, enc: _Encoding, fp: FoldPlan, seed: int) -> str:
+        """The cell's tune stage, keyed by the encoder, its seed and the tuning set only
+        (:func:`gesturebench.keys.tune_inputs`); the key it had before that is kept
+        (``rekey_from``), so a cache written then is re-keyed, not recomputed."""
+        from gesturebench.keys import LEGACY_TUNE_VERSION, STAGE_VERSIONS, legacy_tune_key
+
+        tp = fp.tuning
+        assert tp is not None
+        stage_plan, tuning_set = self.tuning_set(scope, tp)
+        read = {v: files_read(enc.info, scope.dataset, scope.videos.available, v)
+                for v in stage_plan.video_ids}
+        users = sorted({scope.dataset.video(v).user for v in stage_plan.video_ids})
+        subset = scope.protocol_obj.axis_text("gestures", list(stage_plan.gestures)) \
+            if stage_plan.gestures else "all"
+        tune_id = self.plan.add(Stage.of(
+            TuneSpec(encoder=EncoderRef.of(enc.entry), dataset=scope.dataset_ref,
+                     plan=stage_plan, seed=seed, mode=enc.info.mode, encoder_key=enc.info.key,
+                     tuning_set=tuning_set,
+                     # the other files the tuning reads
+                     files=read if any(f is not None for f in read.values()) else None),
+            (), f"tune {enc.display} on {stage_plan.task} users {','.join(users)} "
+            f"({len(stage_plan.video_ids)} videos) [{subset}, {stage_plan.label_text}] "
+            f"seed {seed}", error=enc.info.error))
+        stage = self.plan.stages[tune_id]
+        assert isinstance(stage.spec, TuneSpec)
+        if scope.videos.available and STAGE_VERSIONS["tune"] == LEGACY_TUNE_VERSION:
+            # the key a cache written before tune keys left the cell out (valid only while
+            # the tuning still computes what it computed then)
+            legacy = legacy_tune_key(enc.info.key, enc.info.mode, seed, scope.dataset.config(),
+                                     asdict(tp), {v: scope.videos(v) for v in tp.video_ids})
+            if legacy not in stage.spec.rekey_from:
+                self.plan.stages[tune_id] = stage = stage.model_copy(update={
+                    "spec": stage.spec.model_copy(
+                        update={"rekey_from": (*stage.spec.rekey_from, legacy)})})
+        check_tuning_leak(stage.spec.plan.video_ids, fp.fold.test,
+                          f"{scope.experiment}: {fp.name} seed {seed}")
+        return tune_id
+
+    def tuning_set(self, scope: _Scope, tp: TuningPlan) -> tuple[TuningPlan, dict[str, Any]]:
+        """What a cell's tune stage computes from, as the stage runs it, and as its key reads
+        it.
+
+        The stage's tuning plan is made from the tuning set alone: its task is the tuning
+        videos' (``A+B+C`` for a pool of several), its gestures the subset as resolved on their
+        vocabulary (``None`` when that keeps every gesture), nothing held out (the cells it
+        serves are checked against its videos, :func:`check_tuning_leak`). So the fold and task
+        a cell evaluates never reach the tuning, and cells that tune on the same data share one
+        stage."""
+        from gesturebench.data.clips import DEFAULT_STRIDES, WINDOW_FRAMES, tuning_vocabulary
+        from gesturebench.keys import tuning_set_inputs
+
+        dataset = scope.dataset
+        video_ids = tuple(sorted(set(tp.video_ids)))
+        tasks, full, kept, _ = tuning_vocabulary(dataset, video_ids, tp.gestures)
+        gestures = None if tp.gestures is None or list(kept.ids) == list(full.ids) else \
+            tuple(kept.ids)
+        stage_plan = TuningPlan(task="+".join(tasks), video_ids=video_ids, gestures=gestures,
+                                label_text=tp.label_text)
+        vocabularies = {t: list(dataset.vocabulary(t).ids) for t in tasks}
+        texts = [[g.id, g.text(tp.label_text)] for g in kept.gestures]
+        tuning_set = tuning_set_inputs(
+            videos={v: {**scope.videos(v), "task": dataset.video(v).task} for v in video_ids},
+            vocabularies=vocabularies, gestures=None if gestures is None else list(gestures),
+            texts=texts, lead_in=kept.lead_in, tail=kept.tail,
+            strides=list(dataset.default_strides or DEFAULT_STRIDES), window=WINDOW_FRAMES,
+            dataset=None if scope.videos.available else dataset.name)
+        return stage_plan, tuning_set
+
+    def label_texts(self, scope: _Scope, enc: _Encoding,
+                    fp: FoldPlan) -> tuple[_Texts | None, str | None]:
+        """What a cell's extract stage embeds when its head reads label texts: every class of
+        the task (its vocabulary, then the unlabeled class under ``unlabeled: class``) and
+        the label-text mode; or the one-line reason the encoder cannot."""
+        head, entry = scope.head, enc.entry
+        if head.name is None or head.name not in registry("heads") or \
+                HEAD_TEXTS not in registry("heads").get(head.name).capabilities:
+            return None, None
+        encoders = registry("encoders")
+        if entry.combine is not None or entry.name not in encoders or \
+                ENCODER_TEXTS not in encoders.get(entry.name).capabilities:
+            return None, (f"head {head.name!r} matches frames to label texts, and encoder "
+                          f"{entry.name!r} does not declare the capability "
+                          f"{ENCODER_TEXTS!r} (embed_texts)")
+        vocab = scope.dataset.vocabulary(fp.task)
+        gestures = [(g.id, g.description, g.index_text) for g in vocab.gestures]
+        if scope.dataset.unlabeled == "class":
+            gestures.append(("unlabeled", vocab.lead_in or "unlabeled", "Gesture 0"))
+        label_text = fp.tuning.label_text if fp.tuning is not None else \
+            str(fp.axes.get("label_text", "description"))
+        return (tuple(gestures), label_text), None
+
+    def upstream_tunes(self, stage_id: str) -> list[str]:
+        """The tune stages a stage's features come from (a combination's parts' too): the
+        score stage checks what they were tuned on against its test videos before it
+        scores."""
+        found: dict[str, None] = {}
+        todo = [stage_id]
+        while todo:
+            stage = self.plan.stages[todo.pop()]
+            if stage.kind == "tune":
+                found[stage.id] = None
+            todo.extend(stage.deps)
+        return list(found)
+
+
+def build_plan(suite: Suite, *, allow_catalogue: bool = False, device: str = "cpu",
+               build_encoders: bool | None = None) -> Plan:
+    """The plan of ``suite`` (:class:`Planner`)."""
+    return Planner(suite, allow_catalogue=allow_catalogue, device=device,
+                   build_encoders=build_encoders).build()
 
 
 def protocol_options(model: Any, options: dict[str, Any]) -> ProtocolOptions:
@@ -382,186 +641,6 @@ def _check_folds(suite: Suite, ei: int, exp: Any, dataset: Dataset, tasks: list[
                                          f"known: {', '.join(known)}{why}")
 
 
-@dataclass
-class _CellSpec:
-    experiment: str
-    table: str | None
-    protocol: str
-    entry: EncoderConfig
-    display: str
-    encoder: EncoderInfo
-    head: HeadConfig
-    head_identity: dict[str, Any]
-    extract: ExtractConfig
-    dcfg: DatasetConfig
-    dataset: Dataset
-    videos: _Videos
-    fold_plan: FoldPlan
-    seed: int
-    protocol_obj: Protocol  #: writes the axis values (the protocol owns their grammar)
-    precision: str
-    #: the label texts the extract stage embeds for a ``label-texts`` head (``None``: none)
-    texts: dict[str, Any] | None = None
-    texts_error: str | None = None  #: why the head's label texts cannot be made
-    #: the suite's ``scoring`` settings that differ from the defaults (in fit/score keys)
-    scoring: dict[str, Any] = dataclasses.field(default_factory=dict)
-
-
-#: The capabilities that link a head to its encoder: a head that matches frames to label
-#: texts, and an encoder that embeds texts in its features' space.
-HEAD_TEXTS, ENCODER_TEXTS = "label-texts", "text"
-#: A head that reads which user each training video is of (to hold one out, say).
-HEAD_USERS = "video-users"
-
-
-def _label_texts_spec(c: _CellSpec) -> tuple[dict[str, Any] | None, str | None]:
-    """What a cell's extract stage embeds when its head reads label texts: every class of
-    the task (its vocabulary, then the unlabeled class under ``unlabeled: class``) and the
-    label-text mode; or the one-line reason the encoder cannot."""
-    if c.head.name is None or c.head.name not in registry("heads") or \
-            HEAD_TEXTS not in registry("heads").get(c.head.name).capabilities:
-        return None, None
-    encoders = registry("encoders")
-    if c.entry.combine is not None or c.entry.name not in encoders or \
-            ENCODER_TEXTS not in encoders.get(c.entry.name).capabilities:
-        return None, (f"head {c.head.name!r} matches frames to label texts, and encoder "
-                      f"{c.entry.name!r} does not declare the capability {ENCODER_TEXTS!r} "
-                      "(embed_texts)")
-    vocab = c.dataset.vocabulary(c.fold_plan.task)
-    gestures = [[g.id, g.description, g.index_text] for g in vocab.gestures]
-    if c.dataset.unlabeled == "class":
-        gestures.append(["unlabeled", vocab.lead_in or "unlabeled", "Gesture 0"])
-    fp = c.fold_plan
-    label_text = fp.tuning.label_text if fp.tuning is not None else \
-        str(fp.axes.get("label_text", "description"))
-    return {"gestures": gestures, "label_text": label_text}, None
-
-
-def _texts_id(c: _CellSpec, encoder_key: str) -> str | None:
-    from gesturebench.keys import texts_key
-
-    if c.texts is None:
-        return None
-    return texts_key(encoder_key, c.texts["gestures"], c.texts["label_text"])
-
-
-def _tuning_set(c: _CellSpec) -> tuple[TuningPlan, dict[str, Any]]:
-    """What a cell's tune stage computes from, as the stage runs it, and as its key reads it.
-
-    The stage's tuning plan is made from the tuning set alone: its task is the tuning videos'
-    (``A+B+C`` for a pool of several), its gestures the subset as resolved on their vocabulary
-    (``None`` when that keeps every gesture), nothing held out (the cells it serves are checked
-    against its videos, :func:`check_tuning_leak`). So the fold and task a cell evaluates never
-    reach the tuning, and cells that tune on the same data share one stage."""
-    from gesturebench.data.clips import DEFAULT_STRIDES, WINDOW_FRAMES, tuning_vocabulary
-    from gesturebench.keys import tuning_set_inputs
-
-    tp = c.fold_plan.tuning
-    assert tp is not None
-    video_ids = tuple(sorted(set(tp.video_ids)))
-    tasks, full, kept, _ = tuning_vocabulary(c.dataset, video_ids, tp.gestures)
-    gestures = None if tp.gestures is None or list(kept.ids) == list(full.ids) else \
-        tuple(kept.ids)
-    stage_plan = TuningPlan(task="+".join(tasks), video_ids=video_ids, gestures=gestures,
-                            label_text=tp.label_text)
-    vocabularies = {t: list(c.dataset.vocabulary(t).ids) for t in tasks}
-    texts = [[g.id, g.text(tp.label_text)] for g in kept.gestures]
-    tuning_set = tuning_set_inputs(
-        videos={v: {**c.videos(v), "task": c.dataset.video(v).task} for v in video_ids},
-        vocabularies=vocabularies, gestures=None if gestures is None else list(gestures),
-        texts=texts, lead_in=kept.lead_in, tail=kept.tail,
-        strides=list(c.dataset.default_strides or DEFAULT_STRIDES), window=WINDOW_FRAMES,
-        dataset=None if c.videos.available else c.dataset.name)
-    return stage_plan, tuning_set
-
-
-def _add_tune(plan: Plan, c: _CellSpec) -> str:
-    """The cell's tune stage, keyed by the encoder, its seed and the tuning set only
-    (:func:`gesturebench.keys.tune_inputs`); the key it had before that is kept in the
-    payload (``rekey_from``), so a cache written then is re-keyed, not recomputed."""
-    from gesturebench.keys import (
-        LEGACY_TUNE_VERSION,
-        STAGE_VERSIONS,
-        legacy_tune_key,
-        stage_key,
-        tune_inputs,
-    )
-
-    fp, seed = c.fold_plan, c.seed
-    tp = fp.tuning
-    assert tp is not None
-    stage_plan, tuning_set = _tuning_set(c)
-    inputs = tune_inputs(c.encoder.key, c.encoder.mode, seed, tuning_set)
-    read = {v: files_read(c.encoder, c.dataset, c.videos.available, v)
-            for v in stage_plan.video_ids}
-    if any(f is not None for f in read.values()):  # the other files the tuning reads
-        inputs["files"] = read
-    tune_id = stage_key("tune", inputs)
-    users = sorted({c.dataset.video(v).user for v in stage_plan.video_ids})
-    subset = c.protocol_obj.axis_text("gestures", list(stage_plan.gestures)) \
-        if stage_plan.gestures else "all"
-    payload_plan = {k: (list(v) if isinstance(v, tuple) else v)
-                    for k, v in asdict(stage_plan).items()}
-    plan.add(Stage(tune_id, "tune", (), f"tune {c.display} on {stage_plan.task} users "
-                   f"{','.join(users)} ({len(stage_plan.video_ids)} videos) [{subset}, "
-                   f"{stage_plan.label_text}] seed {seed}",
-                   {"encoder": c.entry.model_dump(), "dataset": c.dcfg.model_dump(),
-                    "plan": payload_plan, "seed": seed, "tuning": c.encoder.mode,
-                    "split_hash": stage_plan.split_hash, "rekey_from": []},
-                   inputs=inputs, error=c.encoder.error))
-    if c.videos.available and STAGE_VERSIONS["tune"] == LEGACY_TUNE_VERSION:
-        # the key a cache written before tune keys left the cell out (valid only while the
-        # tuning still computes what it computed then)
-        legacy = legacy_tune_key(c.encoder.key, c.encoder.mode, seed, c.dataset.config(),
-                                 asdict(tp), {v: c.videos(v) for v in tp.video_ids})
-        known = plan.stages[tune_id].payload["rekey_from"]
-        if legacy not in known:
-            known.append(legacy)
-    check_tuning_leak(plan.stages[tune_id].payload["plan"]["video_ids"], fp.fold.test,
-                      f"{c.experiment}: {fp.name} seed {seed}")
-    return tune_id
-
-
-def _add_features(plan: Plan, c: _CellSpec) -> tuple[str | None, str, dict[str, str], str]:
-    """The tune (if any) and extract stages of a cell: ``(tune id, encoder key, feature key
-    per video, extract id)``. A combined entry gets its parts' stages (shared with the cells
-    that use each part alone) and one that joins them (:mod:`gesturebench.stages.combine`)."""
-    from gesturebench.keys import features_key, stage_key, tuned_encoder_key
-
-    if c.entry.combine is not None:
-        from gesturebench.stages.combine import add_combined_features
-
-        return add_combined_features(plan, dataclasses.replace(c, texts=None), _add_features)
-    fp, ex = c.fold_plan, c.extract
-    dataset_cfg = c.dcfg.model_dump()
-    error = c.encoder.error
-    tune_id = None
-    encoder_key = c.encoder.key
-    if fp.tuning is not None:
-        tune_id = _add_tune(plan, c)
-        encoder_key = tuned_encoder_key(c.encoder.key, tune_id)
-    videos = sorted(set(fp.fold.train) | set(fp.fold.test))
-    features = {v: features_key(encoder_key, c.videos(v)["video"], ex.stride,
-                                n_frames=c.videos(v)["n_frames"], precision=c.precision,
-                                files=files_read(c.encoder, c.dataset, c.videos.available, v))
-                for v in videos}
-    extract_inputs: dict[str, Any] = {"features": features}
-    texts_id = _texts_id(c, encoder_key)
-    if texts_id is not None:  # only then: the keys of cells without texts stay as they were
-        extract_inputs["texts"] = texts_id
-    extract_id = stage_key("extract", extract_inputs)
-    plan.add(Stage(extract_id, "extract", (tune_id,) if tune_id else (),
-                   f"extract {c.display} on {fp.task} ({len(videos)} videos)"
-                   + (f" for {fp.name}" if tune_id else "")
-                   + (" + label texts" if texts_id else ""),
-                   {"encoder": c.entry.model_dump(), "encoder_key": encoder_key, "tune": tune_id,
-                    "dataset": dataset_cfg, "videos": videos, "features": features,
-                    "extract": {**ex.model_dump(), "precision": c.precision},
-                    "texts": None if texts_id is None else {**c.texts, "key": texts_id}},
-                   inputs={**extract_inputs, "encoder": c.encoder.identity}, error=error))
-    return tune_id, encoder_key, features, extract_id
-
-
 def check_tuning_leak(tuned_on: Any, test: Any, where: str) -> None:
     """Refuse to serve a tuned encoder to a cell whose test videos it was tuned on: a shared
     tune stage is keyed by its data, so this is what proves that sharing leaks nothing."""
@@ -572,87 +651,6 @@ def check_tuning_leak(tuned_on: Any, test: Any, where: str) -> None:
                                 f"{', ...' if len(leaked) > 3 else ''}); refusing to use it")
 
 
-def _upstream_tunes(plan: Plan, stage_id: str) -> list[str]:
-    """The tune stages a stage's features come from (a combination's parts' too): the score
-    stage checks what they were tuned on against its test videos before it scores."""
-    found: dict[str, None] = {}
-    todo = [stage_id]
-    while todo:
-        stage = plan.stages[todo.pop()]
-        if stage.kind == "tune":
-            found[stage.id] = None
-        todo.extend(stage.deps)
-    return list(found)
-
-
-def _add_cell(plan: Plan, c: _CellSpec) -> None:
-    from gesturebench.keys import stage_key
-
-    texts, texts_error = _label_texts_spec(c)
-    c = dataclasses.replace(c, texts=texts, texts_error=texts_error)
-    tune_id, encoder_key, features, extract_id = _add_features(plan, c)
-    fp, seed, ex = c.fold_plan, c.seed, c.extract
-    dataset_id = c.dataset.config()
-    dataset_cfg = c.dcfg.model_dump()
-    videos = sorted(set(fp.fold.train) | set(fp.fold.test))
-    labelled = {v: [features[v], c.videos(v)["labels"]] for v in videos}
-    fit_inputs: dict[str, Any] = {"head": c.head_identity, "dataset": dataset_id,
-                                  "task": fp.task,
-                                  "train": {v: labelled[v] for v in fp.fold.train},
-                                  "unlabeled": c.dataset.unlabeled, "stride": ex.stride,
-                                  "seed": seed}
-    head_gestures = None if fp.head_gestures is None else list(fp.head_gestures)
-    if head_gestures is not None:  # the labels the head may see (open vocabulary)
-        fit_inputs["head_gestures"] = head_gestures
-    texts_id = _texts_id(c, encoder_key)
-    texts_ref = None if texts_id is None else {"key": texts_id,
-                                               "label_text": c.texts["label_text"]}
-    if texts_id is not None:
-        fit_inputs["texts"] = texts_id
-    if "classes" in c.scoring:  # the head's size; only when not the default
-        fit_inputs["classes"] = c.scoring["classes"]
-    head_capabilities = (registry("heads").get(c.head.name).capabilities
-                         if c.head.name in registry("heads") else frozenset())
-    reads_texts = HEAD_TEXTS in head_capabilities
-    fit_id = stage_key("fit", fit_inputs)
-    plan.add(Stage(fit_id, "fit", (extract_id,),
-                   f"fit {c.head.name} on {c.display} features, {fp.name} seed {seed}",
-                   {"head": c.head.model_dump(), "dataset": dataset_cfg, "task": fp.task,
-                    "train": list(fp.fold.train),
-                    "features": {v: features[v] for v in fp.fold.train},
-                    "stride": ex.stride, "seed": seed, "head_gestures": head_gestures,
-                    "label_texts": reads_texts, "texts": texts_ref,
-                    "scoring": c.scoring,
-                    "video_users": HEAD_USERS in head_capabilities}, inputs=fit_inputs,
-                   error=c.head_identity.get("error") or c.texts_error))
-    score_inputs = {"fit": fit_id, "test": {v: labelled[v] for v in fp.fold.test}}
-    if c.scoring:  # only when not the defaults: the keys of other cells stay as they were
-        score_inputs["scoring"] = c.scoring
-    score_id = stage_key("score", score_inputs)
-    plan.add(Stage(score_id, "score", (fit_id, extract_id), f"score {fp.name} ({c.display})",
-                   {"dataset": dataset_cfg, "task": fp.task, "test": list(fp.fold.test),
-                    "fit": fit_id, "head": c.head.model_dump(),
-                    "features": {v: features[v] for v in fp.fold.test},
-                    "stride": ex.stride, "head_gestures": head_gestures,
-                    "label_texts": reads_texts, "texts": texts_ref, "scoring": c.scoring,
-                    "tunes": _upstream_tunes(plan, extract_id)},
-                   gpu=False, inputs=score_inputs))
-    # the axes as the protocol resolved them (a gesture range as its ids), written back by it
-    cell_axes = {k: list(v) if isinstance(v, tuple) else v for k, v in fp.axes.items()}
-    condition = "/".join([c.protocol, c.display]
-                         + [f"{k}={c.protocol_obj.axis_text(k, v)}"
-                            for k, v in sorted(cell_axes.items())])
-    doc = {"experiment": c.experiment, "table": c.table, "protocol": c.protocol,
-           "encoder": c.entry.name, "encoder_label": c.encoder.label,
-           "head": c.head.name, "dataset": c.dataset.name, "task": fp.task,
-           "fold": fp.fold.name, "seed": seed, "axes": cell_axes, "condition": condition}
-    name = f"{c.experiment}/{condition.split('/', 1)[1]}/{fp.task}/{fp.fold.name}/seed={seed}"
-    upstream = {"tune": tune_id, "encoder": encoder_key, "extract": extract_id,
-                "features": features, "fit": fit_id, "score": score_id,
-                "tuning_mode": c.encoder.mode, "encoder_identity": c.encoder.identity}
-    plan.cells.append(Cell(name, doc, score_id, upstream, fp))
-
-
 def describe(plan: Plan, cache: Cache | None, device: str) -> dict[str, Any]:
     """Numbers for ``--dry-run``: stages per kind, cached per kind, GPU jobs, cells."""
     counts = plan.counts()
@@ -661,10 +659,7 @@ def describe(plan: Plan, cache: Cache | None, device: str) -> dict[str, Any]:
     return {"stages": {k: counts.get(k, 0) for k in KINDS},
             "cached": None if cached is None else {k: cached.get(k, 0) for k in KINDS},
             "gpu_jobs": gpu_jobs,
-            "cells": [{"cell": c.name, "stages": {"tune": c.upstream["tune"],
-                                                  "extract": c.upstream["extract"],
-                                                  "fit": c.upstream["fit"], "score": c.score}}
-                      for c in plan.cells],
+            "cells": [{"cell": c.name, "stages": c.upstream.ids()} for c in plan.cells],
             "key_inputs": {s.id: {"kind": s.kind, "label": s.label, "inputs": s.inputs,
                                   **({"error": s.error} if s.error else {})}
                            for s in plan.stages.values()},
@@ -674,11 +669,31 @@ def describe(plan: Plan, cache: Cache | None, device: str) -> dict[str, Any]:
             "gesturebench": __version__, "notes": plan.notes}
 
 
+def weights_files(plan: Plan) -> list[tuple[Path, str, bool]]:
+    """``(path, note, present)`` for every weights file the plan's encoders read, each once,
+    without building them: a plugin declares them with ``register(..., weights_files=...)``."""
+    out: dict[Path, tuple[Path, str, bool]] = {}
+    for stage in plan.stages.values():
+        if not isinstance(stage.spec, ExtractSpec):
+            continue
+        entry = stage.spec.encoder
+        if entry.name not in registry("encoders"):
+            continue  # an unknown encoder: its cells fail with the reason
+        try:
+            found = registry("encoders").get(entry.name).needed_files(entry.options)
+        except GestureBenchError:  # a broken plugin: its cells already fail with the reason
+            continue
+        for path, note in found:
+            full = Path(path).expanduser()
+            out.setdefault(full, (full, note, full.is_file()))
+    return sorted(out.values(), key=lambda item: str(item[0]))
+
+
 def _tune_users(plan: Plan) -> dict[str, dict[tuple[str, str], list[Cell]]]:
     """tune stage id → (experiment, condition) → the cells it serves."""
     users: dict[str, dict[tuple[str, str], list[Cell]]] = {}
     for cell in plan.cells:
-        tune = cell.upstream.get("tune")
+        tune = cell.upstream.tune
         if tune:
             key = (cell.doc["experiment"], cell.doc["condition"])
             users.setdefault(tune, {}).setdefault(key, []).append(cell)

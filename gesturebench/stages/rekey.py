@@ -18,7 +18,7 @@ import shutil
 from typing import Any
 
 from gesturebench.cache import MANIFEST, Cache
-from gesturebench.stages.plan import Plan, Stage
+from gesturebench.stages.specs import Plan, Stage, TuneSpec
 
 
 def legacy_tunings(plan: Plan, cache: Cache) -> list[tuple[Stage, str]]:
@@ -26,21 +26,21 @@ def legacy_tunings(plan: Plan, cache: Cache) -> list[tuple[Stage, str]]:
     entry under one of its previous keys can stand for."""
     out = []
     for stage in plan.stages.values():
-        if stage.kind != "tune" or cache.exists("tuned", stage.id):
+        if not isinstance(stage.spec, TuneSpec) or cache.exists("tuned", stage.id):
             continue
-        for old in stage.payload.get("rekey_from") or ():
-            if cache.exists("tuned", old) and _same_tuning(cache.meta("tuned", old), stage):
+        for old in stage.spec.rekey_from:
+            if cache.exists("tuned", old) and _same_tuning(cache.meta("tuned", old),
+                                                          stage.spec):
                 out.append((stage, old))
                 break
     return out
 
 
-def _same_tuning(meta: dict[str, Any], stage: Stage) -> bool:
+def _same_tuning(meta: dict[str, Any], spec: TuneSpec) -> bool:
     """Whether an old entry was tuned on the stage's videos with its label texts (what its
     metadata records); an entry that says otherwise is left alone and the stage runs."""
-    p = stage.payload["plan"]
-    return sorted(meta.get("video_ids") or ()) == sorted(p["video_ids"]) and \
-        meta.get("label_text") == p["label_text"]
+    return sorted(meta.get("video_ids") or ()) == sorted(spec.plan.video_ids) and \
+        meta.get("label_text") == spec.plan.label_text
 
 
 def rekey_tunings(plan: Plan, cache: Cache) -> list[str]:

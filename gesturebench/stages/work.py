@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import sys
 import time
 from collections.abc import Collection
 from dataclasses import dataclass, field
@@ -18,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from gesturebench import create_dataset, create_encoder, create_head, metrics
-from gesturebench.cache import Cache, atomic_write_json, content_key
+from gesturebench.cache import Cache, atomic_write_json
 from gesturebench.device import resolve_device
 from gesturebench.errors import GestureBenchError
 from gesturebench.interfaces import (
@@ -26,11 +27,26 @@ from gesturebench.interfaces import (
     Dataset,
     Gesture,
     LabelTexts,
-    TuningPlan,
     Vocabulary,
 )
 from gesturebench.stages import checks
-from gesturebench.stages.plan import CACHE_KIND, Stage, check_tuning_leak
+from gesturebench.stages.combine import join_features
+from gesturebench.stages.ddp import launch, read_stage
+from gesturebench.stages.plan import check_tuning_leak
+from gesturebench.stages.specs import (
+    CACHE_KIND,
+    CombineSpec,
+    DatasetRef,
+    EncoderRef,
+    ExtractSpec,
+    FitSpec,
+    HeadRef,
+    ScoreSpec,
+    Stage,
+    TextsRef,
+    TextsToEmbed,
+    TuneSpec,
+)
 
 
 def head_labels(labels: np.ndarray, policy: str, n_classes: int) -> np.ndarray:
@@ -71,14 +87,11 @@ class StageWorker:
     def cache(self) -> Cache:
         return Cache(self.cache_root)
 
-    def dataset(self, cfg: dict[str, Any]) -> Dataset:
-        key = content_key(cfg)
-        if key not in self._datasets:
-            options = {k: v for k, v in cfg.items() if k not in ("name", "root", "tasks")}
-            if cfg.get("tasks") is not None:
-                options["tasks"] = cfg["tasks"]
-            self._datasets[key] = create_dataset(cfg["name"], root=cfg["root"], **options)
-        return self._datasets[key]
+    def dataset(self, ref: DatasetRef) -> Dataset:
+        if ref.key not in self._datasets:
+            self._datasets[ref.key] = create_dataset(ref.name, root=ref.root,
+                                                     **ref.plugin_options())
+        return self._datasets[ref.key]
 
     def device_for(self, stage: Stage) -> str:
         """The device asked for, resolved in the process that runs ``stage`` (a Slurm job
@@ -93,8 +106,19 @@ class StageWorker:
         cache = self.cache
         if cache.get(CACHE_KIND[stage.kind], stage.id) is not None:
             return False
-        {"tune": self._tune, "extract": self._extract, "fit": self._fit,
-         "score": self._score}[stage.kind](stage, cache)
+        spec = stage.spec
+        if isinstance(spec, TuneSpec):
+            self._tune(stage, spec, cache)
+        elif isinstance(spec, ExtractSpec):
+            self._extract(stage, spec, cache)
+        elif isinstance(spec, CombineSpec):  # a combined encoder: its parts' features, joined
+            join_features(stage, spec, cache)
+        elif isinstance(spec, FitSpec):
+            self._fit(stage, spec, cache)
+        elif isinstance(spec, ScoreSpec):
+            self._score(stage, spec, cache)
+        else:  # pragma: no cover - the spec union is closed
+            raise TypeError(f"{stage.label}: no worker for {type(spec).__name__}")
         if stage.inputs:
             write_key_inputs(cache, stage, self.device_for(stage))
         self.executed.append(stage.id)
@@ -102,40 +126,34 @@ class StageWorker:
 
     # ---- stages ------------------------------------------------------------------------
 
-    def _encoder(self, payload: dict[str, Any]) -> Any:
-        from gesturebench.suite import EncoderConfig
+    @staticmethod
+    def _encoder(ref: EncoderRef) -> Any:
+        return create_encoder(ref.name, **ref.options)
 
-        # the entry as the suite wrote it: the core's own keys are not the plugin's options
-        entry = EncoderConfig.model_validate(payload["encoder"])
-        return create_encoder(entry.name, **entry.options)
-
-    def _tune(self, stage: Stage, cache: Cache) -> None:
+    def _tune(self, stage: Stage, spec: TuneSpec, cache: Cache) -> None:
         from gesturebench.data.clips import make_tuning_data
 
-        p = stage.payload
-        nproc = p["encoder"].get("torchrun") or 1
+        nproc = spec.encoder.torchrun or 1
         if nproc > 1 and "WORLD_SIZE" not in os.environ:
-            from gesturebench.stages.ddp import launch
-
             launch(stage, self.cache_root, self.device_for(stage), nproc)
             if cache.get("tuned", stage.id) is None:
                 raise GestureBenchError(f"{stage.label}: torchrun finished without weights")
             return
         t0 = time.perf_counter()
-        dataset = self.dataset(p["dataset"])
-        plan = TuningPlan(**{k: tuple(v) if isinstance(v, list) else v
-                             for k, v in p["plan"].items()})
+        dataset = self.dataset(spec.dataset)
+        plan = spec.plan
         leaked = set(plan.video_ids) & set(plan.held_out)
         if leaked:
             raise GestureBenchError(f"tuning set contains held-out videos: {sorted(leaked)}")
-        encoder = self._encoder(p)
-        data = make_tuning_data(dataset, plan, size=encoder.spec.input_size, seed=p["seed"])
+        encoder = self._encoder(spec.encoder)
+        data = make_tuning_data(dataset, plan, size=encoder.spec.input_size, seed=spec.seed)
         workdir = cache.root / "work" / "tune" / stage.id
         stats = encoder.tune(data, workdir, device=self.device_for(stage),
                              progress=self.progress) or {}
         users = sorted({dataset.video(v).user for v in plan.video_ids})
         meta = {"stats": stats, "split_hash": plan.split_hash, "video_ids": list(plan.video_ids),
-                "users": users, "gestures": p["plan"]["gestures"],
+                "users": users,
+                "gestures": None if plan.gestures is None else list(plan.gestures),
                 "label_text": plan.label_text, "n_clips": len(data.clips),
                 "seconds": time.perf_counter() - t0}
         if int(os.environ.get("RANK", "0")) != 0:
@@ -144,55 +162,50 @@ class StageWorker:
             encoder.save_tuned(d / "weights.pt")
         shutil.rmtree(workdir, ignore_errors=True)  # resume checkpoints are no longer needed
 
-    def _extract(self, stage: Stage, cache: Cache) -> None:
+    def _extract(self, stage: Stage, spec: ExtractSpec, cache: Cache) -> None:
         from gesturebench.stages.direct import encoder_features, reads_pixels
         from gesturebench.stages.extract import ExtractStats, default_workers
 
-        p = stage.payload
-        if "combine" in p:  # a combined encoder: its parts' cached features, joined
-            from gesturebench.stages.combine import join_features
-
-            return join_features(stage, cache)
         t0 = time.perf_counter()
-        dataset = self.dataset(p["dataset"])
+        dataset = self.dataset(spec.dataset)
+        name = spec.encoder.name
         # verified, so that a damaged feature file is recomputed here, not failed on later
-        todo = [v for v in p["videos"] if cache.get("features", p["features"][v]) is None]
-        texts = p.get("texts")
-        embed = texts is not None and cache.get("texts", texts["key"]) is None
-        ex = p["extract"]
+        todo = [v for v in spec.videos if cache.get("features", spec.features[v]) is None]
+        texts = spec.texts
+        embed = texts is not None and cache.get("texts", texts.key) is None
+        ex = spec.extract
         stats = ExtractStats(workers=0)
         if todo or embed:
-            encoder = self._encoder(p)
-            if p["tune"]:
-                entry = cache.get("tuned", p["tune"])
+            encoder = self._encoder(spec.encoder)
+            if spec.tune:
+                entry = cache.get("tuned", spec.tune)
                 if entry is None:
-                    raise GestureBenchError(f"tuned weights {p['tune'][:12]} are missing")
+                    raise GestureBenchError(f"tuned weights {spec.tune[:12]} are missing")
                 encoder.load_tuned(entry / "weights.pt")
-            if todo and reads_pixels(p["encoder"]["name"]):  # the kit's checks, on a sample
-                checks.encoder_sample(encoder, p["encoder"]["name"])
+            if todo and reads_pixels(name):  # the kit's checks, on a sample
+                checks.encoder_sample(encoder, name)
             # Several videos decode at once; each is cached as soon as its features are
             # complete, so a killed stage keeps the videos it finished.
-            workers = ex.get("workers") or default_workers(self.device_for(stage))
+            workers = ex.workers or default_workers(self.device_for(stage))
             for video, array in encoder_features(
-                    encoder, [dataset.video(v) for v in todo], name=p["encoder"]["name"],
-                    stride=ex["stride"],
-                    batch_size=ex["batch_size"], device=self.device_for(stage),
-                    precision=ex["precision"], workers=workers, progress=self.progress,
+                    encoder, [dataset.video(v) for v in todo], name=name, stride=ex.stride,
+                    batch_size=ex.batch_size, device=self.device_for(stage),
+                    precision=ex.precision, workers=workers, progress=self.progress,
                     stats=stats):
-                cache.put_array("features", p["features"][video.id], array,
-                                {"video": video.id, "encoder_key": p["encoder_key"],
-                                 "stride": ex["stride"], "shape": list(array.shape)},
-                                refs=[("tuned", p["tune"])] if p["tune"] else ())
-            if embed:
-                embed_label_texts(encoder, texts, cache, p)
-        refs = [("features", k) for k in p["features"].values()]
+                cache.put_array("features", spec.features[video.id], array,
+                                {"video": video.id, "encoder_key": spec.encoder_key,
+                                 "stride": ex.stride, "shape": list(array.shape)},
+                                refs=[("tuned", spec.tune)] if spec.tune else ())
+            if texts is not None and embed:
+                embed_label_texts(encoder, texts, cache, spec)
+        refs = [("features", k) for k in spec.features.values()]
         if texts is not None:
-            refs.append(("texts", texts["key"]))
-        with cache.writer("extracted", stage.id, {"videos": p["features"], "computed": len(todo),
+            refs.append(("texts", texts.key))
+        with cache.writer("extracted", stage.id, {"videos": spec.features, "computed": len(todo),
                                                    "workers": stats.workers,
                                                    "frames_decoded": stats.frames_decoded,
                                                    "texts": None if texts is None
-                                                   else texts["key"],
+                                                   else texts.key,
                                                    "seconds": time.perf_counter() - t0},
                           refs=refs):
             pass
@@ -230,9 +243,9 @@ class StageWorker:
             return int(array.shape[1])
         raise GestureBenchError("no training videos")
 
-    def _head(self, payload: dict[str, Any], in_dim: int, n_classes: int) -> Any:
-        cfg = dict(payload["head"])
-        return create_head(cfg.pop("name"), in_dim=in_dim, num_classes=n_classes, **cfg)
+    @staticmethod
+    def _head(ref: HeadRef, in_dim: int, n_classes: int) -> Any:
+        return create_head(ref.name, in_dim=in_dim, num_classes=n_classes, **ref.options)
 
     @staticmethod
     def _n_classes(dataset: Dataset, task: str, classes: str = "task"
@@ -249,93 +262,90 @@ class StageWorker:
         return vocab, n
 
     @staticmethod
-    def _visible(vocab: Vocabulary, head_gestures: list[str] | None) -> set[int] | None:
+    def _visible(vocab: Vocabulary, head_gestures: Collection[str] | None) -> set[int] | None:
         if head_gestures is None:
             return None
         allowed = set(head_gestures)
         return {i for i, g in enumerate(vocab.ids) if g in allowed}
 
-    def _label_texts(self, cache: Cache, p: dict[str, Any], vocab: Vocabulary,
+    @staticmethod
+    def _label_texts(cache: Cache, spec: FitSpec | ScoreSpec, vocab: Vocabulary,
                      n_classes: int) -> LabelTexts:
         """The classes' label-text embeddings (made by the extract stage) for the head."""
-        ref = p.get("texts")
-        if not ref:
-            raise GestureBenchError(f"head {p['head']['name']!r} reads label texts, and this "
+        ref: TextsRef | None = spec.texts
+        if ref is None:
+            raise GestureBenchError(f"head {spec.head.name!r} reads label texts, and this "
                                     "stage has none")
-        array = cache.get_array("texts", ref["key"])
+        array = cache.get_array("texts", ref.key)
         if array is None:
-            raise GestureBenchError(f"label-text embeddings {ref['key'][:12]} are missing or "
+            raise GestureBenchError(f"label-text embeddings {ref.key[:12]} are missing or "
                                     "damaged")
         ids = list(vocab.ids) + (["unlabeled"] if n_classes > len(vocab) else [])
         if array.shape[0] != n_classes:
-            raise GestureBenchError(f"label-text embeddings {ref['key'][:12]} have "
+            raise GestureBenchError(f"label-text embeddings {ref.key[:12]} have "
                                     f"{array.shape[0]} rows for {n_classes} classes")
-        visible = p.get("head_gestures")
+        visible = spec.head_gestures
         seen = tuple(visible is None or g in visible or g == "unlabeled" for g in ids)
-        words = [g.text(ref["label_text"]) for g in vocab.gestures]
+        words = [g.text(ref.label_text) for g in vocab.gestures]
         if n_classes > len(vocab):
             words.append(Gesture("unlabeled", vocab.lead_in or "unlabeled", "Gesture 0")
-                         .text(ref["label_text"]))  # as the plan embeds it
+                         .text(ref.label_text))  # as the plan embeds it
         return LabelTexts(np.asarray(array, dtype=np.float32), tuple(ids), seen,
-                          ref["label_text"], tuple(words))
+                          ref.label_text, tuple(words))
 
-    def _fit(self, stage: Stage, cache: Cache) -> None:
-        p = stage.payload
+    def _fit(self, stage: Stage, spec: FitSpec, cache: Cache) -> None:
         t0 = time.perf_counter()
-        dataset = self.dataset(p["dataset"])
-        scoring = p.get("scoring") or {}
-        vocab, n_classes = self._n_classes(dataset, p["task"], scoring.get("classes", "task"))
-        reads_texts = bool(p.get("label_texts"))
-        if reads_texts and scoring.get("classes", "task") != "task":
+        dataset = self.dataset(spec.dataset)
+        vocab, n_classes = self._n_classes(dataset, spec.task, spec.scoring.classes)
+        if spec.reads_texts and spec.scoring.classes != "task":
             raise GestureBenchError(f"{stage.label}: scoring classes: dataset sizes a head by "
                                     "the dataset's labels; a head matching label texts has "
                                     "one class per text of the task")
         # Labels of gestures outside head_gestures are unlabeled for the head, and every head
         # (text-matching ones too) gets only the frames whose label it may see: nothing of
         # an unseen gesture's frames, not even where they are, reaches a fit.
-        feats, labels, ids = self._load(cache, dataset, p["features"], p["stride"], len(vocab),
-                                        visible=self._visible(vocab, p.get("head_gestures")))
-        if not feats and not reads_texts:  # text matching can be fitted on nothing
+        feats, labels, ids = self._load(cache, dataset, spec.features, spec.stride, len(vocab),
+                                        visible=self._visible(vocab, spec.head_gestures))
+        if not feats and not spec.reads_texts:  # text matching can be fitted on nothing
             raise GestureBenchError(f"{stage.label}: no labelled training frames")
-        in_dim = int(feats[0].shape[1]) if feats else self._feature_dim(cache, p["features"])
-        head = self._head(p, in_dim, n_classes)
-        if reads_texts:
-            head.use_label_texts(self._label_texts(cache, p, vocab, n_classes))
-        if p.get("video_users"):
+        in_dim = int(feats[0].shape[1]) if feats else self._feature_dim(cache, spec.features)
+        head = self._head(spec.head, in_dim, n_classes)
+        if spec.reads_texts:
+            head.use_label_texts(self._label_texts(cache, spec, vocab, n_classes))
+        if spec.video_users:
             head.use_video_users([dataset.video(v).user for v in ids])
-        stats = checks.fit_result(head.fit(feats, labels, seed=p["seed"],
+        stats = checks.fit_result(head.fit(feats, labels, seed=spec.seed,
                                            device=self.device_for(stage),
-                                           progress=self.progress), p["head"]["name"])
+                                           progress=self.progress), spec.head.name)
         shown = sorted({int(v) for y in labels for v in np.unique(y) if v != UNLABELED})
-        meta = {"stats": stats, "train": ids, "in_dim": in_dim,
-                "num_classes": n_classes, "head_gestures": p.get("head_gestures"),
+        meta = {"stats": stats, "train": ids, "in_dim": in_dim, "num_classes": n_classes,
+                "head_gestures": None if spec.head_gestures is None
+                else list(spec.head_gestures),
                 "labels_given": shown, "seconds": time.perf_counter() - t0}
-        refs = [("features", k) for k in p["features"].values()]
-        if p.get("texts"):
-            refs.append(("texts", p["texts"]["key"]))
+        refs = [("features", k) for k in spec.features.values()]
+        if spec.texts is not None:
+            refs.append(("texts", spec.texts.key))
         with cache.writer("heads", stage.id, meta, refs=refs) as d:
             head.save(d / "head.pt")
 
-    def _score(self, stage: Stage, cache: Cache) -> None:
-        p = stage.payload
+    def _score(self, stage: Stage, spec: ScoreSpec, cache: Cache) -> None:
         t0 = time.perf_counter()
-        for tune in p.get("tunes") or ():  # what was really tuned on, as its entry records it
-            check_tuning_leak((tuned_meta(cache, tune) or {}).get("video_ids", ()), p["test"],
+        for tune in spec.tunes:  # what was really tuned on, as its entry records it
+            check_tuning_leak((tuned_meta(cache, tune) or {}).get("video_ids", ()), spec.test,
                               stage.label)
-        dataset = self.dataset(p["dataset"])
-        scoring = p.get("scoring") or {}
-        vocab, n_classes = self._n_classes(dataset, p["task"], scoring.get("classes", "task"))
-        end, empty = scoring.get("segment_end", "exclusive"), scoring.get("empty", 100)
-        fit_entry = cache.get("heads", p["fit"])
+        dataset = self.dataset(spec.dataset)
+        vocab, n_classes = self._n_classes(dataset, spec.task, spec.scoring.classes)
+        end, empty = spec.scoring.segment_end, spec.scoring.empty
+        fit_entry = cache.get("heads", spec.fit)
         if fit_entry is None:
-            raise GestureBenchError(f"head {p['fit'][:12]} is missing")
+            raise GestureBenchError(f"head {spec.fit[:12]} is missing")
         fit_meta = json.loads((fit_entry / "manifest.json").read_text())["meta"]
-        feats, labels, ids = self._load(cache, dataset, p["features"], p["stride"], len(vocab))
+        feats, labels, ids = self._load(cache, dataset, spec.features, spec.stride, len(vocab))
         if not feats:
             raise GestureBenchError(f"{stage.label}: no labelled test frames")
-        head = self._head(p, fit_meta["in_dim"], n_classes)
-        if p.get("label_texts"):
-            head.use_label_texts(self._label_texts(cache, p, vocab, n_classes))
+        head = self._head(spec.head, fit_meta["in_dim"], n_classes)
+        if spec.reads_texts:
+            head.use_label_texts(self._label_texts(cache, spec, vocab, n_classes))
         head.load(fit_entry / "head.pt")
         preds = head.predict(feats, device=self.device_for(stage))
         names = list(vocab.ids) + (["unlabeled"] if n_classes > len(vocab) else [])
@@ -358,21 +368,21 @@ class StageWorker:
                "by_video": {vid: metrics.score([pr], [y], segment_end=end, empty=empty)
                             for vid, pr, y in zip(ids, preds, labels, strict=True)},
                "videos": ids, "seconds": time.perf_counter() - t0}
-        with cache.writer("scores", stage.id, doc, refs=[("heads", p["fit"])] + [
-                ("features", k) for k in p["features"].values()]) as d:
+        with cache.writer("scores", stage.id, doc, refs=[("heads", spec.fit)] + [
+                ("features", k) for k in spec.features.values()]) as d:
             np.savez_compressed(d / "predictions.npz",
                                 **{vid: pr.astype(np.int16) for vid, pr in zip(ids, preds,
                                                                                strict=True)})
             (d / "metrics.json").write_text(json.dumps(doc, indent=2))
 
 
-def embed_label_texts(encoder: Any, texts: dict[str, Any], cache: Cache,
-                      payload: dict[str, Any]) -> np.ndarray:
+def embed_label_texts(encoder: Any, texts: TextsToEmbed, cache: Cache,
+                      spec: ExtractSpec) -> np.ndarray:
     """Embed a cell's label texts with ``encoder`` (:meth:`Encoder.embed_texts`) and store
     them: one unit row per class, in the space of the encoder's frame features."""
-    gestures = [Gesture(*g) for g in texts["gestures"]]
+    gestures = [Gesture(*g) for g in texts.gestures]
     name = encoder.spec.name
-    array = np.asarray(encoder.embed_texts(gestures, label_text=texts["label_text"]),
+    array = np.asarray(encoder.embed_texts(gestures, label_text=texts.label_text),
                        dtype=np.float32)
     dim = encoder.spec.feature_dim
     if array.shape != (len(gestures), dim):
@@ -384,10 +394,10 @@ def embed_label_texts(encoder: Any, texts: dict[str, Any], cache: Cache,
         raise GestureBenchError(f"{name}: non-finite label-text embeddings")
     norms = np.linalg.norm(array, axis=1, keepdims=True)
     array = array / np.maximum(norms, 1e-12)
-    cache.put_array("texts", texts["key"], array,
-                    {"ids": [g.id for g in gestures], "label_text": texts["label_text"],
-                     "encoder_key": payload["encoder_key"]},
-                    refs=[("tuned", payload["tune"])] if payload.get("tune") else ())
+    cache.put_array("texts", texts.key, array,
+                    {"ids": [g.id for g in gestures], "label_text": texts.label_text,
+                     "encoder_key": spec.encoder_key},
+                    refs=[("tuned", spec.tune)] if spec.tune else ())
     return array
 
 
@@ -423,3 +433,15 @@ def tuned_meta(cache: Cache, key: str | None) -> dict[str, Any] | None:
 
 
 __all__ = ["StageWorker", "read_score", "stage_seconds", "tuned_meta"]
+
+
+def main(argv: list[str]) -> None:
+    """One ``torchrun`` rank of a tune stage (:mod:`gesturebench.stages.ddp`)."""
+    path, cache_root, device = argv
+    stage = read_stage(path)
+    assert isinstance(stage.spec, TuneSpec)
+    StageWorker(cache_root, device)._tune(stage, stage.spec, Cache(cache_root))
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

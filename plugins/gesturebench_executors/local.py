@@ -13,7 +13,7 @@ from typing import Any
 
 from gesturebench import faults
 from gesturebench.errors import GestureBenchError
-from gesturebench.interfaces import Executor
+from gesturebench.interfaces import Executor, StageRef, Work
 
 
 class LocalExecutor(Executor):
@@ -21,8 +21,8 @@ class LocalExecutor(Executor):
         if options:
             raise GestureBenchError(f"executor 'local' takes no options, got {sorted(options)}")
 
-    def run(self, stages: Sequence[Any], work: Callable[[Any], None],
-            on_done: Callable[[Any, str | None], None] | None = None) -> dict[str, str]:
+    def run(self, stages: Sequence[StageRef], work: Work,
+            on_done: Callable[[StageRef, str | None], None] | None = None) -> dict[str, str]:
         failed: dict[str, str] = {}
         for stage in stages:  # already in topological order
             bad = [d for d in stage.deps if d in failed]
@@ -35,7 +35,7 @@ class LocalExecutor(Executor):
                     raise
                 except (Exception, SystemExit) as exc:  # a failing cell must not stop the suite
                     if faults.log_of(exc) is None and not isinstance(exc, GestureBenchError):
-                        faults.log_exception(exc, header={"stage": getattr(stage, "label", "")})
+                        faults.log_exception(exc, header={"stage": stage.label})
                     failed[stage.id] = faults.one_line(exc)
             if on_done is not None:
                 on_done(stage, failed.get(stage.id))

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from gesturebench.errors import GestureBenchError
-from gesturebench.interfaces import Executor
+from gesturebench.interfaces import Executor, StageRef, Work
 
 JOBS_FILE = "gesturebench-jobs.jsonl"
 #: seconds a job may be gone from the queue before its missing result counts as a failure
@@ -177,8 +177,8 @@ class SlurmExecutor(Executor):
         ex.update_parameters(**params)
         return ex
 
-    def run(self, stages: Sequence[Any], work: Callable[[Any], None],
-            on_done: Callable[[Any, str | None], None] | None = None) -> dict[str, str]:
+    def run(self, stages: Sequence[StageRef], work: Work,
+            on_done: Callable[[StageRef, str | None], None] | None = None) -> dict[str, str]:
         stages = list(stages)
         real = self.submitit.AutoExecutor(folder=self.folder, cluster=self.cluster).cluster \
             == "slurm"
@@ -188,12 +188,11 @@ class SlurmExecutor(Executor):
 
     # ---- a real cluster ------------------------------------------------------------------
 
-    def _run_on_cluster(self, stages: list[Any], work: Callable[[Any], None],
+    def _run_on_cluster(self, stages: list[Any], work: Work,
                         on_done: Callable[[Any, str | None], None] | None) -> dict[str, str]:
         failed: dict[str, str] = {}
         by_id = {s.id: s for s in stages}
-        done = getattr(work, "is_done", None)  # a stage already computed needs no job
-        cached = [s for s in stages if callable(done) and done(s)]
+        cached = [s for s in stages if work.is_done(s)]  # a stage already computed needs no job
         for s in cached:
             if on_done is not None:
                 on_done(s, None)
@@ -320,7 +319,7 @@ class SlurmExecutor(Executor):
 
     # ---- submitit's local and debug clusters ---------------------------------------------
 
-    def _run_in_levels(self, stages: list[Any], work: Callable[[Any], None],
+    def _run_in_levels(self, stages: list[Any], work: Work,
                        on_done: Callable[[Any, str | None], None] | None) -> dict[str, str]:
         failed: dict[str, str] = {}
         job_of: dict[str, Any] = {}
