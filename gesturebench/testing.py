@@ -175,21 +175,11 @@ def _check_replaced_weights(factory: Callable[..., Encoder] | None,
 
 def random_frames(spec: Any, n: int, *, seed: int = 0) -> torch.Tensor:
     """``n`` random frames (or clips) shaped as ``spec`` declares, normalised with its
-    mean/std the way the core normalises decoded pixels in ``[0, 1]``."""
-    import torch
+    mean/std the way the core normalises decoded pixels in ``[0, 1]``
+    (:func:`gesturebench.stages.checks.random_frames`, which the run's own checks use)."""
+    from gesturebench.stages import checks
 
-    generator = torch.Generator().manual_seed(seed)
-    side = spec.input_size
-    if spec.frames_per_clip == 1:
-        shape: tuple[int, ...] = (n, 3, side, side)
-        view: tuple[int, ...] = (1, 3, 1, 1)
-    else:
-        shape = (n, 3, spec.frames_per_clip, side, side)
-        view = (1, 3, 1, 1, 1)
-    pixels = torch.rand(shape, generator=generator)
-    mean = torch.tensor(spec.mean, dtype=torch.float32).view(view)
-    std = torch.tensor(spec.std, dtype=torch.float32).view(view)
-    return (pixels - mean) / std
+    return checks.random_frames(spec, n, seed=seed)
 
 
 def _build_seeded(factory: Callable[..., Any], seed: int) -> Any:

@@ -30,8 +30,8 @@ from gesturebench.interfaces import (
     TuningData,
     TuningPlan,
     Vocabulary,
+    union_vocabulary,
 )
-from gesturebench.report.table import natural_key
 
 #: strides (in frames) used when a dataset declares none: the paper's JIGSAWS setting
 DEFAULT_STRIDES: tuple[int, ...] = (4, 8, 16)
@@ -77,17 +77,6 @@ def compact_timeline(labels: np.ndarray, keep: Collection[int] | None) -> np.nda
     if keep is None:
         return np.arange(labels.size)
     return np.flatnonzero(np.isin(labels, np.array(sorted(set(keep)) + [UNLABELED])))
-
-
-def union_vocabulary(dataset: Dataset, tasks: Sequence[str]) -> Vocabulary:
-    """The gestures of several tasks, in natural id order (for pools that mix tasks)."""
-    by_id = {}
-    for task in tasks:
-        for g in dataset.vocabulary(task).gestures:
-            by_id.setdefault(g.id, g)
-    first = dataset.vocabulary(tasks[0])
-    ordered = sorted(by_id.values(), key=lambda g: natural_key(g.id))
-    return Vocabulary(tuple(ordered), first.lead_in, first.tail)
 
 
 def tuning_set_hash(data: TuningData) -> str:

@@ -10,11 +10,14 @@ long as its video. The kit (:mod:`gesturebench.testing`) checks the same, more t
 from __future__ import annotations
 
 import json
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from gesturebench.errors import GestureBenchError
+
+if TYPE_CHECKING:
+    import torch
 
 #: encoder inputs the sample check encodes, batched and one by one
 SAMPLE = 2
@@ -86,13 +89,30 @@ def labels_fit(labels: np.ndarray, video: Any, dataset: str) -> np.ndarray:
     return labels
 
 
+def random_frames(spec: Any, n: int, *, seed: int = 0) -> torch.Tensor:
+    """``n`` random frames (or clips) shaped as ``spec`` declares, normalised with its
+    mean/std the way the core normalises decoded pixels in ``[0, 1]``."""
+    import torch
+
+    generator = torch.Generator().manual_seed(seed)
+    side = spec.input_size
+    if spec.frames_per_clip == 1:
+        shape: tuple[int, ...] = (n, 3, side, side)
+        view: tuple[int, ...] = (1, 3, 1, 1)
+    else:
+        shape = (n, 3, spec.frames_per_clip, side, side)
+        view = (1, 3, 1, 1, 1)
+    pixels = torch.rand(shape, generator=generator)
+    mean = torch.tensor(spec.mean, dtype=torch.float32).view(view)
+    std = torch.tensor(spec.std, dtype=torch.float32).view(view)
+    return (pixels - mean) / std
+
+
 def encoder_sample(encoder: Any, name: str, *, rtol: float = 1e-3, atol: float = 1e-4) -> None:
     """Encode :data:`SAMPLE` random inputs of the declared shape (in fp32, in eval mode, on
     the module's device), batched and one by one: the output must be a finite float tensor
     of ``(n, feature_dim)``, the same either way. A few forward passes, before thousands."""
     import torch
-
-    from gesturebench.testing import random_frames
 
     spec = encoder.spec
     try:
