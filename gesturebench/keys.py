@@ -253,10 +253,15 @@ def score_inputs(fit: str, test: dict[str, list[str]],
     return inputs
 
 
+#: Bump when a change in the joining stage's code (:mod:`gesturebench.stages.combine`) changes
+#: the features it writes. 1: the parts' features in fp16, concatenated per frame.
+COMBINE_VERSION = 1
+
+
 def combined_encoder_key(parts: list[str], how: str) -> str:
-    """The key of a combined encoder: its parts' (tuned) encoder keys and how their features
-    are joined."""
-    return content_key({"combine": parts, "how": how})
+    """The key of a combined encoder: its parts' (tuned) encoder keys, how their features
+    are joined, and the joining code's version (:data:`COMBINE_VERSION`)."""
+    return content_key({"combine": parts, "how": how, "v": COMBINE_VERSION})
 
 
 def parts_fingerprint(part_features: list[str]) -> str:
