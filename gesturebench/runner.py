@@ -303,7 +303,7 @@ def _run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str,
     for line in notes:
         console.print(f"[yellow]warning:[/yellow] {escape(line)}", highlight=False,
                       soft_wrap=True)
-    stages, failed_stages = runnable(list(plan.stages.values()))
+    stages, failed_stages = plan.runnable()
     for error in dict.fromkeys(s.error for s in plan.stages.values() if s.error):
         console.print(f"[red]cannot run[/red] {escape(error)}", highlight=False)  # once each
     cells_of: dict[str, list[Cell]] = {}
@@ -438,21 +438,6 @@ def earlier_cells(run_dir: Path, plan: Plan) -> list[dict[str, Any]]:
         return []
     mine = {c.name for c in plan.cells}
     return [c for c in cells if c["name"] not in mine]
-
-
-def runnable(stages: list[Stage]) -> tuple[list[Stage], dict[str, str]]:
-    """The stages an executor gets, and the ones failed before any work (their plugin cannot
-    be built) together with everything downstream of them."""
-    failed: dict[str, str] = {}
-    keep = []
-    for stage in stages:  # topological order
-        if stage.error:
-            failed[stage.id] = stage.error
-        elif any(d in failed for d in stage.deps):
-            failed[stage.id] = next(failed[d] for d in stage.deps if d in failed)
-        else:
-            keep.append(stage)
-    return keep, failed
 
 
 def check_executor_options(name: str, options: dict[str, Any]) -> None:

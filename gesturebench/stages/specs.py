@@ -406,6 +406,20 @@ class Plan:
         return Counter(s.kind for s in self.stages.values()
                        if cache.exists(CACHE_KIND[s.kind], s.id))
 
+    def runnable(self) -> tuple[list[Stage], dict[str, str]]:
+        """The stages an executor gets, and the ones failed before any work (their plugin
+        cannot be built) together with everything downstream of them."""
+        failed: dict[str, str] = {}
+        keep = []
+        for stage in self.stages.values():  # topological order
+            if stage.error:
+                failed[stage.id] = stage.error
+            elif any(d in failed for d in stage.deps):
+                failed[stage.id] = next(failed[d] for d in stage.deps if d in failed)
+            else:
+                keep.append(stage)
+        return keep, failed
+
     def datasets(self) -> dict[str, DatasetRef]:
         """Every dataset the plan's stages read, each once (by its content key)."""
         return {s.spec.dataset.key: s.spec.dataset for s in self.stages.values()}
