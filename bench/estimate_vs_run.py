@@ -63,7 +63,7 @@ def measured_seconds(suite: Path, cache: Path, env: dict[str, str]) -> dict[str,
     code = (
         "import json, sys\n"
         "from gesturebench.cache import Cache\n"
-        "from gesturebench.runner import plan_suite\n"
+        "from gesturebench.run.runner import plan_suite\n"
         "from gesturebench.stages.work import stage_seconds\n"
         "plan = plan_suite(sys.argv[1], device='cpu')[1]\n"
         "cache = Cache(sys.argv[2])\n"

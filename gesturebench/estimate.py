@@ -163,7 +163,7 @@ def variant(name: str, options: dict[str, Any]) -> str:
 
 def entry_options(kind: str, entry: dict[str, Any]) -> dict[str, Any]:
     """The plugin options of a suite entry (``encoders`` or ``heads``), as written."""
-    from gesturebench.suite import EncoderConfig, HeadConfig
+    from gesturebench.suite.model import EncoderConfig, HeadConfig
 
     model = EncoderConfig if kind == "encoders" else HeadConfig
     try:

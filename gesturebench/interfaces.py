@@ -9,6 +9,7 @@ from __future__ import annotations
 import abc
 import hashlib
 import json
+import re
 import typing
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
@@ -367,7 +368,7 @@ class Encoder(abc.ABC):
         """Only for encoders registered with the capability ``reads-files``: every file
         besides the video's frames that this encoder reads for ``video`` (its kinematics,
         say). The planner keys each stage that reads them by their content
-        (:func:`gesturebench.keys.files_fingerprint`), wherever they are."""
+        (:func:`gesturebench.stages.keys.files_fingerprint`), wherever they are."""
         raise NotImplementedError(f"{self.spec.name} reads no file besides the frames")
 
     def weights_sha256(self) -> str:
@@ -600,10 +601,13 @@ class Protocol(abc.ABC):
         return {"name": self.name or type(self).__name__}
 
 
+def natural_key(text: str) -> tuple:
+    """Sort ``G2`` before ``G10`` and ``fold 2`` before ``fold 10``."""
+    return tuple(int(t) if t.isdigit() else t for t in re.split(r"(\d+)", str(text)))
+
+
 def union_vocabulary(dataset: Dataset, tasks: Sequence[str]) -> Vocabulary:
     """The gestures of several tasks, in natural id order (for pools that mix tasks)."""
-    from gesturebench.report.table import natural_key
-
     by_id = {}
     for task in tasks:
         for g in dataset.vocabulary(task).gestures:

@@ -98,7 +98,7 @@ class ResultDoc(_Doc):
     #: the device, the CPU, the precisions used and what bf16 may be used for here
     numerics: dict[str, Any] = Field(default_factory=dict)
     metrics: MetricsDoc | None = None  #: ``None`` for a failed cell
-    #: ``predictions/<score key>.npz`` in the run folder (:mod:`gesturebench.segmentations`)
+    #: ``predictions/<score key>.npz`` in the run folder (:mod:`gesturebench.run.segmentations`)
     predictions: str | None = None
 
     def to_json(self) -> dict[str, Any]:

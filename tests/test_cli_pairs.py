@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from gesturebench.cli import build_parser, main
-from gesturebench.suite_yaml import load_yaml_mapping
+from gesturebench.suite.reading import load_yaml_mapping
 
 #: each command's KEY=VALUE flag, with the other arguments it needs to parse
 COMMANDS = {

@@ -12,9 +12,9 @@ import pytest
 import gesturebench.stages.work as work
 from gesturebench.cache import Cache
 from gesturebench.cli import main
-from gesturebench.runner import plan_suite, run_plan
+from gesturebench.run.runner import plan_suite, run_plan
 from gesturebench.stages.specs import CombineSpec
-from gesturebench.suite import EncoderConfig
+from gesturebench.suite.model import EncoderConfig
 
 HEAD = "{name: mstcn++, epochs: 1, num_f_maps: 8, num_layers_pg: 3, num_layers_r: 2, num_r: 1}"
 CLIP = "{name: clip-vit-b16, weights: random, preset: tiny}"

@@ -141,8 +141,23 @@ def test_the_core_has_no_import_circle() -> None:
     ties two modules into one."""
     modules = _core_modules()
     graph = {m: _imports(m, p, modules) for m, p in modules.items()}
-    assert "gesturebench.stages.work" in graph["gesturebench.runner"]  # the graph is read
+    assert "gesturebench.stages.work" in graph["gesturebench.run.runner"]  # the graph is read
     circle = _cycle(graph)
     assert circle is None, "import circle: " + " -> ".join(
         f"{a} ({modules[a].relative_to(ROOT)}:{graph[a][b]})"
         for a, b in zip(circle, circle[1:], strict=False)) + f" -> {circle[-1]}"
+
+
+def test_the_core_keeps_its_floors() -> None:
+    """Each folder is a floor (pyproject's import-linter contract): cli > commands > report >
+    run > stages > suite > the library plugins build on. No module imports a floor above its
+    own, at module level or inside a function."""
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    done = subprocess.run([sys.executable, "-c", "from importlinter.cli import lint_imports_command;"
+                           " lint_imports_command()", "--no-cache"],
+                          cwd=root, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-2000:]
+    assert "1 kept, 0 broken" in done.stdout

@@ -11,7 +11,7 @@ import yaml
 from gesturebench import create_dataset
 from gesturebench.cache import Cache
 from gesturebench.results import load_results
-from gesturebench.runner import plan_suite, run_plan
+from gesturebench.run.runner import plan_suite, run_plan
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
 

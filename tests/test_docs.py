@@ -15,8 +15,9 @@ from pathlib import Path
 import pytest
 from pydantic import BaseModel
 
-from gesturebench import hookspecs, interfaces, suite
+from gesturebench import hookspecs, interfaces
 from gesturebench.plugins import DISABLE_ENV, Entry
+from gesturebench.suite import model as suite
 
 ROOT = Path(__file__).resolve().parents[1]
 CONTRIBUTING = ROOT / "CONTRIBUTING.md"

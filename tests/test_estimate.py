@@ -19,7 +19,7 @@ from gesturebench.estimate import (
     stage_work,
     variant,
 )
-from gesturebench.runner import plan_suite
+from gesturebench.run.runner import plan_suite
 from gesturebench.testing import write_tiny_suite
 
 ROOT = Path(__file__).resolve().parents[1]

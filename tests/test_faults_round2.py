@@ -18,7 +18,7 @@ from test_faults import cli, data_root, env, lines, manifest, write_suite  # noq
 from gesturebench import plugins
 from gesturebench.hookspecs import hookimpl
 from gesturebench.interfaces import Executor
-from gesturebench.runner import plan_suite, run_plan
+from gesturebench.run.runner import plan_suite, run_plan
 
 # ---- the device is resolved where the stage runs ----------------------------------------------
 

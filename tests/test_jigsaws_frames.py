@@ -13,7 +13,7 @@ import pytest
 from gesturebench import create_dataset
 from gesturebench.cache import Cache
 from gesturebench.data.video import iter_frames
-from gesturebench.runner import plan_suite, run_plan
+from gesturebench.run.runner import plan_suite, run_plan
 from gesturebench.testing import make_tiny_jigsaws, write_tiny_suite
 
 

@@ -16,7 +16,7 @@ from gesturebench.data.clips import make_tuning_data
 from gesturebench.errors import DataError, GestureBenchError, GestureBenchWarning
 from gesturebench.interfaces import TuningPlan, Video
 from gesturebench.results import load_results
-from gesturebench.runner import plan_suite, run_plan
+from gesturebench.run.runner import plan_suite, run_plan
 from gesturebench.testing import check_plugin_is_lazy
 from gesturebench_kinematics.columns import GROUPS
 from gesturebench_kinematics.encoder import KinematicsEncoder, kinematics_path, read_kinematics
@@ -232,7 +232,7 @@ def test_non_finite_kinematics_are_refused_at_their_line(tmp_path):
 
 
 def test_the_demo_has_a_kinematics_experiment():
-    from gesturebench.suite import load_suite
+    from gesturebench.suite.model import load_suite
 
     suite = load_suite(ROOT / "suites" / "demo.yaml").config
     (exp,) = [e for e in suite.experiments if e.name == "video-kinematics"]

@@ -25,7 +25,7 @@ from gesturebench.data.clips import make_tuning_data
 from gesturebench.errors import DataError, GestureBenchError, GestureBenchWarning
 from gesturebench.interfaces import UNLABELED, Gesture, LabelTexts
 from gesturebench.results import load_results
-from gesturebench.runner import plan_suite, run_plan
+from gesturebench.run.runner import plan_suite, run_plan
 from gesturebench_openvocab.decode import (
     duration_prior,
     log_posteriors,
@@ -576,7 +576,7 @@ def test_open_vocabulary_suite_plans_every_cell_without_data(monkeypatch):
 
 
 def test_demo_has_an_open_vocabulary_experiment():
-    from gesturebench.suite import load_suite
+    from gesturebench.suite.model import load_suite
 
     suite = load_suite(ROOT / "suites" / "demo.yaml")
     assert any(e.protocol == "open-vocabulary" for e in suite.config.experiments)

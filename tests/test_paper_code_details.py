@@ -237,7 +237,7 @@ def test_empty_cases_score_0_as_the_codes_nan_to_num_when_asked():
 
 def test_class_count_dataset_is_the_codes_15_jigsaws_classes():
     from gesturebench.stages.work import StageWorker
-    from gesturebench.suite import ScoringConfig
+    from gesturebench.suite.model import ScoringConfig
     from gesturebench_jigsaws.catalogue import jigsaws_catalogue
 
     catalogue = jigsaws_catalogue()
@@ -253,7 +253,7 @@ def test_class_count_dataset_is_the_codes_15_jigsaws_classes():
 
 def test_scoring_settings_reach_the_fit_and_score_stages_and_only_then_their_keys(tmp_path):
     from gesturebench.stages.plan import build_plan
-    from gesturebench.suite import load_suite
+    from gesturebench.suite.model import load_suite
 
     text = """\
 name: t

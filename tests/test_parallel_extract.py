@@ -172,7 +172,7 @@ def test_default_workers_follow_cores_and_device(monkeypatch) -> None:
 
 
 def test_suite_extract_workers_is_validated(tmp_path) -> None:
-    from gesturebench.suite import ExtractConfig, SuiteError, load_suite
+    from gesturebench.suite.model import ExtractConfig, SuiteError, load_suite
 
     assert ExtractConfig().workers is None and ExtractConfig(workers=3).workers == 3
     suite = tmp_path / "s.yaml"

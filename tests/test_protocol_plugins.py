@@ -16,7 +16,7 @@ from gesturebench.errors import GestureBenchError
 from gesturebench.hookspecs import hookimpl
 from gesturebench.options import PluginOptions
 from gesturebench.plugins import PluginHost
-from gesturebench.runner import plan_suite
+from gesturebench.run.runner import plan_suite
 from gesturebench.testing import write_tiny_suite
 
 FIXTURES = Path(__file__).parent / "plugins_fixtures"

@@ -21,7 +21,7 @@ from gesturebench.report import build_tables, load_report_results
 from gesturebench.report.confusion import confusion_counts, row_normalised
 from gesturebench.report.palette import gesture_colours
 from gesturebench.report.timelines import VideoChoice, runs, write_timelines
-from gesturebench.segmentations import VideoSegmentation, predictions_file, read_segmentations
+from gesturebench.run.segmentations import VideoSegmentation, predictions_file, read_segmentations
 
 CLASSES = ["G1", "G2", "G3"]
 TEXTS = ["reaching for needle", "positioning needle", "pushing needle through tissue"]

@@ -17,7 +17,7 @@ from gesturebench import create_dataset
 from gesturebench.cache import Cache
 from gesturebench.interfaces import split_hash
 from gesturebench.results import SCHEMA_VERSION, RunManifest, load_results
-from gesturebench.runner import plan_suite, run_plan
+from gesturebench.run.runner import plan_suite, run_plan
 
 SYNTH = ("{name: synthetic, root: auto, users: 3, trials: 1, min_seconds: 6, max_seconds: 8, "
          "width: 64, height: 48}")
@@ -114,7 +114,7 @@ def test_predictions_are_kept_in_the_run_folder_with_their_ground_truth(finished
     predictions, with the dataset's labels of the same frames (every stride-th labelled
     frame), keyed by the score stage."""
     from gesturebench.report import load_report_results as report_results
-    from gesturebench.segmentations import read_segmentations
+    from gesturebench.run.segmentations import read_segmentations
 
     _, _, run_dir, _ = finished
     ds = create_dataset("synthetic", root="auto", users=3, trials=1, min_seconds=6,

@@ -235,8 +235,8 @@ def test_the_sar_rarp50_table_equals_the_challenge_evaluator(tmp_path, capsys, m
     from gesturebench.cache import Cache
     from gesturebench.report import build_tables
     from gesturebench.report import load_report_results as load_report
-    from gesturebench.runner import plan_suite, run_plan
-    from gesturebench.suite import load_suite
+    from gesturebench.run.runner import plan_suite, run_plan
+    from gesturebench.suite.model import load_suite
     from tests.sarrarp50_evaluator import action_score
 
     monkeypatch.setenv("SARRARP50_ROOT", str(tmp_path))

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from gesturebench.report import build_tables, load_report_results, render
-from gesturebench.runner import plan_suite
+from gesturebench.run.runner import plan_suite
 
 SUITE = """\
 name: seeds
@@ -80,7 +80,7 @@ def test_tables_average_seeds_within_a_fold_then_over_folds(tmp_path):
 def test_the_demo_runs_one_experiment_with_two_seeds():
     from pathlib import Path
 
-    from gesturebench.suite import load_suite
+    from gesturebench.suite.model import load_suite
 
     suite = load_suite(Path(__file__).resolve().parents[1] / "suites" / "demo.yaml")
     seeded = {e.name: e.seeds for e in suite.config.experiments if e.seeds is not None}

@@ -25,7 +25,7 @@ import pytest
 import yaml
 
 from gesturebench.cache import Cache
-from gesturebench.runner import plan_suite, run_plan
+from gesturebench.run.runner import plan_suite, run_plan
 from gesturebench.testing import make_tiny_jigsaws
 from gesturebench_executors.slurm import (
     JOBS_FILE,

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from gesturebench.keys import stage_key
-from gesturebench.runner import plan_suite
+from gesturebench.run.runner import plan_suite
+from gesturebench.stages.keys import stage_key
 from gesturebench.stages.specs import (
     CombineSpec,
     DatasetRef,

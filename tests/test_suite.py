@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from gesturebench.cli import main
-from gesturebench.suite import SuiteError, grid_points, load_suite
+from gesturebench.suite.model import SuiteError, grid_points, load_suite
 from gesturebench_protocols.gestures import parse_gestures
 
 ROOT = Path(__file__).resolve().parents[1]

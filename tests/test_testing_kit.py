@@ -226,7 +226,7 @@ def test_tiny_jigsaws_root_passes_with_the_jigsaws_loader(tiny_jigsaws_root: Pat
 
 
 def test_tiny_suite_is_a_valid_suite(tiny_suite: Callable[..., Path]) -> None:
-    from gesturebench.suite import load_suite
+    from gesturebench.suite.model import load_suite
 
     path = tiny_suite("clip-vit-b16", {"name": "clip-rn50", "weights": "random",
                                        "preset": "tiny"})

@@ -21,7 +21,7 @@ from gesturebench import plugins
 from gesturebench.cache import Cache
 from gesturebench.cli import main
 from gesturebench.plugins import PluginHost
-from gesturebench.runner import plan_suite, run_plan
+from gesturebench.run.runner import plan_suite, run_plan
 from gesturebench.testing import make_tiny_jigsaws, write_tiny_suite
 
 ENCODER = '''

@@ -17,7 +17,7 @@ import pytest
 from gesturebench.cache import Cache
 from gesturebench.data.clips import make_tuning_data, tuning_set_hash
 from gesturebench.errors import GestureBenchError
-from gesturebench.runner import plan_suite
+from gesturebench.run.runner import plan_suite
 from gesturebench.stages.plan import check_tuning_leak
 from gesturebench.stages.rekey import legacy_tunings, rekey_tunings
 from gesturebench.stages.specs import Stage
@@ -139,7 +139,7 @@ def test_the_score_stage_refuses_an_encoder_tuned_on_its_test_videos(tmp_path, r
 def test_tunings_cached_before_the_tuning_changed_are_never_re_keyed(tmp_path, root):
     """Old keys are looked for only while the tuning computes what it did then: at a later
     tune version, an entry under an old key is tuned again, never served under a new key."""
-    from gesturebench.keys import LEGACY_TUNE_VERSION, STAGE_VERSIONS
+    from gesturebench.stages.keys import LEGACY_TUNE_VERSION, STAGE_VERSIONS
 
     assert STAGE_VERSIONS["tune"] != LEGACY_TUNE_VERSION  # the tuning has changed since
     plan = planned(tmp_path, root)
@@ -148,7 +148,7 @@ def test_tunings_cached_before_the_tuning_changed_are_never_re_keyed(tmp_path, r
 
 def test_a_tuning_cached_under_its_old_key_is_re_keyed_not_rerun(tmp_path, root,
                                                                  monkeypatch):
-    from gesturebench import keys
+    from gesturebench.stages import keys
 
     # the code as it was when old keys were still computing the same tuning
     monkeypatch.setitem(keys.STAGE_VERSIONS, "tune", keys.LEGACY_TUNE_VERSION)

@@ -225,7 +225,7 @@ def test_paper_suite_tunes_knot_tying_subsets_on_four_data_sets_per_fold(tmp_pat
     """suites/paper.yaml itself, on the three-task fixture: its Table 3 subsets (keep_labels 6
     and 11, descriptions and indices) plan four tune stages per Knot Tying fold, and the four
     tuning sets those stages would train on hash differently."""
-    from gesturebench.suite import grid_points, load_suite
+    from gesturebench.suite.model import grid_points, load_suite
 
     monkeypatch.setenv("JIGSAWS_ROOT", str(root))
     monkeypatch.setenv("GESTUREBENCH_OFFLINE", "1")

@@ -49,7 +49,7 @@ def _size(path: Path) -> int:
 def _explain(cache: Cache, args: argparse.Namespace, console: Console) -> int:
     import json
 
-    from gesturebench.explain import explain, planned_records
+    from gesturebench.run.explain import explain, planned_records
 
     if not args.key:
         raise GestureBenchError("cache explain needs a KEY (from run --dry-run --json)")

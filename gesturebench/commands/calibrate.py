@@ -282,7 +282,7 @@ def _wanted(suite: str | None) -> tuple[list[tuple[str, dict[str, Any]]],
         return ([(n, {}) for n in registry("encoders").names()],
                 [(n, {}) for n in registry("heads").names()], None)
     from gesturebench.estimate import variant
-    from gesturebench.suite import combine_parts, encoder_entries, load_suite
+    from gesturebench.suite.model import combine_parts, encoder_entries, load_suite
 
     s = load_suite(suite, strict_env=False)
     encoders: dict[str, tuple[str, dict[str, Any]]] = {}

@@ -2,7 +2,7 @@
 
 One parser for all of them, so that a malformed pair reads the same everywhere (argparse's one
 line, exit 2) and a value means what it would mean in a suite file (``2`` an int, ``0.5`` a
-float, ``true`` a bool, ``[a, b]`` a list: :func:`gesturebench.suite_yaml.parse_value`).
+float, ``true`` a bool, ``[a, b]`` a list: :func:`gesturebench.suite.reading.parse_value`).
 """
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from gesturebench.suite_yaml import parse_value
+from gesturebench.suite.reading import parse_value
 
 __all__ = ["add_pairs_option", "key_value"]
 

@@ -13,7 +13,7 @@ from gesturebench.cache import Cache
 from gesturebench.commands.pairs import add_pairs_option
 from gesturebench.console import make_console
 from gesturebench.errors import GestureBenchError
-from gesturebench.runner import default_run_dir, plan_suite, print_plan, run_plan
+from gesturebench.run.runner import default_run_dir, plan_suite, print_plan, run_plan
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

@@ -6,7 +6,7 @@ import argparse
 
 from gesturebench.console import make_console
 from gesturebench.errors import GestureBenchError
-from gesturebench.suite import Suite, load_suite
+from gesturebench.suite.model import Suite, load_suite
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -22,7 +22,7 @@ def check_tasks(suite: Suite) -> None:
     from gesturebench.plugins import did_you_mean, registry
     from gesturebench.stages.plan import open_dataset
     from gesturebench.stages.specs import DatasetRef
-    from gesturebench.suite import open_catalogue
+    from gesturebench.suite.model import open_catalogue
 
     known: dict[str, list[str] | None] = {}
     for ei, exp in suite.experiments():

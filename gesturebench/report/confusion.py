@@ -20,7 +20,7 @@ from gesturebench.report.plots import save_png
 from gesturebench.report.table import natural_key
 from gesturebench.report.timelines import with_predictions
 from gesturebench.results import slug
-from gesturebench.segmentations import read_segmentations
+from gesturebench.run.segmentations import read_segmentations
 
 
 def confusion_counts(pairs: Sequence[tuple[np.ndarray, np.ndarray]], n_classes: int

@@ -52,7 +52,7 @@ class Result:
     status: str = "ok"  #: ``failed`` cells have no metrics; tables show them as missing
     error: str | None = None
     raw: Mapping[str, Any] = field(default_factory=dict, repr=False, compare=False)
-    #: the cell's segmentations (:mod:`gesturebench.segmentations`), relative to the run
+    #: the cell's segmentations (:mod:`gesturebench.run.segmentations`), relative to the run
     #: folder, and (read by :func:`load_report_results`) its path; ``None``: not kept
     predictions_file: str | None = None
     predictions: Path | None = None

@@ -12,7 +12,7 @@ from collections.abc import Iterable
 import matplotlib
 
 from gesturebench.report.table import natural_key
-from gesturebench.segmentations import UNLABELED_ID
+from gesturebench.run.segmentations import UNLABELED_ID
 
 UNLABELED_COLOUR = "#BBBBBB"
 

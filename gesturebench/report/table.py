@@ -10,13 +10,14 @@ bolds the same cells.
 from __future__ import annotations
 
 import math
-import re
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from decimal import ROUND_HALF_UP, Decimal
 from typing import Literal
 
 import numpy as np
+
+from gesturebench.interfaces import natural_key  # plugins' tables import it from here too
 
 
 @dataclass(frozen=True)
@@ -350,6 +351,3 @@ def fold_cell(samples: Iterable[tuple[str, int, float | None, bool]]) -> Cell | 
                 n_seeds=tuple(len(by_fold[f]) for f in folds), synthetic=synthetic)
 
 
-def natural_key(text: str) -> tuple:
-    """Sort ``G2`` before ``G10`` and ``fold 2`` before ``fold 10``."""
-    return tuple(int(t) if t.isdigit() else t for t in re.split(r"(\d+)", str(text)))

@@ -7,7 +7,7 @@ table does. One figure per (table, task, fold, test video), written to
 with one ``table:`` (``3``: ``table3``) share their figures, as they share a table; an untagged
 experiment has its own (its name). Each condition is drawn from its lowest seed (the bar's
 label says which). They are read from the run folder's predictions files
-(:mod:`gesturebench.segmentations`).
+(:mod:`gesturebench.run.segmentations`).
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from gesturebench.report.palette import gesture_colours
 from gesturebench.report.plots import save_png
 from gesturebench.report.table import natural_key
 from gesturebench.results import slug
-from gesturebench.segmentations import Segmentations, VideoSegmentation, read_segmentations
+from gesturebench.run.segmentations import Segmentations, VideoSegmentation, read_segmentations
 
 DEFAULT_VIDEOS = 2  #: per fold: enough to see the segmentations, few enough to keep DIR small
 

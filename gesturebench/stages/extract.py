@@ -38,7 +38,6 @@ from rich.progress import (
 )
 from rich.text import Text
 
-from gesturebench import keys
 from gesturebench.cache import Cache
 from gesturebench.data.decoder_pool import (
     DECODE_CHUNK,
@@ -53,11 +52,12 @@ from gesturebench.data.video import video_fingerprint
 from gesturebench.device import autocast, resolve_device, resolve_precision
 from gesturebench.errors import DataError, GestureBenchError
 from gesturebench.interfaces import Encoder, Video
+from gesturebench.stages import keys
 
 if TYPE_CHECKING:  # pragma: no cover
     import torch
 
-#: Bump ``gesturebench.keys.EXTRACTOR_VERSION`` when a change here changes the features an
+#: Bump ``gesturebench.stages.keys.EXTRACTOR_VERSION`` when a change here changes the features an
 #: encoder produces (2: resize_crop crops before it shrinks; 3: fixed-shape batches).
 EXTRACTOR_VERSION = keys.EXTRACTOR_VERSION
 FEATURES_KIND = "features"
@@ -74,7 +74,7 @@ __all__ = ["EXTRACTOR_VERSION", "ExtractStats", "FeatureStore", "FramesPerSecond
 
 def encoder_key(encoder: Encoder, name: str | None = None) -> str:
     """Content key of everything about an encoder that determines its features (the one
-    policy of :mod:`gesturebench.keys`, shared with ``run``)."""
+    policy of :mod:`gesturebench.stages.keys`, shared with ``run``)."""
     return keys.encoder_key(encoder, name)
 
 
@@ -436,7 +436,7 @@ class FeatureStore:
 
     def key(self, encoder_key: str, video_fingerprint: str, stride: int, *,
             n_frames: int | None = None, precision: str | None = None) -> str:
-        """Content key of one video's features (:func:`gesturebench.keys.features_key`)."""
+        """Content key of one video's features (:func:`gesturebench.stages.keys.features_key`)."""
         return keys.features_key(encoder_key, video_fingerprint, stride, n_frames=n_frames,
                                  precision=precision)
 

@@ -22,7 +22,7 @@ from gesturebench import faults
 from gesturebench.cache import Cache
 from gesturebench.errors import GestureBenchError, GestureBenchWarning
 from gesturebench.stages.specs import CACHE_KIND, FitSpec, Plan, ScoreSpec, Stage
-from gesturebench.suite import Suite, SuiteError, bf16_requests
+from gesturebench.suite.model import Suite, SuiteError, bf16_requests
 
 LOGS_DIR = "logs"
 

@@ -11,7 +11,7 @@ ids are derived from names only; such a plan can be counted but not executed.
 A head registered with the capability ``label-texts`` (it matches frames to label texts) makes
 its cell's extract stage also embed the task's label texts with the (tuned) encoder, which must
 declare the capability ``text``; the embeddings are one more cache entry, keyed through
-:mod:`gesturebench.keys`, and its fit and score stages read them. A fold plan's
+:mod:`gesturebench.stages.keys`, and its fit and score stages read them. A fold plan's
 ``head_gestures`` restricts which labels the fit stage gives the head, and is part of its key.
 """
 
@@ -61,7 +61,7 @@ from gesturebench.stages.specs import (
     TextsToEmbed,
     TuneSpec,
 )
-from gesturebench.suite import (
+from gesturebench.suite.model import (
     ENCODER_PROTOCOL_OPTIONS,
     DatasetConfig,
     EncoderConfig,
@@ -99,7 +99,7 @@ ENCODER_FILES = READS_FILES
 def files_read(info: EncoderInfo, dataset: Dataset, available: bool, vid: str) -> str | None:
     """The fingerprint of the files ``info``'s encoder reads for video ``vid`` (``None``:
     it reads none, or there is no data to read them from)."""
-    from gesturebench.keys import files_fingerprint
+    from gesturebench.stages.keys import files_fingerprint
 
     if info.reader is None or not available:
         return None
@@ -120,7 +120,7 @@ def build_error(entry: Any, exc: Exception) -> str:
 def resolve_encoder(entry: EncoderConfig, *, build: bool) -> EncoderInfo:
     """Key an encoder by content: build it (reading ``config()`` and the weights' sha256),
     or, when ``build`` is false or it fails for want of weights, by name and options."""
-    from gesturebench.keys import encoder_identity, encoder_identity_by_name
+    from gesturebench.stages.keys import encoder_identity, encoder_identity_by_name
 
     reg_entry = registry("encoders").get(entry.name)
     options = entry.options
@@ -186,7 +186,7 @@ class _Videos:
 
     def __call__(self, vid: str) -> dict[str, Any]:
         from gesturebench.data.video import video_fingerprint
-        from gesturebench.keys import labels_fingerprint
+        from gesturebench.stages.keys import labels_fingerprint
 
         if vid not in self.seen:
             if not self.available:
@@ -302,7 +302,7 @@ class Planner:
                             error, parts=parts)
 
     def head_for(self, head: HeadConfig) -> dict[str, Any]:
-        from gesturebench.keys import head_identity
+        from gesturebench.stages.keys import head_identity
 
         key = content_key(head.model_dump())
         if key not in self._heads:
@@ -379,7 +379,7 @@ class Planner:
     # ---- a cell and its stages -----------------------------------------------------------
 
     def add_cell(self, scope: _Scope, enc: _Encoding, fp: FoldPlan, seed: int) -> None:
-        from gesturebench.keys import texts_key
+        from gesturebench.stages.keys import texts_key
 
         texts, texts_error = self.label_texts(scope, enc, fp)
         feats = self.add_features(scope, enc, fp, seed, texts)
@@ -433,7 +433,7 @@ class Planner:
                      texts: _Texts | None) -> FeatureStages:
         """The tune (if any) and extract stages of a cell. A combined entry gets its parts'
         stages (shared with the cells that use each part alone) and one that joins them."""
-        from gesturebench.keys import features_key, texts_key, tuned_encoder_key
+        from gesturebench.stages.keys import features_key, texts_key, tuned_encoder_key
 
         if enc.entry.combine is not None:
             return self.add_combined_features(scope, enc, fp, seed)
@@ -469,7 +469,7 @@ class Planner:
         """The parts' stages (exactly as when each is used alone, so they are shared) and the
         stage that joins them (:mod:`gesturebench.stages.combine`). A part that does not
         tune ignores the fold's tuning plan, as it would alone."""
-        from gesturebench.keys import combined_encoder_key, features_key, parts_fingerprint
+        from gesturebench.stages.keys import combined_encoder_key, features_key, parts_fingerprint
 
         info = enc.info
         assert isinstance(info, CombinedInfo)
@@ -502,9 +502,9 @@ class Planner:
 
     def add_tune(self, scope: _Scope, enc: _Encoding, fp: FoldPlan, seed: int) -> str:
         """The cell's tune stage, keyed by the encoder, its seed and the tuning set only
-        (:func:`gesturebench.keys.tune_inputs`); the key it had before that is kept
+        (:func:`gesturebench.stages.keys.tune_inputs`); the key it had before that is kept
         (``rekey_from``), so a cache written then is re-keyed, not recomputed."""
-        from gesturebench.keys import LEGACY_TUNE_VERSION, STAGE_VERSIONS, legacy_tune_key
+        from gesturebench.stages.keys import LEGACY_TUNE_VERSION, STAGE_VERSIONS, legacy_tune_key
 
         tp = fp.tuning
         assert tp is not None
@@ -549,7 +549,7 @@ class Planner:
         a cell evaluates never reach the tuning, and cells that tune on the same data share one
         stage."""
         from gesturebench.data.clips import DEFAULT_STRIDES, WINDOW_FRAMES, tuning_vocabulary
-        from gesturebench.keys import tuning_set_inputs
+        from gesturebench.stages.keys import tuning_set_inputs
 
         dataset = scope.dataset
         video_ids = tuple(sorted(set(tp.video_ids)))

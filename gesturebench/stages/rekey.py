@@ -1,7 +1,7 @@
 """Tuned encoders cached before tune keys came from the tuning set alone: found and re-keyed.
 
 A tune stage used to be keyed with the task and fold of the cell that asked for it
-(:func:`gesturebench.keys.legacy_tune_key`); it is now keyed by what it learns from, so two
+(:func:`gesturebench.stages.keys.legacy_tune_key`); it is now keyed by what it learns from, so two
 cells that tune on the same data share it. A cache written before that holds tuned encoders
 under their old keys. Rather than tune again (hours per stage) or serve an entry under a key
 it was not written for without a word, a run copies each such entry under its new key, after

@@ -1,7 +1,7 @@
 """The planner → worker contract: one frozen record per stage kind, and the plan they make.
 
 A spec holds what its stage needs to run and what its key is computed from, nothing else:
-:meth:`key_inputs` is exactly what :mod:`gesturebench.keys` hashes (keys are computed there
+:meth:`key_inputs` is exactly what :mod:`gesturebench.stages.keys` hashes (keys are computed there
 only), so a stage's id is ``stage_key(kind, spec.key_inputs())`` (:meth:`Stage.of`). The
 worker (:class:`gesturebench.stages.work.StageWorker`) dispatches on the spec's type. A stage
 round-trips through JSON (``Stage.model_dump_json`` / ``Stage.model_validate_json``), which is
@@ -30,7 +30,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from gesturebench.cache import Cache, content_key
 from gesturebench.interfaces import FoldPlan, TuningPlan
-from gesturebench.keys import (
+from gesturebench.stages.keys import (
     combine_inputs,
     extract_inputs,
     fit_inputs,
@@ -38,9 +38,10 @@ from gesturebench.keys import (
     stage_key,
     tune_inputs,
 )
+from gesturebench.suite.model import dataset_plugin_options
 
 if TYPE_CHECKING:
-    from gesturebench.suite import Suite
+    from gesturebench.suite.model import Suite
 
 StageKind = Literal["tune", "extract", "fit", "score"]
 KINDS: tuple[StageKind, ...] = ("tune", "extract", "fit", "score")
@@ -65,17 +66,14 @@ class DatasetRef(_Record):
 
     @classmethod
     def of(cls, cfg: Any) -> DatasetRef:
-        """From a suite's ``dataset`` entry (:class:`gesturebench.suite.DatasetConfig`)."""
+        """From a suite's ``dataset`` entry (:class:`gesturebench.suite.model.DatasetConfig`)."""
         return cls(name=cfg.name, root=cfg.root,
                    tasks=None if cfg.tasks is None else tuple(cfg.tasks), options=cfg.options)
 
     def plugin_options(self) -> dict[str, Any]:
         """The keyword arguments of the dataset's factory (or catalogue) besides ``root``:
         the one place they are assembled."""
-        options = dict(self.options)
-        if self.tasks is not None:
-            options["tasks"] = list(self.tasks)
-        return options
+        return dataset_plugin_options(self.options, self.tasks)
 
     def entry(self) -> dict[str, Any]:
         """The entry as the suite wrote it (what results record)."""
@@ -100,7 +98,7 @@ class EncoderRef(_Record):
 
     @classmethod
     def of(cls, entry: Any) -> EncoderRef:
-        """From a suite's encoder entry (:class:`gesturebench.suite.EncoderConfig`)."""
+        """From a suite's encoder entry (:class:`gesturebench.suite.model.EncoderConfig`)."""
         parts = tuple(cls(name=p) if isinstance(p, str) else cls.of(p)
                       for p in entry.combine or ())
         return cls(name=str(entry.name), options=entry.options, label=entry.label,
@@ -138,7 +136,7 @@ class ExtractSettings(_Record):
 
 
 class Scoring(_Record):
-    """How a head is sized and its predictions scored (:class:`gesturebench.suite.
+    """How a head is sized and its predictions scored (:class:`gesturebench.suite.model.
     ScoringConfig`); only the settings that differ from these defaults enter keys."""
 
     classes: Literal["task", "dataset"] = "task"
@@ -178,7 +176,7 @@ class TuneSpec(_Record):
     seed: int
     mode: str  #: the encoder's tuning mode
     encoder_key: str  #: the untuned encoder's key
-    tuning_set: dict[str, Any]  #: :func:`gesturebench.keys.tuning_set_inputs`
+    tuning_set: dict[str, Any]  #: :func:`gesturebench.stages.keys.tuning_set_inputs`
     #: fingerprints of the other files the encoder reads per video (``None``: none)
     files: dict[str, str | None] | None = None
     #: keys the stage had before, whose cached entries may be re-keyed to it
@@ -269,7 +267,7 @@ class FitSpec(_HeadSpec):
     kind: ClassVar[StageKind] = "fit"
     gpu: ClassVar[bool] = True
     type: Literal["fit"] = "fit"
-    head_identity: dict[str, Any]  #: :func:`gesturebench.keys.head_identity`
+    head_identity: dict[str, Any]  #: :func:`gesturebench.stages.keys.head_identity`
     dataset_identity: dict[str, Any]  #: ``Dataset.config()``
     unlabeled: str  #: the dataset's unlabeled policy
     seed: int

@@ -1,6 +1,6 @@
 """Suite files as plain data: YAML read with the line of every key, and ``${VAR}`` expanded.
 
-Why apart from the schema (:mod:`gesturebench.suite`): reading a file safely (size, encoding,
+Why apart from the schema (:mod:`gesturebench.suite.model`): reading a file safely (size, encoding,
 aliases, tags, nesting) and remembering where each key stands is one job; what the keys mean is
 another. Every problem is a one-line :class:`SuiteError` that starts with ``file:line:``.
 The command line reads ``KEY=VALUE`` values with :func:`parse_value`, so that ``2``, ``0.5``,

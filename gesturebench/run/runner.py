@@ -44,7 +44,7 @@ from gesturebench.results import (
     slug,
     write_result,
 )
-from gesturebench.segmentations import write_segmentations
+from gesturebench.run.segmentations import write_segmentations
 from gesturebench.stages.guard import (
     LOGS_DIR,
     StageGuard,
@@ -68,7 +68,7 @@ from gesturebench.stages.specs import (
     Stage,
 )
 from gesturebench.stages.work import StageWorker, read_score, stage_seconds, tuned_meta
-from gesturebench.suite import Suite, load_suite
+from gesturebench.suite.model import Suite, load_suite
 
 
 def plan_suite(path: str | Path, *, dry_run: bool = False, only: str | None = None,

@@ -5,7 +5,7 @@ protocol, encoders and an optional ``grid`` of axes whose cartesian product give
 ``${VAR}`` in a string is replaced by that environment variable (``${VAR:-default}`` too); an
 unset variable is an error when the value is needed, and only a note for ``validate`` and
 ``--dry-run``. Reading the file (YAML with the line of every key, ``${VAR}``) is
-:mod:`gesturebench.suite_yaml`'s job; this module says what the keys mean.
+:mod:`gesturebench.suite.reading`'s job; this module says what the keys mean.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import difflib
 import itertools
 import re
 import typing
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -31,7 +31,7 @@ from pydantic import (
 from gesturebench.capabilities import DEFAULT
 from gesturebench.errors import GestureBenchError
 from gesturebench.plugins import did_you_mean
-from gesturebench.suite_yaml import (
+from gesturebench.suite.reading import (
     Path_,
     SuiteError,
     format_path,
@@ -537,16 +537,25 @@ def fold_problems(suite: Suite) -> list[str]:
     return out
 
 
+def dataset_plugin_options(options: dict[str, Any],
+                           tasks: Sequence[str] | None) -> dict[str, Any]:
+    """The keyword arguments of a dataset's factory (or catalogue) besides ``root``: the one
+    place they are assembled, for the planner, the worker and the suite's own checks."""
+    out = dict(options)
+    if tasks is not None:
+        out["tasks"] = list(tasks)
+    return out
+
+
 def catalogue_folds(dcfg: DatasetConfig, protocol: str | None = None) -> set[str] | None:
     """Fold names from the dataset's declared catalogue (as ``protocol`` names them: a
     protocol may make folds of its own), or ``None`` if it has none."""
     from gesturebench.plugins import registry
-    from gesturebench.stages.specs import DatasetRef
 
     reg = registry("datasets")
     if dcfg.name not in reg or reg.get(dcfg.name).catalogue is None:
         return None
-    options = DatasetRef.of(dcfg).plugin_options()
+    options = dataset_plugin_options(dcfg.options, dcfg.tasks)
     try:
         catalogue = open_catalogue(dcfg.name, options)
         if protocol is not None and protocol in registry("protocols"):

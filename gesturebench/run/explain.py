@@ -96,7 +96,7 @@ def explain(cache: Cache, key: str, planned: list[dict[str, Any]] | None = None
 
 def planned_records(suite: Path, *, device: str | None = None) -> list[dict[str, Any]]:
     """The key inputs of every stage that ``suite`` plans."""
-    from gesturebench.runner import plan_suite
+    from gesturebench.run.runner import plan_suite
 
     _, plan = plan_suite(suite, dry_run=True, device=device)
     return [{"key": s.id, "kind": s.kind, "label": s.label, "inputs": s.inputs}
