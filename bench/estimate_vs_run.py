@@ -58,27 +58,33 @@ def gesturebench(*args: str, env: dict[str, str]) -> subprocess.CompletedProcess
                           capture_output=True, text=True)
 
 
-def measured_seconds(suite: Path, cache: Path, env: dict[str, str]) -> dict[str, float]:
-    """Seconds per stage kind, as each planned stage's cache entry records them."""
+def measured_seconds(suite: Path, cache: Path, cal: Path, env: dict[str, str]
+                     ) -> list[tuple[str, str, float, float]]:
+    """``(kind, label, estimated s, measured s)`` of each planned stage: the estimate on
+    ``cal``, the seconds its cache entry records."""
     code = (
         "import json, sys\n"
         "from gesturebench.cache import Cache\n"
+        "from gesturebench.estimate import load_calibration, stage_seconds, stage_work\n"
         "from gesturebench.runner import plan_suite\n"
-        "from gesturebench.stages.work import stage_seconds\n"
+        "from gesturebench.stages import work\n"
         "plan = plan_suite(sys.argv[1], device='cpu')[1]\n"
-        "cache = Cache(sys.argv[2])\n"
-        "out = {}\n"
-        "for s in plan.stages.values():\n"
-        "    out[s.kind] = out.get(s.kind, 0.0) + stage_seconds(cache, s.kind, s.id)\n"
-        "print(json.dumps(out))\n")
-    done = subprocess.run([sys.executable, "-c", code, str(suite), str(cache)], env=env,
-                          check=True, capture_output=True, text=True)
-    return json.loads(done.stdout.strip().splitlines()[-1])
+        "cache, cal = Cache(sys.argv[2]), load_calibration(sys.argv[3])\n"
+        "counted = stage_work(plan)\n"
+        "print(json.dumps([(s.kind, s.label, stage_seconds(counted[s.id], cal)[0] or 0.0,\n"
+        "                   work.stage_seconds(cache, s.kind, s.id))\n"
+        "                  for s in plan.stages.values()]))\n")
+    done = subprocess.run([sys.executable, "-c", code, str(suite), str(cache), str(cal)],
+                          env=env, check=True, capture_output=True, text=True)
+    return [tuple(row) for row in json.loads(done.stdout.strip().splitlines()[-1])]
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", type=Path, default=HERE / "figures" / "estimate_vs_run.md")
+    ap.add_argument("--threads", type=int, default=0,
+                    help="torch (OpenMP) threads for calibrate and the run alike (0: torch's "
+                         "default, one per core)")
     args = ap.parse_args()
     started, load0 = time.perf_counter(), os.getloadavg()[0]
     tmp = Path(tempfile.mkdtemp(prefix="gb-estimate-vs-run-"))
@@ -87,9 +93,14 @@ def main() -> int:
     cal, cache = tmp / "calibration.json", tmp / "cache"
     env = {**os.environ, "GESTUREBENCH_CALIBRATION": str(cal),
            "GESTUREBENCH_CACHE": str(cache), "GESTUREBENCH_NO_PROGRESS": "1"}
+    if args.threads > 0:
+        env["OMP_NUM_THREADS"] = env["MKL_NUM_THREADS"] = str(args.threads)
+    threads = f"{args.threads} torch threads" if args.threads > 0 else \
+        "torch's default threads"
     t0 = time.perf_counter()
     gesturebench("calibrate", str(suite), "--device", "cpu", "--out", str(cal), env=env)
     calibrate_s = time.perf_counter() - t0
+    load_cal = os.getloadavg()[0]
     print(f"calibrated in {calibrate_s:.0f} s", flush=True)
     # the dataset is generated on first use: a dry run generates it, so the run times no
     # generation and the estimate counts the real frames
@@ -100,7 +111,10 @@ def main() -> int:
     t0 = time.perf_counter()
     gesturebench("run", str(suite), "--out", str(tmp / "run"), "--no-progress", env=env)
     run_s = time.perf_counter() - t0
-    measured = measured_seconds(suite, cache, env)
+    stages = measured_seconds(suite, cache, cal, env)
+    measured: dict[str, float] = {}
+    for kind, _, _, got in stages:
+        measured[kind] = measured.get(kind, 0.0) + got
     load1 = os.getloadavg()[0]
     rows, ok = [], True
     for kind in KINDS:
@@ -114,7 +128,8 @@ def main() -> int:
         "# Estimate against run (bench/estimate_vs_run.py)",
         "",
         f"- Date: {datetime.date.today().isoformat()}; {cpu_model()}, {os.cpu_count()} vCPUs; "
-        f"load average {load0:.1f} at the start, {load1:.1f} at the end.",
+        f"{threads}; load average {load0:.1f} at the start, {load_cal:.1f} after "
+        f"calibrating, {load1:.1f} at the end.",
         f"- Suite: synthetic JIGSAWS-like data (Suturing, 3 users x 2 trials, 10-14 s), folds "
         "B and C, BP-ViT tiny (2 epochs, batch 4) and CLIP-ViT tiny, MS-TCN++ (10 epochs); "
         f"CPU. `gesturebench calibrate SUITE` (quick set) took {calibrate_s:.0f} s, the run "
@@ -127,6 +142,9 @@ def main() -> int:
     ]
     lines += [f"| {k} | {n} | {e:.1f} | {g:.1f} | {r:.2f} | {'yes' if w else 'no'} |"
               for k, n, e, g, r, w in rows]
+    lines += ["", "Per stage (plan order):", "",
+              "| stage | estimated s | measured s |", "|---|---:|---:|"]
+    lines += [f"| {label} | {est:.2f} | {got:.2f} |" for _, label, est, got in stages]
     lines += ["", f"Total {time.perf_counter() - started:.0f} s.", ""]
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text("\n".join(lines))

@@ -7,20 +7,30 @@ The work of a stage, and the throughput that divides it:
 - **extract**: every frame of its videos is decoded (grabbed), the frames it encodes are also
   converted and resized, spread over the decode workers; and each feature is one model input
   (a frame, or a clip for a clip encoder). Decoding and the model overlap, so the stage takes
-  the longer of the two. Rates ``grab`` and ``decode`` (frames/s per worker) and
-  ``encode:<encoder>`` (inputs/s).
+  the longer of the two, plus the encoder's fixed cost per stage (``fixed_s``: building it
+  and the kit's sample check, as ``calibrate`` times them). Rates ``grab`` and ``decode``
+  (frames/s per worker; with ``per_pixel_s`` and the ``pixels`` they were measured at, scaled
+  to the frame size of the dataset's videos where they are on disk) and ``encode:<encoder>``
+  (inputs/s, at the threads the stage gives the model).
 - **tune**: the clip windows of its tuning videos, in window frames (each video gives
   ``frames x sum(1/stride)`` per epoch, the sampling of :mod:`gesturebench.data.clips`),
   times the epochs. Rate ``tune:<mode>:<encoder>`` (window frames/s per GPU), else
-  ``tune:<mode>``: a fixed cost per stage (``fixed_s``) plus a cost per window frame
-  (``per_frame_s``, else one over ``value``). ``gesturebench calibrate`` measures both from
-  the encoder's own tuning (every part its step trains) at two lengths; a ``torchrun: N``
-  stage has N GPUs.
+  ``tune:<mode>``: a fixed cost per stage (``fixed_s``), a cost per epoch (``per_epoch_s``:
+  its checkpoint) and a cost per window frame (``per_frame_s``, else one over ``value``).
+  ``gesturebench calibrate`` measures the three from the stage's own work (building the
+  encoder, its own tuning: every part its step trains, saving it) at two lengths and two
+  epoch counts; a ``torchrun: N`` stage has N GPUs.
 - **fit**: a fixed cost, plus per epoch a cost per optimiser step (one per ``batch_size``
   training videos, ``per_step_s``) and per training frame (``per_frame_s``, else one over
   ``value`` in frame-epochs/s). ``calibrate`` measures the three from fits of two lengths
   and two epoch counts.
-- **score**: test frames. Rate ``predict:<head>`` (frames/s).
+- **score**: a fixed cost (``fixed_s``: building and loading the head) plus a cost per test
+  frame (``per_frame_s``, else one over ``value``: prediction and the metrics), from
+  ``calibrate``'s scoring at two lengths. Rate ``predict:<head>``.
+
+A fixed cost is what a stage pays whatever its size: on a small suite it is much of a stage,
+on the paper's a rounding error. A GPU class file marks each of its terms: ``fixed_basis``
+and ``fixed_source`` say where its ``fixed_s`` comes from.
 
 A calibration file is JSON: ``{"schema": 1, "device": ..., "workers": N, "rates": {KEY:
 {"value": ..., "unit": ..., "basis": "measured" | "assumed", "source": ...}}}``, where the
@@ -130,6 +140,7 @@ class _Frames:
         self.allow_catalogue = allow_catalogue
         self.datasets: dict[str, Any] = {}
         self.counts: dict[str, dict[str, int]] = {}
+        self.sizes: dict[str, int | None] = {}
 
     def dataset(self, cfg: dict[str, Any]) -> Any:
         from gesturebench.cache import content_key
@@ -152,6 +163,22 @@ class _Frames:
             self.counts[key] = {v.id: int(v.n_frames) for v in listed}
         known = self.counts[key]
         return [known[v] if v in known else int(ds.video(v).n_frames) for v in video_ids]
+
+    def pixels(self, cfg: dict[str, Any], video_id: str) -> int | None:
+        """Pixels per frame of the dataset's videos, read from one video's header (``None``
+        for a catalogue, which has no video to read: decoding is then counted at the size
+        it was calibrated at)."""
+        from gesturebench.cache import content_key
+        from gesturebench.data.video import probe
+
+        key = content_key(cfg)
+        if key not in self.sizes:
+            try:
+                info = probe(self.dataset(cfg).video(video_id).path)
+                self.sizes[key] = info.width * info.height or None
+            except Exception:  # noqa: BLE001 - a catalogue, or a video that will not open
+                self.sizes[key] = None
+        return self.sizes[key]
 
 
 #: options that never change a model's speed per frame (``epochs`` multiplies the work instead)
@@ -215,10 +242,12 @@ def _work(s: Any, frames: _Frames, default_strides: tuple[int, ...]) -> dict[str
         per_input = int(_options("encoders", p["encoder"]).get("frames_per_clip") or 1)
         counts = frames(p["dataset"], p["videos"])
         outputs = sum(math.ceil(n / stride) for n in counts)
-        return {"encoder": p["encoder"]["name"], "frames": sum(counts), "inputs": outputs,
+        return {"encoder": p["encoder"]["name"], "dataset": p["dataset"]["name"],
+                "frames": sum(counts), "inputs": outputs,
                 "variant": variant(p["encoder"]["name"], entry_options("encoders",
                                                                        p["encoder"])),
                 "converted": min(sum(counts), outputs * per_input),
+                "pixels": frames.pixels(p["dataset"], p["videos"][0]) if p["videos"] else None,
                 "workers": p["extract"].get("workers")}
     if s.kind == "tune":
         options = _options("encoders", p["encoder"])
@@ -227,6 +256,7 @@ def _work(s: Any, frames: _Frames, default_strides: tuple[int, ...]) -> dict[str
         counts = frames(p["dataset"], p["plan"]["video_ids"])
         epochs = float(options.get("epochs") or 1)
         return {"encoder": p["encoder"]["name"], "mode": p.get("tuning") or "none",
+                "dataset": p["dataset"]["name"],
                 "variant": variant(p["encoder"]["name"], entry_options("encoders",
                                                                        p["encoder"])),
                 "frames": sum(counts), "epochs": epochs,
@@ -237,12 +267,13 @@ def _work(s: Any, frames: _Frames, default_strides: tuple[int, ...]) -> dict[str
         epochs = float(options.get("epochs") or 1)
         train = sum(math.ceil(n / int(p["stride"])) for n in frames(p["dataset"], p["train"]))
         batch = int(options.get("batch_size") or 1)
-        return {"head": p["head"]["name"], "frames": train, "frame_epochs": train * epochs,
+        return {"head": p["head"]["name"], "dataset": p["dataset"]["name"], "frames": train,
+                "frame_epochs": train * epochs,
                 "epochs": epochs, "steps": epochs * math.ceil(len(p["train"]) / batch),
                 "variant": variant(p["head"]["name"], entry_options("heads", p["head"]))}
     if s.kind == "score":
         test = sum(math.ceil(n / int(p["stride"])) for n in frames(p["dataset"], p["test"]))
-        return {"head": p["head"]["name"], "frames": test,
+        return {"head": p["head"]["name"], "dataset": p["dataset"]["name"], "frames": test,
                 "variant": variant(p["head"]["name"], entry_options("heads", p["head"]))}
     return {"uncounted": True}
 
@@ -251,6 +282,19 @@ def _per_frame(entry: dict[str, Any]) -> float:
     """Seconds per frame of a rate: its measured slope, else one over its throughput."""
     slope = entry.get("per_frame_s")
     return float(slope) if isinstance(slope, (int, float)) else 1.0 / float(entry["value"])
+
+
+def _per_decoded_frame(found: tuple[dict[str, Any], str] | None, pixels: int | None) -> float:
+    """Seconds per frame of a decode rate at ``pixels`` per frame: its ``per_pixel_s`` slope
+    from the size it was measured at (``pixels``), where both are known."""
+    if found is None:
+        return 0.0
+    entry = found[0]
+    at = 1.0 / float(entry["value"])
+    slope, measured_at = entry.get("per_pixel_s"), entry.get("pixels")
+    if pixels and isinstance(slope, (int, float)) and isinstance(measured_at, (int, float)):
+        return max(at * 0.05, at + slope * (pixels - measured_at))  # a floor: the line's noise
+    return at
 
 
 def stage_seconds(work: dict[str, Any], cal: Calibration) -> tuple[float | None, str | None]:
@@ -262,13 +306,15 @@ def stage_seconds(work: dict[str, Any], cal: Calibration) -> tuple[float | None,
         model = cal.rate(f"encode:{work['variant']}", f"encode:{work['encoder']}")
         if model is None:
             return None, f"encode:{work['encoder']}"
-        grab, decode = cal.rate("grab"), cal.rate("decode")
-        if decode is None:
+        if cal.rate("decode") is None:
             return None, "decode"
         workers = max(1, int(work.get("workers") or cal.workers or 1))
-        grab_s = work["frames"] / grab[0] if grab else 0.0
-        convert_s = work["converted"] * max(0.0, 1 / decode[0] - (1 / grab[0] if grab else 0))
-        return max((grab_s + convert_s) / workers, work["inputs"] / model[0]), None
+        grab_each = _per_decoded_frame(cal.entry("grab"), work.get("pixels"))
+        decode_each = _per_decoded_frame(cal.entry("decode"), work.get("pixels"))
+        grab_s = work["frames"] * grab_each
+        convert_s = work["converted"] * max(0.0, decode_each - grab_each)
+        fixed = float(cal.entry(model[1])[0].get("fixed_s") or 0.0)
+        return fixed + max((grab_s + convert_s) / workers, work["inputs"] / model[0]), None
     if kind == "tune":
         mode = work["mode"]
         found = cal.entry(f"tune:{mode}:{work['variant']}", f"tune:{mode}:{work['encoder']}",
@@ -276,8 +322,9 @@ def stage_seconds(work: dict[str, Any], cal: Calibration) -> tuple[float | None,
         if found is None:
             return None, f"tune:{mode}:{work['encoder']}"
         entry = found[0]
-        return float(entry.get("fixed_s") or 0.0) + work["window_frames"] * \
-            _per_frame(entry) / work["gpus"], None
+        return (float(entry.get("fixed_s") or 0.0)
+                + work["epochs"] * float(entry.get("per_epoch_s") or 0.0)
+                + work["window_frames"] * _per_frame(entry) / work["gpus"]), None
     if kind == "fit":
         found = cal.entry(f"fit:{work['variant']}", f"fit:{work['head']}")
         if found is None:
@@ -288,8 +335,10 @@ def stage_seconds(work: dict[str, Any], cal: Calibration) -> tuple[float | None,
                 + work["frame_epochs"] * _per_frame(entry)), None
     if kind != "score":
         return None, f"a {kind} stage"
-    rate = cal.rate(f"predict:{work['variant']}", f"predict:{work['head']}")
-    return (work["frames"] / rate[0], None) if rate else (None, f"predict:{work['head']}")
+    found = cal.entry(f"predict:{work['variant']}", f"predict:{work['head']}")
+    if found is None:
+        return None, f"predict:{work['head']}"
+    return float(found[0].get("fixed_s") or 0.0) + work["frames"] * _per_frame(found[0]), None
 
 
 @dataclass

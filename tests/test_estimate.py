@@ -51,20 +51,41 @@ def test_paper_estimate_needs_no_data_or_weights(no_calibration, monkeypatch, ca
     assert "gesturebench calibrate" in out  # says how to get this machine's column
 
 
-def test_paper_tuning_stage_takes_the_papers_8_hours_on_2_a40s(no_calibration) -> None:
+def test_a40_tuning_rate_is_the_papers_8_hours_and_predicts_its_rarp45_10_hours(
+        no_calibration) -> None:
+    """The a40 tuning rate is derived from the paper's "each variant about 8 hours on two
+    A40s" over the plan's own JIGSAWS tuning set, and its source must say so with the plan's
+    figures (so a change in how the plan counts frames shows). The model is then checked on
+    a figure the rate was not derived from: the paper's dataset table gives 10 h per RARP-45
+    validation (on two A40s), other videos at 60 fps with strides 6/15/30."""
     _, plan = plan_suite(ROOT / "suites" / "paper.yaml", dry_run=True)
     work = stage_work(plan)
     a40 = gpu_class("a40")
-    tunes = [w for sid, w in work.items() if w["kind"] == "tune" and w["mode"] == "bridge-prompt"
-             and plan.stages[sid].payload["dataset"]["name"] == "jigsaws"
-             and w["frames"] == max(v["frames"] for v in work.values() if v["kind"] == "tune"
-                                    and v.get("epochs") == 50 and v["frames"] < 300_000)]
-    assert tunes
-    seconds, _ = stage_seconds(tunes[0], a40)
-    assert seconds / 3600 == pytest.approx(16.0, rel=1e-3)  # 8 h on 2 GPUs = 16 GPU-hours
-    fits = [w for w in work.values() if w["kind"] == "fit" and w["epochs"] == 100
-            and w["frames"] == 35 * 2763]
-    assert fits and stage_seconds(fits[0], a40)[0] == pytest.approx(300, rel=1e-3)
+    rate = a40.rates["tune:bridge-prompt"]
+    bp = [w for w in work.values() if w["kind"] == "tune" and w["mode"] == "bridge-prompt"]
+    full = max((w for w in bp if w["dataset"] == "jigsaws"), key=lambda w: w["frames"])
+    assert full["epochs"] == 50
+    assert "approximately 8 hours using two A40 GPUs" in rate["source"]
+    assert f"{full['frames']:,} catalogue frames" in rate["source"]
+    assert f"{round(full['window_frames']):,} window frames in 57,600 GPU-seconds" in \
+        rate["source"]  # 8 h x 2 GPUs
+    assert rate["value"] == pytest.approx(full["window_frames"] / 57_600, rel=1e-4)
+    rarp = [w for w in bp if w["dataset"] == "rarp45"]
+    assert rarp and all(w["frames"] != full["frames"] for w in rarp)
+    for w in rarp:
+        hours_on_two = stage_seconds(w, a40)[0] / 3600 / 2
+        assert 10 / 1.5 <= hours_on_two <= 10 * 1.5, hours_on_two
+    # a tuning of one task's videos costs its share of window frames, past the fixed cost
+    one_task = min((w for w in bp if w["dataset"] == "jigsaws"), key=lambda w: w["frames"])
+    fixed = float(rate.get("fixed_s") or 0.0)
+    assert (stage_seconds(one_task, a40)[0] - fixed) / (stage_seconds(full, a40)[0] - fixed) \
+        == pytest.approx(one_task["window_frames"] / full["window_frames"])
+    assert one_task["window_frames"] < full["window_frames"] / 2
+    # the fit rate likewise: the paper's 5 minutes over the plan's largest JIGSAWS fit
+    fit = max((w for w in work.values() if w["kind"] == "fit" and w["dataset"] == "jigsaws"),
+              key=lambda w: w["frame_epochs"])
+    source = a40.rates["fit:mstcn++"]["source"]
+    assert "5 min" in source and f"{fit['frame_epochs']:,.0f} frame-epochs in 300 s" in source
 
 
 @pytest.fixture
@@ -207,6 +228,12 @@ def test_shipped_gpu_classes_mark_every_figure() -> None:
         for key, entry in gpu_class(name).rates.items():
             assert entry.get("basis") in ("measured", "assumed"), (name, key)
             assert len(entry.get("source", "")) > 20, (name, key)
+            for term in ("fixed", "per_step"):  # each term of the model says where it is from
+                if f"{term}_s" in entry:
+                    assert entry.get(f"{term}_basis") in ("measured", "assumed"), (name, key)
+                    assert len(entry.get(f"{term}_source", "")) > 20, (name, key)
+        assert all("fixed_s" in e for k, e in gpu_class(name).rates.items()
+                   if k.split(":")[0] in ("encode", "tune", "fit", "predict")), name
     assert "text tower dominates" not in json.dumps(gpu_class("a40").rates)
 
 
@@ -233,3 +260,54 @@ def test_fit_and_tune_are_modelled_per_step(tiny_plan) -> None:
             assert w["steps"] == 3 * videos
             assert stage_seconds(w, cal)[0] == pytest.approx(
                 2.0 + 0.5 * w["steps"] + 0.001 * w["frame_epochs"])
+
+
+def test_extract_and_score_pay_a_fixed_cost_per_stage(tiny_plan) -> None:
+    """Building the encoder (extract) and the head (score) costs the same whatever the
+    stage's size: ``fixed_s`` is added once per stage, the frames cost their rate."""
+    rates = {"grab": {"value": 1000.0}, "decode": {"value": 250.0},
+             "encode:clip-vit-b16": {"value": 50.0, "fixed_s": 3.0},
+             "fit:mstcn++": {"value": 2000.0},
+             "predict:mstcn++": {"value": 10_000.0, "fixed_s": 0.5, "per_frame_s": 0.002}}
+    cal = Calibration("test", "cpu", 2, rates)
+    bare = Calibration("bare", "cpu", 2, {**rates,
+                                          "encode:clip-vit-b16": {"value": 50.0},
+                                          "predict:mstcn++": {"value": 10_000.0}})
+    work = stage_work(tiny_plan)
+    kinds = {w["kind"] for w in work.values()}
+    assert {"extract", "score"} <= kinds
+    for w in work.values():
+        got, without = stage_seconds(w, cal)[0], stage_seconds(w, bare)[0]
+        if w["kind"] == "extract":
+            assert got == pytest.approx(without + 3.0)
+        elif w["kind"] == "score":
+            assert got == pytest.approx(0.5 + 0.002 * w["frames"])  # the slope, not 1/value
+            assert without == pytest.approx(w["frames"] / 10_000)
+        else:
+            assert got == pytest.approx(without)
+
+
+def test_decoding_is_scaled_to_the_datasets_frame_size(tiny_plan) -> None:
+    """Decode rates measured at one frame size, with a cost per pixel, are counted at the
+    size of the dataset's own videos (read from a video's header)."""
+    from gesturebench import create_dataset
+    from gesturebench.data.video import probe
+
+    work = stage_work(tiny_plan)
+    stage = next(s for s in tiny_plan.stages.values() if s.kind == "extract")
+    w = work[stage.id]
+    ds = create_dataset("jigsaws", root=stage.payload["dataset"]["root"], tasks=["Suturing"])
+    info = probe(ds.video(stage.payload["videos"][0]).path)
+    assert w["pixels"] == info.width * info.height != 307_200
+    flat = {"grab": {"value": 1000.0}, "decode": {"value": 250.0},
+            "encode:clip-vit-b16": {"value": 1e9}}
+    sized = {"grab": {"value": 1000.0, "pixels": 307_200, "per_pixel_s": 1e-9},
+             "decode": {"value": 250.0, "pixels": 307_200, "per_pixel_s": 4e-9},
+             "encode:clip-vit-b16": {"value": 1e9}}
+    at = {name: stage_seconds(w, Calibration(name, "cpu", 1, rates))[0]
+          for name, rates in (("flat", flat), ("sized", sized))}
+    d = w["pixels"] - 307_200
+    grab, decode = 1 / 1000 + 1e-9 * d, 1 / 250 + 4e-9 * d
+    assert at["flat"] == pytest.approx(w["frames"] / 1000 + w["converted"] * (1 / 250 - 1 / 1000))
+    assert at["sized"] == pytest.approx(w["frames"] * grab + w["converted"] * (decode - grab))
+    assert at["sized"] != pytest.approx(at["flat"])

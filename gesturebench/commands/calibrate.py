@@ -18,6 +18,7 @@ import argparse
 import datetime
 import os
 import platform
+import shutil
 import tempfile
 import time
 from pathlib import Path
@@ -73,44 +74,69 @@ def _sync(device: str) -> Any:
     return torch.cuda.synchronize if device.startswith("cuda") else (lambda: None)
 
 
-def measure_decode(seconds: float) -> dict[str, float]:
-    """Frames/s of one decoder: grab only, and grab + convert + resize to 224 px."""
+#: the frame sizes decoding is timed at: a cost per frame and per pixel (JIGSAWS is 640x480)
+DECODE_SIZES = ((640, 480), (320, 240))
+
+
+def measure_decode(seconds: float) -> dict[str, dict[str, Any]]:
+    """Frames/s of one decoder at 640x480, grab only and grab + convert + resize to 224 px,
+    and the cost per pixel of each (``per_pixel_s``), from the same timing at 320x240: the
+    estimate scales a dataset's decoding by its frame size."""
     import cv2
     import numpy as np
 
     from gesturebench.data.video import count_frames, iter_frames
 
+    per_frame: dict[str, list[float]] = {"grab": [], "decode": []}
     with tempfile.TemporaryDirectory(prefix="gesturebench-calibrate-") as tmp:
-        path = Path(tmp) / "decode.avi"
-        writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30.0, (640, 480))
-        rng = np.random.default_rng(0)
-        yy, xx = np.mgrid[0:480, 0:640]
-        for i in range(90):
-            frame = np.stack([(xx + 3 * i) % 256, (yy + i) % 256,
-                              np.full_like(xx, 5 * i % 256)], axis=2).astype(np.uint8)
-            writer.write(cv2.add(frame, rng.integers(0, 40, frame.shape, dtype=np.uint8)))
-        writer.release()
-        grab = _timed(lambda: count_frames(path), seconds / 2, 1)
-        full = _timed(lambda: sum(1 for _ in iter_frames(path, size=224)), seconds / 2, 1)
-    return {"grab": 90 / grab, "decode": 90 / full}
+        for width, height in DECODE_SIZES:
+            path = Path(tmp) / f"decode-{width}.avi"
+            writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30.0,
+                                     (width, height))
+            rng = np.random.default_rng(0)
+            yy, xx = np.mgrid[0:height, 0:width] * (640 // width)
+            for i in range(90):
+                frame = np.stack([(xx + 3 * i) % 256, (yy + i) % 256,
+                                  np.full_like(xx, 5 * i % 256)], axis=2).astype(np.uint8)
+                writer.write(cv2.add(frame, rng.integers(0, 40, frame.shape, dtype=np.uint8)))
+            writer.release()
+            per_frame["grab"].append(_timed(lambda p=path: count_frames(p), seconds / 4) / 90)
+            per_frame["decode"].append(_timed(
+                lambda p=path: sum(1 for _ in iter_frames(p, size=224)), seconds / 4) / 90)
+    (w0, h0), (w1, h1) = DECODE_SIZES
+    sizes = ", ".join(f"{w}x{h}" for w, h in DECODE_SIZES)
+    return {kind: {"value": 1.0 / t[0], "pixels": w0 * h0,
+                   "per_pixel_s": _line((t[1], t[0]), (w1 * h1, w0 * h0))[1],
+                   "source": f"synthetic MJPG at {sizes}: frames/s at {w0}x{h0}, "
+                             "and the slope per pixel"}
+            for kind, t in per_frame.items()}
 
 
 def measure_encoder(name: str, device: str, precision: str, seconds: float,
                     options: dict[str, Any] | None = None, key: str | None = None,
                     batch_size: int | None = None) -> dict[str, tuple[float, str]]:
-    """``encode:<key>``: inputs/s at the extraction batch size (how tuning costs is measured
-    by :func:`measure_tune`, through the encoder's own tuning)."""
+    """``encode:<key>``: inputs/s at the extraction batch size, on the threads an extract
+    stage gives the model; and its ``fixed_s``, what an extract stage pays before its first
+    frame: building the encoder and the kit's sample check (how tuning costs is measured by
+    :func:`measure_tune`, through the encoder's own tuning)."""
     import torch
 
     from gesturebench import create_encoder
     from gesturebench.device import autocast
-    from gesturebench.stages.extract import _channels_last
+    from gesturebench.stages import checks
+    from gesturebench.stages.direct import reads_pixels
+    from gesturebench.stages.extract import _channels_last, model_threads
 
-    try:
-        # random weights always: speed does not depend on them, and nothing is downloaded
-        enc = create_encoder(name, **{**(options or {}), "weights": "random"})
-    except GestureBenchError:  # an encoder without weights (or options) to choose
-        enc = create_encoder(name)
+    def build() -> Any:
+        try:
+            # random weights always: speed does not depend on them, and nothing is downloaded
+            return create_encoder(name, **{**(options or {}), "weights": "random"})
+        except GestureBenchError:  # an encoder without weights (or options) to choose
+            return create_encoder(name)
+
+    build()  # once untimed: imports and file caches are paid once per process, not per stage
+    started = time.perf_counter()
+    enc = build()
     spec = enc.spec
     clip = spec.frames_per_clip > 1
     cpu = device == "cpu"  # a CPU must get through every model in a few minutes
@@ -120,6 +146,9 @@ def measure_encoder(name: str, device: str, precision: str, seconds: float,
     bs = max(1, min(bs, (4 if clip else 32) if cpu else 256))
     side = spec.input_size
     module = enc.module.to(device).eval()
+    if reads_pixels(name):
+        checks.encoder_sample(enc, name)
+    fixed = time.perf_counter() - started
     fmt = _channels_last(module) if spec.channels_last else None
     if fmt is not None:
         module.to(memory_format=fmt)
@@ -140,8 +169,17 @@ def measure_encoder(name: str, device: str, precision: str, seconds: float,
             enc.encode(x)
         sync()
 
+    threads = torch.get_num_threads()
+    used = model_threads(module, device)  # a small model gets one thread beside the decoders
+    torch.set_num_threads(used)
+    try:
+        per_batch = _timed(infer, seconds)
+    finally:
+        torch.set_num_threads(threads)
     key = key or name
-    return {f"encode:{key}": (bs / _timed(infer, seconds), f"batch {bs}, {precision}")}
+    return {f"encode:{key}": {"value": bs / per_batch, "fixed_s": fixed,
+                              "source": f"batch {bs}, {precision}, {used} torch threads; "
+                                        "fixed: building the encoder and the sample check"}}
 
 
 def _line(t: tuple[float, float], lengths: tuple[float, float]) -> tuple[float, float]:
@@ -154,12 +192,14 @@ def _line(t: tuple[float, float], lengths: tuple[float, float]) -> tuple[float, 
 def measure_head(name: str, device: str, seconds: float, options: dict[str, Any] | None = None,
                  key: str | None = None, *, lengths: tuple[int, int] = (300, 900)
                  ) -> dict[str, dict[str, Any]]:
-    """``fit:<key>``: a fit as a fixed cost plus, per epoch, a cost per optimiser step and per
-    frame, from fits of two videos at two lengths (one epoch) and of the shorter at two
-    epochs; ``predict:<key>`` (frames/s)."""
+    """``fit:<key>``: a fit stage's own work (building the head, the fit, saving it) as a
+    fixed cost plus, per epoch, a cost per optimiser step and per frame, from fits of two
+    videos at two lengths (one epoch) and of the shorter at several epochs;
+    ``predict:<key>``: a score stage's (building and loading the head, predicting, the
+    metrics) as a fixed cost plus a cost per frame, from scoring two videos at two lengths."""
     import numpy as np
 
-    from gesturebench import create_head
+    from gesturebench import create_head, metrics
 
     options = {k: v for k, v in (options or {}).items() if k != "epochs"}
     batch = int(options.get("batch_size") or 1)
@@ -171,33 +211,54 @@ def measure_head(name: str, device: str, seconds: float, options: dict[str, Any]
         labels = [np.repeat(np.arange(10), -(-n // 10))[:n].astype(np.int64) for _ in range(2)]
         return feats, labels
 
-    fitted: list[Any] = []
+    def make(epochs: int | None = None) -> Any:
+        try:
+            return create_head(name, in_dim=768, num_classes=10, **options,
+                               **({} if epochs is None else {"epochs": epochs}))
+        except GestureBenchError:  # a head without epochs: its defaults, one fit
+            return create_head(name, in_dim=768, num_classes=10, **options)
+
+    tmp = Path(tempfile.mkdtemp(prefix="gesturebench-calibrate-"))
+    saved = tmp / "head.pt"
 
     def fit(n: int, epochs: int) -> float:
         feats, labels = data(n)
-        try:
-            head = create_head(name, in_dim=768, num_classes=10, **options, epochs=epochs)
-        except GestureBenchError:  # a head without epochs: its defaults, one fit
-            head = create_head(name, in_dim=768, num_classes=10, **options)
-        fitted[:] = [head]
-        return _timed(lambda: head.fit(feats, labels, seed=0, device=device, progress=None),
-                      0.0, warm_up=False)
+        t0 = time.perf_counter()
+        head = make(epochs)
+        head.fit(feats, labels, seed=0, device=device, progress=None)
+        head.save(saved)
+        return time.perf_counter() - t0
 
-    fit(lengths[0], 1)  # kernels, allocator; the head that predicts below
-    head = fitted[0]
+    def score(n: int) -> float:
+        feats, labels = data(n)
+        t0 = time.perf_counter()
+        head = make()
+        head.load(saved)
+        preds = head.predict(feats, device=device)
+        for pooling in ("pooled", "per_video"):
+            metrics.score(preds, labels, pooling=pooling)
+        return time.perf_counter() - t0
 
     def best(n: int, epochs: int) -> float:  # the least of two: a fit's start-up is noisy
         return min(fit(n, epochs), fit(n, epochs))
 
     many = 3  # epochs of the second short fit: the per-epoch cost stands out of the noise
-    short1, short_many, long1 = best(lengths[0], 1), best(lengths[0], many), best(lengths[1], 1)
+    try:
+        fit(lengths[0], 1)  # kernels, allocator; the saved head that scoring loads
+        short1, short_many, long1 = (best(lengths[0], 1), best(lengths[0], many),
+                                     best(lengths[1], 1))
+        score(lengths[0])  # warm-up
+        reps = min(20, max(2, int(seconds / max(1e-3, score(lengths[1])))))
+        scored = (min(score(lengths[0]) for _ in range(reps)),
+                  min(score(lengths[1]) for _ in range(reps)))
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
     epoch_short = max(0.0, (short_many - short1) / (many - 1))
     fixed = max(0.0, short1 - epoch_short)
     per_step, per_frame = _line((epoch_short, max(0.0, long1 - fixed)),
                                 (2.0 * lengths[0], 2.0 * lengths[1]))
     per_step = per_step / steps  # the line's intercept is the epoch's steps' fixed cost
-    feats, _ = data(lengths[0])
-    predict = _timed(lambda: head.predict(feats, device=device), seconds)
+    score_fixed, score_frame = _line(scored, (2.0 * lengths[0], 2.0 * lengths[1]))
     key = key or name
     frames = 2 * lengths[0]
     return {f"fit:{key}": {"value": 1.0 / per_frame if per_frame > 0 else frames / epoch_short,
@@ -206,8 +267,13 @@ def measure_head(name: str, device: str, seconds: float, options: dict[str, Any]
                                      f"x 768-D (1 epoch) and x {lengths[0]} ({many} epochs), "
                                      "the least of two each, "
                                      f"batch {batch}: fixed + per step + per frame"},
-            f"predict:{key}": {"value": frames / predict,
-                               "source": f"2 videos x {lengths[0]} frames"}}
+            f"predict:{key}": {"value": 1.0 / score_frame if score_frame > 0
+                               else frames / scored[0],
+                               "fixed_s": score_fixed, "per_frame_s": score_frame,
+                               "source": f"scoring 2 videos x {lengths[0]} and {lengths[1]} "
+                                         "frames (building and loading the head, predicting, "
+                                         "the pooled and per-video metrics), the least of "
+                                         f"{reps} each: fixed + per frame"}}
 
 
 def synthetic_tuning(n_clips: int, size: int, seed: int = 0) -> Any:
@@ -240,10 +306,11 @@ def synthetic_tuning(n_clips: int, size: int, seed: int = 0) -> Any:
 
 def measure_tune(name: str, device: str, options: dict[str, Any] | None = None,
                  key: str | None = None, *, clips: int = 4) -> dict[str, dict[str, Any]]:
-    """``tune:<mode>:<key>``: the encoder's own tuning (every part its step trains: for
-    Bridge-Prompt the image and text towers and the fusion), as the suite writes it, on
-    ``clips`` synthetic windows for one and for two epochs: a fixed cost per stage and a cost
-    per window frame (16 per clip per epoch)."""
+    """``tune:<mode>:<key>``: a tune stage's own work (building the encoder, its own tuning:
+    every part its step trains, for Bridge-Prompt the image and text towers and the fusion;
+    saving it), as the suite writes it, on ``clips`` synthetic windows for one and for two
+    epochs and on three times as many for one: a fixed cost per stage, a cost per epoch
+    (its checkpoint) and a cost per window frame (16 per clip per epoch)."""
     from gesturebench import create_encoder
     from gesturebench.data.clips import WINDOW_FRAMES
     from gesturebench.plugins import registry
@@ -253,24 +320,32 @@ def measure_tune(name: str, device: str, options: dict[str, Any] | None = None,
     if mode == "none":
         return {}
 
-    def tune(epochs: int) -> float:
-        enc = create_encoder(name, **{**options, "epochs": epochs})
-        data = synthetic_tuning(clips, enc.spec.input_size)
+    def tune(epochs: int, n_clips: int = clips) -> float:
+        """Seconds of a tune stage's own work: building the encoder, tuning, saving."""
         with tempfile.TemporaryDirectory(prefix="gesturebench-calibrate-") as tmp:
             t0 = time.perf_counter()
-            enc.tune(data, Path(tmp), device=device, progress=None)
+            enc = create_encoder(name, **{**options, "epochs": epochs})
+            data = synthetic_tuning(n_clips, enc.spec.input_size)
+            work = Path(tmp) / "work"
+            work.mkdir()
+            enc.tune(data, work, device=device, progress=None)
             _sync(device)()
+            enc.save_tuned(Path(tmp) / "weights.pt")
             return time.perf_counter() - t0
 
     tune(1)  # kernels, tokenizer, allocator
-    one, two = tune(1), tune(2)
-    fixed, per_frame = _line((one, two), (clips * WINDOW_FRAMES, 2 * clips * WINDOW_FRAMES))
+    one, two, more = tune(1), tune(2), tune(1, 3 * clips)
+    frames = clips * WINDOW_FRAMES  # window frames of one epoch
+    per_frame = _line((one, more), (frames, 3 * frames))[1]
+    per_epoch = max(0.0, two - one - frames * per_frame)
+    fixed = max(0.0, one - per_epoch - frames * per_frame)
     key = key or name
     return {f"tune:{mode}:{key}": {
-        "value": 1.0 / per_frame if per_frame > 0 else clips * WINDOW_FRAMES / one,
-        "fixed_s": fixed, "per_frame_s": per_frame,
+        "value": 1.0 / per_frame if per_frame > 0 else frames / one,
+        "fixed_s": fixed, "per_epoch_s": per_epoch, "per_frame_s": per_frame,
         "source": f"the encoder's own tuning ({mode}) on {clips} synthetic 16-frame clips, 1 "
-                  "and 2 epochs: fixed + per window frame"}}
+                  f"and 2 epochs, and {3 * clips} clips 1 epoch, with building the encoder and "
+                  "saving it: fixed + per epoch + per window frame"}}
 
 
 def _wanted(suite: str | None) -> tuple[list[tuple[str, dict[str, Any]]],
@@ -366,7 +441,7 @@ def run(args: argparse.Namespace) -> int:
         for key, entry in found.items():
             entry = {"value": entry[0], "source": entry[1]} if isinstance(entry, tuple) \
                 else dict(entry)
-            rates[key] = {**{k: round(v, 6) if isinstance(v, float) else v
+            rates[key] = {**{k: float(f"{v:.6g}") if isinstance(v, float) else v
                              for k, v in entry.items()},
                           "unit": units[key.split(":")[0]], "basis": "measured",
                           "source": f"measured on {machine} ({device}): {entry['source']}"}
@@ -395,8 +470,7 @@ def run(args: argparse.Namespace) -> int:
     console.print(f"calibrate: {len(encoders)} encoders, {len(heads)} heads on {machine} "
                   f"({device}, {'full' if full else 'quick'} set, {seconds:g} s per "
                   f"measurement); writing {out} as it goes", highlight=False, soft_wrap=True)
-    attempt("decode", lambda: {k: (v, "synthetic 640x480 MJPG")
-                               for k, v in measure_decode(seconds).items()})
+    attempt("decode", lambda: measure_decode(seconds))
     for name, written in encoders:
         chosen = {**written, **options}
         key = variant(name, chosen)
