@@ -41,6 +41,11 @@ def suite_doc(cache_root: str) -> dict:
         "name": "estimate-vs-run",
         "dataset": {"name": "synthetic", "root": "auto", "seed": 0, "tasks": ["Suturing"],
                     "users": 3, "trials": 2, "min_seconds": 10, "max_seconds": 14,
+                    # JIGSAWS's frame rate: at the synthetic default of 10 fps a 16-frame
+                    # window at stride 16 spans 26 s of 1-2 s gestures, and Bridge-Prompt
+                    # drops every window of more than max_act (6) of them, which the
+                    # estimate, counting windows without reading labels, cannot know
+                    "fps": 30,
                     "cache_root": cache_root},
         "folds": ["B", "C"], "seeds": [0],
         "head": {"name": "mstcn++", "epochs": 10, "num_f_maps": 16, "num_layers_pg": 6,

@@ -8,7 +8,8 @@ The work of a stage, and the throughput that divides it:
   converted and resized, spread over the decode workers; and each feature is one model input
   (a frame, or a clip for a clip encoder). Decoding and the model overlap, so the stage takes
   the longer of the two, plus the encoder's fixed cost per stage (``fixed_s``: building it
-  and the kit's sample check, as ``calibrate`` times them). Rates ``grab`` and ``decode``
+  and the kit's sample check, as ``calibrate`` times them) and, with several decoders, the
+  start of their processes (``start_s`` of ``decode``). Rates ``grab`` and ``decode``
   (frames/s per worker; with ``per_pixel_s`` and the ``pixels`` they were measured at, scaled
   to the frame size of the dataset's videos where they are on disk) and ``encode:<encoder>``
   (inputs/s, at the threads the stage gives the model).
@@ -314,6 +315,8 @@ def stage_seconds(work: dict[str, Any], cal: Calibration) -> tuple[float | None,
         grab_s = work["frames"] * grab_each
         convert_s = work["converted"] * max(0.0, decode_each - grab_each)
         fixed = float(cal.entry(model[1])[0].get("fixed_s") or 0.0)
+        if workers > 1:  # a pool of decoder processes starts first
+            fixed += float((cal.entry("decode") or ({}, ""))[0].get("start_s") or 0.0)
         return fixed + max((grab_s + convert_s) / workers, work["inputs"] / model[0]), None
     if kind == "tune":
         mode = work["mode"]

@@ -228,7 +228,7 @@ def test_shipped_gpu_classes_mark_every_figure() -> None:
         for key, entry in gpu_class(name).rates.items():
             assert entry.get("basis") in ("measured", "assumed"), (name, key)
             assert len(entry.get("source", "")) > 20, (name, key)
-            for term in ("fixed", "per_step"):  # each term of the model says where it is from
+            for term in ("fixed", "per_step", "per_epoch", "start"):  # each term's own mark
                 if f"{term}_s" in entry:
                     assert entry.get(f"{term}_basis") in ("measured", "assumed"), (name, key)
                     assert len(entry.get(f"{term}_source", "")) > 20, (name, key)

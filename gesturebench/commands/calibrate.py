@@ -75,13 +75,15 @@ def _sync(device: str) -> Any:
 
 
 #: the frame sizes decoding is timed at: a cost per frame and per pixel (JIGSAWS is 640x480)
-DECODE_SIZES = ((640, 480), (320, 240))
+DECODE_SIZES = ((640, 480), (160, 120))
 
 
-def measure_decode(seconds: float) -> dict[str, dict[str, Any]]:
+def measure_decode(seconds: float, workers: int = 1) -> dict[str, dict[str, Any]]:
     """Frames/s of one decoder at 640x480, grab only and grab + convert + resize to 224 px,
-    and the cost per pixel of each (``per_pixel_s``), from the same timing at 320x240: the
-    estimate scales a dataset's decoding by its frame size."""
+    and the cost per pixel of each (``per_pixel_s``), from the same timing at 160x120: the
+    estimate scales a dataset's decoding by its frame size. With several decoders, an
+    extraction first starts their processes: ``start_s`` is the time to start ``workers``
+    of them at once (each imports the decoder module before its first frame)."""
     import cv2
     import numpy as np
 
@@ -105,11 +107,31 @@ def measure_decode(seconds: float) -> dict[str, dict[str, Any]]:
                 lambda p=path: sum(1 for _ in iter_frames(p, size=224)), seconds / 4) / 90)
     (w0, h0), (w1, h1) = DECODE_SIZES
     sizes = ", ".join(f"{w}x{h}" for w, h in DECODE_SIZES)
-    return {kind: {"value": 1.0 / t[0], "pixels": w0 * h0,
-                   "per_pixel_s": _line((t[1], t[0]), (w1 * h1, w0 * h0))[1],
-                   "source": f"synthetic MJPG at {sizes}: frames/s at {w0}x{h0}, "
-                             "and the slope per pixel"}
-            for kind, t in per_frame.items()}
+    out: dict[str, dict[str, Any]] = {
+        kind: {"value": 1.0 / t[0], "pixels": w0 * h0,
+               "per_pixel_s": _line((t[1], t[0]), (w1 * h1, w0 * h0))[1],
+               "source": f"synthetic MJPG at {sizes}: frames/s at {w0}x{h0}, and the slope "
+                         "per pixel"} for kind, t in per_frame.items()}
+    if workers > 1:
+        out["decode"]["start_s"] = _decoder_start(workers)
+        out["decode"]["source"] += f"; start: {workers} decoder processes at once"
+    return out
+
+
+def _decoder_start(workers: int) -> float:
+    """Seconds to start ``workers`` decoder processes at once, as an extraction's pool does
+    (the same command and environment), until each has imported the decoder module."""
+    import subprocess
+    import sys
+
+    env = dict(os.environ, OMP_NUM_THREADS="1",
+               PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
+    code = "import gesturebench.stages.extract"
+    t0 = time.perf_counter()
+    procs = [subprocess.Popen([sys.executable, "-c", code], env=env) for _ in range(workers)]
+    for proc in procs:
+        proc.wait()
+    return time.perf_counter() - t0
 
 
 def measure_encoder(name: str, device: str, precision: str, seconds: float,
@@ -239,18 +261,20 @@ def measure_head(name: str, device: str, seconds: float, options: dict[str, Any]
             metrics.score(preds, labels, pooling=pooling)
         return time.perf_counter() - t0
 
-    def best(n: int, epochs: int) -> float:  # the least of two: a fit's start-up is noisy
-        return min(fit(n, epochs), fit(n, epochs))
+    def best(n: int, epochs: int) -> float:
+        # the mean of two: a stage in a run is one sample of the machine's load, and the
+        # least of several is its best moment (on a shared machine, several times faster)
+        return (fit(n, epochs) + fit(n, epochs)) / 2
 
-    many = 3  # epochs of the second short fit: the per-epoch cost stands out of the noise
+    many = 6  # epochs of the second short fit: the per-epoch cost stands out of the noise
     try:
         fit(lengths[0], 1)  # kernels, allocator; the saved head that scoring loads
         short1, short_many, long1 = (best(lengths[0], 1), best(lengths[0], many),
                                      best(lengths[1], 1))
         score(lengths[0])  # warm-up
         reps = min(20, max(2, int(seconds / max(1e-3, score(lengths[1])))))
-        scored = (min(score(lengths[0]) for _ in range(reps)),
-                  min(score(lengths[1]) for _ in range(reps)))
+        scored = (sum(score(lengths[0]) for _ in range(reps)) / reps,
+                  sum(score(lengths[1]) for _ in range(reps)) / reps)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     epoch_short = max(0.0, (short_many - short1) / (many - 1))
@@ -261,18 +285,19 @@ def measure_head(name: str, device: str, seconds: float, options: dict[str, Any]
     score_fixed, score_frame = _line(scored, (2.0 * lengths[0], 2.0 * lengths[1]))
     key = key or name
     frames = 2 * lengths[0]
-    return {f"fit:{key}": {"value": 1.0 / per_frame if per_frame > 0 else frames / epoch_short,
+    return {f"fit:{key}": {"value": 1.0 / per_frame if per_frame > 0
+                           else frames / max(epoch_short, short1, 1e-9),
                            "fixed_s": fixed, "per_step_s": per_step, "per_frame_s": per_frame,
                            "source": f"fits of 2 videos x {lengths[0]} and {lengths[1]} frames "
                                      f"x 768-D (1 epoch) and x {lengths[0]} ({many} epochs), "
-                                     "the least of two each, "
+                                     "the mean of two each, "
                                      f"batch {batch}: fixed + per step + per frame"},
             f"predict:{key}": {"value": 1.0 / score_frame if score_frame > 0
                                else frames / scored[0],
                                "fixed_s": score_fixed, "per_frame_s": score_frame,
                                "source": f"scoring 2 videos x {lengths[0]} and {lengths[1]} "
                                          "frames (building and loading the head, predicting, "
-                                         "the pooled and per-video metrics), the least of "
+                                         "the pooled and per-video metrics), the mean of "
                                          f"{reps} each: fixed + per frame"}}
 
 
@@ -470,7 +495,7 @@ def run(args: argparse.Namespace) -> int:
     console.print(f"calibrate: {len(encoders)} encoders, {len(heads)} heads on {machine} "
                   f"({device}, {'full' if full else 'quick'} set, {seconds:g} s per "
                   f"measurement); writing {out} as it goes", highlight=False, soft_wrap=True)
-    attempt("decode", lambda: measure_decode(seconds))
+    attempt("decode", lambda: measure_decode(seconds, default_workers(device)))
     for name, written in encoders:
         chosen = {**written, **options}
         key = variant(name, chosen)
