@@ -10,8 +10,11 @@ factor of 1.5.
     .venv/bin/python bench/estimate_vs_run.py [--out bench/figures/estimate_vs_run.md]
 
 It takes a few minutes on 2 CPU cores; the figures are only as steady as the machine's load
-(printed at the start and the end): calibrating and running at different loads is the main
-source of error on a shared machine.
+(printed at the start, after calibrating and at the end): calibrating and running at
+different loads is the main source of error on a shared machine. Both run on one torch
+thread by default (``--threads``): on a shared machine, torch's default of a thread per core
+makes a small model wait at every OpenMP barrier for a thread whose core another job took,
+and the same MS-TCN++ fit took 2 s in one stage and 33 s in the next.
 """
 
 from __future__ import annotations
@@ -87,9 +90,9 @@ def measured_seconds(suite: Path, cache: Path, cal: Path, env: dict[str, str]
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", type=Path, default=HERE / "figures" / "estimate_vs_run.md")
-    ap.add_argument("--threads", type=int, default=0,
-                    help="torch (OpenMP) threads for calibrate and the run alike (0: torch's "
-                         "default, one per core)")
+    ap.add_argument("--threads", type=int, default=1,
+                    help="torch (OpenMP) threads for calibrate and the run alike (default 1; "
+                         "0: torch's default, one per core)")
     args = ap.parse_args()
     started, load0 = time.perf_counter(), os.getloadavg()[0]
     tmp = Path(tempfile.mkdtemp(prefix="gb-estimate-vs-run-"))

@@ -1,12 +1,16 @@
 """``gesturebench calibrate``: measure this machine's throughputs for ``run --estimate``.
 
-It times, on the chosen device: decoding (a synthetic 640x480 video, per decode worker), each
-encoder's inference (as the suite writes it, random weights: frames or clips per second), each
-tuning encoder's own ``tune()`` on synthetic clips for one and for two epochs (a fixed cost
-and a cost per window frame; for Bridge-Prompt that is the image and text towers and the
-fusion), and each head's fit at two lengths and two epoch counts (a fixed cost, a cost per
-optimiser step and per frame) and prediction. A suite limits it to the encoders and heads the
-suite names. It says each measurement in one line as it goes and rewrites its JSON file
+It times, on the chosen device, each stage kind's own work (a tuning, fit or scoring point
+the median of three: a shared machine's bursts): decoding (synthetic MJPG at two frame sizes, per decode worker, and the
+start of a pool of decoder processes), each encoder's inference (as the suite writes it,
+random weights, at the threads an extract stage gives it: frames or clips per second) and
+its building and sample check (a fixed cost per stage), each tuning encoder's own
+``tune()`` with building and saving, on synthetic clips at two lengths and two epoch counts
+(a fixed cost, a cost per epoch and per window frame; for Bridge-Prompt that is the image
+and text towers and the fusion), each head's fit with building and saving at two lengths
+and two epoch counts (a fixed cost, a cost per optimiser step and per frame) and its
+scoring at two lengths (a fixed cost and a cost per frame). A suite limits it to the
+encoders and heads the suite names. It says each measurement in one line as it goes and rewrites its JSON file
 (:func:`gesturebench.estimate.calibration_path`) after each, so an interrupted calibration
 keeps what it measured (``"complete": false``). On a CPU the default is the quick set (fewer
 clips and frames, shorter timings); ``--full`` is the default on a GPU.
@@ -204,6 +208,15 @@ def measure_encoder(name: str, device: str, precision: str, seconds: float,
                                         "fixed: building the encoder and the sample check"}}
 
 
+def _median(measure: Any, repeats: int = 3) -> float:
+    """The median of ``repeats`` timings: one timing on a shared machine can catch another
+    job's burst (a tuning slope from single timings came out 7x short), and a stage in a run
+    is a typical moment, not the best one."""
+    import statistics
+
+    return statistics.median(measure() for _ in range(repeats))
+
+
 def _line(t: tuple[float, float], lengths: tuple[float, float]) -> tuple[float, float]:
     """``(intercept, slope)`` of the line through two ``(length, seconds)`` measurements;
     neither is negative (timing noise on a loaded machine can tilt a short line)."""
@@ -262,19 +275,17 @@ def measure_head(name: str, device: str, seconds: float, options: dict[str, Any]
         return time.perf_counter() - t0
 
     def best(n: int, epochs: int) -> float:
-        # the mean of two: a stage in a run is one sample of the machine's load, and the
-        # least of several is its best moment (on a shared machine, several times faster)
-        return (fit(n, epochs) + fit(n, epochs)) / 2
+        return _median(lambda: fit(n, epochs))
 
-    many = 6  # epochs of the second short fit: the per-epoch cost stands out of the noise
+    many = 10  # epochs of the second short fit: the per-epoch cost stands out of the noise
     try:
         fit(lengths[0], 1)  # kernels, allocator; the saved head that scoring loads
         short1, short_many, long1 = (best(lengths[0], 1), best(lengths[0], many),
                                      best(lengths[1], 1))
         score(lengths[0])  # warm-up
         reps = min(20, max(2, int(seconds / max(1e-3, score(lengths[1])))))
-        scored = (sum(score(lengths[0]) for _ in range(reps)) / reps,
-                  sum(score(lengths[1]) for _ in range(reps)) / reps)
+        scored = (_median(lambda: score(lengths[0]), reps),
+                  _median(lambda: score(lengths[1]), reps))
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     epoch_short = max(0.0, (short_many - short1) / (many - 1))
@@ -290,14 +301,14 @@ def measure_head(name: str, device: str, seconds: float, options: dict[str, Any]
                            "fixed_s": fixed, "per_step_s": per_step, "per_frame_s": per_frame,
                            "source": f"fits of 2 videos x {lengths[0]} and {lengths[1]} frames "
                                      f"x 768-D (1 epoch) and x {lengths[0]} ({many} epochs), "
-                                     "the mean of two each, "
+                                     "the median of three each, "
                                      f"batch {batch}: fixed + per step + per frame"},
             f"predict:{key}": {"value": 1.0 / score_frame if score_frame > 0
                                else frames / scored[0],
                                "fixed_s": score_fixed, "per_frame_s": score_frame,
                                "source": f"scoring 2 videos x {lengths[0]} and {lengths[1]} "
                                          "frames (building and loading the head, predicting, "
-                                         "the pooled and per-video metrics), the mean of "
+                                         "the pooled and per-video metrics), the median of "
                                          f"{reps} each: fixed + per frame"}}
 
 
@@ -359,7 +370,8 @@ def measure_tune(name: str, device: str, options: dict[str, Any] | None = None,
             return time.perf_counter() - t0
 
     tune(1)  # kernels, tokenizer, allocator
-    one, two, more = tune(1), tune(2), tune(1, 3 * clips)
+    one, two, more = _median(lambda: tune(1)), _median(lambda: tune(2)), \
+        _median(lambda: tune(1, 3 * clips))
     frames = clips * WINDOW_FRAMES  # window frames of one epoch
     per_frame = _line((one, more), (frames, 3 * frames))[1]
     per_epoch = max(0.0, two - one - frames * per_frame)
@@ -369,8 +381,9 @@ def measure_tune(name: str, device: str, options: dict[str, Any] | None = None,
         "value": 1.0 / per_frame if per_frame > 0 else frames / one,
         "fixed_s": fixed, "per_epoch_s": per_epoch, "per_frame_s": per_frame,
         "source": f"the encoder's own tuning ({mode}) on {clips} synthetic 16-frame clips, 1 "
-                  f"and 2 epochs, and {3 * clips} clips 1 epoch, with building the encoder and "
-                  "saving it: fixed + per epoch + per window frame"}}
+                  f"and 2 epochs, and {3 * clips} clips 1 epoch, the median of three each, "
+                  "with building the encoder and saving it: fixed + per epoch + per window "
+                  "frame"}}
 
 
 def _wanted(suite: str | None) -> tuple[list[tuple[str, dict[str, Any]]],
