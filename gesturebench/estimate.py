@@ -30,8 +30,10 @@ The work of a stage, and the throughput that divides it:
   ``calibrate``'s scoring at two lengths. Rate ``predict:<head>``.
 
 A fixed cost is what a stage pays whatever its size: on a small suite it is much of a stage,
-on the paper's a rounding error. A GPU class file marks each of its terms: ``fixed_basis``
-and ``fixed_source`` say where its ``fixed_s`` comes from.
+on the paper's a rounding error. An assumed figure in a GPU class file marks each of its
+terms: ``fixed_basis`` and ``fixed_source`` say where its ``fixed_s`` comes from (likewise
+``start_`` for ``start_s``); a measured one has them all from the measurement its source
+describes.
 
 A calibration file is JSON: ``{"schema": 1, "device": ..., "workers": N, "rates": {KEY:
 {"value": ..., "unit": ..., "basis": "measured" | "assumed", "source": ...}}}``, where the

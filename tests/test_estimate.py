@@ -228,8 +228,10 @@ def test_shipped_gpu_classes_mark_every_figure() -> None:
         for key, entry in gpu_class(name).rates.items():
             assert entry.get("basis") in ("measured", "assumed"), (name, key)
             assert len(entry.get("source", "")) > 20, (name, key)
-            for term in ("fixed", "per_step", "per_epoch", "start"):  # each term's own mark
-                if f"{term}_s" in entry:
+            # an assumed entry marks each of its terms; a measured one (calibrate --class-name)
+            # has them all from the one measurement its source describes
+            for term in ("fixed", "per_step", "per_epoch", "start"):
+                if f"{term}_s" in entry and entry["basis"] == "assumed":
                     assert entry.get(f"{term}_basis") in ("measured", "assumed"), (name, key)
                     assert len(entry.get(f"{term}_source", "")) > 20, (name, key)
         assert all("fixed_s" in e for k, e in gpu_class(name).rates.items()
