@@ -434,7 +434,7 @@ def run(args: argparse.Namespace) -> int:
     seconds = args.seconds if args.seconds is not None else (1.0 if full else 0.3)
     if seconds <= 0:
         raise GestureBenchError(f"--seconds must be positive, got {seconds}")
-    tune_clips = 24 if full else 4
+    tune_clips = 24 if full else 8
     precision = resolve_precision(device, "auto")
     console = make_console(stderr=True)
     encoders, heads, batch_size = _wanted(args.suite)
