@@ -20,7 +20,10 @@ The work of a stage, and the throughput that divides it:
   its checkpoint) and a cost per window frame (``per_frame_s``, else one over ``value``).
   ``gesturebench calibrate`` measures the three from the stage's own work (building the
   encoder, its own tuning: every part its step trains, saving it) at two lengths and two
-  epoch counts; a ``torchrun: N`` stage has N GPUs.
+  epoch counts; a ``torchrun: N`` stage has N GPUs. Reading the clips is counted apart, at
+  the ``grab`` and ``decode`` rates (each clip is decoded from its video's first frame:
+  ``grabs``), added on a CPU, overlapped with the steps over the decode workers on a GPU;
+  an entry with ``"reading": "not counted"`` (a rate from whole tunings) leaves it out.
 - **fit**: a fixed cost, plus per epoch a cost per optimiser step (one per ``batch_size``
   training videos, ``per_step_s``) and per training frame (``per_frame_s``, else one over
   ``value`` in frame-epochs/s). ``calibrate`` measures the three from fits of two lengths
@@ -237,6 +240,16 @@ def stage_work(plan: Any) -> dict[str, dict[str, Any]]:
     return out
 
 
+def _clip_grabs(n: int, stride: int) -> float:
+    """Frames grabbed in one epoch to read a video's clips at ``stride``: a clip is decoded
+    from the video's first frame up to its last (:func:`gesturebench.data.video.read_frames`
+    does not seek), so each of its ``n / (16 stride)`` windows grabs ``n / 2 + 8 stride``
+    frames on average."""
+    from gesturebench.data.clips import WINDOW_FRAMES
+
+    return n / (WINDOW_FRAMES * stride) * (n / 2 + WINDOW_FRAMES * stride / 2)
+
+
 def _work(s: Any, frames: _Frames, default_strides: tuple[int, ...]) -> dict[str, Any]:
     """The work of one stage (see the module docstring)."""
     p = s.payload
@@ -264,6 +277,9 @@ def _work(s: Any, frames: _Frames, default_strides: tuple[int, ...]) -> dict[str
                                                                        p["encoder"])),
                 "frames": sum(counts), "epochs": epochs,
                 "window_frames": sum(counts) * sum(1.0 / int(d) for d in strides) * epochs,
+                "grabs": epochs * sum(_clip_grabs(n, int(d)) for n in counts for d in strides),
+                "pixels": frames.pixels(p["dataset"], p["plan"]["video_ids"][0])
+                if p["plan"]["video_ids"] else None,
                 "gpus": int(p["encoder"].get("torchrun") or 1)}
     if s.kind == "fit":
         options = _options("heads", p["head"])
@@ -327,9 +343,17 @@ def stage_seconds(work: dict[str, Any], cal: Calibration) -> tuple[float | None,
         if found is None:
             return None, f"tune:{mode}:{work['encoder']}"
         entry = found[0]
-        return (float(entry.get("fixed_s") or 0.0)
-                + work["epochs"] * float(entry.get("per_epoch_s") or 0.0)
-                + work["window_frames"] * _per_frame(entry) / work["gpus"]), None
+        fixed = float(entry.get("fixed_s") or 0.0)
+        steps = (work["epochs"] * float(entry.get("per_epoch_s") or 0.0)
+                 + work["window_frames"] * _per_frame(entry) / work["gpus"])
+        if entry.get("reading") == "not counted" or cal.rate("decode") is None:
+            return fixed + steps, None
+        grab = _per_decoded_frame(cal.entry("grab"), work.get("pixels"))
+        decode = _per_decoded_frame(cal.entry("decode"), work.get("pixels"))
+        reading = work["grabs"] * grab + work["window_frames"] * max(0.0, decode - grab)
+        if cal.device == "cpu":  # the readers share the cores with the step
+            return fixed + steps + reading, None
+        return fixed + max(steps, reading / max(1, cal.workers)), None
     if kind == "fit":
         found = cal.entry(f"fit:{work['variant']}", f"fit:{work['head']}")
         if found is None:

@@ -230,8 +230,8 @@ def test_shipped_gpu_classes_mark_every_figure() -> None:
             assert len(entry.get("source", "")) > 20, (name, key)
             # an assumed entry marks each of its terms; a measured one (calibrate --class-name)
             # has them all from the one measurement its source describes
-            for term in ("fixed", "per_step", "per_epoch", "start"):
-                if f"{term}_s" in entry and entry["basis"] == "assumed":
+            for term in ("fixed", "per_step", "per_epoch", "start", "reading"):
+                if (f"{term}_s" in entry or term in entry) and entry["basis"] == "assumed":
                     assert entry.get(f"{term}_basis") in ("measured", "assumed"), (name, key)
                     assert len(entry.get(f"{term}_source", "")) > 20, (name, key)
         assert all("fixed_s" in e for k, e in gpu_class(name).rates.items()
@@ -313,3 +313,30 @@ def test_decoding_is_scaled_to_the_datasets_frame_size(tiny_plan) -> None:
     assert at["flat"] == pytest.approx(w["frames"] / 1000 + w["converted"] * (1 / 250 - 1 / 1000))
     assert at["sized"] == pytest.approx(w["frames"] * grab + w["converted"] * (decode - grab))
     assert at["sized"] != pytest.approx(at["flat"])
+
+
+def test_tuning_counts_reading_its_clips_from_each_videos_start(tiny_plan, tmp_path,
+                                                                tiny_jigsaws_root) -> None:
+    """Each clip is decoded from its video's first frame, so reading grows with the square
+    of a video's length: counted at the decode rates (added on a CPU), left out of a rate
+    marked ``"reading": "not counted"``."""
+    from gesturebench.estimate import _clip_grabs
+
+    bp = {"name": "bridge-prompt-vit-b16", "weights": "random", "preset": "tiny", "epochs": 2,
+          "warmup_epochs": 0}
+    suite = write_tiny_suite(tmp_path / "suite.yaml", [bp],
+                             dataset={"name": "jigsaws", "root": str(tiny_jigsaws_root),
+                                      "tasks": ["Suturing"]}, folds=("B",), head_epochs=1)
+    work = stage_work(plan_suite(suite, device="cpu")[1])
+    (w,) = [w for w in work.values() if w["kind"] == "tune"]
+    assert w["grabs"] > w["window_frames"] > 0 and w["pixels"]
+    assert _clip_grabs(4000, 4) == pytest.approx(4 * _clip_grabs(2000, 4), rel=0.05)
+    step = {"value": 100.0, "fixed_s": 1.0, "per_epoch_s": 0.5}
+    rates = {"grab": {"value": 1000.0}, "decode": {"value": 250.0}}
+    cpu = Calibration("cpu", "cpu", 2, {**rates, "tune:bridge-prompt": step})
+    whole = Calibration("paper", "cuda", 2, {**rates, "tune:bridge-prompt":
+                                             {**step, "reading": "not counted"}})
+    steps = 1.0 + 0.5 * w["epochs"] + w["window_frames"] / 100
+    reading = w["grabs"] / 1000 + w["window_frames"] * (1 / 250 - 1 / 1000)
+    assert stage_seconds(w, cpu)[0] == pytest.approx(steps + reading)
+    assert stage_seconds(w, whole)[0] == pytest.approx(steps)
