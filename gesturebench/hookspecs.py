@@ -22,6 +22,9 @@ tuning="none", capabilities=(), catalogue=None, weights_files=None, override=Fal
   the calling process).
 - ``catalogue`` (datasets): a factory of the dataset's catalogue (folds and vocabularies
   without the data), so that ``--dry-run`` plans without data.
+- ``weights_files`` (encoders): a callable ``(options) -> [(path, note), ...]`` (or
+  ``"module:attr"``) naming the local weights files those options read, so that
+  ``run --dry-run`` lists them, present or missing, without building the encoder.
 - ``override``: ``True`` to take a name another plugin registers too (a built-in keeps its
   names otherwise).
 

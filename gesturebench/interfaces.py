@@ -150,7 +150,8 @@ class Dataset(abc.ABC):
     """A labelled video collection on disk, with its vocabularies and folds.
 
     A dataset plugin must never load a whole video into memory: frames are decoded on demand
-    through :mod:`gesturebench.data.video`.
+    through :mod:`gesturebench.data.video`. A malformed file raises
+    :class:`~gesturebench.errors.DataError` naming the file and line.
     """
 
     #: dataset name as registered (``jigsaws``, ``rarp45``, ...)
@@ -278,12 +279,12 @@ class EncoderSpec:
     name: str
     feature_dim: int
     input_size: int  #: square side after resizing the shorter side and centre-cropping
-    mean: tuple[float, float, float]
-    std: tuple[float, float, float]
+    mean: tuple[float, float, float]  #: per channel, applied to pixels scaled to ``[0, 1]``
+    std: tuple[float, float, float]  #: per channel, applied after ``mean``
     weights: str  #: ``random``, a tag such as ``openai``, or a file path
     frames_per_clip: int = 1
     clip_stride: int = 1
-    tuning: str = "none"  #: ``none``, ``bridge-prompt`` or ``supervised``
+    tuning: str = "none"  #: the registered tuning mode (``bridge-prompt``, ...); ``none``: untuned
     channels_last: bool = False  #: a CNN that runs faster in channels_last memory format
     #: how a frame becomes the ``input_size`` square: ``resize`` (shorter side resized, centre
     #: crop) or ``native`` (the centre square at the video's own resolution, scaled up only
@@ -389,13 +390,17 @@ class Encoder(abc.ABC):
 
     def tune(self, data: TuningData, workdir: Path, *, device: str = "cpu",
              progress: Any = None) -> dict[str, Any]:
-        """Train on ``data``, checkpointing into ``workdir`` each epoch so that a killed run
-        resumes there. Returns training statistics (losses, steps). Afterwards the encoder
-        encodes with the tuned weights."""
+        """Train on ``data`` (the fold's tuning videos only), checkpointing into the folder
+        ``workdir`` each epoch so that a killed run resumes there. ``device`` is a torch
+        device string (``"cpu"``, ``"cuda:1"``); ``progress`` a ``rich.progress.Progress``
+        under an in-process executor, else ``None``. Returns training statistics (losses,
+        steps, the ``precision`` used). Afterwards the encoder encodes with the tuned
+        weights."""
         raise NotImplementedError(f"{self.spec.name} has no tuning phase")
 
     def save_tuned(self, path: Path) -> None:
-        """Write the tuned weights that :meth:`encode` uses to ``path``."""
+        """Write the tuned weights that :meth:`encode` uses to the file ``path`` (the tune
+        stage's cache entry)."""
         raise NotImplementedError
 
     def load_tuned(self, path: Path) -> None:
@@ -453,8 +458,11 @@ class Head(abc.ABC):
     @abc.abstractmethod
     def fit(self, features: Sequence[np.ndarray], labels: Sequence[np.ndarray], *,
             seed: int = 0, device: str = "cpu", progress: Any = None) -> dict[str, Any]:
-        """Train on ``(T_i, D)`` features with ``(T_i,)`` labels in ``0..num_classes-1``.
-        Deterministic on the CPU for a given seed. Returns training statistics."""
+        """Train on one ``(T_i, D)`` float32 array of features and one ``(T_i,)`` int64 array
+        of labels in ``0..num_classes-1`` per training video (its labelled frames at the
+        suite's stride), for a fixed number of epochs. Deterministic on the CPU for a given
+        seed. ``device`` is a torch device string, ``progress`` a ``rich.progress.Progress``
+        or ``None``. Returns training statistics, a dict."""
 
     @abc.abstractmethod
     def predict(self, features: Sequence[np.ndarray], *, device: str = "cpu") -> list[np.ndarray]:
@@ -462,14 +470,14 @@ class Head(abc.ABC):
 
     @abc.abstractmethod
     def save(self, path: Path) -> None:
-        """Write the trained state to ``path``."""
+        """Write the trained state to the file ``path`` (the fit stage's cache entry)."""
 
     @abc.abstractmethod
     def load(self, path: Path) -> None:
-        """Restore a state written by :meth:`save`."""
+        """Restore a state written by :meth:`save`, exactly, into a freshly built head."""
 
     def config(self) -> dict[str, Any]:
-        """Hyper-parameters that key the fit stage."""
+        """Every hyper-parameter, defaults included, as JSON: it keys the fit stage."""
         return dict(self._config)
 
     def use_label_texts(self, texts: LabelTexts) -> None:
@@ -572,7 +580,8 @@ class Protocol(abc.ABC):
 
     #: the registered name, reported by :meth:`config`
     name: str = ""
-    #: axis names this protocol accepts in a suite's ``grid`` / options
+    #: axis names, for information: what a suite may put in ``grid:`` and ``options:`` is
+    #: the fields of the registered options model
     axes: tuple[str, ...] = ()
 
     @abc.abstractmethod
@@ -602,6 +611,7 @@ class Protocol(abc.ABC):
         return str(value)
 
     def config(self) -> dict[str, Any]:
+        """What identifies the protocol in results."""
         return {"name": self.name or type(self).__name__}
 
 
@@ -625,6 +635,7 @@ class Executor(abc.ABC):
         Return the failed or skipped stages' ids mapped to one-line errors."""
 
     def config(self) -> dict[str, Any]:
+        """The executor's options as JSON, for information: no key or record reads it."""
         return {}
 
     def planned_device(self, requested: str) -> str | None:
