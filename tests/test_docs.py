@@ -264,6 +264,28 @@ def test_the_builtin_list_is_generated() -> None:
         assert f"| `{name}` | `plugins/{module}/` |" in region
 
 
+def test_the_repository_tree_names_what_exists() -> None:
+    """Every file or folder the architecture page's tree names under ``gesturebench/`` (and
+    at the top) exists, so a moved module cannot linger there."""
+    tree = _FENCED_BLOCK.search(_text(ARCHITECTURE))
+    assert tree is not None
+    names, folder = [], ""
+    for i, line in enumerate(tree["body"].splitlines()):
+        chunks = re.split(r"\s{2,}", line.strip())
+        if not line.startswith(" "):  # a top-level entry: names what follows it
+            folder = ""
+        words = [w for c in (chunks if i == 0 else chunks[:1]) for w in c.split()
+                 if re.fullmatch(r"[\w.-]+(/[\w.-]+)*/?", w) and ("." in w or w.endswith("/")) and w != "..."]
+        if line.startswith("  ") and not line.startswith("   "):
+            names += [folder + w for w in words]
+        elif not line.startswith(" "):
+            names += words
+            folder = words[0] if len(words) == 1 and words[0].endswith("/") else ""
+    assert len(names) > 20
+    missing = [n for n in names if not (ROOT / n).exists()]
+    assert not missing, f"docs/architecture.md's tree names {missing}, which do not exist"
+
+
 def test_no_hand_written_list_of_builtins() -> None:
     """A list of every built-in package outside a generated region would drift from the code."""
     modules = set(generate.pyproject_entry_points().values())
