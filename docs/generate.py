@@ -250,12 +250,18 @@ def attribute_comments_of_module(module: Any) -> dict[str, str]:
 
 
 def _help(action: argparse.Action) -> str:
-    text = (action.help or "").replace("|", "\\|").replace("\n", " ")
-    if "%(" in text:
-        params = {**vars(action), "prog": "", "default": action.default}
+    """An option's help as argparse prints it (``%(default)s`` filled in, ``%%`` as ``%``)."""
+    text = action.help or ""
+    if "%" in text:
+        params = {**vars(action), "prog": "gesturebench", "default": action.default}
         with contextlib.suppress(KeyError, TypeError, ValueError):
             text = text % params
-    return text
+    return _cell(text)
+
+
+def _cell(text: str) -> str:
+    """``text`` fit for one cell of a Markdown table."""
+    return text.replace("|", "\\|").replace("\n", " ")
 
 
 def _option_rows(parser: argparse.ArgumentParser, sub: bool = False) -> list[str]:
@@ -274,7 +280,7 @@ def _option_rows(parser: argparse.ArgumentParser, sub: bool = False) -> list[str
         extra = []
         if action.choices and not isinstance(action.choices, dict):
             extra.append("one of " + ", ".join(f"`{c}`" for c in action.choices))
-        rows.append(f"| `{flags}` | {'; '.join([_help(action), *extra]).strip('; ')} |")
+        rows.append(f"| `{_cell(flags)}` | {'; '.join([_help(action), *extra]).strip('; ')} |")
     return rows
 
 
