@@ -156,9 +156,8 @@ def test_no_page_names_a_member_that_does_not_exist() -> None:
             cls = classes[cls_name]
             fields = {f.name for f in dataclasses.fields(cls)} if dataclasses.is_dataclass(
                 cls) else set()
-            if not hasattr(cls, member) and member not in fields and \
-                    member not in typing.get_type_hints(cls, include_extras=False,
-                                                        globalns=vars(interfaces)):
+            annotated = {k for c in cls.__mro__ for k in vars(c).get("__annotations__", {})}
+            if not hasattr(cls, member) and member not in fields | annotated:
                 wrong.append(f"{path.name}: {cls_name}.{member}")
     assert not wrong, f"the docs name members that do not exist: {wrong}"
 
