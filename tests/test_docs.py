@@ -235,8 +235,11 @@ def test_capabilities_are_generated_from_the_declared_set() -> None:
 
 
 def test_the_capability_table_is_not_written_by_hand() -> None:
-    """Outside the generated region, no page holds a table of capabilities."""
+    """Outside the generated region, no page holds a table of capabilities (docs/plugins.md is
+    generated whole)."""
     for path in [*_pages(), CONTRIBUTING]:
+        if path == generate.PLUGINS_PAGE:
+            continue
         text = generate.REGION.sub("", _text(path))
         assert not re.search(r"^\| capability \|", text, re.M), (
             f"{path.name} has a hand-written capability table")
