@@ -583,3 +583,23 @@ def test_every_command_is_in_the_reference() -> None:
     page = _text(REFERENCE)
     for name in generate._subparsers(build_parser()):
         assert f"### `gesturebench {name}`" in page
+
+
+def test_what_the_executor_page_says_an_executor_gets_exists() -> None:
+    """The executor page's promises about a stage and about ``work`` hold in the code: a
+    stage's ``id``, ``kind``, ``deps``, ``gpu`` and ``label``; ``work(stage)`` and
+    ``work.is_done(stage)``."""
+    page = _text(DOCS / KIND_PAGES["executors"])
+    try:
+        from gesturebench.stages.specs import Stage  # the typed planner -> worker records
+    except ModuleNotFoundError:
+        from gesturebench.stages.plan import Stage
+    fields = {f.name for f in dataclasses.fields(Stage)}
+    for name in ("id", "kind", "deps", "gpu", "label"):
+        assert f"(`{name}`)" in page or f"`{name}`" in page
+        assert name in fields, f"docs/executors.md promises stage.{name}, which Stage lacks"
+    assert "`work.is_done(stage)`" in page
+    work = getattr(interfaces, "Work", None)
+    if work is None:  # before the typed Work protocol: the worker the runner hands out
+        from gesturebench.stages.guard import StageGuard as work
+    assert {"is_done", "__call__"} <= set(dir(work))
