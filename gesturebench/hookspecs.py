@@ -84,8 +84,9 @@ def gesturebench_register_protocols(register: Any) -> None:
 def gesturebench_register_executors(register: Any) -> None:
     """Register executors.
 
-    Each factory takes its options (``folder``, ``partition``, ``gpus``, ...) and returns an
-    object with ``run(stages, work, on_done=None)``. ``stages`` come in dependency order, each
+    Each factory takes its options (``folder``, ``partition``, ``gpus``, ...) and returns a
+    :class:`gesturebench.interfaces.Executor`. Its ``run(stages, work, on_done=None)`` gets
+    ``stages`` in dependency order, each
     with ``id``, ``kind``, ``deps`` and ``gpu``; ``work(stage)`` computes one (it is picklable,
     for other processes). The executor must run every stage after the stages it depends on,
     skip the dependents of a failed stage, call ``on_done(stage, error_or_None)`` as each one
