@@ -372,12 +372,27 @@ REGIONS: dict[str, Callable[[], str]] = {
 }
 
 
+def slug(heading: str) -> str:
+    """GitHub's anchor of a heading: lower case, punctuation dropped, spaces as hyphens."""
+    text = re.sub(r"<[^>]+>", "", heading).strip().lower()
+    return re.sub(r"[^\w\- ]", "", text).replace(" ", "-")
+
+
+def contents(text: str) -> str:
+    """A page's table of contents: a link to each of its ``##`` headings."""
+    prose = re.sub(r"^```.*?^```$", "", REGION.sub("", text), flags=re.M | re.S)
+    titles = re.findall(r"^## (.+)$", prose, re.M)
+    return "".join(f"- [{t.replace('`', '')}](#{slug(t)})\n" for t in titles)
+
+
 def render(text: str) -> str:
     """``text`` with every generated region made anew from the code."""
     def fill(m: re.Match[str]) -> str:
         name = m["name"].strip()
+        if name == "contents":
+            return f"{m['open']}\n{contents(text).rstrip()}\n\n{m['close']}"
         if name not in REGIONS:
-            raise SystemExit(f"docs: unknown generated region {name!r}; known: "
+            raise SystemExit(f"docs: unknown generated region {name!r}; known: contents, "
                              f"{', '.join(REGIONS)}")
         return f"{m['open']}\n{REGIONS[name]().rstrip()}\n\n{m['close']}"
 

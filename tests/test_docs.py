@@ -210,7 +210,7 @@ def test_page_is_current(page: str) -> None:
 def test_generated_regions_are_known() -> None:
     for path in _pages():
         for m in generate.REGION.finditer(_text(path)):
-            assert m["name"].strip() in generate.REGIONS, f"{path.name}: {m['name']}"
+            assert m["name"].strip() in {"contents", *generate.REGIONS}, f"{path.name}: {m['name']}"
 
 
 def test_a_stale_region_is_noticed() -> None:
@@ -408,18 +408,11 @@ def test_environment_variables_are_documented() -> None:
 # --------------------------------------------------------------------------------------------
 
 
-def _slug(heading: str) -> str:
-    """GitHub's anchor of a heading: lower case, punctuation dropped, spaces as hyphens."""
-    text = re.sub(r"<[^>]+>", "", heading).strip().lower()
-    text = re.sub(r"[^\w\- ]", "", text)
-    return text.replace(" ", "-")
-
-
 def _anchors(path: Path) -> set[str]:
     seen: dict[str, int] = {}
     out = set()
     for m in _HEADING.finditer(_prose(_text(path))):
-        slug = _slug(m[2])
+        slug = generate.slug(m[2])
         n = seen.get(slug, 0)
         seen[slug] = n + 1
         out.add(slug if n == 0 else f"{slug}-{n}")
