@@ -333,6 +333,11 @@ def test_registration_fields_are_documented() -> None:
         "docs/writing-plugins.md → Registration fields needs one row per field of "
         f"gesturebench.plugins.Entry: missing {sorted(set(REGISTRATION_FIELDS) - rows)}, "
         f"unknown {sorted(rows - set(REGISTRATION_FIELDS))}")
+    signature = re.search(r"`register\((.*?)\)`", _prose(_text(WRITING_PLUGINS)), re.S)
+    assert signature is not None, "docs/writing-plugins.md needs the `register(...)` signature"
+    named = set(re.findall(r"(\w+)=", signature[1])) | {"name", "factory", "summary"}
+    assert named == set(REGISTRATION_FIELDS), (
+        f"the `register(...)` signature of docs/writing-plugins.md names {sorted(named)}")
 
 
 def _suite_models(model: type[BaseModel] = suite.SuiteConfig) -> set[type[BaseModel]]:
