@@ -369,6 +369,48 @@ def test_suite_keys_are_documented(model: str) -> None:
                           f"rows for keys the model lacks {sorted(rows - keys)}")
 
 
+def _type_column(model: str, key: str) -> str:
+    section = _section(_text(SUITES), f"(`{model}`)", "docs/suites.md")
+    row = re.search(rf"^\| `{re.escape(key)}` \| ([^|]*) \|", section, re.M)
+    assert row is not None
+    return row[1]
+
+
+@pytest.mark.parametrize(("model", "key"),
+                         sorted((m.__name__, k) for m in _suite_models() for k in m.model_fields))
+def test_suite_key_type_and_default_match_the_model(model: str, key: str) -> None:
+    """A key's "type, default" column says "required" exactly when the model requires it, its
+    default where the model has a plain one, and every value a ``Literal`` allows."""
+    import json
+
+    from pydantic_core import PydanticUndefined
+
+    info = next(m for m in _suite_models() if m.__name__ == model).model_fields[key]
+    column = _type_column(model, key)
+    required = "required" in column and "required unless" not in column  # unless: a validator
+    assert required == info.is_required(), (
+        f"docs/suites.md → `{model}.{key}`: {column!r}, but required={info.is_required()}")
+    default = info.default
+    if info.default_factory in (list, dict) or isinstance(info.default_factory, type(lambda: 0)):
+        default = info.default_factory()  # type: ignore[call-arg]
+        if isinstance(default, BaseModel):
+            default = PydanticUndefined
+    if default not in (None, PydanticUndefined) and not isinstance(default, BaseModel):
+        written = json.dumps(default)
+        assert column.rstrip().endswith((f"`{written}`", f"`{default}`")), (
+            f"docs/suites.md → `{model}.{key}`: the default is {written}, the page says "
+            f"{column!r}")
+    for choice in _literal_choices(info.annotation):
+        assert f"`{choice}`" in column, (
+            f"docs/suites.md → `{model}.{key}` allows `{choice}`; the page says {column!r}")
+
+
+def _literal_choices(annotation: object) -> list[object]:
+    if typing.get_origin(annotation) is typing.Literal:
+        return list(typing.get_args(annotation))
+    return [c for arg in typing.get_args(annotation) for c in _literal_choices(arg)]
+
+
 RECORDS = ["Video", "Fold", "Gesture", "Vocabulary", "Segment", "Clip", "TuningData",
            "TuningPlan", "FoldPlan"]
 RECORD_FIELDS = sorted((name, f.name) for name in RECORDS
