@@ -634,7 +634,10 @@ def test_what_the_executor_page_says_an_executor_gets_exists() -> None:
         from gesturebench.stages.specs import Stage  # the typed planner -> worker records
     except ModuleNotFoundError:
         from gesturebench.stages.plan import Stage
-    fields = {f.name for f in dataclasses.fields(Stage)}
+    fields = (set(getattr(Stage, "model_fields", {}))  # a pydantic record or a dataclass
+              | ({f.name for f in dataclasses.fields(Stage)} if dataclasses.is_dataclass(Stage)
+                 else set())
+              | {n for n, v in vars(Stage).items() if isinstance(v, property)})
     for name in ("id", "kind", "deps", "gpu", "label"):
         assert f"(`{name}`)" in page or f"`{name}`" in page
         assert name in fields, f"docs/executors.md promises stage.{name}, which Stage lacks"
