@@ -28,6 +28,7 @@ import inspect
 import re
 import sys
 import textwrap
+import typing
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -110,9 +111,10 @@ def _resolve(ref: str) -> Any:
 
 
 def _members(cls: type) -> Iterator[tuple[str, Any]]:
-    """The public members a class defines itself, in source order."""
+    """The public members a class defines itself, in source order (``__call__`` included:
+    it is how a callable protocol such as ``Work`` is used)."""
     for name, value in vars(cls).items():
-        if not name.startswith("_"):
+        if not name.startswith("_") or name == "__call__":
             yield name, value
 
 
@@ -120,7 +122,9 @@ def interface_reference(cls: type, level: int = 3) -> list[str]:
     """A class's contract: its docstring, then each public member with its docstring."""
     head = "#" * level
     out = [f"{head} `{cls.__module__}.{cls.__qualname__}`", "", markdown(cls.__doc__), ""]
-    abstract = getattr(cls, "__abstractmethods__", frozenset())
+    abstract = set(getattr(cls, "__abstractmethods__", frozenset()))
+    if typing.Protocol in cls.__mro__:  # a protocol's every member is required
+        abstract |= {name for name, _ in _members(cls)}
     comments = attribute_comments(cls)
     if dataclasses.is_dataclass(cls):
         out += ["Fields:", ""]
