@@ -355,6 +355,77 @@ def result_schema_region() -> str:
     return "\n".join(out).rstrip() + "\n"
 
 
+def _type_text(annotation: Any, metadata: list[Any]) -> str:
+    """A suite key's type in words: ``integer ≥ 1``, ```all` or a list of strings``, ..."""
+    from pydantic import BaseModel
+
+    args = [a for a in typing.get_args(annotation) if a is not type(None)]
+    origin = typing.get_origin(annotation)
+    if origin is typing.Literal:
+        words = [f"`{a}`" for a in typing.get_args(annotation)]
+        return words[0] if len(words) == 1 else f"{', '.join(words[:-1])} or {words[-1]}"
+    if origin in (typing.Union, getattr(__import__("types"), "UnionType", None)):
+        if len(args) == 1:
+            return _type_text(args[0], metadata)
+        if all(a is str or (isinstance(a, type) and issubclass(a, BaseModel)) for a in args):
+            return "a name or a mapping"
+        texts = [_type_text(a, metadata) for a in args]
+        return " or ".join(t if i == 0 or not t.startswith("list") else "a " + t
+                           for i, t in enumerate(texts))
+    if origin is list:
+        (item,) = typing.get_args(annotation)
+        plural = {str: "strings", int: "integers"}.get(item) or (
+            "mappings" if isinstance(item, type) and issubclass(item, BaseModel) else None)
+        if plural is None and typing.get_origin(item) in (
+                typing.Union, getattr(__import__("types"), "UnionType", None)):
+            plural = "names or mappings"
+        return f"list of {plural}" if plural else "list"
+    if origin is dict or annotation is dict or (isinstance(annotation, type)
+                                               and issubclass(annotation, BaseModel)):
+        return "mapping"
+    base = {str: "string", int: "integer", bool: "boolean", float: "number"}.get(annotation,
+                                                                              "value")
+    bounds = [f"≥ {m.ge}" for m in metadata if getattr(m, "ge", None) is not None]
+    return " ".join([base, *bounds])
+
+
+def _default_text(info: Any) -> str:
+    import json
+
+    from pydantic import BaseModel
+
+    if info.is_required():
+        return "required"
+    value = info.get_default(call_default_factory=True)
+    if isinstance(value, BaseModel):
+        return "default: its keys' defaults"
+    if value is None:
+        return "optional"
+    if isinstance(value, str) and value:
+        return f"default `{value}`"
+    return f"default `{json.dumps(value)}`"
+
+
+def suite_region(model_name: str) -> str:
+    """One suite model's keys: type and default from the model, meaning from its fields'
+    descriptions (``gesturebench/suite.py``)."""
+    from gesturebench import suite
+
+    model = getattr(suite, model_name)
+    out = ["| key | type, default | meaning |", "|---|---|---|"]
+    for name, info in model.model_fields.items():
+        column = f"{_type_text(info.annotation, info.metadata)}; {_default_text(info)}"
+        out.append(f"| `{name}` | {_cell(column)} | {_cell(info.description or '')} |")
+    if model.model_config.get("extra") == "allow":
+        out.append("| any other key | | an option of the plugin, checked against the options "
+                   "model it declared |")
+    return "\n".join(out) + "\n"
+
+
+SUITE_MODELS = ("SuiteConfig", "ExperimentConfig", "DatasetConfig", "HeadConfig",
+                "EncoderConfig", "ExtractConfig", "ScoringConfig", "ExecutorConfig")
+
+
 def _models_in(annotation: Any) -> list[Any]:
     """The pydantic models an annotation holds (``CellDoc``, ``MetricsDoc | None``, ...)."""
     import typing
@@ -370,6 +441,7 @@ REGIONS: dict[str, Callable[[], str]] = {
     **{f"hook {kind}": (lambda kind=kind: hook_region(kind)) for kind in KIND_INTERFACES},
     "builtins": builtins_region,
     "capabilities": capabilities_region,
+    **{f"suite {m}": (lambda m=m: suite_region(m)) for m in SUITE_MODELS},
     "kit": kit_region,
     "cli": cli_region,
     "result schema": result_schema_region,

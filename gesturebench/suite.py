@@ -61,25 +61,43 @@ class _Open(BaseModel):
 
 
 class DatasetConfig(_Open):
-    root: str | None = None
-    tasks: list[str] | None = None
+    """A suite's ``dataset:``: a registered dataset, its folder, its tasks and its options."""
+
+    name: str = Field(description="a registered dataset (`jigsaws`, `rarp45`, `synthetic`, ...)")
+    root: str | None = Field(None, description=(
+        "its folder, usually `${JIGSAWS_ROOT}`-style; `synthetic` takes `auto` (generate it "
+        "once into the cache). The factory gets it as `root=`; a dry run without it plans "
+        "from the catalogue"))
+    tasks: list[str] | None = Field(None, description=(
+        "the tasks this instance serves; unset: the dataset's default (its tasks)"))
 
 
 class HeadConfig(_Open):
-    #: ``None``: the head whose plugin declares the capability ``default``
-    name: str | None = None  # type: ignore[assignment]
+    """A suite's ``head:``: a registered head and its hyper-parameters."""
+
+    name: str | None = Field(None, description=(  # type: ignore[assignment]
+        "a registered head; unset: the one whose plugin declares the capability `default` "
+        "(`mstcn++`)"))
 
 
 class EncoderConfig(_Open):
-    #: unset in a combined entry, whose name is then its parts' names joined by ``+``
-    name: str | None = None  # type: ignore[assignment]
-    label: str | None = None  #: display name in reports (e.g. ``BP-ViT``)
-    #: tune under ``torchrun --nproc_per_node N`` (multi-GPU DDP, as the paper's two GPUs)
-    torchrun: int | None = Field(None, ge=1)
-    #: a combined encoder: these encoders' features (each extracted once, cached as when used
-    #: alone) joined per frame as ``how`` says (see :mod:`gesturebench.stages.combine`)
-    combine: list[str | EncoderConfig] | None = None
-    how: Literal["concat"] = "concat"
+    """An entry of ``encoders:``: a registered encoder and its options, or a combined one."""
+
+    name: str | None = Field(None, description=(  # type: ignore[assignment]
+        "a registered encoder; required unless `combine` (a combined entry's name is its "
+        "parts' names joined by `+`)"))
+    label: str | None = Field(None, description=(
+        "the display label (`label: BP-ViT`): in reports (unset: the plugin's registered "
+        "`label`, else the name) and in cell names (unset: the name); two entries of one "
+        "experiment with the same label are numbered. Never part of a key"))
+    torchrun: int | None = Field(None, ge=1, description=(
+        "run this encoder's tune stages under `torchrun --nproc_per_node N` (multi-GPU DDP, "
+        "as the paper's two GPUs); unset: in the stage's own process"))
+    combine: list[str | EncoderConfig] | None = Field(None, description=(
+        "a combined encoder: its parts' features, each extracted and cached exactly as when "
+        "the part is used alone, joined per frame (`gesturebench.stages.combine`)"))
+    how: Literal["concat"] = Field("concat", description=(
+        "how a combined encoder joins its parts' features"))
 
     @model_validator(mode="after")
     def _name_or_parts(self) -> EncoderConfig:
@@ -98,16 +116,29 @@ class EncoderConfig(_Open):
 
 
 class ExtractConfig(_Strict):
-    stride: int = Field(1, ge=1)
-    batch_size: int = Field(32, ge=1)
-    precision: Literal["auto", "fp32", "bf16"] = "auto"
-    #: decoder processes (speed only, never in a key); unset: from the cores and the device
-    workers: int | None = Field(None, ge=1)
+    """A suite's ``extract:``: how features are extracted."""
+
+    stride: int = Field(1, ge=1, description=(
+        "a feature every `stride` frames; the labels are subsampled alike (part of the "
+        "features key)"))
+    batch_size: int = Field(32, ge=1, description=(
+        "frames (or clips) per `encode()` call: speed only, never in a key"))
+    precision: Literal["auto", "fp32", "bf16"] = Field("auto", description=(
+        "`auto`: bf16 autocast on GPUs, and on CPUs with native bf16 whose bf16 inference "
+        "kernels pass this machine's self-test (`gesturebench.bf16check`), fp32 elsewhere; an "
+        "explicit `bf16` that fails the self-test is refused at its line; the resolved value "
+        "is part of the features key"))
+    workers: int | None = Field(None, ge=1, description=(
+        "video decoder processes: speed only, never in a key; unset: from the cores and the "
+        "device"))
 
 
 class ExecutorConfig(_Open):
-    #: ``None``: the executor whose plugin declares the capability ``default``
-    name: str | None = None  # type: ignore[assignment]
+    """A suite's ``executor:``: where stages run."""
+
+    name: str | None = Field(None, description=(  # type: ignore[assignment]
+        "a registered executor; unset: the one whose plugin declares the capability "
+        "`default` (`local`)"))
 
 
 class ScoringConfig(_Strict):
@@ -117,10 +148,16 @@ class ScoringConfig(_Strict):
     last-frame`` (MS-TCN2's ``eval.py`` ends the last segment at ``len - 1``) and ``empty:
     0`` (its F1 is ``nan_to_num(0/0)`` when there is nothing to score)."""
 
-    #: the head's classes: the task's gestures, or the dataset's whole label space
-    classes: Literal["task", "dataset"] = "task"
-    segment_end: Literal["exclusive", "last-frame"] = "exclusive"
-    empty: Literal[100, 0] = 100  #: the score of a metric with nothing to score
+    classes: Literal["task", "dataset"] = Field("task", description=(
+        "the head's classes: the task's gestures, or at least the dataset's whole label space "
+        "(`Dataset.full_vocabulary()`: JIGSAWS' 15, the code's MS-TCN++); the extra classes "
+        "are never a target; not for a head that matches label texts"))
+    segment_end: Literal["exclusive", "last-frame"] = Field("exclusive", description=(
+        "where a video's last segment ends for edit/F1: `len`, or `len - 1` as MS-TCN2's "
+        "`eval.py`"))
+    empty: Literal[100, 0] = Field(100, description=(
+        "the score of a metric with nothing to score (no scored frame, no segment on either "
+        "side); the code's F1 gives 0"))
 
     def changed(self) -> dict[str, Any]:
         """The settings that differ from the defaults (only these enter stage keys)."""
@@ -131,19 +168,40 @@ FoldsSpec = Literal["all"] | list[str]
 
 
 class ExperimentConfig(_Strict):
-    name: str
-    protocol: str
-    table: str | None = None  #: the paper table this experiment reproduces (for `report`)
-    encoders: list[str | EncoderConfig]
-    grid: dict[str, list[Any]] = Field(default_factory=dict)
-    options: dict[str, Any] = Field(default_factory=dict)  #: fixed protocol options
-    dataset: DatasetConfig | None = None
-    tasks: list[str] | None = None
-    head: HeadConfig | None = None
-    extract: ExtractConfig | None = None
-    scoring: ScoringConfig | None = None
-    seeds: list[int] | None = None
-    folds: FoldsSpec | None = None
+    """An entry of ``experiments:``. Its ``dataset``, ``head``, ``extract``, ``scoring``,
+    ``seeds`` and ``folds`` replace the suite's, whole."""
+
+    name: str = Field(description=(
+        "letters, digits, `-`, `_`, `.`; it names the experiment's cells and result folders"))
+    protocol: str = Field(description=(
+        "a registered protocol (`within-task`, `zero-shot`, `cross-task`, ...)"))
+    table: str | None = Field(None, description=(
+        "a tag for report layouts: a layout claims the experiments whose tag it knows (the "
+        "built-in `paper` layout: `\"1\"` to `\"7\"`, the paper's tables); an untagged or "
+        "unclaimed experiment gets a generic table of its own (rows: its conditions; columns: "
+        "task × metric)"))
+    encoders: list[str | EncoderConfig] = Field(description=(
+        "encoder names or encoder mappings; at least one"))
+    grid: dict[str, list[Any]] = Field(default_factory=dict, description=(
+        "protocol options whose cartesian product gives the experiment's conditions; an axis "
+        "must be an option of the protocol's options model"))
+    options: dict[str, Any] = Field(default_factory=dict, description=(
+        "protocol options fixed for every condition"))
+    dataset: DatasetConfig | None = Field(None, description=(
+        "this experiment's dataset; unset: the suite's"))
+    tasks: list[str] | None = Field(None, description=(
+        "the tasks it evaluates; unset: every task of the dataset"))
+    head: HeadConfig | None = Field(None, description=(
+        "this experiment's head; unset: the suite's. Two experiments with different heads on "
+        "the same encoders compare heads on the same features, extracted once"))
+    extract: ExtractConfig | None = Field(None, description=(
+        "this experiment's extraction; unset: the suite's"))
+    scoring: ScoringConfig | None = Field(None, description=(
+        "this experiment's scoring; unset: the suite's"))
+    seeds: list[int] | None = Field(None, description=(
+        "this experiment's seeds; unset: the suite's"))
+    folds: FoldsSpec | None = Field(None, description=(
+        "this experiment's folds; unset: the suite's"))
 
     @field_validator("encoders")
     @classmethod
@@ -161,17 +219,31 @@ class ExperimentConfig(_Strict):
 
 
 class SuiteConfig(_Strict):
-    name: str
-    description: str = ""
-    dataset: DatasetConfig
-    folds: FoldsSpec = "all"
-    seeds: list[int] = Field(default_factory=lambda: [0])
-    head: HeadConfig = Field(default_factory=HeadConfig)
-    extract: ExtractConfig = Field(default_factory=ExtractConfig)
-    scoring: ScoringConfig = Field(default_factory=ScoringConfig)
-    executor: ExecutorConfig = Field(default_factory=ExecutorConfig)
-    device: Literal["auto", "cpu", "cuda"] = "auto"
-    experiments: list[ExperimentConfig]
+    """A suite file: its experiments and what they share."""
+
+    name: str = Field(description=(
+        "the suite's name; its run folder is `runs/<name>` unless `run --out` says otherwise "
+        "(so no `/`, at most 100 characters)"))
+    description: str = Field("", description="free text")
+    dataset: DatasetConfig = Field(description="the dataset of every experiment that names none")
+    folds: FoldsSpec = Field("all", description=(
+        "the folds that run; a name the dataset does not have is an error with \"did you "
+        "mean\""))
+    seeds: list[int] = Field(default_factory=lambda: [0], description=(
+        "every cell runs once per seed (tuning and head training)"))
+    head: HeadConfig = Field(default_factory=HeadConfig, description=(
+        "the head of every experiment that names none"))
+    extract: ExtractConfig = Field(default_factory=ExtractConfig, description=(
+        "how features are extracted"))
+    scoring: ScoringConfig = Field(default_factory=ScoringConfig, description=(
+        "how heads are sized and predictions scored"))
+    executor: ExecutorConfig = Field(default_factory=ExecutorConfig, description=(
+        "where stages run; `run --executor NAME` replaces it, `run --executor-option "
+        "KEY=VALUE` adds options"))
+    device: Literal["auto", "cpu", "cuda"] = Field("auto", description=(
+        "where models run (`auto`: CUDA when present); `run --device` overrides"))
+    experiments: list[ExperimentConfig] = Field(description=(
+        "the experiments; their names are unique"))
 
     @field_validator("name")
     @classmethod

@@ -369,6 +369,22 @@ def test_suite_keys_are_documented(model: str) -> None:
                           f"rows for keys the model lacks {sorted(rows - keys)}")
 
 
+@pytest.mark.parametrize(("model", "key"),
+                         sorted((m.__name__, k) for m in _suite_models() for k in m.model_fields))
+def test_suite_key_has_a_description(model: str, key: str) -> None:
+    """docs/suites.md's meaning column is the field's description: it must say something."""
+    info = next(m for m in _suite_models() if m.__name__ == model).model_fields[key]
+    assert len((info.description or "").split()) >= 2, (
+        f"gesturebench/suite.py: {model}.{key} needs a Field(description=...) for "
+        "docs/suites.md")
+
+
+def test_suite_tables_are_generated() -> None:
+    page = _text(SUITES)
+    for model in _suite_models():
+        assert f"<!-- generated: suite {model.__name__} (python docs/generate.py) -->" in page
+
+
 def _type_column(model: str, key: str) -> str:
     section = _section(_text(SUITES), f"(`{model}`)", "docs/suites.md")
     row = re.search(rf"^\| `{re.escape(key)}` \| ([^|]*) \|", section, re.M)
