@@ -216,12 +216,15 @@ class Dataset(abc.ABC):
         return None
 
     def video(self, video_id: str) -> Video:
+        """The video of ``video_id``, else ``KeyError``. The default searches :meth:`videos`;
+        a dataset whose :meth:`pool_videos` adds videos accepts those too."""
         for v in self.videos():
             if v.id == video_id:
                 return v
         raise KeyError(f"{self.name}: no video {video_id!r}")
 
     def segments(self, video: Video) -> list[Segment]:
+        """The video's runs of one label, unlabeled runs left out."""
         return labels_to_segments(self.labels(video), self.vocabulary(video.task))
 
     def full_vocabulary(self) -> Vocabulary:
@@ -560,6 +563,7 @@ class ProtocolOptions(Mapping[str, Any]):
         return self._defaults[key]
 
     def get(self, key: str, default: Any = None) -> Any:
+        """The axis value the cell sets, else the model's default, else ``default``."""
         return self[key] if key in self._given or key in self._defaults else default
 
     def __contains__(self, key: object) -> bool:
