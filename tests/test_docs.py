@@ -662,3 +662,11 @@ def test_what_the_executor_page_says_an_executor_gets_exists() -> None:
     if work is None:  # before the typed Work protocol: the worker the runner hands out
         from gesturebench.stages.guard import StageGuard as work
     assert {"is_done", "__call__"} <= set(dir(work))
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_every_member_of_the_contract_has_a_docstring(kind: str) -> None:
+    """The contract lives in the docstrings: a member without one leaves a hole in the page."""
+    page = _text(DOCS / KIND_PAGES[kind])
+    holes = re.findall(r"^#### `([^`]+)`.*\n\n\(no docstring\)$", page, re.M)
+    assert not holes, f"docs/{KIND_PAGES[kind]}: no docstring for {holes}"
