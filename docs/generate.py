@@ -47,7 +47,8 @@ KIND_INTERFACES: dict[str, tuple[str, ...]] = {
     "heads": ("gesturebench.interfaces:Head", "gesturebench.interfaces:LabelTexts"),
     "datasets": ("gesturebench.interfaces:Dataset",),
     "protocols": ("gesturebench.interfaces:Protocol", "gesturebench.interfaces:ProtocolOptions"),
-    "executors": ("gesturebench.interfaces:Executor", "gesturebench.interfaces:Work"),
+    "executors": ("gesturebench.interfaces:Executor", "gesturebench.interfaces:Work",
+                  "gesturebench.interfaces:StageRef"),
     "tables": ("gesturebench.report.layouts:TableLayout",),
 }
 
@@ -139,6 +140,8 @@ def interface_reference(cls: type, level: int = 3) -> list[str]:
             out += ["Attributes:", ""]
             out += [f"- `{n}`: {c}" for n, c in attrs]
             out.append("")
+    protocol = typing.Protocol in cls.__mro__
+    bare: list[str] = []  # a protocol's members that its class docstring describes
     for name, value in _members(cls):
         if isinstance(value, property):
             title, fn, kind = f"`{name}`", value.fget, "property"
@@ -154,10 +157,15 @@ def interface_reference(cls: type, level: int = 3) -> list[str]:
             continue
         if dataclasses.is_dataclass(cls) and not fn.__doc__:
             continue  # a record's helpers without a docstring say nothing its fields don't
+        if protocol and not (fn is not None and fn.__doc__):
+            bare.append(f"- {title}" + (f" ({kind})" if kind else ""))
+            continue
         marks = [m for m in (("required" if name in abstract else "optional"), kind) if m]
         out += [f"{head}# {title} ({', '.join(marks)})", ""]
         doc = markdown(fn.__doc__) if fn is not None else ""
         out += [doc or "(no docstring)", ""]
+    if bare:
+        out += ["Members (the docstring above says what each is):", "", *bare, ""]
     return out
 
 

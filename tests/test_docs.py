@@ -136,7 +136,7 @@ def test_every_public_member_of_the_interface_is_on_its_page(kind: str) -> None:
             if callable(value) or isinstance(value, (property, classmethod, staticmethod)):
                 if dataclasses.is_dataclass(cls) and not getattr(value, "__doc__", None):
                     continue
-                assert re.search(rf"^#+ `{re.escape(name)}\b", page, re.M), (
+                assert re.search(rf"^(#+|-) `{re.escape(name)}\b", page, re.M), (
                     f"docs/{KIND_PAGES[kind]} does not document {cls.__qualname__}.{name}")
 
 
