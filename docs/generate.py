@@ -193,14 +193,17 @@ def builtins_region() -> str:
 
     entry_points = pyproject_entry_points()
     doc = host().describe(check=False)
-    out = ["| plugin | package | registers |", "|---|---|---|"]
+    needs = {p["name"]: p.get("needs") or [] for p in doc["plugins"]}
+    out = ["| plugin | package | registers | needs |", "|---|---|---|---|"]
     for name, module in sorted(entry_points.items()):
         registered = []
         for kind in KINDS:
             names = [e["name"] for e in doc[kind] if e["plugin"] == name]
             if names:
                 registered.append(f"{kind}: " + ", ".join(f"`{n}`" for n in names))
-        out.append(f"| `{name}` | `plugins/{module}/` | {'; '.join(registered) or '-'} |")
+        needed = ", ".join(f"`{n}`" for n in needs.get(name, [])) or "-"
+        out.append(f"| `{name}` | `plugins/{module}/` | {'; '.join(registered) or '-'} "
+                   f"| {needed} |")
     return "\n".join(out) + "\n"
 
 
@@ -215,13 +218,11 @@ def pyproject_entry_points() -> dict[str, str]:
 
 
 def capabilities_region() -> str:
-    """The declared capabilities, from ``gesturebench.capabilities`` where it exists."""
-    try:
-        capabilities = importlib.import_module("gesturebench.capabilities")
-    except ModuleNotFoundError:
-        return ("The capabilities the core knows, each with its kinds and meaning, are declared "
-                "in the code and listed in [the built-in plugins' page](plugins.md).\n")
-    return str(capabilities.markdown_table()).rstrip() + "\n"
+    """The declared capabilities (``gesturebench/capabilities.py``), each with its kinds and
+    meaning."""
+    from gesturebench.capabilities import markdown_table
+
+    return markdown_table().rstrip() + "\n"
 
 
 def kit_region() -> str:

@@ -224,13 +224,10 @@ def test_a_stale_region_is_noticed() -> None:
 def test_capabilities_are_generated_from_the_declared_set() -> None:
     page = _text(WRITING_PLUGINS)
     assert "<!-- generated: capabilities (python docs/generate.py) -->" in page
-    try:
-        capabilities = importlib.import_module("gesturebench.capabilities")
-    except ModuleNotFoundError:
-        pytest.skip("gesturebench.capabilities (the declared set of capabilities) is not in "
-                    "this branch yet: the table is generated from it once it is")
-    assert capabilities.markdown_table().strip() in page
-    for name in capabilities.CAPABILITIES:
+    from gesturebench.capabilities import CAPABILITIES, markdown_table
+
+    assert markdown_table().strip() in page
+    for name in CAPABILITIES:
         assert f"`{name}`" in page
 
 
