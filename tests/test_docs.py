@@ -667,3 +667,18 @@ def test_every_member_of_the_contract_has_a_docstring(kind: str) -> None:
     page = _text(DOCS / KIND_PAGES[kind])
     holes = re.findall(r"^#### `([^`]+)`.*\n\n\(no docstring\)$", page, re.M)
     assert not holes, f"docs/{KIND_PAGES[kind]}: no docstring for {holes}"
+
+
+def test_the_handoff_records_are_the_code() -> None:
+    """Each record the architecture page's handoff table names is in ``stages/specs.py``,
+    and each spec kind there (every ``*Spec`` record) has a row."""
+    from gesturebench.stages import specs
+
+    section = _section(_text(ARCHITECTURE), "The planner → worker handoff",
+                       "docs/architecture.md")
+    rows = _rows(section)
+    missing = sorted(name for name in rows if not hasattr(specs, name))
+    assert not missing, f"docs/architecture.md names records specs.py lacks: {missing}"
+    spec_kinds = {n for n, v in vars(specs).items()
+                  if n.endswith("Spec") and not n.startswith("_") and isinstance(v, type)}
+    assert spec_kinds <= rows, f"docs/architecture.md needs rows for {sorted(spec_kinds - rows)}"
