@@ -26,6 +26,9 @@ needs=())``:
   meant for another kind, and the plugin is listed as broken.
 - ``catalogue`` (datasets): a factory of the dataset's catalogue (folds and vocabularies
   without the data), so that ``--dry-run`` plans without data.
+- ``weights_files`` (encoders): a callable ``(options) -> [(path, note), ...]`` (or
+  ``"module:attr"``) naming the local weights files those options read, so that
+  ``run --dry-run`` lists them, present or missing, without building the encoder.
 - ``override``: ``True`` to take a name another plugin registers too (a built-in keeps its
   names otherwise).
 - ``needs``: the other plugins (entry-point names, as ``gesturebench plugins`` lists them)
@@ -92,8 +95,9 @@ def gesturebench_register_protocols(register: Any) -> None:
 def gesturebench_register_executors(register: Any) -> None:
     """Register executors.
 
-    Each factory takes its options (``folder``, ``partition``, ``gpus``, ...) and returns an
-    object with ``run(stages, work, on_done=None)``. ``stages`` come in dependency order, each
+    Each factory takes its options (``folder``, ``partition``, ``gpus``, ...) and returns a
+    :class:`gesturebench.interfaces.Executor`. Its ``run(stages, work, on_done=None)`` gets
+    ``stages`` in dependency order, each
     with ``id``, ``kind``, ``deps`` and ``gpu``; ``work(stage)`` computes one (it is picklable,
     for other processes). The executor must run every stage after the stages it depends on,
     skip the dependents of a failed stage, call ``on_done(stage, error_or_None)`` as each one
