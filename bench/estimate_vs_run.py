@@ -73,7 +73,7 @@ def measured_seconds(suite: Path, cache: Path, cal: Path, env: dict[str, str]
     code = (
         "import json, sys\n"
         "from gesturebench.cache import Cache\n"
-        "from gesturebench.estimate import load_calibration, stage_seconds, stage_work\n"
+        "from gesturebench.stages.estimate import load_calibration, stage_seconds, stage_work\n"
         "from gesturebench.run.runner import plan_suite\n"
         "from gesturebench.stages import work\n"
         "plan = plan_suite(sys.argv[1], device='cpu')[1]\n"

@@ -213,7 +213,8 @@ class Entry:
     def describe(self) -> dict[str, Any]:
         return {"name": self.name, "plugin": self.plugin, "summary": self.summary,
                 "label": self.label, "family": self.family,
-                "tuning": self.tuning if isinstance(self.tuning, str) else "by options",
+                "tuning": self.tuning if isinstance(self.tuning, str) and ":" not in self.tuning
+                else "by options",  # a rule (loaded or still a ``module:attr`` ref)
                 "capabilities": sorted(self.capabilities), "needs": list(self.needs),
                 "options": sorted(getattr(self.options_model(), "model_fields", {}) or {}),
                 "option_fields": option_fields(self.options_model())}

@@ -24,8 +24,8 @@ import pytest
 from pydantic import BaseModel
 
 from gesturebench import hookspecs, interfaces
-from gesturebench.suite import model as suite
 from gesturebench.plugins import DISABLE_ENV, KINDS, Entry
+from gesturebench.suite import model as suite
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"

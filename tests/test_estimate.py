@@ -10,7 +10,8 @@ import pytest
 
 from gesturebench.cli import main
 from gesturebench.errors import GestureBenchError
-from gesturebench.estimate import (
+from gesturebench.run.runner import plan_suite
+from gesturebench.stages.estimate import (
     Calibration,
     estimate_plan,
     gpu_class,
@@ -19,7 +20,6 @@ from gesturebench.estimate import (
     stage_work,
     variant,
 )
-from gesturebench.run.runner import plan_suite
 from gesturebench.testing import write_tiny_suite
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -221,7 +221,7 @@ def test_an_interrupted_calibration_keeps_what_it_measured(tmp_path, tiny_jigsaw
 
 
 def test_shipped_gpu_classes_mark_every_figure() -> None:
-    from gesturebench.estimate import gpu_classes
+    from gesturebench.stages.estimate import gpu_classes
 
     assert {"a40", "h100"} <= set(gpu_classes())
     for name in gpu_classes():
@@ -320,7 +320,7 @@ def test_tuning_counts_reading_its_clips_from_each_videos_start(tiny_plan, tmp_p
     """Each clip is decoded from its video's first frame, so reading grows with the square
     of a video's length: counted at the decode rates (added on a CPU), left out of a rate
     marked ``"reading": "not counted"``."""
-    from gesturebench.estimate import _clip_grabs
+    from gesturebench.stages.estimate import _clip_grabs
 
     bp = {"name": "bridge-prompt-vit-b16", "weights": "random", "preset": "tiny", "epochs": 2,
           "warmup_epochs": 0}

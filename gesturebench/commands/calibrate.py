@@ -11,7 +11,7 @@ and text towers and the fusion), each head's fit with building and saving at two
 and two epoch counts (a fixed cost, a cost per optimiser step and per frame) and its
 scoring at two lengths (a fixed cost and a cost per frame). A suite limits it to the
 encoders and heads the suite names. It says each measurement in one line as it goes and rewrites its JSON file
-(:func:`gesturebench.estimate.calibration_path`) after each, so an interrupted calibration
+(:func:`gesturebench.stages.estimate.calibration_path`) after each, so an interrupted calibration
 keeps what it measured (``"complete": false``). On a CPU the default is the quick set (fewer
 clips and frames, shorter timings); ``--full`` is the default on a GPU.
 """
@@ -394,7 +394,7 @@ def _wanted(suite: str | None) -> tuple[list[tuple[str, dict[str, Any]]],
     if suite is None:
         return ([(n, {}) for n in registry("encoders").names()],
                 [(n, {}) for n in registry("heads").names()], None)
-    from gesturebench.estimate import variant
+    from gesturebench.stages.estimate import variant
     from gesturebench.suite.model import combine_parts, encoder_entries, load_suite
 
     s = load_suite(suite, strict_env=False)
@@ -419,7 +419,7 @@ def run(args: argparse.Namespace) -> int:
     from gesturebench.cache import atomic_write_json
     from gesturebench.console import make_console
     from gesturebench.device import numerics_record, resolve_device, resolve_precision
-    from gesturebench.estimate import SCHEMA, calibration_path, variant
+    from gesturebench.stages.estimate import SCHEMA, calibration_path, variant
     from gesturebench.stages.extract import default_workers
 
     options = dict(args.encoder_option)

@@ -68,7 +68,7 @@ def _run(args: argparse.Namespace, out: TextIO) -> int:
             doc["weights_files"] = [{"path": str(path), "note": note, "present": present}
                                     for path, note, present in weights_files(plan)]
             if args.estimate:
-                from gesturebench.estimate import estimates_for
+                from gesturebench.stages.estimate import estimates_for
 
                 doc["estimate"] = [e.to_json() for e in estimates_for(plan, args.estimate)[0]]
             doc["rekey_tune"] = [{"tune": s.id, "from": old} for s, old in rekeyable]
@@ -81,7 +81,7 @@ def _run(args: argparse.Namespace, out: TextIO) -> int:
                               "their tuning set alone): a run re-keys them instead of tuning "
                               "again", highlight=False)
             if args.estimate:
-                from gesturebench.estimate import estimates_for, print_estimate
+                from gesturebench.stages.estimate import estimates_for, print_estimate
 
                 estimates, notes = estimates_for(plan, args.estimate)
                 print_estimate(plan, estimates, console, notes)

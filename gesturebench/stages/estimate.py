@@ -59,7 +59,7 @@ from gesturebench.errors import GestureBenchError
 
 SCHEMA = 1
 CALIBRATION_ENV = "GESTUREBENCH_CALIBRATION"
-GPU_CLASSES_DIR = Path(__file__).parent / "calibration"
+GPU_CLASSES_DIR = Path(__file__).parents[1] / "calibration"
 __all__ = ["CALIBRATION_ENV", "Calibration", "Estimate", "calibration_path", "estimate_plan",
            "estimates_for", "gpu_class", "gpu_classes", "load_calibration", "print_estimate",
            "stage_work"]
