@@ -59,11 +59,11 @@ from gesturebench.stages.guard import (
 from gesturebench.stages.plan import build_plan, describe, weights_files
 from gesturebench.stages.specs import (
     CACHE_KIND,
-    KINDS,
-    Cell,
+    STAGE_KINDS,
     CombineSpec,
     ExtractSpec,
     Plan,
+    PlanCell,
     ScoreSpec,
     Stage,
 )
@@ -184,7 +184,7 @@ def print_plan(plan: Plan, cache: Cache, device: str, console: Console) -> dict[
     return info
 
 
-def _result_doc(plan: Plan, cell: Cell, cache: Cache, worker: StageWorker,
+def _result_doc(plan: Plan, cell: PlanCell, cache: Cache, worker: StageWorker,
                 error: str | None, run_dir: Path | None = None) -> ResultDoc:
     up = cell.upstream
     score = plan.stages[cell.score].spec
@@ -307,13 +307,13 @@ def _run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str,
     stages, failed_stages = plan.runnable()
     for error in dict.fromkeys(s.error for s in plan.stages.values() if s.error):
         console.print(f"[red]cannot run[/red] {escape(error)}", highlight=False)  # once each
-    cells_of: dict[str, list[Cell]] = {}
+    cells_of: dict[str, list[PlanCell]] = {}
     for cell in plan.cells:
         cells_of.setdefault(cell.score, []).append(cell)
     statuses: dict[str, str] = {}
     t0 = time.perf_counter()
 
-    def cell_error(cell: Cell) -> str | None:
+    def cell_error(cell: PlanCell) -> str | None:
         for sid in cell.upstream.ids().values():
             if sid and sid in failed_stages:
                 return failed_stages[sid]
@@ -330,7 +330,7 @@ def _run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str,
             suite=cfg.name, suite_file=str(plan.suite.path),
             suite_config=cfg.model_dump(mode="json"), device=device, executor=name,
             cache=str(cache.root), seconds=time.perf_counter() - t0,
-            stages={k: counts.get(k, 0) for k in KINDS}, state=state,
+            stages={k: counts.get(k, 0) for k in STAGE_KINDS}, state=state,
             cells=[ManifestCell.model_validate(c) for c in kept]
             + [ManifestCell(name=c.name, status=statuses.get(c.name, "not run"),
                             result=str(result_path(run_dir, c.doc).relative_to(run_dir)))

@@ -42,8 +42,7 @@ from gesturebench.interfaces import (
 )
 from gesturebench.plugins import registry
 from gesturebench.stages.specs import (
-    KINDS,
-    Cell,
+    STAGE_KINDS,
     CellStages,
     CombineSpec,
     DatasetRef,
@@ -54,6 +53,7 @@ from gesturebench.stages.specs import (
     FitSpec,
     HeadRef,
     Plan,
+    PlanCell,
     ScoreSpec,
     Scoring,
     Stage,
@@ -427,7 +427,7 @@ class Planner:
         upstream = CellStages(tune=feats.tune, encoder=feats.encoder_key, extract=feats.extract,
                               features=feats.features, fit=fit, score=score,
                               tuning_mode=enc.info.mode, encoder_identity=enc.info.identity)
-        self.plan.cells.append(Cell(name, doc, score, upstream, fp))
+        self.plan.cells.append(PlanCell(name, doc, score, upstream, fp))
 
     def add_features(self, scope: _Scope, enc: _Encoding, fp: FoldPlan, seed: int,
                      texts: _Texts | None) -> FeatureStages:
@@ -657,8 +657,8 @@ def describe(plan: Plan, cache: Cache | None, device: str) -> dict[str, Any]:
     counts = plan.counts()
     cached = plan.cached(cache) if cache is not None and plan.data_available else None
     gpu_jobs = sum(1 for s in plan.stages.values() if s.gpu)
-    return {"stages": {k: counts.get(k, 0) for k in KINDS},
-            "cached": None if cached is None else {k: cached.get(k, 0) for k in KINDS},
+    return {"stages": {k: counts.get(k, 0) for k in STAGE_KINDS},
+            "cached": None if cached is None else {k: cached.get(k, 0) for k in STAGE_KINDS},
             "gpu_jobs": gpu_jobs,
             "cells": [{"cell": c.name, "stages": c.upstream.ids()} for c in plan.cells],
             "key_inputs": {s.id: {"kind": s.kind, "label": s.label, "inputs": s.inputs,
@@ -690,9 +690,9 @@ def weights_files(plan: Plan) -> list[tuple[Path, str, bool]]:
     return sorted(out.values(), key=lambda item: str(item[0]))
 
 
-def _tune_users(plan: Plan) -> dict[str, dict[tuple[str, str], list[Cell]]]:
+def _tune_users(plan: Plan) -> dict[str, dict[tuple[str, str], list[PlanCell]]]:
     """tune stage id → (experiment, condition) → the cells it serves."""
-    users: dict[str, dict[tuple[str, str], list[Cell]]] = {}
+    users: dict[str, dict[tuple[str, str], list[PlanCell]]] = {}
     for cell in plan.cells:
         tune = cell.upstream.tune
         if tune:

@@ -15,7 +15,7 @@ how it reaches a ``torchrun`` process; Slurm jobs get it pickled.
 - :class:`FitSpec`: fit a head on a fold's training features (kind ``fit``);
 - :class:`ScoreSpec`: score the fitted head on the fold's test videos (kind ``score``).
 
-:class:`Cell` is one result and :class:`CellStages` the stages it is made from; :class:`Plan`
+:class:`PlanCell` is one result and :class:`CellStages` the stages it is made from; :class:`Plan`
 holds both, built by :class:`gesturebench.stages.plan.Planner`.
 """
 
@@ -44,7 +44,7 @@ if TYPE_CHECKING:
     from gesturebench.suite.model import Suite
 
 StageKind = Literal["tune", "extract", "fit", "score"]
-KINDS: tuple[StageKind, ...] = ("tune", "extract", "fit", "score")
+STAGE_KINDS: tuple[StageKind, ...] = ("tune", "extract", "fit", "score")
 #: the cache kind each stage kind writes its entry to
 CACHE_KIND = {"tune": "tuned", "extract": "extracted", "fit": "heads", "score": "scores"}
 
@@ -374,7 +374,7 @@ class CellStages:
 
 
 @dataclass
-class Cell:
+class PlanCell:
     """One result: an experiment's condition on one task, fold and seed."""
 
     name: str
@@ -388,7 +388,7 @@ class Cell:
 class Plan:
     suite: Suite
     stages: dict[str, Stage] = field(default_factory=dict)  # topological insertion order
-    cells: list[Cell] = field(default_factory=list)
+    cells: list[PlanCell] = field(default_factory=list)
     data_available: bool = True
     notes: list[str] = field(default_factory=list)
     device: str = "cpu"
@@ -438,7 +438,7 @@ class Plan:
                     self.data_available, self.notes, self.device)
 
 
-__all__ = ["CACHE_KIND", "KINDS", "Cell", "CellStages", "CombineSpec", "DatasetRef",
+__all__ = ["CACHE_KIND", "STAGE_KINDS", "PlanCell", "CellStages", "CombineSpec", "DatasetRef",
            "EncoderRef", "ExtractSettings", "ExtractSpec", "FeatureStages", "FitSpec",
            "HeadRef", "Plan", "ScoreSpec", "Scoring", "Stage", "StageKind", "TextsRef",
            "TextsToEmbed", "TuneSpec"]
