@@ -142,7 +142,9 @@ def test_disabling_protocols_imports_none_of_it_and_disables_openvocab() -> None
     assert "protocols" not in listed
     assert listed["openvocab"]["problem"] == "disabled: needs 'protocols', which is disabled"
     assert listed["mstcn"]["problem"] is None
-    assert not {e["name"] for e in report["doc"]["protocols"]}  # open-vocabulary went too
+    # open-vocabulary went too (a third-party protocol, such as the example plugin, stays)
+    assert not {e["name"] for e in report["doc"]["protocols"]
+                if e["plugin"] in ("protocols", "openvocab")}
     assert "mstcn++" in {e["name"] for e in report["doc"]["heads"]}
     assert "text-match" not in {e["name"] for e in report["doc"]["heads"]}
 
