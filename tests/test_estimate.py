@@ -174,6 +174,7 @@ def test_calibrate_writes_a_file_the_estimate_reads(tmp_path, tiny_jigsaws_root,
     cal = load_calibration(out)
     doc = json.loads(out.read_text())
     assert cal.device == "cpu" and cal.workers >= 1 and doc["complete"] and doc["set"] == "quick"
+    assert cal.cores is not None and cal.cores >= 1
     tiny = variant("clip-vit-b16", {"preset": "tiny"})  # the suite's entry, as measured
     tiny_bp = variant("bridge-prompt-vit-b16", {k: v for k, v in bp.items() if k != "name"})
     assert tiny.startswith("clip-vit-b16[") and variant("mstcn++", {"epochs": 1}) == "mstcn++"
@@ -183,6 +184,7 @@ def test_calibrate_writes_a_file_the_estimate_reads(tmp_path, tiny_jigsaws_root,
         assert cal.rates[key]["basis"] == "measured" and "measured on" in \
             cal.rates[key]["source"]
     assert not any(k.startswith("train:") for k in cal.rates)  # the image tower alone: gone
+    assert cal.rates[f"encode:{tiny}"]["threads"] >= 1  # the model's threads in the stage
     tune = cal.rates[f"tune:bridge-prompt:{tiny_bp}"]
     assert tune["fixed_s"] >= 0 and tune["per_frame_s"] >= 0
     fit = cal.rates["fit:mstcn++"]
@@ -289,6 +291,42 @@ def test_extract_and_score_pay_a_fixed_cost_per_stage(tiny_plan) -> None:
             assert got == pytest.approx(without)
 
 
+def test_on_a_cpu_decoders_and_the_model_share_the_cores(tiny_plan) -> None:
+    """Two decoders and a model on two cores cannot each have a core: a CPU calibration
+    that says how many cores it had counts the stage's CPU seconds over them; a GPU class
+    (the model on the GPU) and an older file without ``cores`` take the longer of the two."""
+    work = stage_work(tiny_plan)
+    w = next(w for w in work.values() if w["kind"] == "extract")
+    rates = {"grab": {"value": 1000.0}, "decode": {"value": 250.0}}
+    decode = w["frames"] / 1000 + w["converted"] * (1 / 250 - 1 / 1000)
+    model = 0.4 * decode  # each alone fits in its own core's time; together they do not
+    alone = max(decode / 2, model)
+
+    def seconds(device: str, cores: int | None, threads: int = 1) -> float:
+        r = {**rates, "encode:clip-vit-b16": {"value": w["inputs"] / model,
+                                              "threads": threads}}
+        return stage_seconds(w, Calibration("t", device, 2, r, cores=cores))[0]
+
+    assert seconds("cpu", None) == pytest.approx(alone)
+    assert seconds("cuda", 2) == pytest.approx(alone)
+    assert seconds("cpu", 2) == pytest.approx(max(alone, (decode + model) / 2))
+    assert seconds("cpu", 2) > alone  # the tiny plan's stage needs both cores' worth
+    assert seconds("cpu", 1) == pytest.approx(decode + model)
+    assert seconds("cpu", 2, threads=2) == pytest.approx(max(alone, (decode + 2 * model) / 2))
+    assert seconds("cpu", 64) == pytest.approx(alone)  # enough cores: the longer of the two
+
+
+def test_calibration_cores_must_be_a_whole_number(tmp_path) -> None:
+    bad = tmp_path / "cal.json"
+    for cores in (0, 1.5, "2", True):
+        bad.write_text(json.dumps({"schema": 1, "cores": cores,
+                                   "rates": {"decode": {"value": 1.0}}}))
+        with pytest.raises(GestureBenchError, match=r"cal\.json: \"cores\" must be"):
+            load_calibration(bad)
+    bad.write_text(json.dumps({"schema": 1, "cores": 2, "rates": {"decode": {"value": 1.0}}}))
+    assert load_calibration(bad).cores == 2
+
+
 def test_decoding_is_scaled_to_the_datasets_frame_size(tiny_plan) -> None:
     """Decode rates measured at one frame size, with a cost per pixel, are counted at the
     size of the dataset's own videos (read from a video's header)."""
@@ -320,7 +358,7 @@ def test_tuning_counts_reading_its_clips_from_each_videos_start(tiny_plan, tmp_p
     """Each clip is decoded from its video's first frame, so reading grows with the square
     of a video's length: counted at the decode rates (added on a CPU), left out of a rate
     marked ``"reading": "not counted"``."""
-    from gesturebench.stages.estimate import _clip_grabs
+    from gesturebench.stages.estimate import _clip_grabs, _windows
 
     bp = {"name": "bridge-prompt-vit-b16", "weights": "random", "preset": "tiny", "epochs": 2,
           "warmup_epochs": 0}
@@ -338,5 +376,18 @@ def test_tuning_counts_reading_its_clips_from_each_videos_start(tiny_plan, tmp_p
                                              {**step, "reading": "not counted"}})
     steps = 1.0 + 0.5 * w["epochs"] + w["window_frames"] / 100
     reading = w["grabs"] / 1000 + w["window_frames"] * (1 / 250 - 1 / 1000)
+    assert w["readers"] == 2  # Bridge-Prompt reads the next batch in 2 threads by default
+    alone = {**w, "readers": 0}  # an encoder that reads its clips inside the step
+    assert stage_seconds(alone, cpu)[0] == pytest.approx(steps + reading)
+    # without the cores it had, a calibration cannot share them: added, as before
     assert stage_seconds(w, cpu)[0] == pytest.approx(steps + reading)
+    for cores, threads in ((2, 1), (2, 2), (1, 1), (16, 1)):
+        shared = Calibration("cpu", "cpu", 2, cpu.rates, cores=cores, threads=threads)
+        want = 1.0 + max(steps - 1.0, reading / 2,
+                         ((steps - 1.0) * threads + reading) / cores)
+        assert stage_seconds(w, shared)[0] == pytest.approx(want), (cores, threads)
+        assert stage_seconds(alone, shared)[0] == pytest.approx(steps + reading)
     assert stage_seconds(w, whole)[0] == pytest.approx(steps)
+    # windows as the sampler places them: one every 16 x stride frames, the last padded
+    assert _windows(256, 16) == 1 and _windows(257, 16) == 2 and _windows(0, 4) == 0
+    assert _clip_grabs(100, 4) == 61 + 100  # windows end at frames 60 and 99 (padded)

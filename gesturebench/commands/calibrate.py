@@ -34,6 +34,8 @@ from gesturebench.errors import GestureBenchError
 
 #: frames of a tuning window (the clip sampler's default)
 WINDOW = 16
+#: how many times the short tuning's clips the long one has
+MORE_CLIPS = 4
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -122,35 +124,32 @@ def measure_decode(seconds: float, workers: int = 1) -> dict[str, dict[str, Any]
 
 
 def _decoder_start(workers: int) -> float:
-    """Seconds to start ``workers`` decoder processes at once, as an extraction's pool does
-    (the same command and environment), until each has imported the decoder module."""
-    import subprocess
-    import sys
+    """Seconds that an extraction's pool of ``workers`` decoder processes costs beyond its
+    decoding: the pool itself, started and closed with nothing to decode (each process
+    imports the decoder module, reads the end of its input and exits)."""
+    from gesturebench.data.decoder_pool import ProcessPool
 
-    env = dict(os.environ, OMP_NUM_THREADS="1",
-               PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
-    code = "import gesturebench.stages.extract"
     t0 = time.perf_counter()
-    procs = [subprocess.Popen([sys.executable, "-c", code], env=env) for _ in range(workers)]
-    for proc in procs:
-        proc.wait()
+    ProcessPool(workers, 1).close()
     return time.perf_counter() - t0
 
 
 def measure_encoder(name: str, device: str, precision: str, seconds: float,
                     options: dict[str, Any] | None = None, key: str | None = None,
-                    batch_size: int | None = None) -> dict[str, tuple[float, str]]:
-    """``encode:<key>``: inputs/s at the extraction batch size, on the threads an extract
-    stage gives the model; and its ``fixed_s``, what an extract stage pays before its first
-    frame: building the encoder and the kit's sample check (how tuning costs is measured by
-    :func:`measure_tune`, through the encoder's own tuning)."""
+                    batch_size: int | None = None) -> dict[str, dict[str, Any]]:
+    """``encode:<key>``: inputs/s of the extract stage's own batch path
+    (:meth:`~gesturebench.stages.extract.BatchModel.features`: decoded frames normalised,
+    encoded and copied back) at the extraction batch size, on the threads an extract stage
+    gives the model (``threads``); and its ``fixed_s``, what an extract stage pays before its
+    first frame: building the encoder and the kit's sample check (how tuning costs is
+    measured by :func:`measure_tune`, through the encoder's own tuning)."""
+    import numpy as np
     import torch
 
     from gesturebench import create_encoder
-    from gesturebench.device import autocast
     from gesturebench.stages import checks
     from gesturebench.stages.direct import reads_pixels
-    from gesturebench.stages.extract import _channels_last, model_threads
+    from gesturebench.stages.extract import BatchModel, model_threads
 
     def build() -> Any:
         try:
@@ -162,48 +161,29 @@ def measure_encoder(name: str, device: str, precision: str, seconds: float,
     build()  # once untimed: imports and file caches are paid once per process, not per stage
     started = time.perf_counter()
     enc = build()
-    spec = enc.spec
-    clip = spec.frames_per_clip > 1
+    clip = enc.spec.frames_per_clip > 1
     cpu = device == "cpu"  # a CPU must get through every model in a few minutes
     # batches as extraction has them (autocast casts the weights at every call, which small
     # batches would pay far more often), capped on a CPU
     bs = int(batch_size or enc.batch_size or 64)
     bs = max(1, min(bs, (4 if clip else 32) if cpu else 256))
-    side = spec.input_size
-    module = enc.module.to(device).eval()
+    model = BatchModel(enc, device, precision, bs)
     if reads_pixels(name):
         checks.encoder_sample(enc, name)
     fixed = time.perf_counter() - started
-    fmt = _channels_last(module) if spec.channels_last else None
-    if fmt is not None:
-        module.to(memory_format=fmt)
-
-    def batch(n: int) -> torch.Tensor:
-        shape = (n, 3, spec.frames_per_clip, side, side) if clip else (n, 3, side, side)
-        x = torch.randn(*shape, device=device)
-        if fmt is not None:
-            x = x.contiguous(memory_format=torch.channels_last_3d if clip
-                             else torch.channels_last)
-        return x
-
-    sync = _sync(device)
-    x = batch(bs)
-
-    def infer() -> None:
-        with torch.inference_mode(), autocast(device, precision):
-            enc.encode(x)
-        sync()
-
+    model.batch[...] = np.random.default_rng(0).integers(0, 256, model.batch.shape,
+                                                         dtype=np.uint8)
     threads = torch.get_num_threads()
-    used = model_threads(module, device)  # a small model gets one thread beside the decoders
+    used = model_threads(model.module, device)  # a small model gets one thread beside the decoders
     torch.set_num_threads(used)
     try:
-        per_batch = _timed(infer, seconds)
+        per_batch = _timed(model.features, seconds)  # features() copies back: synced
     finally:
         torch.set_num_threads(threads)
     key = key or name
-    return {f"encode:{key}": {"value": bs / per_batch, "fixed_s": fixed,
-                              "source": f"batch {bs}, {precision}, {used} torch threads; "
+    return {f"encode:{key}": {"value": bs / per_batch, "fixed_s": fixed, "threads": used,
+                              "source": f"batch {bs}, {precision}, {used} torch threads, "
+                                        "normalised from decoded bytes and copied back; "
                                         "fixed: building the encoder and the sample check"}}
 
 
@@ -228,7 +208,7 @@ def measure_head(name: str, device: str, seconds: float, options: dict[str, Any]
                  ) -> dict[str, dict[str, Any]]:
     """``fit:<key>``: a fit stage's own work (building the head, the fit, saving it) as a
     fixed cost plus, per epoch, a cost per optimiser step and per frame, from fits of two
-    videos at two lengths (one epoch) and of the shorter at several epochs;
+    videos at two lengths, each at several epochs, and of the shorter at one;
     ``predict:<key>``: a score stage's (building and loading the head, predicting, the
     metrics) as a fixed cost plus a cost per frame, from scoring two videos at two lengths."""
     import numpy as np
@@ -245,11 +225,14 @@ def measure_head(name: str, device: str, seconds: float, options: dict[str, Any]
         labels = [np.repeat(np.arange(10), -(-n // 10))[:n].astype(np.int64) for _ in range(2)]
         return feats, labels
 
+    epochs_taken = [True]  #: whether the head takes ``epochs`` (else one fit, whatever asked)
+
     def make(epochs: int | None = None) -> Any:
         try:
             return create_head(name, in_dim=768, num_classes=10, **options,
                                **({} if epochs is None else {"epochs": epochs}))
         except GestureBenchError:  # a head without epochs: its defaults, one fit
+            epochs_taken[0] = epochs is None and epochs_taken[0]
             return create_head(name, in_dim=768, num_classes=10, **options)
 
     tmp = Path(tempfile.mkdtemp(prefix="gesturebench-calibrate-"))
@@ -279,8 +262,8 @@ def measure_head(name: str, device: str, seconds: float, options: dict[str, Any]
     many = 10  # epochs of the second short fit: the per-epoch cost stands out of the noise
     try:
         fit(lengths[0], 1)  # kernels, allocator; the saved head that scoring loads
-        short1, short_many, long1 = (best(lengths[0], 1), best(lengths[0], many),
-                                     best(lengths[1], 1))
+        short1, short_many, long_many = (best(lengths[0], 1), best(lengths[0], many),
+                                         best(lengths[1], many))
         score(lengths[0])  # warm-up
         reps = min(20, max(2, int(seconds / max(1e-3, score(lengths[1])))))
         scored = (_median(lambda: score(lengths[0]), reps),
@@ -289,8 +272,10 @@ def measure_head(name: str, device: str, seconds: float, options: dict[str, Any]
         shutil.rmtree(tmp, ignore_errors=True)
     epoch_short = max(0.0, (short_many - short1) / (many - 1))
     fixed = max(0.0, short1 - epoch_short)
-    per_step, per_frame = _line((epoch_short, max(0.0, long1 - fixed)),
-                                (2.0 * lengths[0], 2.0 * lengths[1]))
+    # the long fit's epochs, from as many epochs as the short one's (a single epoch left the
+    # slope to one noisy timing: trials 2.5 and 4.3 s apart on the same suite)
+    epoch_long = max(0.0, long_many - fixed) / (many if epochs_taken[0] else 1)
+    per_step, per_frame = _line((epoch_short, epoch_long), (2.0 * lengths[0], 2.0 * lengths[1]))
     per_step = per_step / steps  # the line's intercept is the epoch's steps' fixed cost
     score_fixed, score_frame = _line(scored, (2.0 * lengths[0], 2.0 * lengths[1]))
     key = key or name
@@ -298,8 +283,8 @@ def measure_head(name: str, device: str, seconds: float, options: dict[str, Any]
     return {f"fit:{key}": {"value": 1.0 / per_frame if per_frame > 0
                            else frames / max(epoch_short, short1, 1e-9),
                            "fixed_s": fixed, "per_step_s": per_step, "per_frame_s": per_frame,
-                           "source": f"fits of 2 videos x {lengths[0]} and {lengths[1]} frames "
-                                     f"x 768-D (1 epoch) and x {lengths[0]} ({many} epochs), "
+                           "source": f"fits of 2 videos x {lengths[0]} frames x 768-D (1 and "
+                                     f"{many} epochs) and x {lengths[1]} ({many} epochs), "
                                      "the median of three each, "
                                      f"batch {batch}: fixed + per step + per frame"},
             f"predict:{key}": {"value": 1.0 / score_frame if score_frame > 0
@@ -344,7 +329,8 @@ def measure_tune(name: str, device: str, options: dict[str, Any] | None = None,
     """``tune:<mode>:<key>``: a tune stage's own work (building the encoder, its own tuning:
     every part its step trains, for Bridge-Prompt the image and text towers and the fusion;
     saving it), as the suite writes it, on ``clips`` synthetic windows for one and for two
-    epochs and on three times as many for one: a fixed cost per stage, a cost per epoch
+    epochs and on four times as many for one (a wide base for the slope, which the quick
+    set's short timings make noisy): a fixed cost per stage, a cost per epoch
     (its checkpoint) and a cost per window frame (16 per clip per epoch)."""
     from gesturebench import create_encoder
     from gesturebench.data.clips import WINDOW_FRAMES
@@ -370,9 +356,9 @@ def measure_tune(name: str, device: str, options: dict[str, Any] | None = None,
 
     tune(1)  # kernels, tokenizer, allocator
     one, two, more = _median(lambda: tune(1)), _median(lambda: tune(2)), \
-        _median(lambda: tune(1, 3 * clips))
+        _median(lambda: tune(1, MORE_CLIPS * clips))
     frames = clips * WINDOW_FRAMES  # window frames of one epoch
-    per_frame = _line((one, more), (frames, 3 * frames))[1]
+    per_frame = _line((one, more), (frames, MORE_CLIPS * frames))[1]
     per_epoch = max(0.0, two - one - frames * per_frame)
     fixed = max(0.0, one - per_epoch - frames * per_frame)
     key = key or name
@@ -380,7 +366,7 @@ def measure_tune(name: str, device: str, options: dict[str, Any] | None = None,
         "value": 1.0 / per_frame if per_frame > 0 else frames / one,
         "fixed_s": fixed, "per_epoch_s": per_epoch, "per_frame_s": per_frame,
         "source": f"the encoder's own tuning ({mode}) on {clips} synthetic 16-frame clips, 1 "
-                  f"and 2 epochs, and {3 * clips} clips 1 epoch, the median of three each, "
+                  f"and 2 epochs, and {MORE_CLIPS * clips} clips 1 epoch, the median of three each, "
                   "with building the encoder and saving it: fixed + per epoch + per window "
                   "frame"}}
 
@@ -420,7 +406,7 @@ def run(args: argparse.Namespace) -> int:
     from gesturebench.console import make_console
     from gesturebench.device import numerics_record, resolve_device, resolve_precision
     from gesturebench.stages.estimate import SCHEMA, calibration_path, variant
-    from gesturebench.stages.extract import default_workers
+    from gesturebench.stages.extract import available_cores, default_workers
 
     options = dict(args.encoder_option)
     device = resolve_device(args.device)
@@ -428,7 +414,7 @@ def run(args: argparse.Namespace) -> int:
     seconds = args.seconds if args.seconds is not None else (1.0 if full else 0.3)
     if seconds <= 0:
         raise GestureBenchError(f"--seconds must be positive, got {seconds}")
-    tune_clips = 24 if full else 8
+    tune_clips = 24 if full else 12
     precision = resolve_precision(device, "auto")
     console = make_console(stderr=True)
     encoders, heads, batch_size = _wanted(args.suite)
@@ -450,7 +436,7 @@ def run(args: argparse.Namespace) -> int:
                "device": f"{machine} (measured)" if args.class_name else device,
                "machine": machine,
                "precision": precision, "numerics": numerics_record(device),
-               "workers": default_workers(device),
+               "workers": default_workers(device), "cores": available_cores(),
                "date": datetime.datetime.now().isoformat(timespec="seconds"),
                "gesturebench": __version__, "torch": torch.__version__,
                "torch_threads": torch.get_num_threads(), "seconds": time.perf_counter() - t0,

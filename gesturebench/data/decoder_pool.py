@@ -154,6 +154,11 @@ def decoder_main() -> None:
             return False
 
     _serve(tasks(), put)
+    with contextlib.suppress(OSError):
+        out.flush()
+    # nothing left to clean up: skipping the interpreter's teardown (numpy, OpenCV) halves the
+    # time an extraction waits for its pool to close
+    os._exit(0)
 
 
 class ThreadDecoder:

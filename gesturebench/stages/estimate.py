@@ -9,12 +9,16 @@ The work of a stage, and the throughput that divides it:
   (a frame, or a clip for a clip encoder). Decoding and the model overlap, so the stage takes
   the longer of the two, plus the encoder's fixed cost per stage (``fixed_s``: building it
   and the kit's sample check, as ``calibrate`` times them) and, with several decoders, the
-  start of their processes (``start_s`` of ``decode``). Rates ``grab`` and ``decode``
+  start of their processes (``start_s`` of ``decode``). On a CPU the decoders and the model
+  share the calibration's ``cores``, so the stage takes at least their CPU seconds spread
+  over the cores (the model's counted at its ``threads``). Rates ``grab`` and ``decode``
   (frames/s per worker; with ``per_pixel_s`` and the ``pixels`` they were measured at, scaled
   to the frame size of the dataset's videos where they are on disk) and ``encode:<encoder>``
-  (inputs/s, at the threads the stage gives the model).
+  (inputs/s of the stage's batch path, normalising included, at the threads the stage gives
+  the model).
 - **tune**: the clip windows of its tuning videos, in window frames (each video gives
-  ``frames x sum(1/stride)`` per epoch, the sampling of :mod:`gesturebench.data.clips`),
+  ``16 x ceil(frames / (16 stride))`` per stride per epoch, the sampling of
+  :mod:`gesturebench.data.clips`),
   times the epochs. Rate ``tune:<mode>:<encoder>`` (window frames/s per GPU), else
   ``tune:<mode>``: a fixed cost per stage (``fixed_s``), a cost per epoch (``per_epoch_s``:
   its checkpoint) and a cost per window frame (``per_frame_s``, else one over ``value``).
@@ -22,7 +26,10 @@ The work of a stage, and the throughput that divides it:
   encoder, its own tuning: every part its step trains, saving it) at two lengths and two
   epoch counts; a ``torchrun: N`` stage has N GPUs. Reading the clips is counted apart, at
   the ``grab`` and ``decode`` rates (each clip is decoded from its video's first frame:
-  ``grabs``), added on a CPU, overlapped with the steps over the decode workers on a GPU;
+  ``grabs``), overlapped with the steps over the decode workers on a GPU. On a CPU it is
+  added to the steps, unless the encoder reads the next batch in threads during a step (its
+  option ``workers``, as Bridge-Prompt's): then the steps (at the calibration's torch
+  ``threads``) and the reading share the ``cores``;
   an entry with ``"reading": "not counted"`` (a rate from whole tunings) leaves it out.
 - **fit**: a fixed cost, plus per epoch a cost per optimiser step (one per ``batch_size``
   training videos, ``per_step_s``) and per training frame (``per_frame_s``, else one over
@@ -38,7 +45,8 @@ terms: ``fixed_basis`` and ``fixed_source`` say where its ``fixed_s`` comes from
 ``start_`` for ``start_s``); a measured one has them all from the measurement its source
 describes.
 
-A calibration file is JSON: ``{"schema": 1, "device": ..., "workers": N, "rates": {KEY:
+A calibration file is JSON: ``{"schema": 1, "device": ..., "workers": N, "cores": N,
+"rates": {KEY:
 {"value": ..., "unit": ..., "basis": "measured" | "assumed", "source": ...}}}``, where the
 source says where a measured figure was measured and what an assumed one is assumed from. ``gesturebench calibrate`` writes one for
 this machine (``$GESTUREBENCH_CALIBRATION``, default
@@ -83,6 +91,8 @@ class Calibration:
     rates: dict[str, dict[str, Any]]
     path: Path | None = None
     notes: list[str] = field(default_factory=list)
+    cores: int | None = None  #: CPU cores a CPU calibration's processes shared
+    threads: int | None = None  #: torch threads its steps ran on
 
     def rate(self, *keys: str) -> tuple[float, str] | None:
         """``(value, key)`` of the first of ``keys`` this calibration has."""
@@ -116,9 +126,21 @@ def load_calibration(path: Path | str, name: str | None = None) -> Calibration:
     for key, entry in doc["rates"].items():
         if not isinstance(entry, dict) or not isinstance(entry.get("value"), (int, float)):
             raise GestureBenchError(f"{path}: rates.{key}: needs a numeric \"value\"")
+    cores = doc.get("cores")
+    if cores is not None and (not isinstance(cores, int) or isinstance(cores, bool)
+                              or cores < 1):
+        raise GestureBenchError(f"{path}: \"cores\" must be a positive whole number, "
+                                f"got {cores!r}")
     return Calibration(name=name or str(doc.get("name") or path.stem),
                        device=str(doc.get("device", "?")), workers=int(doc.get("workers", 1)),
-                       rates=doc["rates"], path=path, notes=list(doc.get("notes", [])))
+                       rates=doc["rates"], path=path, notes=list(doc.get("notes", [])),
+                       cores=cores, threads=_whole(doc.get("torch_threads")))
+
+
+def _whole(value: Any) -> int | None:
+    """A positive whole number, else ``None`` (an optional, informative field)."""
+    return value if isinstance(value, int) and not isinstance(value, bool) and value > 0 \
+        else None
 
 
 def gpu_classes() -> dict[str, Path]:
@@ -234,18 +256,28 @@ def stage_work(plan: Any) -> dict[str, dict[str, Any]]:
     return out
 
 
-def _clip_grabs(n: int, stride: int) -> float:
-    """Frames grabbed in one epoch to read a video's clips at ``stride``: a clip is decoded
-    from the video's first frame up to its last (:func:`gesturebench.data.video.read_frames`
-    does not seek), so each of its ``n / (16 stride)`` windows grabs ``n / 2 + 8 stride``
-    frames on average."""
+def _windows(n: int, stride: int) -> int:
+    """Clip windows of one video at ``stride``: :func:`gesturebench.data.clips.sample_clips`
+    starts one every ``16 x stride`` frames, the last one padded."""
     from gesturebench.data.clips import WINDOW_FRAMES
 
-    return n / (WINDOW_FRAMES * stride) * (n / 2 + WINDOW_FRAMES * stride / 2)
+    return math.ceil(n / (WINDOW_FRAMES * stride)) if n > 0 else 0
+
+
+def _clip_grabs(n: int, stride: int) -> int:
+    """Frames grabbed in one epoch to read a video's clips at ``stride``: a clip is decoded
+    from the video's first frame up to its last (:func:`gesturebench.data.video.read_frames`
+    does not seek), so window ``k`` grabs up to frame ``min(16 k stride + 15 stride, n - 1)``."""
+    from gesturebench.data.clips import WINDOW_FRAMES
+
+    span = WINDOW_FRAMES * stride
+    return sum(min(k * span + (WINDOW_FRAMES - 1) * stride, n - 1) + 1
+               for k in range(_windows(n, stride)))
 
 
 def _work(s: Any, frames: _Frames, default_strides: tuple[int, ...]) -> dict[str, Any]:
     """The work of one stage (see the module docstring)."""
+    from gesturebench.data.clips import WINDOW_FRAMES
     from gesturebench.stages.specs import (
         CombineSpec,
         ExtractSpec,
@@ -276,11 +308,13 @@ def _work(s: Any, frames: _Frames, default_strides: tuple[int, ...]) -> dict[str
                 "dataset": p.dataset.name,
                 "variant": variant(p.encoder.name, p.encoder.options),
                 "frames": sum(counts), "epochs": epochs,
-                "window_frames": sum(counts) * sum(1.0 / int(d) for d in strides) * epochs,
+                "window_frames": WINDOW_FRAMES * epochs * sum(
+                    _windows(n, int(d)) for n in counts for d in strides),
                 "grabs": epochs * sum(_clip_grabs(n, int(d)) for n in counts for d in strides),
                 "pixels": frames.pixels(p.dataset, p.plan.video_ids[0])
                 if p.plan.video_ids else None,
-                "gpus": int(p.encoder.torchrun or 1)}
+                "gpus": int(p.encoder.torchrun or 1),
+                "readers": int(options.get("workers") or 0)}
     if isinstance(p, FitSpec):
         options = _options("heads", p.head)
         epochs = float(options.get("epochs") or 1)
@@ -332,10 +366,16 @@ def stage_seconds(work: dict[str, Any], cal: Calibration) -> tuple[float | None,
         decode_each = _per_decoded_frame(cal.entry("decode"), work.get("pixels"))
         grab_s = work["frames"] * grab_each
         convert_s = work["converted"] * max(0.0, decode_each - grab_each)
-        fixed = float(cal.entry(model[1])[0].get("fixed_s") or 0.0)
+        entry = cal.entry(model[1])[0]
+        fixed = float(entry.get("fixed_s") or 0.0)
         if workers > 1:  # a pool of decoder processes starts first
             fixed += float((cal.entry("decode") or ({}, ""))[0].get("start_s") or 0.0)
-        return fixed + max((grab_s + convert_s) / workers, work["inputs"] / model[0]), None
+        decode_s, model_s = grab_s + convert_s, work["inputs"] / model[0]
+        busy = max(decode_s / workers, model_s)
+        if cal.device == "cpu" and cal.cores:  # the decoders and the model share the cores
+            threads = int(entry.get("threads") or 1)
+            busy = max(busy, (decode_s + model_s * threads) / cal.cores)
+        return fixed + busy, None
     if kind == "tune":
         mode = work["mode"]
         found = cal.entry(f"tune:{mode}:{work['variant']}", f"tune:{mode}:{work['encoder']}",
@@ -352,7 +392,12 @@ def stage_seconds(work: dict[str, Any], cal: Calibration) -> tuple[float | None,
         decode = _per_decoded_frame(cal.entry("decode"), work.get("pixels"))
         reading = work["grabs"] * grab + work["window_frames"] * max(0.0, decode - grab)
         if cal.device == "cpu":  # the readers share the cores with the step
-            return fixed + steps + reading, None
+            readers = int(work.get("readers") or 0)
+            if not readers or not cal.cores:  # read in the step itself
+                return fixed + steps + reading, None
+            threads = cal.threads or 1
+            return fixed + max(steps, reading / readers,
+                               (steps * threads + reading) / cal.cores), None
         return fixed + max(steps, reading / max(1, cal.workers)), None
     if kind == "fit":
         found = cal.entry(f"fit:{work['variant']}", f"fit:{work['head']}")

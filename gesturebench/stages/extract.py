@@ -62,8 +62,8 @@ if TYPE_CHECKING:  # pragma: no cover
 EXTRACTOR_VERSION = keys.EXTRACTOR_VERSION
 FEATURES_KIND = "features"
 
-__all__ = ["EXTRACTOR_VERSION", "ExtractStats", "FeatureStore", "FramesPerSecondColumn",
-           "default_workers", "encoder_key", "extract_video", "extract_videos",
+__all__ = ["EXTRACTOR_VERSION", "BatchModel", "ExtractStats", "FeatureStore", "FramesPerSecondColumn",
+           "available_cores", "default_workers", "encoder_key", "extract_video", "extract_videos",
            "extraction_progress"]
 
 
@@ -133,15 +133,20 @@ def _prepare(batch: np.ndarray, device: str, mean: torch.Tensor, inv_std: torch.
     return x.contiguous(memory_format=memory_format)
 
 
+def available_cores() -> int:
+    """The CPU cores this process may run on: what Slurm or taskset gave it."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
 def default_workers(device: str = "cpu") -> int:
     """Decoders for ``extract.workers`` left unset. A GPU model outruns one decode stream
     several times over: up to 8 decoders, leaving a core to feed the GPU. On a CPU the model and
     the decoders share the cores, and a decoder whose queue is full waits without using its
     core: one per core, up to 4."""
-    try:
-        cores = len(os.sched_getaffinity(0))  # what Slurm or taskset gave this process
-    except (AttributeError, OSError):
-        cores = os.cpu_count() or 1
+    cores = available_cores()
     if device.split(":", 1)[0] == "cuda":
         return max(1, min(8, cores - 1))
     return max(1, min(4, cores))
@@ -215,7 +220,7 @@ def model_threads(module: Any, device: str) -> int:
     return 1 if params < SMALL_MODEL_PARAMETERS else threads
 
 
-class _Model:
+class BatchModel:
     """The encoder on its device, fed fixed-shape batches.
 
     Every batch has exactly ``batch_size`` rows (the last one padded), so a row's features
@@ -257,14 +262,11 @@ class _Model:
         pending.queued += 1
         return row
 
-    def run(self, stats: ExtractStats) -> list[_Pending]:
-        """Encode the batch (padding it); returns the videos it advanced."""
+    def features(self) -> np.ndarray:
+        """The whole batch's features: normalised, encoded and copied back (``calibrate``
+        times this, the model's share of a stage)."""
         import torch
 
-        n = len(self.owners)
-        if n < len(self.batch):
-            self.batch[n:] = 0
-            stats.padded += len(self.batch) - n
         with torch.inference_mode(), autocast(self.device, self.precision):
             x = _prepare(self.batch, self.device, self.mean, self.inv_std, self.memory_format)
             y = self.encoder.encode(x)
@@ -272,7 +274,15 @@ class _Model:
             raise GestureBenchError(
                 f"{self.spec.name}: encode returned {tuple(y.shape)} for {len(self.batch)} "
                 f"inputs; spec says {self.spec.feature_dim}-D")
-        features = y.float().cpu().numpy()
+        return y.float().cpu().numpy()
+
+    def run(self, stats: ExtractStats) -> list[_Pending]:
+        """Encode the batch (padding it); returns the videos it advanced."""
+        n = len(self.owners)
+        if n < len(self.batch):
+            self.batch[n:] = 0
+            stats.padded += len(self.batch) - n
+        features = self.features()
         touched: dict[int, _Pending] = {}
         for i, (pending, row) in enumerate(self.owners):
             pending.out[row] = features[i]
@@ -317,7 +327,7 @@ def extract_videos(encoder: Encoder, videos: Sequence[Video], *, stride: int = 1
         return
     import torch
 
-    model = _Model(encoder, dev, prec, bs)
+    model = BatchModel(encoder, dev, prec, bs)
     threads = torch.get_num_threads()
     stats.model_threads = model_threads(model.module, dev)
     call = new_call()
