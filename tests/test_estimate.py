@@ -391,3 +391,12 @@ def test_tuning_counts_reading_its_clips_from_each_videos_start(tiny_plan, tmp_p
     # windows as the sampler places them: one every 16 x stride frames, the last padded
     assert _windows(256, 16) == 1 and _windows(257, 16) == 2 and _windows(0, 4) == 0
     assert _clip_grabs(100, 4) == 61 + 100  # windows end at frames 60 and 99 (padded)
+
+
+def test_calibrate_says_why_an_encoder_without_pixels_is_not_timed() -> None:
+    """An encoder that reads no pixels has no batch path for calibrate to time: the line
+    that ``calibrate`` prints as skipped says so, rather than an empty NotImplementedError."""
+    from gesturebench.commands.calibrate import measure_encoder
+
+    with pytest.raises(GestureBenchError, match="jigsaws-kinematics reads no pixels"):
+        measure_encoder("jigsaws-kinematics", "cpu", "fp32", 0.01)

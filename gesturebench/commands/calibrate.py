@@ -158,6 +158,9 @@ def measure_encoder(name: str, device: str, precision: str, seconds: float,
         except GestureBenchError:  # an encoder without weights (or options) to choose
             return create_encoder(name)
 
+    if not reads_pixels(name):
+        raise GestureBenchError(f"{name} reads no pixels (its features come from "
+                                "encode_video): no batch path to time")
     build()  # once untimed: imports and file caches are paid once per process, not per stage
     started = time.perf_counter()
     enc = build()
@@ -168,8 +171,7 @@ def measure_encoder(name: str, device: str, precision: str, seconds: float,
     bs = int(batch_size or enc.batch_size or 64)
     bs = max(1, min(bs, (4 if clip else 32) if cpu else 256))
     model = BatchModel(enc, device, precision, bs)
-    if reads_pixels(name):
-        checks.encoder_sample(enc, name)
+    checks.encoder_sample(enc, name)
     fixed = time.perf_counter() - started
     model.batch[...] = np.random.default_rng(0).integers(0, 256, model.batch.shape,
                                                          dtype=np.uint8)
