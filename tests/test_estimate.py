@@ -396,7 +396,10 @@ def test_tuning_counts_reading_its_clips_from_each_videos_start(tiny_plan, tmp_p
 def test_calibrate_says_why_an_encoder_without_pixels_is_not_timed() -> None:
     """An encoder that reads no pixels has no batch path for calibrate to time: the line
     that ``calibrate`` prints as skipped says so, rather than an empty NotImplementedError."""
-    from gesturebench.commands.calibrate import measure_encoder
+    from gesturebench.commands.calibrate import measure_encoder, measure_tune
 
     with pytest.raises(GestureBenchError, match="jigsaws-kinematics reads no pixels"):
         measure_encoder("jigsaws-kinematics", "cpu", "fp32", 0.01)
+    with pytest.raises(GestureBenchError, match=r"reads no pixels: its tuning \(standardise\)"):
+        measure_tune("jigsaws-kinematics", "cpu")
+    assert measure_tune("jigsaws-kinematics", "cpu", {"standardise": "none"}) == {}

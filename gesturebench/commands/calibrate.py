@@ -337,11 +337,15 @@ def measure_tune(name: str, device: str, options: dict[str, Any] | None = None,
     from gesturebench import create_encoder
     from gesturebench.data.clips import WINDOW_FRAMES
     from gesturebench.plugins import registry
+    from gesturebench.stages.direct import reads_pixels
 
     options = {**(options or {}), "weights": "random"}
     mode = registry("encoders").get(name).tuning_mode(options)
     if mode == "none":
         return {}
+    if not reads_pixels(name):
+        raise GestureBenchError(f"{name} reads no pixels: its tuning ({mode}) reads its own "
+                                "files, not clips, so synthetic clips cannot time it")
 
     def tune(epochs: int, n_clips: int = clips) -> float:
         """Seconds of a tune stage's own work: building the encoder, tuning, saving."""
