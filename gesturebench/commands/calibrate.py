@@ -32,8 +32,6 @@ from gesturebench import __version__
 from gesturebench.commands.pairs import add_pairs_option
 from gesturebench.errors import GestureBenchError
 
-#: frames of a tuning window (the clip sampler's default)
-WINDOW = 16
 #: how many times the short tuning's clips the long one has
 MORE_CLIPS = 4
 
@@ -227,14 +225,15 @@ def measure_head(name: str, device: str, seconds: float, options: dict[str, Any]
         labels = [np.repeat(np.arange(10), -(-n // 10))[:n].astype(np.int64) for _ in range(2)]
         return feats, labels
 
-    epochs_taken = [True]  #: whether the head takes ``epochs`` (else one fit, whatever asked)
+    takes_epochs = True  #: False for a head without ``epochs``: one fit, whatever is asked
 
     def make(epochs: int | None = None) -> Any:
+        nonlocal takes_epochs
         try:
             return create_head(name, in_dim=768, num_classes=10, **options,
                                **({} if epochs is None else {"epochs": epochs}))
         except GestureBenchError:  # a head without epochs: its defaults, one fit
-            epochs_taken[0] = epochs is None and epochs_taken[0]
+            takes_epochs = takes_epochs and epochs is None
             return create_head(name, in_dim=768, num_classes=10, **options)
 
     tmp = Path(tempfile.mkdtemp(prefix="gesturebench-calibrate-"))
@@ -276,7 +275,7 @@ def measure_head(name: str, device: str, seconds: float, options: dict[str, Any]
     fixed = max(0.0, short1 - epoch_short)
     # the long fit's epochs, from as many epochs as the short one's (a single epoch left the
     # slope to one noisy timing: trials 2.5 and 4.3 s apart on the same suite)
-    epoch_long = max(0.0, long_many - fixed) / (many if epochs_taken[0] else 1)
+    epoch_long = max(0.0, long_many - fixed) / (many if takes_epochs else 1)
     per_step, per_frame = _line((epoch_short, epoch_long), (2.0 * lengths[0], 2.0 * lengths[1]))
     per_step = per_step / steps  # the line's intercept is the epoch's steps' fixed cost
     score_fixed, score_frame = _line(scored, (2.0 * lengths[0], 2.0 * lengths[1]))

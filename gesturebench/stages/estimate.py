@@ -127,8 +127,7 @@ def load_calibration(path: Path | str, name: str | None = None) -> Calibration:
         if not isinstance(entry, dict) or not isinstance(entry.get("value"), (int, float)):
             raise GestureBenchError(f"{path}: rates.{key}: needs a numeric \"value\"")
     cores = doc.get("cores")
-    if cores is not None and (not isinstance(cores, int) or isinstance(cores, bool)
-                              or cores < 1):
+    if cores is not None and _whole(cores) is None:
         raise GestureBenchError(f"{path}: \"cores\" must be a positive whole number, "
                                 f"got {cores!r}")
     return Calibration(name=name or str(doc.get("name") or path.stem),
