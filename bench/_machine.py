@@ -7,15 +7,22 @@ from pathlib import Path
 
 
 def cpu_model() -> str:
-    """The CPU's model name from /proc/cpuinfo (``platform.processor()`` is often empty)."""
+    """The CPU's model name from /proc/cpuinfo (``platform.processor()`` is often empty),
+    with its family and model numbers, which tell generations apart where a VM names the CPU
+    only "AMD EPYC" (family 25 is Zen 3/4, 26 is Zen 5)."""
+    fields: dict[str, str] = {}
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
+            key, _, value = line.partition(":")
+            fields.setdefault(key.strip(), value.strip())
+            if not key.strip():
+                break  # the first processor's block is enough
     except OSError:
         pass
-    return platform.processor() or "unknown CPU"
-
+    name = fields.get("model name") or platform.processor() or "unknown CPU"
+    if "cpu family" in fields and "model" in fields:
+        name += f" (family {fields['cpu family']}, model {fields['model']})"
+    return name
 
 
 #: the fields of /proc/stat's ``cpu`` line, in order

@@ -29,7 +29,9 @@ of the version read here, reported as line 14 elsewhere). Python parses the file
 checkout (``MS_TCB`` -> ``MS_TCN``) before running. The bench prints the fit ratio and the
 fraction of the FLOP floor each fit reaches: the GEMM FLOPs of one MS-TCN++ training pass
 over the fold (forward and backward, the dual-dilated layer counted at its five taps) at the
-sgemm rate this CPU reaches with the same threads, measured in the same run.
+best fp32 GEMM rate this CPU reaches with the same threads (MKL's or oneDNN's, each measured
+in the same run). gesturebench's fit runs twice per round: with its defaults and with the
+fused kernels' other GEMM route (``fused-mkl`` or ``fused-onednn``).
 
 Figures go to ``bench/figures/head.md`` (with the machine description).
 """
@@ -59,6 +61,7 @@ from rich.table import Table
 import gesturebench
 from gesturebench.cache import atomic_write_text
 from gesturebench.metrics import score
+from gesturebench_mstcn.kernels import gemm_route
 
 FIGURES = Path(__file__).parent / "figures" / "head.md"
 
@@ -475,20 +478,34 @@ def training_flops(lengths: list[int], dim: int, classes: int, maps: int = 64,
     return total
 
 
-def sgemm_rate(repeats: int = 5, n: int = 1024) -> float:
-    """The fp32 matrix-product rate torch reaches on this CPU per CPU-second (FLOP per second
-    of one thread's time): the best of ``repeats`` products of two ``n x n`` matrices, timed
-    in process CPU time, which other users of a shared machine disturb far less than wall
-    time. Times the current thread count, it is the machine's rate when those cores are
-    free."""
+def gemm_rates(repeats: int = 5, n: int = 1024) -> dict[str, float]:
+    """The fp32 matrix-product rate per CPU-second (FLOP per second of one thread's time) of
+    each library torch can run one through: MKL (``a @ b``) and oneDNN (its matmul, the one
+    the fused kernels' time-major route takes). The best of ``repeats`` products of two
+    ``n x n`` matrices, timed in process CPU time, which other users of a shared machine
+    disturb far less than wall time. Times the current thread count, it is the machine's rate
+    when those cores are free. MKL runs its AVX2 code on AMD's CPUs, so there oneDNN's rate is
+    the machine's."""
     a, b = torch.randn(n, n), torch.randn(n, n)
-    a @ b
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.process_time()
-        a @ b
-        best = min(best, time.process_time() - t0)
-    return 2 * n ** 3 / best
+    products = {"mkl": lambda: a @ b}
+    if torch.backends.mkldnn.is_available():
+        products["onednn"] = lambda: torch.ops.mkldnn._linear_pointwise(a, b, None, "none",
+                                                                        [], "")
+    rates = {}
+    for name, product in products.items():
+        product()
+        best = float("inf")
+        for _ in range(repeats):
+            t0 = time.process_time()
+            product()
+            best = min(best, time.process_time() - t0)
+        rates[name] = 2 * n ** 3 / best
+    return rates
+
+
+def sgemm_rate(repeats: int = 5, n: int = 1024) -> float:
+    """The best fp32 GEMM rate of :func:`gemm_rates`: the floor's rate."""
+    return max(gemm_rates(repeats, n).values())
 
 
 def upstream_rows(args: argparse.Namespace, console: Console, new_head: Any,
@@ -503,56 +520,67 @@ def upstream_rows(args: argparse.Namespace, console: Console, new_head: Any,
     lengths = [len(y) for y in train[1]]
     flops = training_flops(lengths, args.dim, args.classes) * args.epochs
     flops_up = training_flops(lengths, args.dim, args.classes, five_taps=False) * args.epochs
-    runs: dict[str, list[tuple[float, float]]] = {"upstream": [], "ours": []}
-    rates, loads = [], [os.getloadavg()[0]]
+    route = gemm_route("fused", torch.device(args.device))
+    other = "fused-mkl" if route == "onednn" else "fused-onednn"
+    runs: dict[str, list[tuple[float, float]]] = {"upstream": [], "ours": [], "other": []}
+    rates: list[dict[str, float]] = []
+    loads = [os.getloadavg()[0]]
     results: dict[str, Any] = {}
     with tempfile.TemporaryDirectory(prefix="gesturebench-head-upstream-") as tmp:
         root = Path(tmp)
         names = write_upstream_layout(root, train, test, args.classes)
         for repeat in range(args.repeats):
-            rates.append(sgemm_rate())
+            rates.append(gemm_rates())
             console.print(f"[{repeat + 1}/{args.repeats}] MS-TCN2 main.py --action train "
                           f"({len(lengths)} videos x {args.epochs} epochs) ...")
             cpu = time.process_time()
             seconds = run_upstream_main(checkout, root, "train", args, args.dim)
             runs["upstream"].append((seconds, time.process_time() - cpu))
-            console.print(f"[{repeat + 1}/{args.repeats}] gesturebench fit (defaults) ...")
-            head = new_head()
-            wall, cpu = time.perf_counter(), time.process_time()
-            stats = head.fit(*train, seed=args.seed, device=args.device)
-            runs["ours"].append((time.perf_counter() - wall, time.process_time() - cpu))
-            results["numerics"] = stats["numerics"]
+            fits = {"ours": ("gesturebench fit (defaults)", {}),
+                    "other": (f"gesturebench fit, kernels: {other}", {"kernels": other})}
+            for key, (label, extra) in fits.items():
+                console.print(f"[{repeat + 1}/{args.repeats}] {label} ...")
+                head = new_head(**extra)
+                wall, cpu = time.perf_counter(), time.process_time()
+                stats = head.fit(*train, seed=args.seed, device=args.device)
+                runs[key].append((time.perf_counter() - wall, time.process_time() - cpu))
+                results[f"numerics-{key}"] = stats["numerics"]
+                results[key] = score(head.predict(test[0], device=args.device), test[1])
             loads.append(os.getloadavg()[0])
         run_upstream_main(checkout, root, "predict", args, args.dim)
         results["upstream"] = score(read_upstream_predictions(
             root, names, [len(y) for y in test[1]]), test[1])
-        results["ours"] = score(head.predict(test[0], device=args.device), test[1])
-    rate = max(rates)
+    best_rates = {name: max(r[name] for r in rates) for name in rates[0]}
+    rate = max(best_rates.values())
     floor = flops / rate  # CPU-seconds; / threads for the wall floor on free cores
     best = {k: min(v) for k, v in runs.items()}
+    measured = ", ".join(f"{name} {r / 1e9:.0f}" for name, r in best_rates.items())
     lines = [
         "## gesturebench's fit beside the real MS-TCN2 training loop",
         "",
         f"`MSTCN2_DIR=... bench/head.py --variants upstream`: sj-li/MS-TCN2's own `main.py "
         f"--action train` (then `--action predict`) from a checkout, in the same process as "
-        f"gesturebench's default fit, alternately {args.repeats} times each on the same fold "
+        f"gesturebench's default fit and its fit on the other GEMM route (`kernels: {other}`), "
+        f"in turn {args.repeats} times each on the same fold "
         f"({len(lengths)} training videos, {sum(lengths)} frames, {args.dim}-D, "
         f"{args.classes} classes, {args.epochs} epochs, batch 1; fastest run kept, every "
         f"run's wall seconds in brackets). Load average (1 min) during the runs: "
         f"{min(loads):.1f}-{max(loads):.1f}. *Floor*: {flops / 1e12:.2f} TFLOP of GEMMs "
         f"(MS-TCN++ forward and backward, five-tap dual-dilated layers; the reference code's "
-        f"own formulation is {flops_up / 1e12:.2f} TFLOP) at the best sgemm rate measured "
-        f"beside the runs, {rate / 1e9:.0f} GFLOP per CPU-second = {floor:.1f} CPU-s "
+        f"own formulation is {flops_up / 1e12:.2f} TFLOP) at the best fp32 GEMM rate "
+        f"measured beside the runs ({measured} GFLOP per CPU-second, 1024-square products) "
+        f"= {floor:.1f} CPU-s "
         f"({floor / torch.get_num_threads():.1f} s on {torch.get_num_threads()} free "
-        f"core(s)); *floor reached* = floor / the fit's CPU seconds. gesturebench's kernel: "
-        f"`{results['numerics']}`.",
+        f"core(s)); *floor reached* = floor / the fit's CPU seconds. gesturebench's kernels: "
+        f"`{results['numerics-ours']}` (defaults), `{results['numerics-other']}`.",
         "",
         "| variant | fit wall s (runs) | CPU s | ratio wall / CPU | floor reached | Acc | Edit "
         "| F1@10 / 25 / 50 |",
         "|---|---:|---:|---:|---:|---:|---:|---|",
     ]
     for key, label in (("upstream", "MS-TCN2 `main.py` (real loop, upstream code)"),
-                       ("ours", "gesturebench fit (defaults)")):
+                       ("ours", "gesturebench fit (defaults)"),
+                       ("other", f"gesturebench fit, `kernels: {other}`")):
         wall, cpu = best[key]
         m = rounded(results[key])
         every = ", ".join(f"{w:.1f}" for w, _ in runs[key])

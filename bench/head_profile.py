@@ -1,8 +1,9 @@
 """Where an MS-TCN++ training step spends its time: per phase, per layer kind and per op.
 
 Steps of batch 1 on a synthetic fold of the bench's size (``head.make_fold``), for
-gesturebench's default kernels and ``kernels: reference`` (``nn.Conv1d``), interleaved step
-by step so that both see the same machine load. Times are this thread's CPU seconds
+gesturebench's default kernels, the fused kernels on the other GEMM route (``fused-mkl`` where
+the default is oneDNN, else ``fused-onednn``) and ``kernels: reference`` (``nn.Conv1d``),
+interleaved step by step so that both see the same machine load. Times are this thread's CPU seconds
 (``time.thread_time``), which other processes on a shared machine disturb less than wall
 time; the per-op table comes from ``torch.profiler`` (its self times, as shares).
 
@@ -26,6 +27,7 @@ from head import make_fold, sgemm_rate, training_flops
 
 import gesturebench
 from gesturebench_mstcn.base import collate, make_adam
+from gesturebench_mstcn.kernels import gemm_route
 from gesturebench_mstcn.layers import DilatedResidualLayer, DualDilatedLayer
 
 #: the layer kinds timed one by one, by the module classes that compute them
@@ -47,6 +49,7 @@ class LayerClock:
             if kind is not None:
                 module.register_forward_pre_hook(self._pre(kind))
                 module.register_forward_hook(self._post(kind))
+                module.time_major = self._timed(module, kind, module.time_major)
 
     def _pre(self, kind: str) -> Callable[..., None]:
         def hook(module: Any, inputs: tuple[torch.Tensor, ...]) -> None:
@@ -62,6 +65,19 @@ class LayerClock:
                 self.seconds[f"{kind} forward"] += time.thread_time() - module._clock_started
                 out.register_hook(lambda g, m=module: self._start(m))
         return hook
+
+    def _timed(self, module: Any, kind: str, method: Callable[..., torch.Tensor]
+               ) -> Callable[..., torch.Tensor]:
+        """``method`` (a layer's time-major forward, which bypasses module hooks) timed as
+        its forward hooks time ``forward``."""
+        pre, post = self._pre(kind), self._post(kind)
+
+        def timed(x: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+            pre(module, (x, mask))
+            out = method(x, mask)
+            post(module, (x, mask), out)
+            return out
+        return timed
 
     def _start(self, module: Any) -> None:
         module._clock_backward = time.thread_time()
@@ -123,7 +139,10 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     fold = Fold(args.videos, args.frames, args.dim, args.classes)
-    trainers = {"fused (default)": Trainer(fold, True),
+    route = gemm_route("fused", torch.device("cpu"))
+    trainers = {f"fused (default: {route} here)": Trainer(fold, True),
+                "fused-mkl" if route == "onednn" else "fused-onednn": Trainer(
+                    fold, True, kernels="fused-mkl" if route == "onednn" else "fused-onednn"),
                 "reference (nn.Conv1d)": Trainer(fold, True, kernels="reference")}
     load = [os.getloadavg()[0]]
     for i in range(len(fold.feats)):  # every length once: oneDNN primitives built untimed

@@ -27,7 +27,7 @@ PRECISIONS = ("auto", "fp32", "bf16")
 _BF16_CPU_FLAGS = frozenset({"avx512_bf16", "amx_bf16"})
 
 __all__ = ["PRECISIONS", "Precision", "PrecisionError", "autocast", "autocast_dtype",
-           "bf16_correct", "bf16_supported", "cpu_has_bf16", "numerics_record",
+           "bf16_correct", "bf16_supported", "cpu_has_bf16", "cpu_vendor", "numerics_record",
            "planned_precision", "resolve_device", "resolve_precision"]
 
 
@@ -51,6 +51,16 @@ def resolve_device(device: str = "auto") -> str:
     return device
 
 
+def _cpuinfo_field(name: str) -> str:
+    """The first ``name : value`` of ``/proc/cpuinfo`` ('' where there is none, as off Linux)."""
+    with contextlib.suppress(OSError):
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            key, _, value = line.partition(":")
+            if key.strip() == name:
+                return value.strip()
+    return ""
+
+
 @functools.lru_cache(maxsize=1)
 def cpu_has_bf16() -> bool:
     """True on CPUs with native bf16 matmul (AVX-512-BF16 or AMX)."""
@@ -59,11 +69,15 @@ def cpu_has_bf16() -> bool:
     capability = str(torch.backends.cpu.get_cpu_capability()).upper()
     if "AMX" in capability or "BF16" in capability:
         return True
-    with contextlib.suppress(OSError):
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("flags"):
-                return bool(_BF16_CPU_FLAGS & set(line.split(":", 1)[1].split()))
-    return False
+    return bool(_BF16_CPU_FLAGS & set(_cpuinfo_field("flags").split()))
+
+
+@functools.lru_cache(maxsize=1)
+def cpu_vendor() -> str:
+    """The CPU's vendor id (``GenuineIntel``, ``AuthenticAMD``; '' where unknown). Kernels
+    choose by it where a library tunes for one vendor: MKL runs its AVX-512 code on Intel's
+    CPUs only."""
+    return _cpuinfo_field("vendor_id")
 
 
 def bf16_supported(device: str) -> bool:

@@ -9,11 +9,16 @@ import gesturebench
 from gesturebench.errors import GestureBenchError
 from gesturebench_mstcn import kernels
 from gesturebench_mstcn.base import collate
+from gesturebench_mstcn.layers import DilatedResidualLayer
+
+#: the fused kernels' two GEMM routes, each forced, so that both are tested on every CPU
+ROUTES = ["fused-mkl", "fused-onednn"]
 
 
-def pair(name: str, **options):
+def pair(name: str, kernels: str = "fused", **options):
     """A head with fused kernels and one with reference kernels, holding the same weights."""
-    fused = gesturebench.create_head(name, in_dim=6, num_classes=4, dropout=0.0, **options)
+    fused = gesturebench.create_head(name, in_dim=6, num_classes=4, dropout=0.0,
+                                     kernels=kernels, **options)
     reference = gesturebench.create_head(name, in_dim=6, num_classes=4, dropout=0.0,
                                          kernels="reference", **options)
     reference.load_state_dict(fused.state_dict())
@@ -58,13 +63,85 @@ def test_residual_layer_gradients_are_exact(shifts, batch, pointwise, dropout):
     assert torch.autograd.gradcheck(layer, inputs)
 
 
+@pytest.mark.parametrize("shifts", [(-1, 0, 1), (0, -2, 2, -8, 8), (-9, 0, 9), (-2, 0, 2)])
+@pytest.mark.parametrize("batch", [1, 2])
+@pytest.mark.parametrize("pointwise", [True, False])
+@pytest.mark.parametrize("dropout", [True, False])
+def test_time_major_layer_gradients_are_exact(shifts, batch, pointwise, dropout):
+    """gradcheck of the time-major whole-layer node, ``(B, T, C)`` in and out."""
+    torch.manual_seed(0)
+    c, frames = 3, 9
+    x = torch.randn(batch, frames, c, dtype=torch.float64, requires_grad=True)
+    taps = torch.randn(c, len(shifts) * c, dtype=torch.float64, requires_grad=True)
+    b = torch.randn(c, dtype=torch.float64, requires_grad=True)
+    w1 = torch.randn(c, c, dtype=torch.float64, requires_grad=True) if pointwise else None
+    b1 = torch.randn(c, dtype=torch.float64, requires_grad=True) if pointwise else None
+    keep = (torch.rand(batch, frames, c) > 0.5).double() * 2 if dropout else None
+    inputs = tuple(t for t in (x, taps, b, w1, b1) if t is not None)
+
+    def layer(*args):
+        x, taps, b, *rest = args
+        w1, b1 = rest if rest else (None, None)
+        return kernels.TimeMajorTapLayer.apply(x, taps, b, w1, b1, keep, shifts)
+
+    assert torch.autograd.gradcheck(layer, inputs)
+
+
+@pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
+@pytest.mark.parametrize("dilation", [1, 4, 64])
+def test_time_major_layer_with_dropout_equals_conv1d(dtype, dilation):
+    """With a dropout mask on, the time-major node computes ``x + keep * conv_1x1(relu(
+    conv(x)))`` of ``nn.Conv1d`` on the transposed input, outputs and every gradient; in fp32
+    its products run through oneDNN (where torch has it), within fp32 rounding."""
+    torch.manual_seed(0)
+    layer = DilatedResidualLayer(8, dilation, 0.5, impl="fused-onednn").to(dtype).train()
+    x = torch.randn(2, 8, 150, dtype=dtype, requires_grad=True)
+    torch.manual_seed(5)
+    got = layer.time_major(x.transpose(1, 2), None)
+    torch.manual_seed(5)
+    keep = kernels.keep_mask(x.shape, 0.5, x.device, dtype)  # drawn channel-major
+    want = x + keep * layer.conv_1x1(torch.relu(layer.conv_dilated(x)))
+    tol = {} if dtype == torch.float64 else {"rtol": 1e-4, "atol": 1e-4}
+    torch.testing.assert_close(got.transpose(1, 2), want, **tol)
+    g = torch.randn_like(want)
+    params = [x, *layer.parameters()]
+    grads_got = torch.autograd.grad(got.transpose(1, 2), params, g)
+    grads_want = torch.autograd.grad(want, params, g)
+    for a, b in zip(grads_got, grads_want, strict=True):
+        torch.testing.assert_close(a, b, **tol)
+
+
+@pytest.mark.parametrize("dropout", [0.5, 0.3])
+def test_both_routes_drop_the_same_elements(dropout):
+    """With dropout on and the same seed, the time-major route draws the channel-major
+    route's masks: outputs and every gradient agree, so the CPU's route never changes the
+    model, only the rounding."""
+    results = []
+    for route in ROUTES:
+        head = gesturebench.create_head("mstcn++", in_dim=6, num_classes=4, dropout=dropout,
+                                        num_layers_pg=4, num_layers_r=3,
+                                        kernels=route).double().train()
+        torch.manual_seed(0)
+        x = torch.randn(1, 6, 50, dtype=torch.float64)
+        y = torch.randint(0, 4, (1, 50))
+        torch.manual_seed(3)
+        out = head(x, None)
+        head.loss(out, y, None).backward()
+        results.append((out.detach(), {k: p.grad.clone() for k, p in head.named_parameters()}))
+    (out_m, grad_m), (out_o, grad_o) = results
+    torch.testing.assert_close(out_o, out_m)
+    for key in grad_m:
+        torch.testing.assert_close(grad_o[key], grad_m[key], msg=key)
+
+
 @pytest.mark.parametrize("dropout", [0.5, 0.3])
 def test_stacked_layers_follow_the_tap_conv_path_with_dropout(dropout, monkeypatch):
     """With dropout on, the whole-layer nodes draw the same masks as the per-op fused path
     (the random stream is consumed in the same order) and compute the same outputs and
     gradients."""
     head = gesturebench.create_head("mstcn++", in_dim=6, num_classes=4, dropout=dropout,
-                                    num_layers_pg=4, num_layers_r=3).double().train()
+                                    num_layers_pg=4, num_layers_r=3,
+                                    kernels="fused-mkl").double().train()
     x = torch.randn(1, 6, 50, dtype=torch.float64)
     y = torch.randint(0, 4, (1, 50))
     results = []
@@ -90,18 +167,10 @@ def test_dilated_conv_equals_conv1d(dilation):
     torch.testing.assert_close(got, conv(x))
 
 
-@pytest.mark.parametrize("name", ["mstcn++", "mstcn"])
-@pytest.mark.parametrize("lengths", [[40], [1], [7], [40, 13, 3]])
-def test_fused_head_equals_reference_head(name, lengths):
-    """Outputs, loss and every parameter gradient agree, on a padded batch too, and on
-    videos shorter than the largest dilations (1024 for MS-TCN++'s first layer)."""
-    fused, reference = pair(name, num_layers_pg=11) if name == "mstcn++" else pair(name)
-    torch.manual_seed(1)
-    videos = [(torch.randn(6, n, dtype=torch.float64), torch.randint(0, 4, (n,)))
-              for n in lengths]
+def _outputs_loss_grads(heads, videos):
     x, y, mask = collate(videos)
     results = []
-    for head in (fused, reference):
+    for head in heads:
         head.train()
         head.zero_grad()
         out = head(x, mask)
@@ -109,12 +178,67 @@ def test_fused_head_equals_reference_head(name, lengths):
         loss.backward()
         results.append((out.detach(), loss.detach(),
                         {k: p.grad.clone() for k, p in head.named_parameters()}))
-    (out_f, loss_f, grad_f), (out_r, loss_r, grad_r) = results
+    return results
+
+
+@pytest.mark.parametrize("kernels_name", ROUTES)
+@pytest.mark.parametrize("name", ["mstcn++", "mstcn"])
+@pytest.mark.parametrize("lengths", [[40], [1], [7], [40, 13, 3]])
+def test_fused_head_equals_reference_head(name, lengths, kernels_name):
+    """Outputs, loss and every parameter gradient agree, on a padded batch too, and on
+    videos shorter than the largest dilations (1024 for MS-TCN++'s first layer), on either
+    GEMM route (time-major in float64 computes with ``addmm``)."""
+    options = {"num_layers_pg": 11} if name == "mstcn++" else {}
+    fused, reference = pair(name, kernels_name, **options)
+    torch.manual_seed(1)
+    videos = [(torch.randn(6, n, dtype=torch.float64), torch.randint(0, 4, (n,)))
+              for n in lengths]
+    (out_f, loss_f, grad_f), (out_r, loss_r, grad_r) = _outputs_loss_grads(
+        (fused, reference), videos)
     torch.testing.assert_close(out_f, out_r)
     torch.testing.assert_close(loss_f, loss_r)
     assert grad_f.keys() == grad_r.keys()
     for key in grad_r:
         torch.testing.assert_close(grad_f[key], grad_r[key], msg=key)
+
+
+@pytest.mark.skipif(not torch.backends.mkldnn.is_available(), reason="torch without oneDNN")
+@pytest.mark.parametrize("lengths", [[300], [40, 13, 3]])
+def test_onednn_route_equals_reference_head_in_fp32(lengths):
+    """The time-major route's real oneDNN products (fp32 only) against ``nn.Conv1d``, outputs,
+    loss and every gradient, within fp32 rounding; the MKL route within the same bound."""
+    torch.manual_seed(1)
+    videos = [(torch.randn(6, n), torch.randint(0, 4, (n,))) for n in lengths]
+    heads = {}
+    for k in (*ROUTES, "reference"):
+        heads[k] = gesturebench.create_head("mstcn++", in_dim=6, num_classes=4, dropout=0.0,
+                                            kernels=k)
+        heads[k].load_state_dict(heads["fused-mkl"].state_dict())
+    (_, loss_r, grad_r), *routes = _outputs_loss_grads(
+        [heads["reference"], heads["fused-mkl"], heads["fused-onednn"]], videos)
+    for _, loss, grads in routes:
+        torch.testing.assert_close(loss, loss_r, rtol=1e-5, atol=1e-6)
+        for key in grad_r:
+            scale = grad_r[key].abs().max().item()
+            torch.testing.assert_close(grads[key], grad_r[key], rtol=1e-3,
+                                       atol=1e-4 * max(scale, 1e-3), msg=key)
+
+
+def test_the_routes_fit_the_same_model():
+    """A short fp32 fit on either GEMM route, dropout on, ends at the same losses and
+    predictions, to fp32 rounding: the route is a speed choice, not a result."""
+    torch.manual_seed(0)
+    feats = [torch.randn(60, 6).numpy() for _ in range(3)]
+    labels = [torch.randint(0, 3, (60,)).numpy() for _ in range(3)]
+    fits = []
+    for k in ROUTES:
+        head = gesturebench.create_head("mstcn++", in_dim=6, num_classes=3, epochs=3,
+                                        num_layers_pg=4, num_layers_r=3, num_r=2, kernels=k)
+        fits.append((head.fit(feats, labels, seed=0), head.predict(feats)))
+    (stats_a, pred_a), (stats_b, pred_b) = fits
+    assert stats_a["loss"] == pytest.approx(stats_b["loss"], rel=1e-4)
+    for a, b in zip(pred_a, pred_b, strict=True):
+        assert (a == b).mean() > 0.95
 
 
 def test_checkpoints_do_not_depend_on_the_kernels(tmp_path):
@@ -175,8 +299,31 @@ def test_the_fit_records_which_kernels_computed_it():
                                     num_layers_pg=2, num_layers_r=2, num_r=1)
     stats = head.fit([torch.randn(20, 6).numpy()], [torch.randint(0, 3, (20,)).numpy()])
     numerics = stats["numerics"]
-    assert numerics["conv"] == "stacked-taps, fp32 GEMMs" and numerics["precision"] == "fp32"
+    cpu = torch.device("cpu")
+    expected = {"onednn": "stacked-taps, time-major, oneDNN fp32 GEMMs",
+                "mkl": "stacked-taps, fp32 GEMMs"}[kernels.gemm_route("fused", cpu)]
+    assert numerics["conv"] == expected and numerics["precision"] == "fp32"
     assert numerics["dispatch"] == torch.backends.cpu.get_cpu_capability()
-    assert kernels.numerics("fused", "bf16", torch.device("cpu"))["conv"] == (
-        "tap-conv, bf16 GEMMs")
-    assert kernels.numerics("reference", "fp32", torch.device("cpu"))["conv"] == "nn.Conv1d"
+    assert kernels.numerics("fused-mkl", "fp32", cpu)["conv"] == "stacked-taps, fp32 GEMMs"
+    assert kernels.numerics("fused-onednn", "fp32", cpu)["conv"] == (
+        "stacked-taps, time-major, oneDNN fp32 GEMMs")
+    assert kernels.numerics("fused", "bf16", cpu)["conv"] == "tap-conv, bf16 GEMMs"
+    assert kernels.numerics("reference", "fp32", cpu)["conv"] == "nn.Conv1d"
+
+
+@pytest.mark.parametrize(("vendor", "route"), [("AuthenticAMD", "onednn"),
+                                               ("GenuineIntel", "mkl"), ("", "mkl")])
+def test_the_default_route_follows_the_cpu_vendor(monkeypatch, vendor, route):
+    """``fused`` takes oneDNN on AMD's CPUs (where MKL runs AVX2 code) and MKL elsewhere; a
+    forced route holds on any CPU, and a GPU stays channel-major."""
+    monkeypatch.setattr(kernels, "cpu_vendor", lambda: vendor)
+    monkeypatch.setattr(torch.backends.mkldnn, "is_available", lambda: True)
+    cpu = torch.device("cpu")
+    assert kernels.gemm_route("fused", cpu) == route
+    assert kernels.gemm_route("fused-mkl", cpu) == "mkl"
+    assert kernels.gemm_route("fused-onednn", cpu) == "onednn"
+    assert kernels.gemm_route("fused", torch.device("cuda")) == "mkl"
+    x = torch.zeros(1, 4, 5)
+    assert kernels.runs_time_major(x, "fused") is (route == "onednn")
+    assert not kernels.runs_time_major(x, "reference")
+    assert not kernels.runs_time_major(x.to(torch.bfloat16), "fused-onednn")

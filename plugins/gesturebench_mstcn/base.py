@@ -41,7 +41,8 @@ TRAINING_DEFAULTS: dict[str, Any] = {
     "lambda_smooth": 0.15,
     "clamp": 16.0,
     "precision": "fp32",  # or "bf16": autocast the forward pass (not the paper's setting)
-    # how the temporal layers compute: "fused" (kernels.py) or "reference" (nn.Conv1d)
+    # how the temporal layers compute: "fused" (kernels.py, GEMM library per CPU; "fused-mkl"
+    # and "fused-onednn" force one) or "reference" (nn.Conv1d)
     "kernels": "fused",
 }
 PRECISIONS = ("fp32", "bf16")

@@ -24,12 +24,12 @@ class MSTCNPlusPlusHead(TemporalHead):
 
     def build(self) -> None:
         c = self._config
-        fused = c["kernels"] == "fused"
+        kernels = c["kernels"]
         self.pg = PredictionGeneration(self.in_dim, c["num_f_maps"], self.num_classes,
-                                       c["num_layers_pg"], c["dropout"], fused)
+                                       c["num_layers_pg"], c["dropout"], kernels)
         self.refinements = nn.ModuleList(
             SingleStage(self.num_classes, c["num_f_maps"], self.num_classes, c["num_layers_r"],
-                        c["dropout"], fused) for _ in range(c["num_r"]))
+                        c["dropout"], kernels) for _ in range(c["num_r"]))
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
         return torch.stack(refine(self.refinements, self.pg(x, mask), mask))
@@ -46,12 +46,12 @@ class MSTCNHead(TemporalHead):
 
     def build(self) -> None:
         c = self._config
-        fused = c["kernels"] == "fused"
+        kernels = c["kernels"]
         self.stage1 = SingleStage(self.in_dim, c["num_f_maps"], self.num_classes,
-                                  c["num_layers"], c["dropout"], fused)
+                                  c["num_layers"], c["dropout"], kernels)
         self.stages = nn.ModuleList(
             SingleStage(self.num_classes, c["num_f_maps"], self.num_classes, c["num_layers"],
-                        c["dropout"], fused) for _ in range(c["num_stages"] - 1))
+                        c["dropout"], kernels) for _ in range(c["num_stages"] - 1))
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
         return torch.stack(refine(self.stages, self.stage1(x, mask), mask))

@@ -6,18 +6,26 @@ outside the arithmetic: ``nn.Conv1d`` runs each dilated convolution and each 1×
 convolution primitive, the dual-dilated layer computes three products where one suffices, and
 ``bernoulli_`` draws one float per dropout element (a fifth of a reference step).
 
-In fp32 (the default) each residual layer is one autograd node, :class:`ResidualTapLayer`: a
-kernel-3 convolution with dilation ``d`` is one matrix product of the taps stacked along the
-input side with the input's shifted copies, ``y = [W_0 | W_1 | W_2] @ [x(·-d); x; x(·+d)]``,
-so that the GEMM's inner dimension is 3·C (5·C for the dual-dilated layer, whose two convs and
-1×1 fusion fold into five taps), then ReLU, the 1×1, dropout and the residual, with a
-hand-written backward of the same shapes. Under autocast (bf16) the layers go through
-:class:`TapConv` instead: the taps stacked along the output side,
-``z = [W_0; W_1; W_2] @ x`` in the autocast dtype, then shifted adds in float32.
+In fp32 (the default) each residual layer is one autograd node: a kernel-3 convolution with
+dilation ``d`` is one matrix product of the taps stacked along the input side with the input's
+shifted copies, ``y = [W_0 | W_1 | W_2] @ [x(·-d); x; x(·+d)]``, so that the GEMM's inner
+dimension is 3·C (5·C for the dual-dilated layer, whose two convs and 1×1 fusion fold into
+five taps), then ReLU, the 1×1, dropout and the residual, with a hand-written backward of the
+same shapes. Which library runs those products is chosen per CPU (:func:`gemm_route`):
+
+- ``mkl``: channel-major activations ``(B, C, T)`` through BLAS (:class:`ResidualTapLayer`),
+  measured fastest on Intel's CPUs, where MKL runs its AVX-512 code;
+- ``onednn``: time-major activations ``(B, T, C)`` through oneDNN's matmul
+  (:class:`TimeMajorTapLayer`). MKL runs its AVX2 code on other vendors' CPUs; oneDNN's
+  AVX-512 kernels run these products about twice as fast on AMD's.
+
+Under autocast (bf16) the layers go through :class:`TapConv` instead: the taps stacked along
+the output side, ``z = [W_0; W_1; W_2] @ x`` in the autocast dtype, then shifted adds in
+float32.
 
 The maths is that of ``nn.Conv1d`` with zero padding ``d``; only the float rounding differs
-(tests compare the two). The parameters stay in their ``nn.Conv1d`` modules, so checkpoints
-are the same whichever kernels trained them. A fit records which of these computed it
+(tests compare them). The parameters stay in their ``nn.Conv1d`` modules, so checkpoints are
+the same whichever kernels trained them. A fit records which of these computed it
 (:func:`numerics`).
 """
 
@@ -29,18 +37,37 @@ from typing import Any
 
 import torch
 
-#: kernel implementations a head can be asked for
-KERNELS = ("fused", "reference")
+from gesturebench.device import cpu_vendor
+
+#: kernel implementations a head can be asked for: ``fused`` picks its GEMM route per CPU,
+#: ``fused-mkl`` / ``fused-onednn`` force one, ``reference`` is plain ``nn.Conv1d``
+KERNELS = ("fused", "fused-mkl", "fused-onednn", "reference")
+
+
+def gemm_route(kernels: str, device: torch.device) -> str:
+    """Which library the fp32 layer products run through: ``onednn`` (time-major) or
+    ``mkl`` (channel-major). ``fused`` takes oneDNN on AMD CPUs, where it was measured about
+    twice MKL's rate at these shapes (BENCHMARKS.md), and MKL everywhere else."""
+    if kernels == "fused-onednn":
+        return "onednn"
+    if kernels == "fused" and device.type == "cpu" and torch.backends.mkldnn.is_available() \
+            and cpu_vendor() == "AuthenticAMD":
+        return "onednn"
+    return "mkl"
 
 
 def numerics(kernels: str, precision: str, device: torch.device) -> dict[str, str]:
     """What computed a fit, for its record: the kernels, how the temporal convolutions ran
-    (stacked taps in fp32, :class:`TapConv` with bf16 GEMMs under autocast, or
-    ``nn.Conv1d``) and the CPU capability torch dispatched to."""
+    (stacked taps in fp32 with the GEMM route, :class:`TapConv` with bf16 GEMMs under
+    autocast, or ``nn.Conv1d``) and the CPU capability torch dispatched to."""
     if kernels == "reference":
         conv = "nn.Conv1d"
+    elif precision == "bf16":
+        conv = "tap-conv, bf16 GEMMs"
+    elif gemm_route(kernels, device) == "onednn":
+        conv = "stacked-taps, time-major, oneDNN fp32 GEMMs"
     else:
-        conv = "tap-conv, bf16 GEMMs" if precision == "bf16" else "stacked-taps, fp32 GEMMs"
+        conv = "stacked-taps, fp32 GEMMs"
     where = (torch.backends.cpu.get_cpu_capability() if device.type == "cpu"
              else device.type)
     return {"kernels": kernels, "conv": conv, "precision": precision, "dispatch": where}
@@ -123,8 +150,7 @@ class ResidualTapLayer(torch.autograd.Function):
                 shifts: tuple[int, ...]) -> torch.Tensor:
         c_in = x.shape[1]
         active = _active(shifts, x.shape[-1])
-        w = taps if len(active) == len(shifts) else taps.view(
-            taps.shape[0], len(shifts), c_in)[:, list(active)].reshape(taps.shape[0], -1)
+        w = _active_taps(taps, len(shifts), active, c_in)
         stack = _shifted_stack(x, tuple(shifts[j] for j in active))
         hidden = _affine(bias[:, None], w, stack).relu_()
         if w1 is not None:
@@ -142,7 +168,6 @@ class ResidualTapLayer(torch.autograd.Function):
     def backward(ctx: Any, grad: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
         stack, w, hidden, w1, keep = ctx.saved_tensors
         shifts, active, c_in = ctx.layout
-        c_out = w.shape[0]
         g_out = grad if keep is None else grad * keep
         grad_w1 = grad_b1 = None
         if w1 is not None:
@@ -151,18 +176,129 @@ class ResidualTapLayer(torch.autograd.Function):
             g_out = _matmul(w1.t(), g_out)
         g_hidden = torch.ops.aten.threshold_backward(g_out, hidden, 0)
         grad_taps = _matmul_nt(g_hidden, stack)  # (C_out, J'·C_in)
-        if len(active) != len(shifts):
-            full = grad_taps.new_zeros((c_out, len(shifts), c_in))
-            full[:, list(active)] = grad_taps.view(c_out, len(active), c_in)
-            grad_taps = full.view(c_out, -1)
-        # dx[u] = Σ_j W_jᵀ dh[u - s_j]: the gradient's shifted stack times the blocks W_jᵀ
-        # (each run of shifts reversed, so that the negated shifts run upwards again)
-        order = [k for start, run, _ in _runs(tuple(shifts[j] for j in active))
-                 for k in reversed(range(start, start + run))]
-        w_t = w.view(c_out, len(active), c_in)[:, order].permute(2, 1, 0).reshape(c_in, -1)
-        g_stack = _shifted_stack(g_hidden, tuple(-shifts[active[k]] for k in order))
+        grad_taps = _all_taps(grad_taps, len(shifts), active, c_in)
+        w_t, g_shifts = _input_grad_taps(w, shifts, active)
+        g_stack = _shifted_stack(g_hidden, g_shifts)
         grad_x = _affine(grad, w_t, g_stack)
         return grad_x, grad_taps, g_hidden.sum(dim=(0, 2)), grad_w1, grad_b1, None, None
+
+
+class TimeMajorTapLayer(torch.autograd.Function):
+    """:class:`ResidualTapLayer`'s maths on time-major activations ``(B, T, C)``.
+
+    The products that contract the channels (the conv ``relu(X @ tapsᵀ + b)``, the 1×1 and
+    the input gradients) then have them as the inner dimension of both operands, the form
+    oneDNN's fp32 matmul takes (``mkldnn._linear_pointwise``, with the bias, ReLU or residual
+    applied inside it). The weight gradients contract time and stay with BLAS (``Gᵀ @ X``
+    needs no copy there; through oneDNN, as a channels-last convolution's weight gradient,
+    it was no faster). fp64 (the tests) and other devices compute the same products with
+    ``addmm``.
+    """
+
+    @staticmethod
+    def forward(ctx: Any, x: torch.Tensor, taps: torch.Tensor, bias: torch.Tensor,
+                w1: torch.Tensor | None, b1: torch.Tensor | None, keep: torch.Tensor | None,
+                shifts: tuple[int, ...]) -> torch.Tensor:
+        batch, frames, c_in = x.shape
+        active = _active(shifts, frames)
+        w = _active_taps(taps, len(shifts), active, c_in)
+        w = w.contiguous()
+        stack = _shifted_stack_tm(x, tuple(shifts[j] for j in active))
+        hidden = _linear(stack, w, bias, relu=True)
+        rows = x.reshape(-1, c_in)
+        if w1 is not None:
+            w1 = w1.contiguous()
+            out = _linear(hidden, w1, b1)
+            out = torch.addcmul(rows, out, keep.view(-1, c_in)) if keep is not None \
+                else out.add_(rows)
+        else:
+            out = torch.addcmul(rows, hidden, keep.view(-1, c_in)) if keep is not None \
+                else hidden + rows
+        ctx.save_for_backward(stack, w, hidden, w1, keep)
+        ctx.layout = (shifts, active, batch, frames)
+        return out.view(batch, frames, -1)
+
+    @staticmethod
+    def backward(ctx: Any, grad: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
+        stack, w, hidden, w1, keep = ctx.saved_tensors
+        shifts, active, batch, frames = ctx.layout
+        c_out, c_in = w.shape[0], w.shape[1] // len(active)
+        grad = grad.reshape(-1, c_out)
+        g_out = grad if keep is None else grad * keep.view(-1, c_out)
+        grad_w1 = grad_b1 = None
+        if w1 is not None:
+            grad_w1 = g_out.t() @ hidden
+            grad_b1 = g_out.sum(dim=0)
+            g_out = _linear(g_out, w1.t().contiguous())
+        g_hidden = torch.ops.aten.threshold_backward(g_out, hidden, 0)
+        grad_taps = g_hidden.t() @ stack  # (C_out, J'·C_in): BLAS, contracting time
+        grad_taps = _all_taps(grad_taps, len(shifts), active, c_in)
+        w_t, g_shifts = _input_grad_taps(w, shifts, active)
+        g_stack = _shifted_stack_tm(g_hidden.view(batch, frames, c_out), g_shifts)
+        grad_x = _linear(g_stack, w_t.contiguous(), residual=grad)
+        return (grad_x.view(batch, frames, c_in), grad_taps, g_hidden.sum(dim=0), grad_w1,
+                grad_b1, None, None)
+
+
+def _linear(x: torch.Tensor, w: torch.Tensor, bias: torch.Tensor | None = None,
+            relu: bool = False, residual: torch.Tensor | None = None) -> torch.Tensor:
+    """``x @ wᵀ (+ bias) (relu) (+ residual)`` for row-major ``x``; through oneDNN in fp32."""
+    if x.dtype == torch.float32 and x.device.type == "cpu" and torch.backends.mkldnn.is_available():
+        if residual is not None:
+            return torch.ops.mkldnn._linear_pointwise.binary(x, residual, w, bias, "add")
+        return torch.ops.mkldnn._linear_pointwise(x, w, bias, "relu" if relu else "none",
+                                                  [], "")
+    out = x @ w.t() if bias is None else torch.addmm(bias, x, w.t())
+    if relu:
+        out.relu_()
+    return out if residual is None else out.add_(residual)
+
+
+def _shifted_stack_tm(x: torch.Tensor, shifts: tuple[int, ...]) -> torch.Tensor:
+    """``(B·T, J·C)``: row ``(b, t)``'s block ``j`` is ``x[b, t + shifts[j]]``, zero outside
+    ``[0, T)`` (:func:`_shifted_stack` for time-major ``x``)."""
+    batch, frames, channels = x.shape
+    margin = max(abs(s) for s in shifts)
+    padded = torch.nn.functional.pad(x, (0, 0, margin, margin)) if margin else x
+    row = padded.stride(0)
+    stack = x.new_empty((batch, frames, len(shifts), channels))
+    for start, run, step in _runs(shifts):
+        view = padded.as_strided((batch, frames, run, channels),
+                                 (row, channels, step * channels, 1),
+                                 padded.storage_offset() + (margin + shifts[start]) * channels)
+        stack[:, :, start:start + run].copy_(view)
+    return stack.view(batch * frames, len(shifts) * channels)
+
+
+def _active_taps(taps: torch.Tensor, n_taps: int, active: tuple[int, ...], c_in: int
+                 ) -> torch.Tensor:
+    """The blocks of input-stacked ``taps`` ``(C_out, J·C_in)`` that ``active`` names."""
+    if len(active) == n_taps:
+        return taps
+    return taps.view(taps.shape[0], n_taps, c_in)[:, list(active)].reshape(taps.shape[0], -1)
+
+
+def _all_taps(grad: torch.Tensor, n_taps: int, active: tuple[int, ...], c_in: int
+              ) -> torch.Tensor:
+    """The gradient of the active taps' blocks, with zeros for the taps that read nothing."""
+    if len(active) == n_taps:
+        return grad
+    c_out = grad.shape[0]
+    full = grad.new_zeros((c_out, n_taps, c_in))
+    full[:, list(active)] = grad.view(c_out, len(active), c_in)
+    return full.view(c_out, -1)
+
+
+def _input_grad_taps(w: torch.Tensor, shifts: tuple[int, ...], active: tuple[int, ...]
+                     ) -> tuple[torch.Tensor, tuple[int, ...]]:
+    """``dx[u] = Σ_j W_jᵀ dh[u - s_j]`` as one product: the blocks ``W_jᵀ`` stacked
+    ``(C_in, J'·C_out)`` and the shifts of the gradient's stack. Each run of shifts is
+    reversed, so that the negated shifts run upwards again (one strided copy per run)."""
+    c_out = w.shape[0]
+    order = [k for start, run, _ in _runs(tuple(shifts[j] for j in active))
+             for k in reversed(range(start, start + run))]
+    w_t = w.view(c_out, len(active), -1)[:, order].permute(2, 1, 0).reshape(-1, len(order) * c_out)
+    return w_t, tuple(-shifts[active[k]] for k in order)
 
 
 def _active(shifts: tuple[int, ...], frames: int) -> tuple[int, ...]:
@@ -218,6 +354,31 @@ def residual_layer(x: torch.Tensor, taps: torch.Tensor, bias: torch.Tensor,
         w1, b1 = pointwise_conv.weight[:, :, 0], pointwise_conv.bias
     keep = keep_mask(x.shape, p, x.device, x.dtype) if training and p > 0 else None
     return ResidualTapLayer.apply(x, taps, bias, w1, b1, keep, shifts)
+
+
+def time_major_layer(x: torch.Tensor, taps: torch.Tensor, bias: torch.Tensor,
+                     shifts: tuple[int, ...], pointwise_conv: torch.nn.Conv1d | None,
+                     p: float, training: bool) -> torch.Tensor:
+    """:func:`residual_layer` for time-major ``x`` ``(B, T, C)``, through
+    :class:`TimeMajorTapLayer`. The keep mask is drawn channel-major and transposed (about 2 %
+    of a step), so that both GEMM routes drop the same elements on the same seed: the route
+    changes the rounding, never the model."""
+    w1 = b1 = None
+    if pointwise_conv is not None:
+        w1, b1 = pointwise_conv.weight[:, :, 0], pointwise_conv.bias
+    keep = None
+    if training and p > 0:
+        batch, frames, channels = x.shape
+        keep = keep_mask(torch.Size((batch, channels, frames)), p, x.device,
+                         x.dtype).transpose(1, 2).contiguous()
+    return TimeMajorTapLayer.apply(x, taps, bias, w1, b1, keep, shifts)
+
+
+def runs_time_major(x: torch.Tensor, kernels: str) -> bool:
+    """Whether a stage of ``x``'s layers runs time-major (:func:`gemm_route` is ``onednn``
+    and the layers stack taps, fp32 or fp64 outside autocast)."""
+    return kernels != "reference" and stacks_taps(x) and (
+        gemm_route(kernels, x.device) == "onednn")
 
 
 def stacks_taps(x: torch.Tensor) -> bool:

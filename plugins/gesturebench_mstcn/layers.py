@@ -7,9 +7,11 @@ the zero padding of a single video is: a padded batch computes what its videos c
 one. (ms-tcn masks after each residual layer; masking after the 1×1 input convolution too
 closes the one leak it leaves, the bias at padded frames.)
 
-Each layer computes either through ``nn.Conv1d`` / ``nn.Dropout`` (``fused=False``, the plain
-PyTorch formulation of the reference code) or through :mod:`.kernels` (``fused=True``, the
-default): the same parameters and the same maths, a fit faster on a CPU (BENCHMARKS.md).
+Each layer computes either through ``nn.Conv1d`` / ``nn.Dropout`` (``impl="reference"``,
+the plain PyTorch formulation of the reference code) or through :mod:`.kernels` (``fused`` and
+its variants, the default): the same parameters and the same maths, a fit faster on a CPU
+(BENCHMARKS.md). Where the kernels' GEMM route is oneDNN, a stage transposes its activations
+once to ``(B, T, C)`` and runs every layer time-major (:meth:`time_major`).
 """
 
 from __future__ import annotations
@@ -31,9 +33,9 @@ class DualDilatedLayer(nn.Module):
     """MS-TCN++ prediction-generation layer: two dilated kernel-3 convs, fused by a 1×1."""
 
     def __init__(self, channels: int, dilation_a: int, dilation_b: int, dropout: float,
-                 fused: bool = True) -> None:
+                 impl: str = "fused") -> None:
         super().__init__()
-        self.fused = fused
+        self.fused = impl != "reference"
         self.conv_a = nn.Conv1d(channels, channels, 3, padding=dilation_a, dilation=dilation_a)
         self.conv_b = nn.Conv1d(channels, channels, 3, padding=dilation_b, dilation=dilation_b)
         self.fuse = nn.Conv1d(2 * channels, channels, 1)
@@ -51,24 +53,30 @@ class DualDilatedLayer(nn.Module):
         out = self.fuse(torch.cat([self.conv_a(x), self.conv_b(x)], dim=1))
         return masked(x + self.dropout(F.relu(out)), mask)
 
+    def time_major(self, x: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+        """The layer on time-major ``x`` ``(B, T, C)`` (``mask`` ``(B, T, 1)``)."""
+        taps, bias, shifts = kernels.dual_conv_taps(self.conv_a, self.conv_b, self.fuse)
+        return masked(kernels.time_major_layer(x, taps, bias, shifts, None, self.dropout.p,
+                                               self.training), mask)
+
 
 class DilatedResidualLayer(nn.Module):
     """MS-TCN layer: dilated kernel-3 conv, ReLU, 1×1 conv, dropout, residual."""
 
-    def __init__(self, channels: int, dilation: int, dropout: float, fused: bool = True) -> None:
+    def __init__(self, channels: int, dilation: int, dropout: float,
+                 impl: str = "fused") -> None:
         super().__init__()
-        self.fused = fused
+        self.fused = impl != "reference"
         self.conv_dilated = nn.Conv1d(channels, channels, 3, padding=dilation, dilation=dilation)
         self.conv_1x1 = nn.Conv1d(channels, channels, 1)
         self.dropout = nn.Dropout(dropout)
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
         if self.fused and kernels.stacks_taps(x):
-            conv = self.conv_dilated
-            taps = conv.weight.permute(0, 2, 1).reshape(conv.out_channels, -1)
-            shifts = (-conv.dilation[0], 0, conv.dilation[0])
-            return masked(kernels.residual_layer(x, taps, conv.bias, shifts, self.conv_1x1,
-                                                 self.dropout.p, self.training), mask)
+            taps, shifts = self._stacked_taps()
+            return masked(kernels.residual_layer(x, taps, self.conv_dilated.bias, shifts,
+                                                 self.conv_1x1, self.dropout.p,
+                                                 self.training), mask)
         if self.fused:
             hidden = F.relu(kernels.dilated_conv(x, self.conv_dilated))
             out = kernels.dropout(kernels.pointwise(hidden, self.conv_1x1), self.dropout.p,
@@ -77,18 +85,31 @@ class DilatedResidualLayer(nn.Module):
         out = self.dropout(self.conv_1x1(F.relu(self.conv_dilated(x))))
         return masked(x + out, mask)
 
+    def time_major(self, x: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+        """The layer on time-major ``x`` ``(B, T, C)`` (``mask`` ``(B, T, 1)``)."""
+        taps, shifts = self._stacked_taps()
+        return masked(kernels.time_major_layer(x, taps, self.conv_dilated.bias, shifts,
+                                               self.conv_1x1, self.dropout.p, self.training),
+                      mask)
+
+    def _stacked_taps(self) -> tuple[torch.Tensor, tuple[int, ...]]:
+        """The dilated conv's taps stacked along the input side ``(C_out, 3·C_in)``."""
+        conv = self.conv_dilated
+        return (conv.weight.permute(0, 2, 1).reshape(conv.out_channels, -1),
+                (-conv.dilation[0], 0, conv.dilation[0]))
+
 
 class PredictionGeneration(nn.Module):
     """MS-TCN++ first stage: 1×1 in, layer ``i`` with dilations ``2**(L-1-i)`` and ``2**i``,
     1×1 out to class logits."""
 
     def __init__(self, in_dim: int, num_f_maps: int, num_classes: int, num_layers: int,
-                 dropout: float, fused: bool = True) -> None:
+                 dropout: float, impl: str = "fused") -> None:
         super().__init__()
-        self.fused = fused
+        self.impl = impl
         self.conv_in = nn.Conv1d(in_dim, num_f_maps, 1)
         self.layers = nn.ModuleList(
-            DualDilatedLayer(num_f_maps, 2 ** (num_layers - 1 - i), 2 ** i, dropout, fused)
+            DualDilatedLayer(num_f_maps, 2 ** (num_layers - 1 - i), 2 ** i, dropout, impl)
             for i in range(num_layers))
         self.conv_out = nn.Conv1d(num_f_maps, num_classes, 1)
 
@@ -101,11 +122,11 @@ class SingleStage(nn.Module):
     stage, and an MS-TCN++ refinement stage."""
 
     def __init__(self, in_dim: int, num_f_maps: int, num_classes: int, num_layers: int,
-                 dropout: float, fused: bool = True) -> None:
+                 dropout: float, impl: str = "fused") -> None:
         super().__init__()
-        self.fused = fused
+        self.impl = impl
         self.conv_in = nn.Conv1d(in_dim, num_f_maps, 1)
-        self.layers = nn.ModuleList(DilatedResidualLayer(num_f_maps, 2 ** i, dropout, fused)
+        self.layers = nn.ModuleList(DilatedResidualLayer(num_f_maps, 2 ** i, dropout, impl)
                                     for i in range(num_layers))
         self.conv_out = nn.Conv1d(num_f_maps, num_classes, 1)
 
@@ -116,12 +137,36 @@ class SingleStage(nn.Module):
 def run_stage(stage: PredictionGeneration | SingleStage, x: torch.Tensor,
               mask: torch.Tensor | None) -> torch.Tensor:
     """1×1 in, the stage's layers, 1×1 out to class logits, masked between."""
+    if kernels.runs_time_major(x, stage.impl):
+        return _run_stage_time_major(stage, x, mask)
     conv: Callable[[torch.Tensor, nn.Conv1d], torch.Tensor] = (
-        kernels.pointwise if stage.fused else (lambda t, c: c(t)))
+        (lambda t, c: c(t)) if stage.impl == "reference" else kernels.pointwise)
     f = masked(conv(x, stage.conv_in), mask)
     for layer in stage.layers:
         f = layer(f, mask)
     return masked(conv(f, stage.conv_out), mask)
+
+
+def _run_stage_time_major(stage: PredictionGeneration | SingleStage, x: torch.Tensor,
+                          mask: torch.Tensor | None) -> torch.Tensor:
+    """:func:`run_stage` with the layers time-major: the 1×1 in writes ``(B, T, C)`` rows
+    straight from the ``(B, D, T)`` input, and the 1×1 out reads them back to ``(B, K, T)``
+    logits (BLAS takes the transposed operands, so neither end copies)."""
+    mask_t = None if mask is None else mask.transpose(1, 2)
+    w_in, b_in = stage.conv_in.weight[:, :, 0], stage.conv_in.bias
+    if x.shape[0] == 1:
+        f = torch.addmm(b_in, x[0].t(), w_in.t())[None]
+    else:
+        f = torch.matmul(x.transpose(1, 2), w_in.t()) + b_in
+    f = masked(f, mask_t)
+    for layer in stage.layers:
+        f = layer.time_major(f, mask_t)
+    w_out, b_out = stage.conv_out.weight[:, :, 0], stage.conv_out.bias[:, None]
+    if f.shape[0] == 1:
+        logits = torch.addmm(b_out, w_out, f[0].t())[None]
+    else:
+        logits = torch.matmul(w_out, f.transpose(1, 2)) + b_out
+    return masked(logits, mask)
 
 
 def refine(stages: nn.ModuleList, logits: torch.Tensor, mask: torch.Tensor | None
