@@ -667,3 +667,20 @@ def test_a_run_refused_for_an_executor_option_typo_leaves_no_folder(env, data_ro
                        "partitoin=gpu")
     assert code == 2 and "partitoin" in err
     assert not (env / "deep").exists()
+
+
+@pytest.mark.parametrize("argv", [
+    ["--executor-option", "partitoin=gpu"],
+    ["--executor", "slurm", "--executor-option", "gpu=1"],
+    ["--executor", "slrum"],
+    ["--executor", "local", "--executor-option", "workers=two"],
+])
+def test_a_dry_run_refuses_executor_typos_too(env, data_root, capsys, argv):  # noqa: F811
+    """A dry run is where a user checks a command before submitting it: a misspelt executor
+    or option fails there in one line, as the real run would, not as a note."""
+    suite = write_suite(env / "s.yaml", data_root, folds="[B]")
+    for extra in ([], ["--json"]):
+        code, out, err = cli(capsys, "run", str(suite), "--dry-run", *extra, *argv)
+        assert code == 2 and out == ""
+        assert err.startswith("error: ") and len(err.strip().splitlines()) == 1, err
+        assert argv[-1].split("=")[0] in err

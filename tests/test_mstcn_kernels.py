@@ -311,12 +311,14 @@ def test_the_fit_records_which_kernels_computed_it():
     assert kernels.numerics("reference", "fp32", cpu)["conv"] == "nn.Conv1d"
 
 
-@pytest.mark.parametrize(("vendor", "route"), [("AuthenticAMD", "onednn"),
-                                               ("GenuineIntel", "mkl"), ("", "mkl")])
-def test_the_default_route_follows_the_cpu_vendor(monkeypatch, vendor, route):
-    """``fused`` takes oneDNN on AMD's CPUs (where MKL runs AVX2 code) and MKL elsewhere; a
-    forced route holds on any CPU, and a GPU stays channel-major."""
+@pytest.mark.parametrize(("vendor", "capability", "route"), [
+    ("AuthenticAMD", "AVX512", "onednn"), ("AuthenticAMD", "AVX2", "mkl"),
+    ("GenuineIntel", "AVX512", "mkl"), ("", "AVX512", "mkl")])
+def test_the_default_route_follows_the_cpu(monkeypatch, vendor, capability, route):
+    """``fused`` takes oneDNN on AMD's CPUs with AVX-512 (where MKL runs AVX2 code) and MKL
+    elsewhere; a forced route holds on any CPU, and a GPU stays channel-major."""
     monkeypatch.setattr(kernels, "cpu_vendor", lambda: vendor)
+    monkeypatch.setattr(torch.backends.cpu, "get_cpu_capability", lambda: capability)
     monkeypatch.setattr(torch.backends.mkldnn, "is_available", lambda: True)
     cpu = torch.device("cpu")
     assert kernels.gemm_route("fused", cpu) == route

@@ -86,6 +86,9 @@ def plan_suite(path: str | Path, *, dry_run: bool = False, only: str | None = No
             check_writable(out or default_run_dir(suite), "out folder", create=False)
         if cache is not None:
             check_tree_writable(cache.root, "cache", create=False)
+    # a typo in --executor (or its options) fails a dry run too, before anything is planned;
+    # only building the executor may need a package that this host lacks
+    check_executor_options(*executor_choice(suite, executor, executor_options))
     note = None
     try:
         target = planned_device(suite, device, executor, executor_options, dry_run=dry_run)

@@ -14,10 +14,10 @@ five taps), then ReLU, the 1×1, dropout and the residual, with a hand-written b
 same shapes. Which library runs those products is chosen per CPU (:func:`gemm_route`):
 
 - ``mkl``: channel-major activations ``(B, C, T)`` through BLAS (:class:`ResidualTapLayer`),
-  measured fastest on Intel's CPUs, where MKL runs its AVX-512 code;
+  the route measured on Intel's CPUs, where MKL runs its AVX-512 code;
 - ``onednn``: time-major activations ``(B, T, C)`` through oneDNN's matmul
   (:class:`TimeMajorTapLayer`). MKL runs its AVX2 code on other vendors' CPUs; oneDNN's
-  AVX-512 kernels run these products about twice as fast on AMD's.
+  AVX-512 kernels run these products 1.2–2× as fast on AMD's with AVX-512.
 
 Under autocast (bf16) the layers go through :class:`TapConv` instead: the taps stacked along
 the output side, ``z = [W_0; W_1; W_2] @ x`` in the autocast dtype, then shifted adds in
@@ -46,12 +46,14 @@ KERNELS = ("fused", "fused-mkl", "fused-onednn", "reference")
 
 def gemm_route(kernels: str, device: torch.device) -> str:
     """Which library the fp32 layer products run through: ``onednn`` (time-major) or
-    ``mkl`` (channel-major). ``fused`` takes oneDNN on AMD CPUs, where it was measured about
-    twice MKL's rate at these shapes (BENCHMARKS.md), and MKL everywhere else."""
+    ``mkl`` (channel-major). ``fused`` takes oneDNN on AMD's CPUs with AVX-512, where it was
+    measured at 1.2× (Zen 4) to twice (Zen 5) MKL's rate at these shapes (BENCHMARKS.md), and
+    MKL everywhere else, Intel's CPUs and AMD's without AVX-512 (not measured) included."""
     if kernels == "fused-onednn":
         return "onednn"
     if kernels == "fused" and device.type == "cpu" and torch.backends.mkldnn.is_available() \
-            and cpu_vendor() == "AuthenticAMD":
+            and cpu_vendor() == "AuthenticAMD" \
+            and torch.backends.cpu.get_cpu_capability() == "AVX512":
         return "onednn"
     return "mkl"
 
