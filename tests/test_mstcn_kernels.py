@@ -38,51 +38,30 @@ def test_tap_conv_gradients_are_exact(shifts, batch):
         lambda x, w, b: kernels.TapConv.apply(x, w, b, shifts, torch.float64), (x, w, b))
 
 
-@pytest.mark.parametrize("shifts", [(-1, 0, 1), (0, -2, 2, -8, 8), (-9, 0, 9)])
-@pytest.mark.parametrize("batch", [1, 2])
-@pytest.mark.parametrize("pointwise", [True, False])
-@pytest.mark.parametrize("dropout", [True, False])
-def test_residual_layer_gradients_are_exact(shifts, batch, pointwise, dropout):
-    """gradcheck of the whole-layer node (stacked taps, ReLU, optional 1×1 and dropout mask,
-    residual), with shifts shorter and longer than the video."""
-    torch.manual_seed(0)
-    c, frames = 3, 9
-    x = torch.randn(batch, c, frames, dtype=torch.float64, requires_grad=True)
-    taps = torch.randn(c, len(shifts) * c, dtype=torch.float64, requires_grad=True)
-    b = torch.randn(c, dtype=torch.float64, requires_grad=True)
-    w1 = torch.randn(c, c, dtype=torch.float64, requires_grad=True) if pointwise else None
-    b1 = torch.randn(c, dtype=torch.float64, requires_grad=True) if pointwise else None
-    keep = (torch.rand(batch, c, frames) > 0.5).double() * 2 if dropout else None
-    inputs = tuple(t for t in (x, taps, b, w1, b1) if t is not None)
-
-    def layer(*args):
-        x, taps, b, *rest = args
-        w1, b1 = rest if rest else (None, None)
-        return kernels.ResidualTapLayer.apply(x, taps, b, w1, b1, keep, shifts)
-
-    assert torch.autograd.gradcheck(layer, inputs)
-
-
 @pytest.mark.parametrize("shifts", [(-1, 0, 1), (0, -2, 2, -8, 8), (-9, 0, 9), (-2, 0, 2)])
 @pytest.mark.parametrize("batch", [1, 2])
 @pytest.mark.parametrize("pointwise", [True, False])
 @pytest.mark.parametrize("dropout", [True, False])
-def test_time_major_layer_gradients_are_exact(shifts, batch, pointwise, dropout):
-    """gradcheck of the time-major whole-layer node, ``(B, T, C)`` in and out."""
+@pytest.mark.parametrize("node", [kernels.ResidualTapLayer, kernels.TimeMajorTapLayer])
+def test_residual_layer_gradients_are_exact(shifts, batch, pointwise, dropout, node):
+    """gradcheck of the whole-layer nodes (stacked taps, ReLU, optional 1×1 and dropout mask,
+    residual), channel-major ``(B, C, T)`` and time-major ``(B, T, C)``, with shifts shorter
+    and longer than the video."""
     torch.manual_seed(0)
     c, frames = 3, 9
-    x = torch.randn(batch, frames, c, dtype=torch.float64, requires_grad=True)
+    shape = (batch, frames, c) if node is kernels.TimeMajorTapLayer else (batch, c, frames)
+    x = torch.randn(shape, dtype=torch.float64, requires_grad=True)
     taps = torch.randn(c, len(shifts) * c, dtype=torch.float64, requires_grad=True)
     b = torch.randn(c, dtype=torch.float64, requires_grad=True)
     w1 = torch.randn(c, c, dtype=torch.float64, requires_grad=True) if pointwise else None
     b1 = torch.randn(c, dtype=torch.float64, requires_grad=True) if pointwise else None
-    keep = (torch.rand(batch, frames, c) > 0.5).double() * 2 if dropout else None
+    keep = (torch.rand(shape) > 0.5).double() * 2 if dropout else None
     inputs = tuple(t for t in (x, taps, b, w1, b1) if t is not None)
 
     def layer(*args):
         x, taps, b, *rest = args
         w1, b1 = rest if rest else (None, None)
-        return kernels.TimeMajorTapLayer.apply(x, taps, b, w1, b1, keep, shifts)
+        return node.apply(x, taps, b, w1, b1, keep, shifts)
 
     assert torch.autograd.gradcheck(layer, inputs)
 

@@ -203,19 +203,12 @@ class TimeMajorTapLayer(torch.autograd.Function):
                 shifts: tuple[int, ...]) -> torch.Tensor:
         batch, frames, c_in = x.shape
         active = _active(shifts, frames)
-        w = _active_taps(taps, len(shifts), active, c_in)
-        w = w.contiguous()
+        w = _active_taps(taps, len(shifts), active, c_in).contiguous()
         stack = _shifted_stack_tm(x, tuple(shifts[j] for j in active))
         hidden = _linear(stack, w, bias, relu=True)
+        out = hidden if w1 is None else _linear(hidden, w1.contiguous(), b1)
         rows = x.reshape(-1, c_in)
-        if w1 is not None:
-            w1 = w1.contiguous()
-            out = _linear(hidden, w1, b1)
-            out = torch.addcmul(rows, out, keep.view(-1, c_in)) if keep is not None \
-                else out.add_(rows)
-        else:
-            out = torch.addcmul(rows, hidden, keep.view(-1, c_in)) if keep is not None \
-                else hidden + rows
+        out = rows + out if keep is None else torch.addcmul(rows, out, keep.view(-1, c_in))
         ctx.save_for_backward(stack, w, hidden, w1, keep)
         ctx.layout = (shifts, active, batch, frames)
         return out.view(batch, frames, -1)
