@@ -191,10 +191,9 @@ class TimeMajorTapLayer(torch.autograd.Function):
     The products that contract the channels (the conv ``relu(X @ tapsᵀ + b)``, the 1×1 and
     the input gradients) then have them as the inner dimension of both operands, the form
     oneDNN's fp32 matmul takes (``mkldnn._linear_pointwise``, with the bias, ReLU or residual
-    applied inside it). The weight gradients contract time and stay with BLAS (``Gᵀ @ X``
-    needs no copy there; through oneDNN, as a channels-last convolution's weight gradient,
-    it was no faster). fp64 (the tests) and other devices compute the same products with
-    ``addmm``.
+    applied inside it). The weight gradients contract time; they run through oneDNN too
+    (:func:`_weight_grad`). fp64 (the tests) and other devices compute the same products
+    with ``addmm``.
     """
 
     @staticmethod
@@ -222,11 +221,11 @@ class TimeMajorTapLayer(torch.autograd.Function):
         g_out = grad if keep is None else grad * keep.view(-1, c_out)
         grad_w1 = grad_b1 = None
         if w1 is not None:
-            grad_w1 = g_out.t() @ hidden
+            grad_w1 = _weight_grad(g_out, hidden)
             grad_b1 = g_out.sum(dim=0)
             g_out = _linear(g_out, w1.t().contiguous())
         g_hidden = torch.ops.aten.threshold_backward(g_out, hidden, 0)
-        grad_taps = g_hidden.t() @ stack  # (C_out, J'·C_in): BLAS, contracting time
+        grad_taps = _weight_grad(g_hidden, stack)  # (C_out, J'·C_in)
         grad_taps = _all_taps(grad_taps, len(shifts), active, c_in)
         w_t, g_shifts = _input_grad_taps(w, shifts, active)
         g_stack = _shifted_stack_tm(g_hidden.view(batch, frames, c_out), g_shifts)
@@ -247,6 +246,13 @@ def _linear(x: torch.Tensor, w: torch.Tensor, bias: torch.Tensor | None = None,
     if relu:
         out.relu_()
     return out if residual is None else out.add_(residual)
+
+
+def _weight_grad(g: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+    """``gᵀ @ x`` for time-major rows, contracting time, as ``linear(gᵀ, xᵀ)``: oneDNN reads
+    the transposed view of ``x`` in place and needs one copy of the narrower ``g``. On AMD's
+    CPUs, where MKL runs its AVX2 code, this is about twice as fast as BLAS's ``gᵀ @ x``."""
+    return _linear(g.t().contiguous(), x.t())
 
 
 def _shifted_stack_tm(x: torch.Tensor, shifts: tuple[int, ...]) -> torch.Tensor:
