@@ -188,35 +188,41 @@ class ResidualTapLayer(torch.autograd.Function):
 class TimeMajorTapLayer(torch.autograd.Function):
     """:class:`ResidualTapLayer`'s maths on time-major activations ``(B, T, C)``.
 
-    The products that contract the channels (the conv ``relu(X @ tapsᵀ + b)``, the 1×1 and
-    the input gradients) then have them as the inner dimension of both operands, the form
-    oneDNN's fp32 matmul takes (``mkldnn._linear_pointwise``, with the bias, ReLU or residual
-    applied inside it). The weight gradients contract time; they run through oneDNN too
-    (:func:`_weight_grad`). fp64 (the tests) and other devices compute the same products
-    with ``addmm``.
+    Time-major, a tap's shifted input is a contiguous run of rows of the zero-padded input,
+    so each tap is its own product over those rows and no shifted stack is copied: the conv
+    is ``relu(Σ_j X[t + s_j] @ W_jᵀ + b)``, the taps' sum accumulated inside oneDNN's fp32
+    matmul (``mkldnn._linear_pointwise``, which also adds the bias and the residual), and the
+    padded input, saved for the weight gradients, is a third to a fifth the size of a stack,
+    small enough to stay in the core's cache. Every product has the channels as the inner
+    dimension of both operands, the form oneDNN takes; the weight gradients, which contract
+    time, go through :func:`_weight_grad`. fp64 (the tests) and other devices compute the
+    same products with ``addmm``.
     """
 
     @staticmethod
     def forward(ctx: Any, x: torch.Tensor, taps: torch.Tensor, bias: torch.Tensor,
                 w1: torch.Tensor | None, b1: torch.Tensor | None, keep: torch.Tensor | None,
                 shifts: tuple[int, ...]) -> torch.Tensor:
-        batch, frames, c_in = x.shape
+        frames, c_in = x.shape[1:]
         active = _active(shifts, frames)
-        w = _active_taps(taps, len(shifts), active, c_in).contiguous()
-        stack = _shifted_stack_tm(x, tuple(shifts[j] for j in active))
-        hidden = _linear(stack, w, bias, relu=True)
+        used = tuple(shifts[j] for j in active)
+        margin = max(abs(s) for s in used)
+        padded = torch.nn.functional.pad(x, (0, 0, margin, margin)) if margin else x
+        hidden = _tap_products(padded, used, _tap_blocks(taps, len(shifts), active, c_in),
+                               frames, bias).relu_()
         out = hidden if w1 is None else _linear(hidden, w1.contiguous(), b1)
         rows = x.reshape(-1, c_in)
         out = rows + out if keep is None else torch.addcmul(rows, out, keep.view(-1, c_in))
-        ctx.save_for_backward(stack, w, hidden, w1, keep)
-        ctx.layout = (shifts, active, batch, frames)
-        return out.view(batch, frames, -1)
+        ctx.save_for_backward(padded, taps, hidden, w1, keep)
+        ctx.layout = (shifts, active, frames)
+        return out.view(x.shape[0], frames, -1)
 
     @staticmethod
     def backward(ctx: Any, grad: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
-        stack, w, hidden, w1, keep = ctx.saved_tensors
-        shifts, active, batch, frames = ctx.layout
-        c_out, c_in = w.shape[0], w.shape[1] // len(active)
+        padded, taps, hidden, w1, keep = ctx.saved_tensors
+        shifts, active, frames = ctx.layout
+        batch, c_in, c_out = padded.shape[0], padded.shape[2], hidden.shape[1]
+        used = tuple(shifts[j] for j in active)
         grad = grad.reshape(-1, c_out)
         g_out = grad if keep is None else grad * keep.view(-1, c_out)
         grad_w1 = grad_b1 = None
@@ -224,28 +230,49 @@ class TimeMajorTapLayer(torch.autograd.Function):
             grad_w1 = _weight_grad(g_out, hidden)
             grad_b1 = g_out.sum(dim=0)
             g_out = _linear(g_out, w1.t().contiguous())
-        g_hidden = torch.ops.aten.threshold_backward(g_out, hidden, 0)
-        grad_taps = _weight_grad(g_hidden, stack)  # (C_out, J'·C_in)
-        grad_taps = _all_taps(grad_taps, len(shifts), active, c_in)
-        w_t, g_shifts = _input_grad_taps(w, shifts, active)
-        g_stack = _shifted_stack_tm(g_hidden.view(batch, frames, c_out), g_shifts)
-        grad_x = _linear(g_stack, w_t.contiguous(), residual=grad)
-        return (grad_x.view(batch, frames, c_in), grad_taps, g_hidden.sum(dim=0), grad_w1,
-                grad_b1, None, None)
+        # dh, written straight into the zero-padded rows that the input gradient's taps read
+        margin = (padded.shape[1] - frames) // 2
+        g_padded = hidden.new_empty((batch, frames + 2 * margin, c_out))
+        g_padded[:, :margin].zero_()
+        g_padded[:, margin + frames:].zero_()
+        g_hidden = g_padded[:, margin:margin + frames]
+        torch.ops.aten.threshold_backward.grad_input(
+            g_out.view(batch, frames, c_out), hidden.view(batch, frames, c_out), 0,
+            grad_input=g_hidden)
+        grad_taps = hidden.new_zeros((c_out, len(shifts), c_in))
+        for b in range(batch):
+            g_t = g_hidden[b].t().contiguous()  # one copy, read by every tap's product
+            for j, s in zip(active, used, strict=True):
+                grad_taps[:, j] += _linear(g_t, padded[b, margin + s:margin + s + frames].t())
+        # dx[u] = Σ_j W_jᵀ dh[u - s_j] + the residual's gradient
+        w_t = [w.t().contiguous() for w in _tap_blocks(taps, len(shifts), active, c_in)]
+        grad_x = _tap_products(g_padded, tuple(-s for s in used), w_t, frames, residual=grad)
+        return (grad_x.view(batch, frames, c_in), grad_taps.view(c_out, -1),
+                g_hidden.sum(dim=(0, 1)), grad_w1, grad_b1, None, None)
 
 
-def _linear(x: torch.Tensor, w: torch.Tensor, bias: torch.Tensor | None = None,
-            relu: bool = False, residual: torch.Tensor | None = None) -> torch.Tensor:
-    """``x @ wᵀ (+ bias) (relu) (+ residual)`` for row-major ``x``; through oneDNN in fp32."""
-    if x.dtype == torch.float32 and x.device.type == "cpu" and torch.backends.mkldnn.is_available():
-        if residual is not None:
-            return torch.ops.mkldnn._linear_pointwise.binary(x, residual, w, bias, "add")
-        return torch.ops.mkldnn._linear_pointwise(x, w, bias, "relu" if relu else "none",
-                                                  [], "")
-    out = x @ w.t() if bias is None else torch.addmm(bias, x, w.t())
-    if relu:
-        out.relu_()
-    return out if residual is None else out.add_(residual)
+def _tap_blocks(taps: torch.Tensor, n_taps: int, active: tuple[int, ...], c_in: int
+                ) -> list[torch.Tensor]:
+    """The ``(C_out, C_in)`` blocks ``W_j`` of input-stacked ``taps`` that ``active`` names."""
+    blocks = taps.view(taps.shape[0], n_taps, c_in)
+    return [blocks[:, j].contiguous() for j in active]
+
+
+def _tap_products(padded: torch.Tensor, shifts: tuple[int, ...], weights: list[torch.Tensor],
+                  frames: int, bias: torch.Tensor | None = None,
+                  residual: torch.Tensor | None = None) -> torch.Tensor:
+    """``Σ_j padded[b, m + s_j + t] @ W_jᵀ (+ bias) (+ residual)`` as ``(B·T, C_out)`` rows,
+    where ``padded`` ``(B, T + 2m, C_in)`` is zero-padded by ``m`` rows on either side: one
+    product per tap over a contiguous run of rows, each adding the last inside oneDNN."""
+    margin = (padded.shape[1] - frames) // 2
+    videos = []
+    for b in range(padded.shape[0]):
+        out = None if residual is None else residual[b * frames:(b + 1) * frames]
+        for j, (s, w) in enumerate(zip(shifts, weights, strict=True)):
+            rows = padded[b, margin + s:margin + s + frames]
+            out = _linear(rows, w, bias if j == 0 else None, residual=out)
+        videos.append(out)
+    return videos[0] if len(videos) == 1 else torch.cat(videos)
 
 
 def _weight_grad(g: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
@@ -255,20 +282,16 @@ def _weight_grad(g: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
     return _linear(g.t().contiguous(), x.t())
 
 
-def _shifted_stack_tm(x: torch.Tensor, shifts: tuple[int, ...]) -> torch.Tensor:
-    """``(B·T, J·C)``: row ``(b, t)``'s block ``j`` is ``x[b, t + shifts[j]]``, zero outside
-    ``[0, T)`` (:func:`_shifted_stack` for time-major ``x``)."""
-    batch, frames, channels = x.shape
-    margin = max(abs(s) for s in shifts)
-    padded = torch.nn.functional.pad(x, (0, 0, margin, margin)) if margin else x
-    row = padded.stride(0)
-    stack = x.new_empty((batch, frames, len(shifts), channels))
-    for start, run, step in _runs(shifts):
-        view = padded.as_strided((batch, frames, run, channels),
-                                 (row, channels, step * channels, 1),
-                                 padded.storage_offset() + (margin + shifts[start]) * channels)
-        stack[:, :, start:start + run].copy_(view)
-    return stack.view(batch * frames, len(shifts) * channels)
+def _linear(x: torch.Tensor, w: torch.Tensor, bias: torch.Tensor | None = None,
+            residual: torch.Tensor | None = None) -> torch.Tensor:
+    """``x @ wᵀ (+ bias) (+ residual)`` for row-major ``x``; through oneDNN in fp32, which
+    reads a transposed view as ``w`` in place."""
+    if x.dtype == torch.float32 and x.device.type == "cpu" and torch.backends.mkldnn.is_available():
+        if residual is not None:
+            return torch.ops.mkldnn._linear_pointwise.binary(x, residual, w, bias, "add")
+        return torch.ops.mkldnn._linear_pointwise(x, w, bias, "none", [], "")
+    out = x @ w.t() if bias is None else torch.addmm(bias, x, w.t())
+    return out if residual is None else out.add_(residual)
 
 
 def _active_taps(taps: torch.Tensor, n_taps: int, active: tuple[int, ...], c_in: int
