@@ -38,6 +38,45 @@ def test_tap_conv_gradients_are_exact(shifts, batch):
         lambda x, w, b: kernels.TapConv.apply(x, w, b, shifts, torch.float64), (x, w, b))
 
 
+def test_time_major_stage_input_is_the_1x1_conv():
+    """gradcheck of a stage's time-major 1×1 in (features to rows), and in fp32 (oneDNN where
+    torch has it) its rows and weight gradient against ``nn.Conv1d``."""
+    torch.manual_seed(0)
+    args = [torch.randn(shape, dtype=torch.float64, requires_grad=True)
+            for shape in ((1, 5, 7), (3, 5), (3,))]
+    assert torch.autograd.gradcheck(kernels.TimeMajorInput.apply, args)
+    conv = torch.nn.Conv1d(40, 16, 1)
+    x = torch.randn(1, 40, 300)
+    rows = kernels.TimeMajorInput.apply(x, conv.weight[:, :, 0], conv.bias)
+    expected = conv(x)
+    torch.testing.assert_close(rows, expected.transpose(1, 2))
+    grad = torch.randn_like(rows)
+    ours = torch.autograd.grad(rows, [conv.weight, conv.bias], grad)
+    reference = torch.autograd.grad(expected, [conv.weight, conv.bias], grad.transpose(1, 2))
+    for a, b in zip(ours, reference, strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-4)
+
+
+@pytest.mark.parametrize("same", [True, False])
+def test_dual_taps_fold_gradients_are_exact(same):
+    """gradcheck of the dual-dilated layer's fold (hand-written backward), and its taps and bias
+    against the two convolutions and the 1×1 fusion they replace."""
+    torch.manual_seed(0)
+    c, c_out = 3, 2
+    args = [torch.randn(shape, dtype=torch.float64, requires_grad=True)
+            for shape in ((c_out, 2 * c, 1), (c_out,), (c, c, 3), (c,), (c, c, 3), (c,))]
+    assert torch.autograd.gradcheck(lambda *a: kernels.DualTaps.apply(*a, same), args)
+    conv_a, conv_b = (torch.nn.Conv1d(c, c, 3, padding=d, dilation=d).double()
+                      for d in ((2, 2) if same else (1, 4)))
+    fuse = torch.nn.Conv1d(2 * c, c_out, 1).double()
+    x = torch.randn(1, c, 11, dtype=torch.float64)
+    taps, bias, shifts = kernels.dual_conv_taps(conv_a, conv_b, fuse)
+    expected = fuse(torch.cat([conv_a(x), conv_b(x)], dim=1))
+    stacked = torch.cat([torch.nn.functional.pad(x, (8, 8))[..., 8 + s:8 + s + 11]
+                         for s in shifts], dim=1)
+    torch.testing.assert_close(taps @ stacked[0] + bias[:, None], expected[0])
+
+
 @pytest.mark.parametrize("shifts", [(-1, 0, 1), (0, -2, 2, -8, 8), (-9, 0, 9), (-2, 0, 2)])
 @pytest.mark.parametrize("batch", [1, 2])
 @pytest.mark.parametrize("pointwise", [True, False])
@@ -279,13 +318,13 @@ def test_the_fit_records_which_kernels_computed_it():
     stats = head.fit([torch.randn(20, 6).numpy()], [torch.randint(0, 3, (20,)).numpy()])
     numerics = stats["numerics"]
     cpu = torch.device("cpu")
-    expected = {"onednn": "stacked-taps, time-major, oneDNN fp32 GEMMs",
+    expected = {"onednn": "tap products, time-major, oneDNN fp32 GEMMs",
                 "mkl": "stacked-taps, fp32 GEMMs"}[kernels.gemm_route("fused", cpu)]
     assert numerics["conv"] == expected and numerics["precision"] == "fp32"
     assert numerics["dispatch"] == torch.backends.cpu.get_cpu_capability()
     assert kernels.numerics("fused-mkl", "fp32", cpu)["conv"] == "stacked-taps, fp32 GEMMs"
     assert kernels.numerics("fused-onednn", "fp32", cpu)["conv"] == (
-        "stacked-taps, time-major, oneDNN fp32 GEMMs")
+        "tap products, time-major, oneDNN fp32 GEMMs")
     assert kernels.numerics("fused", "bf16", cpu)["conv"] == "tap-conv, bf16 GEMMs"
     assert kernels.numerics("reference", "fp32", cpu)["conv"] == "nn.Conv1d"
 

@@ -17,7 +17,9 @@ same shapes. Which library runs those products is chosen per CPU (:func:`gemm_ro
   the route measured on Intel's CPUs, where MKL runs its AVX-512 code;
 - ``onednn``: time-major activations ``(B, T, C)`` through oneDNN's matmul
   (:class:`TimeMajorTapLayer`). MKL runs its AVX2 code on other vendors' CPUs; oneDNN's
-  AVX-512 kernels run these products 1.2–2× as fast on AMD's with AVX-512.
+  AVX-512 kernels run these products about twice as fast on AMD's with AVX-512. Time-major,
+  each tap's shifted input is a run of contiguous rows, so this route stacks nothing: one
+  product per tap, accumulated inside oneDNN.
 
 Under autocast (bf16) the layers go through :class:`TapConv` instead: the taps stacked along
 the output side, ``z = [W_0; W_1; W_2] @ x`` in the autocast dtype, then shifted adds in
@@ -60,14 +62,14 @@ def gemm_route(kernels: str, device: torch.device) -> str:
 
 def numerics(kernels: str, precision: str, device: torch.device) -> dict[str, str]:
     """What computed a fit, for its record: the kernels, how the temporal convolutions ran
-    (stacked taps in fp32 with the GEMM route, :class:`TapConv` with bf16 GEMMs under
-    autocast, or ``nn.Conv1d``) and the CPU capability torch dispatched to."""
+    (fp32 stacked taps or per-tap products, by GEMM route; :class:`TapConv` with bf16 GEMMs
+    under autocast; or ``nn.Conv1d``) and the CPU capability torch dispatched to."""
     if kernels == "reference":
         conv = "nn.Conv1d"
     elif precision == "bf16":
         conv = "tap-conv, bf16 GEMMs"
     elif gemm_route(kernels, device) == "onednn":
-        conv = "stacked-taps, time-major, oneDNN fp32 GEMMs"
+        conv = "tap products, time-major, oneDNN fp32 GEMMs"
     else:
         conv = "stacked-taps, fp32 GEMMs"
     where = (torch.backends.cpu.get_cpu_capability() if device.type == "cpu"
@@ -249,6 +251,29 @@ class TimeMajorTapLayer(torch.autograd.Function):
         grad_x = _tap_products(g_padded, tuple(-s for s in used), w_t, frames, residual=grad)
         return (grad_x.view(batch, frames, c_in), grad_taps.view(c_out, -1),
                 g_hidden.sum(dim=(0, 1)), grad_w1, grad_b1, None, None)
+
+
+class TimeMajorInput(torch.autograd.Function):
+    """A stage's 1×1 in for one video: channel-major features ``(1, D, T)`` to time-major
+    rows ``(1, T, C)``. ``W @ x`` reads the features in place (oneDNN takes their transposed
+    view as its second operand), one transposing add writes the rows with the bias, and the
+    weight gradient ``Gᵀ @ xᵀ`` reads the features in place too: on AMD about half the time
+    of BLAS's ``xᵀ @ Wᵀ`` and its weight gradient, for the 768-D features of the first stage."""
+
+    @staticmethod
+    def forward(ctx: Any, x: torch.Tensor, w: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+        channel_major = _linear(w, x[0].t())  # (C, T)
+        rows = channel_major.new_empty(channel_major.shape[::-1])
+        torch.add(channel_major.t(), b, out=rows)
+        ctx.save_for_backward(x, w)
+        return rows[None]
+
+    @staticmethod
+    def backward(ctx: Any, grad: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
+        x, w = ctx.saved_tensors
+        g = grad[0]
+        grad_x = _linear(w.t().contiguous(), g)[None] if ctx.needs_input_grad[0] else None
+        return grad_x, _linear(g.t().contiguous(), x[0]), g.sum(dim=0)
 
 
 def _tap_blocks(taps: torch.Tensor, n_taps: int, active: tuple[int, ...], c_in: int
@@ -496,12 +521,53 @@ def dual_conv_taps(conv_a: torch.nn.Conv1d, conv_b: torch.nn.Conv1d, fuse: torch
                    ) -> tuple[torch.Tensor, torch.Tensor, tuple[int, ...]]:
     """``fuse(cat(conv_a(x), conv_b(x)))`` as one convolution: its taps stacked along the input
     side ``(C_out, J·C_in)`` (see :class:`ResidualTapLayer`), its bias and its shifts."""
-    taps_a, taps_b, bias = _fused_branch_taps(conv_a, conv_b, fuse)
     da, db = conv_a.dilation[0], conv_b.dilation[0]
-    if da == db:
-        return torch.cat(list(taps_a + taps_b), dim=1), bias, (-da, 0, da)
-    weights = [taps_a[0], taps_a[1] + taps_b[1], taps_a[2], taps_b[0], taps_b[2]]
-    return torch.cat(weights, dim=1), bias, (-da, 0, da, -db, db)
+    taps, bias = DualTaps.apply(fuse.weight, fuse.bias, conv_a.weight, conv_a.bias,
+                                conv_b.weight, conv_b.bias, da == db)
+    return taps, bias, (-da, 0, da) if da == db else (-da, 0, da, -db, db)
+
+
+class DualTaps(torch.autograd.Function):
+    """The dual-dilated layer's fold (:func:`dual_conv_taps`): the taps ``F_a W_a[k]`` and
+    ``F_b W_b[k]`` as input-side blocks (``-a, 0, a, -b, b``, the two centre taps summed; three
+    blocks when ``a == b``) and the bias ``F_a b_a + F_b b_b + b_F``. Its backward is written
+    out, a few small products, because autograd's two dozen nodes for the same maths cost
+    about 0.3 ms per layer and step, whatever the video's length."""
+
+    @staticmethod
+    def forward(ctx: Any, fuse_w: torch.Tensor, fuse_b: torch.Tensor, w_a: torch.Tensor,
+                b_a: torch.Tensor, w_b: torch.Tensor, b_b: torch.Tensor, same: bool
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+        c = w_a.shape[0]
+        f_a, f_b = fuse_w[:, :c, 0], fuse_w[:, c:, 0]
+        t_a = (f_a @ w_a.reshape(c, -1)).view(f_a.shape[0], -1, 3)  # (C_out, C_in, 3)
+        t_b = (f_b @ w_b.reshape(c, -1)).view_as(t_a)
+        if same:
+            blocks = [t_a[:, :, k] + t_b[:, :, k] for k in range(3)]
+        else:
+            blocks = [t_a[:, :, 0], t_a[:, :, 1] + t_b[:, :, 1], t_a[:, :, 2], t_b[:, :, 0],
+                      t_b[:, :, 2]]
+        bias = torch.addmv(torch.addmv(fuse_b, f_a, b_a), f_b, b_b)
+        ctx.save_for_backward(fuse_w, w_a, b_a, w_b, b_b)
+        ctx.same = same
+        return torch.cat(blocks, dim=1), bias
+
+    @staticmethod
+    def backward(ctx: Any, g_taps: torch.Tensor, g_bias: torch.Tensor
+                 ) -> tuple[torch.Tensor | None, ...]:
+        fuse_w, w_a, b_a, w_b, b_b = ctx.saved_tensors
+        c, c_in = w_a.shape[:2]
+        f_a, f_b = fuse_w[:, :c, 0], fuse_w[:, c:, 0]
+        blocks = g_taps.view(g_taps.shape[0], -1, c_in)
+        order_a, order_b = ((0, 1, 2), (0, 1, 2)) if ctx.same else ((0, 1, 2), (3, 1, 4))
+        grads = []
+        for f, w, b, order in ((f_a, w_a, b_a, order_a), (f_b, w_b, b_b, order_b)):
+            g_t = blocks[:, list(order)].permute(0, 2, 1).reshape(f.shape[0], -1)
+            grads.append((torch.addr(g_t @ w.reshape(c, -1).t(), g_bias, b),  # dF
+                          (f.t() @ g_t).view_as(w), f.t() @ g_bias))  # dW, db
+        (g_fa, g_wa, g_ba), (g_fb, g_wb, g_bb) = grads
+        return (torch.cat([g_fa, g_fb], dim=1)[:, :, None], g_bias, g_wa, g_ba, g_wb, g_bb,
+                None)
 
 
 def pointwise(x: torch.Tensor, conv: torch.nn.Conv1d) -> torch.Tensor:

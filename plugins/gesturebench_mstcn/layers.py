@@ -150,12 +150,13 @@ def run_stage(stage: PredictionGeneration | SingleStage, x: torch.Tensor,
 def _run_stage_time_major(stage: PredictionGeneration | SingleStage, x: torch.Tensor,
                           mask: torch.Tensor | None) -> torch.Tensor:
     """:func:`run_stage` with the layers time-major: the 1×1 in writes ``(B, T, C)`` rows
-    straight from the ``(B, D, T)`` input, and the 1×1 out reads them back to ``(B, K, T)``
-    logits (BLAS takes the transposed operands, so neither end copies)."""
+    straight from the ``(B, D, T)`` input (:class:`~kernels.TimeMajorInput` for one video),
+    and the 1×1 out reads them back to ``(B, K, T)`` logits (BLAS takes the transposed
+    operands, so neither end copies the activations)."""
     mask_t = None if mask is None else mask.transpose(1, 2)
     w_in, b_in = stage.conv_in.weight[:, :, 0], stage.conv_in.bias
     if x.shape[0] == 1:
-        f = torch.addmm(b_in, x[0].t(), w_in.t())[None]
+        f = kernels.TimeMajorInput.apply(x, w_in, b_in)
     else:
         f = torch.matmul(x.transpose(1, 2), w_in.t()) + b_in
     f = masked(f, mask_t)
