@@ -1,4 +1,7 @@
-"""Where an MS-TCN++ training step spends its time: per phase, per layer kind and per op.
+"""Where an MS-TCN++ training step spends its time, and what it costs whatever its length.
+
+Per phase, per layer kind and per op; then the default fit's step at short lengths beside the
+fold's, whose line's intercept is the cost that no video length changes.
 
 Steps of batch 1 on a synthetic fold of the bench's size (``head.make_fold``), for
 gesturebench's default kernels, the fused kernels on the other GEMM route (``fused-mkl`` where
@@ -128,6 +131,43 @@ class Fold:
         self.dim, self.classes = dim, classes
 
 
+def fixed_cost(args: argparse.Namespace, frames: tuple[int, ...] = (50, 500)) -> None:
+    """Thread CPU ms per step of the default fit at a few short lengths beside the fold's,
+    and the line through them: its intercept is what a step costs whatever the video's
+    length (Python, dispatch and autograd around ~40 layers), its slope what a frame adds."""
+    lengths, costs = [], []
+    for n in (*frames, args.frames):
+        trainer = Trainer(Fold(args.videos, n, args.dim, args.classes), False)
+        for i in range(args.videos):
+            trainer.step(i, timed=False)
+        for i in range(args.steps):
+            trainer.step(i, timed=True)
+        steps = [len(trainer.videos[i % len(trainer.videos)][1]) for i in range(args.steps)]
+        lengths.append(sum(steps) / len(steps))
+        costs.append(1e3 * sum(trainer.phases.values()) / args.steps)
+    slope = (costs[-1] - costs[0]) / (lengths[-1] - lengths[0])
+    print("\n| frames per step (default kernels) | thread CPU ms per step |\n|---:|---:|")
+    for n, ms in zip(lengths, costs, strict=True):
+        print(f"| {n:.0f} | {ms:.1f} |")
+    print(f"\nFixed cost per step (intercept): {costs[0] - slope * lengths[0]:.1f} ms; "
+          f"per frame: {1e3 * slope:.1f} µs.")
+
+
+def layer_gemm_rate(frames: int = 2000, channels: int = 64, repeats: int = 200) -> float:
+    """FLOP per CPU-second of one layer-shaped fp32 product, ``(T, C) @ (C, C)ᵀ``, on the
+    default route's library (oneDNN's matmul time-major, else BLAS)."""
+    x, w = torch.randn(frames, channels), torch.randn(channels, channels)
+    onednn = gemm_route("fused", torch.device("cpu")) == "onednn"
+    product = ((lambda: torch.ops.mkldnn._linear_pointwise(x, w, None, "none", [], ""))
+               if onednn else (lambda: x @ w.t()))
+    for _ in range(20):
+        product()
+    start = time.thread_time()
+    for _ in range(repeats):
+        product()
+    return 2 * frames * channels * channels * repeats / (time.thread_time() - start)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--videos", type=int, default=6)
@@ -158,12 +198,14 @@ def main() -> None:
     frames = sum(len(fold.labels[i % len(fold.labels)]) for i in range(args.steps))
     lengths = [len(fold.labels[i % len(fold.labels)]) for i in range(args.steps)]
     flops = training_flops(lengths, args.dim, args.classes)
-    rate = sgemm_rate()
+    rate, shaped = sgemm_rate(), layer_gemm_rate()
     print(f"CPU: {cpu_model()}, torch {torch.__version__}, {args.threads} thread(s), "
           f"dispatch {torch.backends.cpu.get_cpu_capability()}; load average "
           f"{min(load):.1f}-{max(load):.1f}; {args.steps} steps of {frames / args.steps:.0f} "
           f"frames on average; sgemm {rate / 1e9:.0f} GFLOP per CPU-second; GEMM floor "
-          f"{1e3 * flops / rate / args.steps:.0f} CPU-ms/step\n")
+          f"{1e3 * flops / rate / args.steps:.0f} CPU-ms/step; at a layer's shape "
+          f"((2000, 64) @ (64, 64)ᵀ, default route) {shaped / 1e9:.0f} GFLOP per CPU-second, "
+          f"{1e3 * flops / shaped / args.steps:.0f} CPU-ms/step\n")
     names = list(trainers)
     print("| per step (thread CPU ms) | " + " | ".join(names) + " |")
     print("|---|" + "---:|" * len(names))
@@ -193,6 +235,7 @@ def main() -> None:
         for e in sorted(events, key=lambda e: -e.self_cpu_time_total)[:14]:
             print(f"| `{e.key}` | {100 * e.self_cpu_time_total / total:.1f}% | "
                   f"{e.count / args.steps:.0f} |")
+    fixed_cost(args)
 
 
 if __name__ == "__main__":
