@@ -57,6 +57,24 @@ def test_time_major_stage_input_is_the_1x1_conv():
         torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-4)
 
 
+def test_onednn_operands_are_row_major_or_transposed():
+    """oneDNN reads row-major operands and transposed views in place; any other strides are
+    copied first (its reference kernel for them is thousands of times slower), and a sliced
+    video's features give the same rows as contiguous ones."""
+    base = torch.randn(6, 10)
+    transposed = base.t()
+    assert kernels.onednn_operand(base) is base
+    assert kernels.onednn_operand(transposed) is transposed
+    sliced = base[:, ::2]
+    copied = kernels.onednn_operand(sliced)
+    assert copied.is_contiguous() and torch.equal(copied, sliced)
+    conv = torch.nn.Conv1d(6, 4, 1)
+    x = torch.randn(1, 6, 40)
+    with torch.no_grad():
+        rows = kernels.TimeMajorInput.apply(x[:, :, ::2], conv.weight[:, :, 0], conv.bias)
+        torch.testing.assert_close(rows, conv(x[:, :, ::2]).transpose(1, 2))
+
+
 @pytest.mark.parametrize("same", [True, False])
 def test_dual_taps_fold_gradients_are_exact(same):
     """gradcheck of the dual-dilated layer's fold (hand-written backward), and its taps and bias

@@ -312,11 +312,19 @@ def _linear(x: torch.Tensor, w: torch.Tensor, bias: torch.Tensor | None = None,
     """``x @ wᵀ (+ bias) (+ residual)`` for row-major ``x``; through oneDNN in fp32, which
     reads a transposed view as ``w`` in place."""
     if x.dtype == torch.float32 and x.device.type == "cpu" and torch.backends.mkldnn.is_available():
+        w = onednn_operand(w)
         if residual is not None:
             return torch.ops.mkldnn._linear_pointwise.binary(x, residual, w, bias, "add")
         return torch.ops.mkldnn._linear_pointwise(x, w, bias, "none", [], "")
     out = x @ w.t() if bias is None else torch.addmm(bias, x, w.t())
     return out if residual is None else out.add_(residual)
+
+
+def onednn_operand(w: torch.Tensor) -> torch.Tensor:
+    """``w`` as oneDNN's matmul takes it fast: row-major or a transposed row-major view, read
+    in place; any other strides (a sliced video, say) are copied first, because oneDNN takes
+    them through its reference kernel, about 2,000 times slower."""
+    return w if w.is_contiguous() or w.t().is_contiguous() else w.contiguous()
 
 
 def _active_taps(taps: torch.Tensor, n_taps: int, active: tuple[int, ...], c_in: int
