@@ -539,8 +539,8 @@ class DualTaps(torch.autograd.Function):
     """The dual-dilated layer's fold (:func:`dual_conv_taps`): the taps ``F_a W_a[k]`` and
     ``F_b W_b[k]`` as input-side blocks (``-a, 0, a, -b, b``, the two centre taps summed; three
     blocks when ``a == b``) and the bias ``F_a b_a + F_b b_b + b_F``. Its backward is written
-    out, a few small products, because autograd's two dozen nodes for the same maths cost
-    about 0.3 ms per layer and step, whatever the video's length."""
+    out, a few small products: autograd's two dozen nodes for the same maths cost about
+    0.13 ms more per layer and step, whatever the video's length."""
 
     @staticmethod
     def forward(ctx: Any, fuse_w: torch.Tensor, fuse_b: torch.Tensor, w_a: torch.Tensor,
