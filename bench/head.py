@@ -478,16 +478,18 @@ def training_flops(lengths: list[int], dim: int, classes: int, maps: int = 64,
     return total
 
 
-def gemm_rates(repeats: int = 5, n: int = 1024) -> dict[str, float]:
+def gemm_rates(repeats: int = 5, n: int = 1024, shape: tuple[int, int] | None = None
+               ) -> dict[str, float]:
     """The fp32 matrix-product rate per CPU-second (FLOP per second of one thread's time) of
-    each library torch can run one through: MKL (``a @ b``) and oneDNN (its matmul, the one
-    the fused kernels' time-major route takes). The best of ``repeats`` products of two
-    ``n x n`` matrices, timed in process CPU time, which other users of a shared machine
-    disturb far less than wall time. Times the current thread count, it is the machine's rate
-    when those cores are free. MKL runs its AVX2 code on AMD's CPUs, so there oneDNN's rate is
-    the machine's."""
-    a, b = torch.randn(n, n), torch.randn(n, n)
-    products = {"mkl": lambda: a @ b}
+    each library torch can run one through: MKL (``a @ bᵀ``) and oneDNN (its matmul, the one
+    the fused kernels' time-major route takes). The best of ``repeats`` products of an
+    ``n x k`` by a ``k x k`` matrix (``shape = (n, k)``; square ``n x n`` by default), timed
+    in process CPU time, which other users of a shared machine disturb far less than wall
+    time. Times the current thread count, it is the machine's rate when those cores are free.
+    MKL runs its AVX2 code on AMD's CPUs, so there oneDNN's rate is the machine's."""
+    rows, k = shape or (n, n)
+    a, b = torch.randn(rows, k), torch.randn(k, k)
+    products = {"mkl": lambda: a @ b.t()}
     if torch.backends.mkldnn.is_available():
         products["onednn"] = lambda: torch.ops.mkldnn._linear_pointwise(a, b, None, "none",
                                                                         [], "")
@@ -499,7 +501,7 @@ def gemm_rates(repeats: int = 5, n: int = 1024) -> dict[str, float]:
             t0 = time.process_time()
             product()
             best = min(best, time.process_time() - t0)
-        rates[name] = 2 * n ** 3 / best
+        rates[name] = 2 * rows * k * k / best
     return rates
 
 

@@ -26,7 +26,7 @@ from typing import Any
 
 import torch
 from _machine import cpu_model  # noqa: E402  (bench/ is on sys.path)
-from head import make_fold, sgemm_rate, training_flops
+from head import gemm_rates, make_fold, sgemm_rate, training_flops
 
 import gesturebench
 from gesturebench_mstcn.base import collate, make_adam
@@ -153,21 +153,6 @@ def fixed_cost(args: argparse.Namespace, frames: tuple[int, ...] = (50, 500)) ->
           f"per frame: {1e3 * slope:.1f} µs.")
 
 
-def layer_gemm_rate(frames: int = 2000, channels: int = 64, repeats: int = 200) -> float:
-    """FLOP per CPU-second of one layer-shaped fp32 product, ``(T, C) @ (C, C)ᵀ``, on the
-    default route's library (oneDNN's matmul time-major, else BLAS)."""
-    x, w = torch.randn(frames, channels), torch.randn(channels, channels)
-    onednn = gemm_route("fused", torch.device("cpu")) == "onednn"
-    product = ((lambda: torch.ops.mkldnn._linear_pointwise(x, w, None, "none", [], ""))
-               if onednn else (lambda: x @ w.t()))
-    for _ in range(20):
-        product()
-    start = time.thread_time()
-    for _ in range(repeats):
-        product()
-    return 2 * frames * channels * channels * repeats / (time.thread_time() - start)
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--videos", type=int, default=6)
@@ -198,7 +183,9 @@ def main() -> None:
     frames = sum(len(fold.labels[i % len(fold.labels)]) for i in range(args.steps))
     lengths = [len(fold.labels[i % len(fold.labels)]) for i in range(args.steps)]
     flops = training_flops(lengths, args.dim, args.classes)
-    rate, shaped = sgemm_rate(), layer_gemm_rate()
+    rate = sgemm_rate()
+    # one layer-shaped product, (2000, 64) @ (64, 64)ᵀ, on the default route's library
+    shaped = gemm_rates(200, shape=(2000, 64))[route]
     print(f"CPU: {cpu_model()}, torch {torch.__version__}, {args.threads} thread(s), "
           f"dispatch {torch.backends.cpu.get_cpu_capability()}; load average "
           f"{min(load):.1f}-{max(load):.1f}; {args.steps} steps of {frames / args.steps:.0f} "

@@ -160,14 +160,8 @@ def test_both_routes_drop_the_same_elements(dropout):
         torch.manual_seed(0)
         x = torch.randn(1, 6, 50, dtype=torch.float64)
         y = torch.randint(0, 4, (1, 50))
-        torch.manual_seed(3)
-        out = head(x, None)
-        head.loss(out, y, None).backward()
-        results.append((out.detach(), {k: p.grad.clone() for k, p in head.named_parameters()}))
-    (out_m, grad_m), (out_o, grad_o) = results
-    torch.testing.assert_close(out_o, out_m)
-    for key in grad_m:
-        torch.testing.assert_close(grad_o[key], grad_m[key], msg=key)
+        results.append(_seeded_step(head, x, y))
+    _assert_same_step(*results)
 
 
 @pytest.mark.parametrize("dropout", [0.5, 0.3])
@@ -182,16 +176,24 @@ def test_stacked_layers_follow_the_tap_conv_path_with_dropout(dropout, monkeypat
     y = torch.randint(0, 4, (1, 50))
     results = []
     for stacked in (True, False):
-        head.zero_grad()
         monkeypatch.setattr(kernels, "stacks_taps", lambda _x, s=stacked: s)
-        torch.manual_seed(3)
-        out = head(x, None)
-        head.loss(out, y, None).backward()
-        results.append((out.detach(), {k: p.grad.clone() for k, p in head.named_parameters()}))
-    (out_s, grad_s), (out_t, grad_t) = results
-    torch.testing.assert_close(out_s, out_t)
-    for key in grad_t:
-        torch.testing.assert_close(grad_s[key], grad_t[key], msg=key)
+        results.append(_seeded_step(head, x, y))
+    _assert_same_step(*results)
+
+
+def _seeded_step(head, x, y):
+    """One forward and backward from random seed 3: the output and every gradient."""
+    head.zero_grad()
+    torch.manual_seed(3)
+    out = head(x, None)
+    head.loss(out, y, None).backward()
+    return out.detach(), {k: p.grad.clone() for k, p in head.named_parameters()}
+
+
+def _assert_same_step(first, second):
+    torch.testing.assert_close(second[0], first[0])
+    for key in first[1]:
+        torch.testing.assert_close(second[1][key], first[1][key], msg=key)
 
 
 @pytest.mark.parametrize("dilation", [1, 2, 8, 16])

@@ -273,7 +273,7 @@ class TimeMajorInput(torch.autograd.Function):
         x, w = ctx.saved_tensors
         g = grad[0]
         grad_x = _linear(w.t().contiguous(), g)[None] if ctx.needs_input_grad[0] else None
-        return grad_x, _linear(g.t().contiguous(), x[0]), g.sum(dim=0)
+        return grad_x, _weight_grad(g, x[0].t()), g.sum(dim=0)
 
 
 def _tap_blocks(taps: torch.Tensor, n_taps: int, active: tuple[int, ...], c_in: int

@@ -10,8 +10,8 @@ closes the one leak it leaves, the bias at padded frames.)
 Each layer computes either through ``nn.Conv1d`` / ``nn.Dropout`` (``impl="reference"``,
 the plain PyTorch formulation of the reference code) or through :mod:`.kernels` (``fused`` and
 its variants, the default): the same parameters and the same maths, a fit faster on a CPU
-(BENCHMARKS.md). Where the kernels' GEMM route is oneDNN, a stage transposes its activations
-once to ``(B, T, C)`` and runs every layer time-major (:meth:`time_major`).
+(BENCHMARKS.md). Where the kernels' GEMM route is oneDNN, a stage's 1×1 in writes its
+activations time-major, ``(B, T, C)``, and every layer runs so (:meth:`time_major`).
 """
 
 from __future__ import annotations
