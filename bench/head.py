@@ -31,7 +31,8 @@ fraction of the FLOP floor each fit reaches: the GEMM FLOPs of one MS-TCN++ trai
 over the fold (forward and backward, the dual-dilated layer counted at its five taps) at the
 best fp32 GEMM rate this CPU reaches with the same threads (MKL's or oneDNN's, each measured
 in the same run). gesturebench's fit runs twice per round: with its defaults and with the
-fused kernels' other GEMM route (``fused-mkl`` or ``fused-onednn``).
+route the defaults take where the compiled layer cannot run (``fused-onednn`` or
+``fused-mkl``; the other GEMM route where that is already the default).
 
 Figures go to ``bench/figures/head.md`` (with the machine description).
 """
@@ -61,7 +62,7 @@ from rich.table import Table
 import gesturebench
 from gesturebench.cache import atomic_write_text
 from gesturebench.metrics import score
-from gesturebench_mstcn.kernels import gemm_route
+from gesturebench_mstcn.kernels import eager_route, gemm_route
 
 FIGURES = Path(__file__).parent / "figures" / "head.md"
 
@@ -522,8 +523,11 @@ def upstream_rows(args: argparse.Namespace, console: Console, new_head: Any,
     lengths = [len(y) for y in train[1]]
     flops = training_flops(lengths, args.dim, args.classes) * args.epochs
     flops_up = training_flops(lengths, args.dim, args.classes, five_taps=False) * args.epochs
-    route = gemm_route("fused", torch.device(args.device))
-    other = "fused-mkl" if route == "onednn" else "fused-onednn"
+    device = torch.device(args.device)
+    route = gemm_route("fused", device, 64)
+    # beside the default, the route it would take without the compiled layer (or the other)
+    other = f"fused-{eager_route(device)}" if route == "native" else (
+        "fused-mkl" if route == "onednn" else "fused-onednn")
     runs: dict[str, list[tuple[float, float]]] = {"upstream": [], "ours": [], "other": []}
     rates: list[dict[str, float]] = []
     loads = [os.getloadavg()[0]]
@@ -562,7 +566,7 @@ def upstream_rows(args: argparse.Namespace, console: Console, new_head: Any,
         "",
         f"`MSTCN2_DIR=... bench/head.py --variants upstream`: sj-li/MS-TCN2's own `main.py "
         f"--action train` (then `--action predict`) from a checkout, in the same process as "
-        f"gesturebench's default fit and its fit on the other GEMM route (`kernels: {other}`), "
+        f"gesturebench's default fit and its fit on another route (`kernels: {other}`), "
         f"in turn {args.repeats} times each on the same fold "
         f"({len(lengths)} training videos, {sum(lengths)} frames, {args.dim}-D, "
         f"{args.classes} classes, {args.epochs} epochs, batch 1; fastest run kept, every "

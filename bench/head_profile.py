@@ -4,9 +4,9 @@ Per phase, per layer kind and per op; then the default fit's step at short lengt
 fold's, whose line's intercept is the cost that no video length changes.
 
 Steps of batch 1 on a synthetic fold of the bench's size (``head.make_fold``), for
-gesturebench's default kernels, the fused kernels on the other GEMM route (``fused-mkl`` where
-the default is oneDNN, else ``fused-onednn``) and ``kernels: reference`` (``nn.Conv1d``),
-interleaved step by step so that both see the same machine load. Times are this thread's CPU seconds
+gesturebench's default kernels, the eager route they take without the compiled layer (where
+the default is the compiled layer), the other GEMM route and ``kernels: reference``
+(``nn.Conv1d``), interleaved step by step so that both see the same machine load. Times are this thread's CPU seconds
 (``time.thread_time``), which other processes on a shared machine disturb less than wall
 time; the per-op table comes from ``torch.profiler`` (its self times, as shares).
 
@@ -30,7 +30,7 @@ from head import gemm_rates, make_fold, sgemm_rate, training_flops
 
 import gesturebench
 from gesturebench_mstcn.base import collate, make_adam
-from gesturebench_mstcn.kernels import gemm_route
+from gesturebench_mstcn.kernels import eager_route, gemm_route
 from gesturebench_mstcn.layers import DilatedResidualLayer, DualDilatedLayer
 
 #: the layer kinds timed one by one, by the module classes that compute them
@@ -164,10 +164,12 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     fold = Fold(args.videos, args.frames, args.dim, args.classes)
-    route = gemm_route("fused", torch.device("cpu"))
+    cpu = torch.device("cpu")
+    route, eager = gemm_route("fused", cpu, 64), eager_route(cpu)
+    others = [f"fused-{eager}"] if route == "native" else []
+    others.append("fused-mkl" if eager == "onednn" else "fused-onednn")
     trainers = {f"fused (default: {route} here)": Trainer(fold, True),
-                "fused-mkl" if route == "onednn" else "fused-onednn": Trainer(
-                    fold, True, kernels="fused-mkl" if route == "onednn" else "fused-onednn"),
+                **{k: Trainer(fold, True, kernels=k) for k in others},
                 "reference (nn.Conv1d)": Trainer(fold, True, kernels="reference")}
     load = [os.getloadavg()[0]]
     for i in range(len(fold.feats)):  # every length once: oneDNN primitives built untimed
@@ -184,14 +186,14 @@ def main() -> None:
     lengths = [len(fold.labels[i % len(fold.labels)]) for i in range(args.steps)]
     flops = training_flops(lengths, args.dim, args.classes)
     rate = sgemm_rate()
-    # one layer-shaped product, (2000, 64) @ (64, 64)ᵀ, on the default route's library
-    shaped = gemm_rates(200, shape=(2000, 64))[route]
+    # one layer-shaped product, (2000, 64) @ (64, 64)ᵀ, on the eager route's library
+    shaped = gemm_rates(200, shape=(2000, 64))[eager]
     print(f"CPU: {cpu_model()}, torch {torch.__version__}, {args.threads} thread(s), "
           f"dispatch {torch.backends.cpu.get_cpu_capability()}; load average "
           f"{min(load):.1f}-{max(load):.1f}; {args.steps} steps of {frames / args.steps:.0f} "
           f"frames on average; sgemm {rate / 1e9:.0f} GFLOP per CPU-second; GEMM floor "
           f"{1e3 * flops / rate / args.steps:.0f} CPU-ms/step; at a layer's shape "
-          f"((2000, 64) @ (64, 64)ᵀ, default route) {shaped / 1e9:.0f} GFLOP per CPU-second, "
+          f"((2000, 64) @ (64, 64)ᵀ, {eager}) {shaped / 1e9:.0f} GFLOP per CPU-second, "
           f"{1e3 * flops / shaped / args.steps:.0f} CPU-ms/step\n")
     names = list(trainers)
     print("| per step (thread CPU ms) | " + " | ".join(names) + " |")

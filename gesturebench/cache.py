@@ -44,8 +44,9 @@ CACHE_ENV = "GESTUREBENCH_CACHE"
 _UMASK = os.umask(0)
 os.umask(_UMASK)
 MANIFEST = "manifest.json"
-#: folders of the cache root that are not entry kinds
-RESERVED = ("tmp", "work", "locks", "logs", "explain")
+#: folders of the cache root that are not entry kinds (``derived``: files that datasets and
+#: plugins derive and key by content themselves, Dataset.derived_dir)
+RESERVED = ("tmp", "work", "locks", "logs", "explain", "derived")
 T = TypeVar("T")
 
 

@@ -6,8 +6,10 @@ However a plugin was installed, its key covers the exact files that Python impor
   the distribution's ``RECORD`` lists for every file of the package. pip writes them at
   install time, so reading them is cheap and a reinstall at the *same version* with changed
   code still moves the key: a version bump is never needed for correctness;
-- an editable install or a source tree on ``sys.path`` (no ``RECORD`` lists the files): the
-  package's ``.py`` files, hashed, re-read only when a file's size or mtime changes.
+- an editable install or a source tree on ``sys.path`` (no ``RECORD`` lists the files): every
+  file of the package but Python's bytecode caches (its ``.py`` files, and the C source or
+  data files it reads, as ``RECORD`` lists those too), hashed, re-read only when a file's
+  size or mtime changes.
 
 A file edited by hand inside ``site-packages`` after installing keeps its ``RECORD`` hash;
 reinstall instead (``pip`` rewrites ``RECORD``).
@@ -42,7 +44,8 @@ def package_fingerprint(package: str) -> str | None:
     installed = record_fingerprint(package, root.parent, single_module=not is_package)
     if installed is not None:
         return installed
-    files = sorted(root.rglob("*.py")) if is_package else [origin]
+    files = sorted(p for p in root.rglob("*") if p.is_file() and p.suffix != ".pyc"
+                   and "__pycache__" not in p.parts) if is_package else [origin]
     return source_fingerprint(root if is_package else origin.parent, files)
 
 

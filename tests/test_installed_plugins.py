@@ -62,7 +62,15 @@ def test_a_source_tree_is_fingerprinted_from_its_files(tmp_path, monkeypatch) ->
     monkeypatch.syspath_prepend(str(tmp_path / "src"))
     first = package_fingerprint("gbsource_a")
     (pkg / "__init__.py").write_text("X = 22\n")
-    assert package_fingerprint("gbsource_a") not in (None, first)
+    second = package_fingerprint("gbsource_a")
+    assert second not in (None, first)
+    # a C source (or data file) the package reads is code too; its bytecode cache is not
+    (pkg / "kernel.c").write_text("int f(void) { return 1; }\n")
+    third = package_fingerprint("gbsource_a")
+    assert third != second
+    (pkg / "__pycache__").mkdir()
+    (pkg / "__pycache__" / "__init__.cpython-311.pyc").write_bytes(b"\0" * 8)
+    assert package_fingerprint("gbsource_a") == third
 
 
 PYPROJECT = """

@@ -7,12 +7,13 @@ import torch
 
 import gesturebench
 from gesturebench.errors import GestureBenchError
-from gesturebench_mstcn import kernels
+from gesturebench_mstcn import kernels, native
 from gesturebench_mstcn.base import collate
 from gesturebench_mstcn.layers import DilatedResidualLayer
 
-#: the fused kernels' two GEMM routes, each forced, so that both are tested on every CPU
-ROUTES = ["fused-mkl", "fused-onednn"]
+#: the fused kernels' routes, each forced, so that every one is tested on every CPU (the
+#: compiled layer where it builds: a C compiler and AVX-512; tests/test_mstcn_native.py)
+ROUTES = ["fused-mkl", "fused-onednn"] + (["fused-native"] if native.available() else [])
 
 
 def pair(name: str, kernels: str = "fused", **options):
@@ -190,10 +191,11 @@ def _seeded_step(head, x, y):
     return out.detach(), {k: p.grad.clone() for k, p in head.named_parameters()}
 
 
-def _assert_same_step(first, second):
-    torch.testing.assert_close(second[0], first[0])
-    for key in first[1]:
-        torch.testing.assert_close(second[1][key], first[1][key], msg=key)
+def _assert_same_step(first, *others):
+    for second in others:
+        torch.testing.assert_close(second[0], first[0])
+        for key in first[1]:
+            torch.testing.assert_close(second[1][key], first[1][key], msg=key)
 
 
 @pytest.mark.parametrize("dilation", [1, 2, 8, 16])
@@ -243,8 +245,9 @@ def test_fused_head_equals_reference_head(name, lengths, kernels_name):
 @pytest.mark.skipif(not torch.backends.mkldnn.is_available(), reason="torch without oneDNN")
 @pytest.mark.parametrize("lengths", [[300], [40, 13, 3]])
 def test_onednn_route_equals_reference_head_in_fp32(lengths):
-    """The time-major route's real oneDNN products (fp32 only) against ``nn.Conv1d``, outputs,
-    loss and every gradient, within fp32 rounding; the MKL route within the same bound."""
+    """The time-major routes' real oneDNN products and compiled layer (fp32 only) against
+    ``nn.Conv1d``, outputs, loss and every gradient, within fp32 rounding; the MKL route within
+    the same bound."""
     torch.manual_seed(1)
     videos = [(torch.randn(6, n), torch.randint(0, 4, (n,))) for n in lengths]
     heads = {}
@@ -253,7 +256,7 @@ def test_onednn_route_equals_reference_head_in_fp32(lengths):
                                             kernels=k)
         heads[k].load_state_dict(heads["fused-mkl"].state_dict())
     (_, loss_r, grad_r), *routes = _outputs_loss_grads(
-        [heads["reference"], heads["fused-mkl"], heads["fused-onednn"]], videos)
+        [heads["reference"], *(heads[k] for k in ROUTES)], videos)
     for _, loss, grads in routes:
         torch.testing.assert_close(loss, loss_r, rtol=1e-5, atol=1e-6)
         for key in grad_r:
@@ -263,8 +266,8 @@ def test_onednn_route_equals_reference_head_in_fp32(lengths):
 
 
 def test_the_routes_fit_the_same_model():
-    """A short fp32 fit on either GEMM route, dropout on, ends at the same losses and
-    predictions, to fp32 rounding: the route is a speed choice, not a result."""
+    """A short fp32 fit on every route, dropout on, ends at the same losses and predictions,
+    to fp32 rounding: the route is a speed choice, not a result."""
     torch.manual_seed(0)
     feats = [torch.randn(60, 6).numpy() for _ in range(3)]
     labels = [torch.randint(0, 3, (60,)).numpy() for _ in range(3)]
@@ -273,10 +276,11 @@ def test_the_routes_fit_the_same_model():
         head = gesturebench.create_head("mstcn++", in_dim=6, num_classes=3, epochs=3,
                                         num_layers_pg=4, num_layers_r=3, num_r=2, kernels=k)
         fits.append((head.fit(feats, labels, seed=0), head.predict(feats)))
-    (stats_a, pred_a), (stats_b, pred_b) = fits
-    assert stats_a["loss"] == pytest.approx(stats_b["loss"], rel=1e-4)
-    for a, b in zip(pred_a, pred_b, strict=True):
-        assert (a == b).mean() > 0.95
+    (stats_a, pred_a), *others = fits
+    for stats_b, pred_b in others:
+        assert stats_a["loss"] == pytest.approx(stats_b["loss"], rel=1e-4)
+        for a, b in zip(pred_a, pred_b, strict=True):
+            assert (a == b).mean() > 0.95
 
 
 def test_checkpoints_do_not_depend_on_the_kernels(tmp_path):
@@ -338,32 +342,45 @@ def test_the_fit_records_which_kernels_computed_it():
     stats = head.fit([torch.randn(20, 6).numpy()], [torch.randint(0, 3, (20,)).numpy()])
     numerics = stats["numerics"]
     cpu = torch.device("cpu")
-    expected = {"onednn": "tap products, time-major, oneDNN fp32 GEMMs",
-                "mkl": "stacked-taps, fp32 GEMMs"}[kernels.gemm_route("fused", cpu)]
+    expected = {"native": "compiled layer, time-major, fp32 (C, -march=native)",
+                "onednn": "tap products, time-major, oneDNN fp32 GEMMs",
+                "mkl": "stacked-taps, fp32 GEMMs"}[kernels.gemm_route("fused", cpu, 64)]
     assert numerics["conv"] == expected and numerics["precision"] == "fp32"
     assert numerics["dispatch"] == torch.backends.cpu.get_cpu_capability()
-    assert kernels.numerics("fused-mkl", "fp32", cpu)["conv"] == "stacked-taps, fp32 GEMMs"
-    assert kernels.numerics("fused-onednn", "fp32", cpu)["conv"] == (
+    assert kernels.numerics("fused-mkl", "fp32", cpu, 64)["conv"] == "stacked-taps, fp32 GEMMs"
+    assert kernels.numerics("fused-onednn", "fp32", cpu, 64)["conv"] == (
         "tap products, time-major, oneDNN fp32 GEMMs")
-    assert kernels.numerics("fused", "bf16", cpu)["conv"] == "tap-conv, bf16 GEMMs"
-    assert kernels.numerics("reference", "fp32", cpu)["conv"] == "nn.Conv1d"
+    assert kernels.numerics("fused", "bf16", cpu, 64)["conv"] == "tap-conv, bf16 GEMMs"
+    assert kernels.numerics("fused-native", "bf16", cpu, 10)["conv"] == "tap-conv, bf16 GEMMs"
+    assert kernels.numerics("reference", "fp32", cpu, 64)["conv"] == "nn.Conv1d"
+    # 10 maps are not a width the compiled layer takes: the CPU's eager route, recorded so
+    assert not kernels.numerics("fused", "fp32", cpu, 10)["conv"].startswith("compiled")
 
 
 @pytest.mark.parametrize(("vendor", "capability", "route"), [
     ("AuthenticAMD", "AVX512", "onednn"), ("AuthenticAMD", "AVX2", "mkl"),
     ("GenuineIntel", "AVX512", "mkl"), ("", "AVX512", "mkl")])
-def test_the_default_route_follows_the_cpu(monkeypatch, vendor, capability, route):
-    """``fused`` takes oneDNN on AMD's CPUs with AVX-512 (where MKL runs AVX2 code) and MKL
-    elsewhere; a forced route holds on any CPU, and a GPU stays channel-major."""
+@pytest.mark.parametrize("compiled", [False, True])
+def test_the_default_route_follows_the_cpu(monkeypatch, vendor, capability, route, compiled):
+    """``fused`` takes the compiled layer where it builds and takes the layer's width, else
+    oneDNN on AMD's CPUs with AVX-512 (where MKL runs AVX2 code) and MKL elsewhere; a forced
+    route holds on any CPU, and a GPU stays channel-major."""
     monkeypatch.setattr(kernels, "cpu_vendor", lambda: vendor)
     monkeypatch.setattr(torch.backends.cpu, "get_cpu_capability", lambda: capability)
     monkeypatch.setattr(torch.backends.mkldnn, "is_available", lambda: True)
+    monkeypatch.setattr(native, "available", lambda: compiled)
     cpu = torch.device("cpu")
-    assert kernels.gemm_route("fused", cpu) == route
-    assert kernels.gemm_route("fused-mkl", cpu) == "mkl"
-    assert kernels.gemm_route("fused-onednn", cpu) == "onednn"
-    assert kernels.gemm_route("fused", torch.device("cuda")) == "mkl"
+    assert kernels.gemm_route("fused", cpu, 64) == ("native" if compiled else route)
+    assert kernels.gemm_route("fused", cpu, 10) == route  # a width the C layer has no code for
+    assert kernels.gemm_route("fused-mkl", cpu, 64) == "mkl"
+    assert kernels.gemm_route("fused-onednn", cpu, 64) == "onednn"
+    assert kernels.gemm_route("fused", torch.device("cuda"), 64) == "mkl"
+    if compiled:
+        assert kernels.gemm_route("fused-native", cpu, 32) == "native"
+    for device, maps in ((cpu, 10), (torch.device("cuda"), 64)) + (((cpu, 64),) if not compiled else ()):
+        with pytest.raises(RuntimeError, match="fused-native runs on the CPU"):
+            kernels.gemm_route("fused-native", device, maps)
     x = torch.zeros(1, 4, 5)
-    assert kernels.runs_time_major(x, "fused") is (route == "onednn")
-    assert not kernels.runs_time_major(x, "reference")
-    assert not kernels.runs_time_major(x.to(torch.bfloat16), "fused-onednn")
+    assert kernels.runs_time_major(x, "fused", 64) is (compiled or route == "onednn")
+    assert not kernels.runs_time_major(x, "reference", 64)
+    assert not kernels.runs_time_major(x.to(torch.bfloat16), "fused-onednn", 64)

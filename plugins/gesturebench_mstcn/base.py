@@ -41,8 +41,9 @@ TRAINING_DEFAULTS: dict[str, Any] = {
     "lambda_smooth": 0.15,
     "clamp": 16.0,
     "precision": "fp32",  # or "bf16": autocast the forward pass (not the paper's setting)
-    # how the temporal layers compute: "fused" (kernels.py, GEMM library per CPU; "fused-mkl"
-    # and "fused-onednn" force one) or "reference" (nn.Conv1d)
+    # how the temporal layers compute: "fused" (kernels.py: the compiled layer where it builds,
+    # else a GEMM library per CPU; "fused-native", "fused-mkl" and "fused-onednn" force one)
+    # or "reference" (nn.Conv1d)
     "kernels": "fused",
 }
 PRECISIONS = ("fp32", "bf16")
@@ -156,7 +157,8 @@ class TemporalHead(nn.Module, Head):
         return {"epochs": cfg["epochs"], "steps": steps, "loss": losses,
                 "videos": len(videos), "frames": int(sum(len(v[1]) for v in videos)),
                 "seconds": time.perf_counter() - started, "device": str(dev),
-                "numerics": numerics(cfg["kernels"], cfg["precision"], dev)}
+                "numerics": numerics(cfg["kernels"], cfg["precision"], dev,
+                                     cfg.get("num_f_maps", 0))}
 
     def loss(self, logits: torch.Tensor, targets: torch.Tensor,
              mask: torch.Tensor | None) -> torch.Tensor:

@@ -11,8 +11,11 @@ dilation ``d`` is one matrix product of the taps stacked along the input side wi
 shifted copies, ``y = [W_0 | W_1 | W_2] @ [x(·-d); x; x(·+d)]``, so that the GEMM's inner
 dimension is 3·C (5·C for the dual-dilated layer, whose two convs and 1×1 fusion fold into
 five taps), then ReLU, the 1×1, dropout and the residual, with a hand-written backward of the
-same shapes. Which library runs those products is chosen per CPU (:func:`gemm_route`):
+same shapes. What runs those products is chosen per CPU (:func:`gemm_route`):
 
+- ``native``: the whole layer, forward and backward, compiled in C for this CPU
+  (:mod:`.native`, :class:`NativeTapLayer`) on time-major rows, one call each; the default
+  wherever a C compiler builds it and the layer has 16, 32, 48 or 64 maps;
 - ``mkl``: channel-major activations ``(B, C, T)`` through BLAS (:class:`ResidualTapLayer`),
   the route measured on Intel's CPUs, where MKL runs its AVX-512 code;
 - ``onednn``: time-major activations ``(B, T, C)`` through oneDNN's matmul
@@ -20,6 +23,8 @@ same shapes. Which library runs those products is chosen per CPU (:func:`gemm_ro
   AVX-512 kernels run these products about twice as fast on AMD's with AVX-512. Time-major,
   each tap's shifted input is a run of contiguous rows, so this route stacks nothing: one
   product per tap, accumulated inside oneDNN.
+
+Where no C compiler works, ``fused`` takes ``onednn`` or ``mkl`` by the CPU's vendor.
 
 Under autocast (bf16) the layers go through :class:`TapConv` instead: the taps stacked along
 the output side, ``z = [W_0; W_1; W_2] @ x`` in the autocast dtype, then shifted adds in
@@ -41,34 +46,61 @@ import torch
 
 from gesturebench.device import cpu_vendor
 
-#: kernel implementations a head can be asked for: ``fused`` picks its GEMM route per CPU,
-#: ``fused-mkl`` / ``fused-onednn`` force one, ``reference`` is plain ``nn.Conv1d``
-KERNELS = ("fused", "fused-mkl", "fused-onednn", "reference")
+from . import native
+
+#: kernel implementations a head can be asked for: ``fused`` picks its route per CPU,
+#: ``fused-native`` / ``fused-mkl`` / ``fused-onednn`` force one, ``reference`` is plain
+#: ``nn.Conv1d``
+KERNELS = ("fused", "fused-native", "fused-mkl", "fused-onednn", "reference")
 
 
-def gemm_route(kernels: str, device: torch.device) -> str:
-    """Which library the fp32 layer products run through: ``onednn`` (time-major) or
-    ``mkl`` (channel-major). ``fused`` takes oneDNN on AMD's CPUs with AVX-512, where it was
-    measured at 1.2× (Zen 4) to twice (Zen 5) MKL's rate at these shapes (BENCHMARKS.md), and
-    MKL everywhere else, Intel's CPUs and AMD's without AVX-512 (not measured) included."""
+def gemm_route(kernels: str, device: torch.device, channels: int) -> str:
+    """What computes the fp32 layers of ``channels`` maps: ``native`` (the compiled layer,
+    time-major), ``onednn`` (time-major) or ``mkl`` (channel-major). ``fused`` takes the
+    compiled layer on a CPU where it builds (measured on AMD Zen 5 at 1.5–2.5× the eager
+    routes, BENCHMARKS.md), else oneDNN on AMD's CPUs with AVX-512, where it was measured at
+    1.2× (Zen 4) to twice (Zen 5) MKL's rate at these shapes, and MKL everywhere else.
+    ``fused-native`` raises where the compiled layer cannot run."""
+    if kernels == "fused-native":
+        if device.type != "cpu" or not native.supports(channels) or not native.available():
+            raise RuntimeError(
+                f"kernels: fused-native runs on the CPU for {'/'.join(map(str, native.CHANNELS))}"
+                f" maps with a C compiler; here: {device.type}, {channels} maps"
+                + (f", {native.unavailable_reason()}" if device.type == "cpu" else ""))
+        return "native"
     if kernels == "fused-onednn":
         return "onednn"
-    if kernels == "fused" and device.type == "cpu" and torch.backends.mkldnn.is_available() \
+    if kernels == "fused" and device.type == "cpu" and native.supports(channels) \
+            and native.available():
+        return "native"
+    return eager_route(device) if kernels == "fused" else "mkl"
+
+
+def eager_route(device: torch.device) -> str:
+    """The route ``fused`` takes where the compiled layer does not run: ``onednn`` on AMD's
+    CPUs with AVX-512, ``mkl`` elsewhere."""
+    if device.type == "cpu" and torch.backends.mkldnn.is_available() \
             and cpu_vendor() == "AuthenticAMD" \
             and torch.backends.cpu.get_cpu_capability() == "AVX512":
         return "onednn"
     return "mkl"
 
 
-def numerics(kernels: str, precision: str, device: torch.device) -> dict[str, str]:
-    """What computed a fit, for its record: the kernels, how the temporal convolutions ran
-    (fp32 stacked taps or per-tap products, by GEMM route; :class:`TapConv` with bf16 GEMMs
-    under autocast; or ``nn.Conv1d``) and the CPU capability torch dispatched to."""
+def numerics(kernels: str, precision: str, device: torch.device, channels: int
+             ) -> dict[str, str]:
+    """What computed a fit of ``channels`` maps, for its record: the kernels, how the
+    temporal convolutions ran (the compiled layer, fp32 stacked taps or per-tap products, by
+    route; :class:`TapConv` with bf16 GEMMs under autocast; or ``nn.Conv1d``) and the CPU
+    capability torch dispatched to."""
+    route = gemm_route(kernels, device, channels) if kernels != "reference" \
+        and precision != "bf16" else ""
     if kernels == "reference":
         conv = "nn.Conv1d"
     elif precision == "bf16":
         conv = "tap-conv, bf16 GEMMs"
-    elif gemm_route(kernels, device) == "onednn":
+    elif route == "native":
+        conv = "compiled layer, time-major, fp32 (C, -march=native)"
+    elif route == "onednn":
         conv = "tap products, time-major, oneDNN fp32 GEMMs"
     else:
         conv = "stacked-taps, fp32 GEMMs"
@@ -253,6 +285,34 @@ class TimeMajorTapLayer(torch.autograd.Function):
                 g_hidden.sum(dim=(0, 1)), grad_w1, grad_b1, None, None)
 
 
+class NativeTapLayer(torch.autograd.Function):
+    """:class:`TimeMajorTapLayer`'s maths in two calls into the compiled layer
+    (:mod:`.native`): the forward pads the input and writes the ReLU's output and the
+    layer's, the backward every gradient. fp32, contiguous, on the CPU. Dropout comes as
+    :class:`~.native.Dropout`, at ``p = 0.5`` the random bytes themselves, unpacked in C."""
+
+    @staticmethod
+    def forward(ctx: Any, x: torch.Tensor, taps: torch.Tensor, bias: torch.Tensor,
+                w1: torch.Tensor | None, b1: torch.Tensor | None, drop: native.Dropout,
+                shifts: tuple[int, ...]) -> torch.Tensor:
+        frames = x.shape[1]
+        margin = max((abs(s) for s in shifts if abs(s) < frames), default=0)
+        taps, w1 = taps.contiguous(), None if w1 is None else w1.contiguous()
+        padded, hidden, out = native.forward(
+            x.contiguous(), margin, shifts, taps, bias.contiguous(), w1,
+            None if b1 is None else b1.contiguous(), drop)
+        ctx.save_for_backward(padded, taps, hidden, w1)
+        ctx.drop, ctx.shifts = drop, shifts
+        return out
+
+    @staticmethod
+    def backward(ctx: Any, grad: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
+        padded, taps, hidden, w1 = ctx.saved_tensors
+        grads = native.backward(padded, hidden.shape[1], ctx.shifts, taps, hidden, w1,
+                                ctx.drop, grad.contiguous())
+        return (*grads, None, None)
+
+
 class TimeMajorInput(torch.autograd.Function):
     """A stage's 1×1 in for one video: channel-major features ``(1, D, T)`` to time-major
     rows ``(1, T, C)``. ``W @ x`` reads the features in place (oneDNN takes their transposed
@@ -415,27 +475,38 @@ def residual_layer(x: torch.Tensor, taps: torch.Tensor, bias: torch.Tensor,
 
 def time_major_layer(x: torch.Tensor, taps: torch.Tensor, bias: torch.Tensor,
                      shifts: tuple[int, ...], pointwise_conv: torch.nn.Conv1d | None,
-                     p: float, training: bool) -> torch.Tensor:
+                     p: float, training: bool, route: str) -> torch.Tensor:
     """:func:`residual_layer` for time-major ``x`` ``(B, T, C)``, through
-    :class:`TimeMajorTapLayer`. The keep mask is drawn channel-major and transposed (about 2 %
-    of a step), so that both GEMM routes drop the same elements on the same seed: the route
-    changes the rounding, never the model."""
+    :class:`NativeTapLayer` on the ``native`` route in fp32, else :class:`TimeMajorTapLayer`.
+    The keep mask is drawn channel-major and transposed (about 2 % of a step), so that every
+    route drops the same elements on the same seed: the route changes the rounding, never the
+    model."""
     w1 = b1 = None
     if pointwise_conv is not None:
         w1, b1 = pointwise_conv.weight[:, :, 0], pointwise_conv.bias
+    batch, frames, channels = x.shape
+    channel_major = torch.Size((batch, channels, frames))
+    dropping = training and p > 0
+    if route == "native" and x.dtype == torch.float32 and x.device.type == "cpu":
+        drop = native.Dropout()
+        if dropping and p == 0.5:
+            drop = native.Dropout(bits=keep_bits(channel_major.numel(), x.device), scale=2.0)
+        elif dropping:
+            drop = native.Dropout(keep=keep_mask(channel_major, p, x.device, x.dtype)
+                                  .transpose(1, 2).contiguous())
+        return NativeTapLayer.apply(x, taps, bias, w1, b1, drop, shifts)
     keep = None
-    if training and p > 0:
-        batch, frames, channels = x.shape
-        keep = keep_mask(torch.Size((batch, channels, frames)), p, x.device,
-                         x.dtype).transpose(1, 2).contiguous()
+    if dropping:
+        keep = keep_mask(channel_major, p, x.device, x.dtype).transpose(1, 2).contiguous()
     return TimeMajorTapLayer.apply(x, taps, bias, w1, b1, keep, shifts)
 
 
-def runs_time_major(x: torch.Tensor, kernels: str) -> bool:
-    """Whether a stage of ``x``'s layers runs time-major (:func:`gemm_route` is ``onednn``
-    and the layers stack taps, fp32 or fp64 outside autocast)."""
+def runs_time_major(x: torch.Tensor, kernels: str, channels: int) -> bool:
+    """Whether a stage of ``channels``-map layers on ``x`` runs time-major
+    (:func:`gemm_route` is ``native`` or ``onednn`` and the layers stack taps, fp32 or fp64
+    outside autocast)."""
     return kernels != "reference" and stacks_taps(x) and (
-        gemm_route(kernels, x.device) == "onednn")
+        gemm_route(kernels, x.device, channels) in ("native", "onednn"))
 
 
 def stacks_taps(x: torch.Tensor) -> bool:
@@ -525,13 +596,15 @@ def fused_dual_conv(x: torch.Tensor, conv_a: torch.nn.Conv1d, conv_b: torch.nn.C
     return TapConv.apply(x, torch.cat(weights), bias, shifts, compute_dtype(x))
 
 
-def dual_conv_taps(conv_a: torch.nn.Conv1d, conv_b: torch.nn.Conv1d, fuse: torch.nn.Conv1d
-                   ) -> tuple[torch.Tensor, torch.Tensor, tuple[int, ...]]:
+def dual_conv_taps(conv_a: torch.nn.Conv1d, conv_b: torch.nn.Conv1d, fuse: torch.nn.Conv1d,
+                   compiled: bool = False) -> tuple[torch.Tensor, torch.Tensor, tuple[int, ...]]:
     """``fuse(cat(conv_a(x), conv_b(x)))`` as one convolution: its taps stacked along the input
-    side ``(C_out, J·C_in)`` (see :class:`ResidualTapLayer`), its bias and its shifts."""
+    side ``(C_out, J·C_in)`` (see :class:`ResidualTapLayer`), its bias and its shifts; folded
+    in C (:class:`NativeDualTaps`) where ``compiled``."""
     da, db = conv_a.dilation[0], conv_b.dilation[0]
-    taps, bias = DualTaps.apply(fuse.weight, fuse.bias, conv_a.weight, conv_a.bias,
-                                conv_b.weight, conv_b.bias, da == db)
+    fold = NativeDualTaps if compiled else DualTaps
+    taps, bias = fold.apply(fuse.weight, fuse.bias, conv_a.weight, conv_a.bias,
+                            conv_b.weight, conv_b.bias, da == db)
     return taps, bias, (-da, 0, da) if da == db else (-da, 0, da, -db, db)
 
 
@@ -578,6 +651,30 @@ class DualTaps(torch.autograd.Function):
                 None)
 
 
+class NativeDualTaps(torch.autograd.Function):
+    """:class:`DualTaps` as one call each way into the compiled layer (:mod:`.native`): the
+    fold's dozen small products and copies cost about 0.3 ms per layer and step as eager
+    ops. fp32, on the CPU."""
+
+    @staticmethod
+    def forward(ctx: Any, fuse_w: torch.Tensor, fuse_b: torch.Tensor, w_a: torch.Tensor,
+                b_a: torch.Tensor, w_b: torch.Tensor, b_b: torch.Tensor, same: bool
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+        weights = [t.contiguous() for t in (fuse_w, fuse_b, w_a, b_a, w_b, b_b)]
+        ctx.save_for_backward(*weights)
+        ctx.same = same
+        return native.dual_fold(*weights, same)
+
+    @staticmethod
+    def backward(ctx: Any, g_taps: torch.Tensor, g_bias: torch.Tensor
+                 ) -> tuple[torch.Tensor | None, ...]:
+        fuse_w, _, w_a, b_a, w_b, b_b = ctx.saved_tensors
+        g_bias = g_bias.contiguous()
+        g_fuse, g_wa, g_ba, g_wb, g_bb = native.dual_fold_backward(
+            fuse_w, w_a, b_a, w_b, b_b, ctx.same, g_taps.contiguous(), g_bias)
+        return g_fuse, g_bias, g_wa, g_ba, g_wb, g_bb, None
+
+
 def pointwise(x: torch.Tensor, conv: torch.nn.Conv1d) -> torch.Tensor:
     """A 1×1 ``nn.Conv1d`` as a matrix product (the conv path is slower for 1×1)."""
     return torch.matmul(conv.weight[:, :, 0], x) + conv.bias[:, None]
@@ -600,12 +697,17 @@ def keep_mask(shape: torch.Size, p: float, device: torch.device, dtype: torch.dt
     """
     if p == 0.5:
         n = math.prod(shape)
-        # int64 draws the same bytes as uint8 from the same state, and indexes directly
-        bits = torch.randint(0, 256, ((n + 7) // 8,), dtype=torch.int64, device=device)
-        keep = _bit_table(device, dtype).index_select(0, bits)
+        keep = _bit_table(device, dtype).index_select(0, keep_bits(n, device))
         return keep.view(-1)[:n].view(shape)
     keep = torch.rand(shape, device=device) >= p
     return keep.to(dtype) * (1.0 / (1.0 - p))
+
+
+def keep_bits(n: int, device: torch.device) -> torch.Tensor:
+    """The random bytes of a ``p = 0.5`` keep mask of ``n`` elements, one per int64 (int64
+    draws the same bytes as uint8 from the same state, and indexes directly): bit ``i & 7``
+    of byte ``i >> 3`` keeps element ``i``."""
+    return torch.randint(0, 256, ((n + 7) // 8,), dtype=torch.int64, device=device)
 
 
 _BIT_TABLES: dict[tuple[torch.device, torch.dtype], torch.Tensor] = {}

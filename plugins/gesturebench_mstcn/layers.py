@@ -10,8 +10,9 @@ closes the one leak it leaves, the bias at padded frames.)
 Each layer computes either through ``nn.Conv1d`` / ``nn.Dropout`` (``impl="reference"``,
 the plain PyTorch formulation of the reference code) or through :mod:`.kernels` (``fused`` and
 its variants, the default): the same parameters and the same maths, a fit faster on a CPU
-(BENCHMARKS.md). Where the kernels' GEMM route is oneDNN, a stage's 1×1 in writes its
-activations time-major, ``(B, T, C)``, and every layer runs so (:meth:`time_major`).
+(BENCHMARKS.md). Where the kernels' route is the compiled layer or oneDNN, a stage's 1×1 in
+writes its activations time-major, ``(B, T, C)``, and every layer runs so
+(:meth:`time_major`, told the route).
 """
 
 from __future__ import annotations
@@ -53,11 +54,15 @@ class DualDilatedLayer(nn.Module):
         out = self.fuse(torch.cat([self.conv_a(x), self.conv_b(x)], dim=1))
         return masked(x + self.dropout(F.relu(out)), mask)
 
-    def time_major(self, x: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
-        """The layer on time-major ``x`` ``(B, T, C)`` (``mask`` ``(B, T, 1)``)."""
-        taps, bias, shifts = kernels.dual_conv_taps(self.conv_a, self.conv_b, self.fuse)
+    def time_major(self, x: torch.Tensor, mask: torch.Tensor | None, route: str = "onednn"
+                   ) -> torch.Tensor:
+        """The layer on time-major ``x`` ``(B, T, C)`` (``mask`` ``(B, T, 1)``) by
+        ``route`` (:func:`~kernels.gemm_route`)."""
+        compiled = route == "native" and x.dtype == torch.float32 and x.device.type == "cpu"
+        taps, bias, shifts = kernels.dual_conv_taps(self.conv_a, self.conv_b, self.fuse,
+                                                    compiled)
         return masked(kernels.time_major_layer(x, taps, bias, shifts, None, self.dropout.p,
-                                               self.training), mask)
+                                               self.training, route), mask)
 
 
 class DilatedResidualLayer(nn.Module):
@@ -85,12 +90,14 @@ class DilatedResidualLayer(nn.Module):
         out = self.dropout(self.conv_1x1(F.relu(self.conv_dilated(x))))
         return masked(x + out, mask)
 
-    def time_major(self, x: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
-        """The layer on time-major ``x`` ``(B, T, C)`` (``mask`` ``(B, T, 1)``)."""
+    def time_major(self, x: torch.Tensor, mask: torch.Tensor | None, route: str = "onednn"
+                   ) -> torch.Tensor:
+        """The layer on time-major ``x`` ``(B, T, C)`` (``mask`` ``(B, T, 1)``) by
+        ``route`` (:func:`~kernels.gemm_route`)."""
         taps, shifts = self._stacked_taps()
         return masked(kernels.time_major_layer(x, taps, self.conv_dilated.bias, shifts,
-                                               self.conv_1x1, self.dropout.p, self.training),
-                      mask)
+                                               self.conv_1x1, self.dropout.p, self.training,
+                                               route), mask)
 
     def _stacked_taps(self) -> tuple[torch.Tensor, tuple[int, ...]]:
         """The dilated conv's taps stacked along the input side ``(C_out, 3·C_in)``."""
@@ -137,8 +144,10 @@ class SingleStage(nn.Module):
 def run_stage(stage: PredictionGeneration | SingleStage, x: torch.Tensor,
               mask: torch.Tensor | None) -> torch.Tensor:
     """1×1 in, the stage's layers, 1×1 out to class logits, masked between."""
-    if kernels.runs_time_major(x, stage.impl):
-        return _run_stage_time_major(stage, x, mask)
+    channels = stage.conv_in.out_channels
+    if kernels.runs_time_major(x, stage.impl, channels):
+        return _run_stage_time_major(stage, x, mask,
+                                     kernels.gemm_route(stage.impl, x.device, channels))
     conv: Callable[[torch.Tensor, nn.Conv1d], torch.Tensor] = (
         (lambda t, c: c(t)) if stage.impl == "reference" else kernels.pointwise)
     f = masked(conv(x, stage.conv_in), mask)
@@ -148,7 +157,7 @@ def run_stage(stage: PredictionGeneration | SingleStage, x: torch.Tensor,
 
 
 def _run_stage_time_major(stage: PredictionGeneration | SingleStage, x: torch.Tensor,
-                          mask: torch.Tensor | None) -> torch.Tensor:
+                          mask: torch.Tensor | None, route: str) -> torch.Tensor:
     """:func:`run_stage` with the layers time-major: the 1×1 in writes ``(B, T, C)`` rows
     straight from the ``(B, D, T)`` input (:class:`~kernels.TimeMajorInput` for one video),
     and the 1×1 out reads them back to ``(B, K, T)`` logits (BLAS takes the transposed
@@ -161,7 +170,7 @@ def _run_stage_time_major(stage: PredictionGeneration | SingleStage, x: torch.Te
         f = torch.matmul(x.transpose(1, 2), w_in.t()) + b_in
     f = masked(f, mask_t)
     for layer in stage.layers:
-        f = layer.time_major(f, mask_t)
+        f = layer.time_major(f, mask_t, route)
     w_out, b_out = stage.conv_out.weight[:, :, 0], stage.conv_out.bias[:, None]
     if f.shape[0] == 1:
         logits = torch.addmm(b_out, w_out, f[0].t())[None]

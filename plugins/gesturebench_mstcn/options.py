@@ -24,9 +24,11 @@ class TrainingOptions(PluginOptions):
     clamp: float | None = Field(None, gt=0, description="clamp of the T-MSE log-ratio")
     precision: Literal["fp32", "bf16"] | None = precision_option(None, "training",
                                                                  "autocast of the head")
-    kernels: Literal["fused", "fused-mkl", "fused-onednn", "reference"] | None = Field(
-        None, description="fused kernels (their GEMM library chosen per CPU; fused-mkl or "
-                          "fused-onednn force one) or plain nn.Conv1d (same maths)")
+    kernels: Literal["fused", "fused-native", "fused-mkl", "fused-onednn", "reference"] | None = (
+        Field(None, description="fused kernels (the layer compiled in C for this CPU where a C "
+                                "compiler and AVX-512 allow, else a GEMM library chosen per "
+                                "CPU; fused-native, fused-mkl or fused-onednn force one) or "
+                                "plain nn.Conv1d (same maths)"))
 
 
 class MSTCNPlusPlusOptions(TrainingOptions):

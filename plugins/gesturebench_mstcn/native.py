@@ -1,0 +1,238 @@
+"""The fused residual layer compiled for this CPU (``taplayer.c``), loaded through ctypes.
+
+Why: at a video's 2,000 frames × 64 maps an eager layer is a dozen small ops, and each
+oneDNN product costs about 13 µs before it computes anything; the C layer runs a whole
+layer's forward, and its whole backward, as one call that keeps each block of rows in
+registers across every tap and the 1×1 (BENCHMARKS.md).
+
+It is built once per machine with the system's C compiler (``$CC``, else ``cc``) and
+``-march=native``, under ``<cache>/derived/mstcn-native/<key>/``. The key is the content the
+library is made from: the source, the compiler's identity and flags, and the CPU's flags. The
+library's file name carries the sha256 of its bytes; a file whose bytes no longer match is
+deleted and rebuilt, never loaded. Without a working compiler, or on a CPU without AVX-512
+(where the build runs some 40 times slower), :func:`library` is ``None``,
+:func:`unavailable_reason` says why, and the layers run eagerly (``kernels.py``).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import hashlib
+import os
+import platform
+import shutil
+import subprocess
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+
+from gesturebench.cache import content_key, default_root, file_sha256
+
+SOURCE = Path(__file__).with_name("taplayer.c")
+FLAGS = ("-O3", "-march=native", "-fopenmp", "-shared", "-fPIC", "-std=gnu11")
+#: channel counts the C layer takes: 16 · nv maps, nv in 1..4
+CHANNELS = (16, 32, 48, 64)
+#: taps per layer the C layer takes (3 for a residual layer, up to 5 for a dual-dilated one)
+MAX_TAPS = 8
+
+_LONG_P = ctypes.POINTER(ctypes.c_long)
+_F = ctypes.c_void_p
+_REASON: list[str] = []
+
+
+def supports(channels: int, taps: int = 3) -> bool:
+    """Whether the C layer computes a layer of ``channels`` maps and ``taps`` taps."""
+    return channels in CHANNELS and taps <= MAX_TAPS
+
+
+@functools.cache
+def library() -> ctypes.CDLL | None:
+    """The loaded C layer, built first where no intact build exists; ``None`` where it
+    cannot be built or loaded (:func:`unavailable_reason`)."""
+    try:
+        lib = ctypes.CDLL(str(_built()))
+    except (OSError, subprocess.SubprocessError, RuntimeError) as exc:
+        _REASON.append(str(exc).strip().splitlines()[0] if str(exc).strip() else repr(exc))
+        return None
+    if not lib.gb_tap_fast():
+        _REASON.append("this CPU has no AVX-512, which the compiled layer is written for")
+        return None
+    common = [ctypes.c_int, ctypes.c_long, ctypes.c_int, ctypes.c_int, _LONG_P, ctypes.c_long]
+    lib.gb_tap_forward.argtypes = common + [_F] * 8 + [ctypes.c_float] + [_F] * 2 + [
+        ctypes.c_int]
+    lib.gb_tap_backward.argtypes = common + [_F] * 6 + [ctypes.c_float] + [_F] * 7 + [
+        ctypes.c_int]
+    lib.gb_dual_fold.argtypes = [ctypes.c_int, ctypes.c_int] + [_F] * 8
+    lib.gb_dual_fold_backward.argtypes = [ctypes.c_int, ctypes.c_int] + [_F] * 12
+    for fn in (lib.gb_tap_forward, lib.gb_tap_backward, lib.gb_dual_fold,
+               lib.gb_dual_fold_backward):
+        fn.restype = ctypes.c_int
+    return lib
+
+
+def available() -> bool:
+    return library() is not None
+
+
+def unavailable_reason() -> str:
+    """Why :func:`library` is ``None`` (empty while it loads)."""
+    return _REASON[0] if library() is None and _REASON else ""
+
+
+def build_dir() -> Path:
+    """Where this machine's build lives: named by what the library is made from."""
+    cc = compiler()
+    ident = subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=60,
+                           check=True).stdout
+    key = content_key({"source": file_sha256(SOURCE), "cc": ident, "flags": FLAGS,
+                       "cpu": _cpu_flags(), "machine": platform.machine()})
+    return default_root() / "derived" / "mstcn-native" / key[:32]
+
+
+def compiler() -> str:
+    cc = os.environ.get("CC") or "cc"
+    if shutil.which(cc) is None:
+        raise RuntimeError(f"no C compiler: {cc!r} is not on PATH (set $CC)")
+    return cc
+
+
+def _built() -> Path:
+    """An intact build for this machine, compiled now if there is none."""
+    folder = build_dir()
+    for lib in sorted(folder.glob("taplayer-*.so")):
+        if lib.name == f"taplayer-{file_sha256(lib)[:16]}.so":
+            return lib
+        lib.unlink(missing_ok=True)  # damaged: its bytes are not the ones it was named for
+    folder.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".taplayer.", suffix=".so")
+    os.close(fd)
+    try:
+        done = subprocess.run([compiler(), *FLAGS, "-o", tmp, str(SOURCE)],
+                              capture_output=True, text=True, timeout=300)
+        if done.returncode:
+            raise RuntimeError(f"{compiler()} could not build {SOURCE.name}: "
+                               f"{(done.stderr.strip() or 'no message').splitlines()[-1]}")
+        final = folder / f"taplayer-{file_sha256(Path(tmp))[:16]}.so"
+        os.chmod(tmp, 0o755)
+        os.replace(tmp, final)
+        return final
+    finally:
+        Path(tmp).unlink(missing_ok=True)
+
+
+def _cpu_flags() -> str:
+    """The CPU's identity and feature flags, which ``-march=native`` compiles for."""
+    try:
+        info = Path("/proc/cpuinfo").read_text().splitlines()
+    except OSError:
+        return platform.processor()
+    wanted = ("vendor_id", "model name", "flags", "Features", "CPU implementer", "CPU part")
+    seen: dict[str, str] = {}
+    for line in info:
+        name, _, value = line.partition(":")
+        if name.strip() in wanted:
+            seen.setdefault(name.strip(), value.strip())
+    return hashlib.sha256(repr(sorted(seen.items())).encode()).hexdigest()
+
+
+def _ptr(t: torch.Tensor | None) -> int | None:
+    return None if t is None else t.data_ptr()
+
+
+def forward(x: torch.Tensor, margin: int, shifts: tuple[int, ...], taps: torch.Tensor,
+            bias: torch.Tensor, w1: torch.Tensor | None, b1: torch.Tensor | None,
+            drop: Dropout) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """``(padded, hidden, out)`` of the layer for ``x`` ``(B, T, C)``: ``padded`` is ``x``
+    with ``margin`` zero rows either side, which the backward reads. Every tensor is
+    contiguous fp32; ``taps`` is ``(C, J·C)`` and ``w1`` ``(C, C)``."""
+    lib = library()
+    assert lib is not None
+    batch, frames, channels = x.shape
+    padded = x.new_empty((batch, frames + 2 * margin, channels))
+    hidden = torch.empty_like(x)
+    out = torch.empty_like(x)
+    code = lib.gb_tap_forward(
+        batch, frames, channels, len(shifts), (ctypes.c_long * len(shifts))(*shifts), margin,
+        _ptr(x), _ptr(padded), _ptr(taps), _ptr(bias), _ptr(w1), _ptr(b1), *drop.args(),
+        _ptr(hidden), _ptr(out), torch.get_num_threads())
+    _check(code)
+    return padded, hidden, out
+
+
+def backward(padded: torch.Tensor, frames: int, shifts: tuple[int, ...], taps: torch.Tensor,
+             hidden: torch.Tensor, w1: torch.Tensor | None, drop: Dropout,
+             grad: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
+    """The gradients ``(x, taps, bias, w1, b1)`` of :func:`forward` for the contiguous
+    upstream gradient ``grad`` ``(B, T, C)`` (``w1``'s and ``b1``'s are ``None`` without
+    a 1×1)."""
+    lib = library()
+    assert lib is not None
+    channels = padded.shape[2]
+    work = torch.empty_like(padded)
+    grad_x = torch.empty_like(grad)
+    grad_taps = torch.empty_like(taps)
+    grad_b = grad.new_empty(channels)
+    grad_w1 = grad.new_empty((channels, channels)) if w1 is not None else None
+    grad_b1 = grad.new_empty(channels) if w1 is not None else None
+    code = lib.gb_tap_backward(
+        padded.shape[0], frames, channels, len(shifts), (ctypes.c_long * len(shifts))(*shifts),
+        (padded.shape[1] - frames) // 2, _ptr(padded), _ptr(taps), _ptr(hidden), _ptr(w1),
+        *drop.args(), _ptr(grad), _ptr(work), _ptr(grad_x), _ptr(grad_taps),
+        _ptr(grad_b), _ptr(grad_w1), _ptr(grad_b1), torch.get_num_threads())
+    _check(code)
+    return grad_x, grad_taps, grad_b, grad_w1, grad_b1
+
+
+def dual_fold(fuse_w: torch.Tensor, fuse_b: torch.Tensor, w_a: torch.Tensor,
+              b_a: torch.Tensor, w_b: torch.Tensor, b_b: torch.Tensor, same: bool
+              ) -> tuple[torch.Tensor, torch.Tensor]:
+    """:class:`~.kernels.DualTaps`'s fold in one call: ``(taps, bias)`` from the contiguous
+    fp32 weights of the 1×1 fusion ``(C, 2C, 1)`` and the two convolutions ``(C, C, 3)``."""
+    lib = library()
+    assert lib is not None
+    channels = w_a.shape[0]
+    taps = w_a.new_empty((channels, (3 if same else 5) * channels))
+    bias = w_a.new_empty(channels)
+    _check(lib.gb_dual_fold(channels, int(same), *map(_ptr, (fuse_w, fuse_b, w_a, b_a, w_b,
+                                                             b_b, taps, bias))))
+    return taps, bias
+
+
+def dual_fold_backward(fuse_w: torch.Tensor, w_a: torch.Tensor, b_a: torch.Tensor,
+                       w_b: torch.Tensor, b_b: torch.Tensor, same: bool, g_taps: torch.Tensor,
+                       g_bias: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    """The gradients ``(fuse_w, w_a, b_a, w_b, b_b)`` of :func:`dual_fold`."""
+    lib = library()
+    assert lib is not None
+    grads = (torch.empty_like(fuse_w), torch.empty_like(w_a), torch.empty_like(b_a),
+             torch.empty_like(w_b), torch.empty_like(b_b))
+    _check(lib.gb_dual_fold_backward(w_a.shape[0], int(same), *map(_ptr, (
+        fuse_w, w_a, b_a, w_b, b_b, g_taps, g_bias, *grads))))
+    return grads
+
+
+def _check(code: int) -> None:
+    if code:
+        raise RuntimeError(f"the C layer refused its input (code {code})")
+
+
+@dataclass(frozen=True)
+class Dropout:
+    """A layer's dropout as the C layer takes it: ``keep``, the ``(B, T, C)`` multipliers;
+    or ``bits``, one random byte per int64 whose bit ``n & 7`` of byte ``n >> 3`` keeps
+    channel-major element ``n`` with multiplier ``scale`` (how :func:`~.kernels.keep_mask`
+    draws ``p = 0.5``, unpacked in C); or neither."""
+
+    keep: torch.Tensor | None = None
+    bits: torch.Tensor | None = None
+    scale: float = 0.0
+
+    @property
+    def active(self) -> bool:
+        return self.keep is not None or self.bits is not None
+
+    def args(self) -> tuple[int | None, int | None, float]:
+        return _ptr(self.keep), _ptr(self.bits), self.scale
