@@ -102,8 +102,8 @@ def test_bad_head_option_value_inside_an_experiment(tmp_path):
                                      "    protocol: zero-shot\n    head: {name: mstcn++, "
                                      "kernels: cuda}"))
     with pytest.raises(SuiteError, match=r":10: experiments\[1\].head.kernels: head 'mstcn\+\+' "
-                                         r"option kernels: Input should be 'fused', 'fused-mkl', "
-                                         r"'fused-onednn' or 'reference'"):
+                                         r"option kernels: Input should be 'fused', 'fused-native', "
+                                         r"'fused-mkl', 'fused-onednn' or 'reference'"):
         load_suite(p)
 
 

@@ -24,7 +24,8 @@ same shapes. What runs those products is chosen per CPU (:func:`gemm_route`):
   each tap's shifted input is a run of contiguous rows, so this route stacks nothing: one
   product per tap, accumulated inside oneDNN.
 
-Where no C compiler works, ``fused`` takes ``onednn`` or ``mkl`` by the CPU's vendor.
+Where the compiled layer cannot run (no C compiler, no AVX-512, another width), ``fused``
+takes ``onednn`` or ``mkl`` by the CPU's vendor (:func:`eager_route`).
 
 Under autocast (bf16) the layers go through :class:`TapConv` instead: the taps stacked along
 the output side, ``z = [W_0; W_1; W_2] @ x`` in the autocast dtype, then shifted adds in
@@ -57,8 +58,8 @@ KERNELS = ("fused", "fused-native", "fused-mkl", "fused-onednn", "reference")
 def gemm_route(kernels: str, device: torch.device, channels: int) -> str:
     """What computes the fp32 layers of ``channels`` maps: ``native`` (the compiled layer,
     time-major), ``onednn`` (time-major) or ``mkl`` (channel-major). ``fused`` takes the
-    compiled layer on a CPU where it builds (measured on AMD Zen 5 at 1.5–2.5× the eager
-    routes, BENCHMARKS.md), else oneDNN on AMD's CPUs with AVX-512, where it was measured at
+    compiled layer on a CPU where it builds (a fit on AMD Zen 5 1.4× the oneDNN route's at
+    1 thread and 2.2× at 2; BENCHMARKS.md), else oneDNN on AMD's CPUs with AVX-512, where it was measured at
     1.2× (Zen 4) to twice (Zen 5) MKL's rate at these shapes, and MKL everywhere else.
     ``fused-native`` raises where the compiled layer cannot run."""
     if kernels == "fused-native":

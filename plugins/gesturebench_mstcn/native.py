@@ -230,9 +230,5 @@ class Dropout:
     bits: torch.Tensor | None = None
     scale: float = 0.0
 
-    @property
-    def active(self) -> bool:
-        return self.keep is not None or self.bits is not None
-
     def args(self) -> tuple[int | None, int | None, float]:
         return _ptr(self.keep), _ptr(self.bits), self.scale

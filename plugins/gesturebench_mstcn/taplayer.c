@@ -12,9 +12,6 @@
    the CPU it builds on (-march=native). */
 #include <stdlib.h>
 #include <string.h>
-#if defined(__AVX512F__)
-#include <immintrin.h>
-#endif
 #ifdef _OPENMP
 #include <omp.h>
 #else
@@ -132,19 +129,6 @@ static const float *keep_block(const struct drop *d, int bi, long t, int rows, f
     return buf;
 }
 
-/* hid's rows are read again only by the backward: stream them past the caches (no read
-   for ownership, nothing evicted) where the rows are aligned for it */
-static inline void store_rows(float *dst, const float *src, long n)
-{
-#if defined(__AVX512F__)
-    if (((unsigned long)dst & 63) == 0 && n % VL == 0) {
-        for (long i = 0; i < n; i += VL) _mm512_stream_ps(dst + i, _mm512_loadu_ps(src + i));
-        return;
-    }
-#endif
-    memcpy(dst, src, sizeof(float) * n);
-}
-
 /* rows [t0, t1) of video bi: the layer's forward */
 static void forward_rows(int nv, int nj, const long *off, const float *xp, const float *const *wt,
                          const float *b, const float *w1t, const float *b1,
@@ -152,28 +136,27 @@ static void forward_rows(int nv, int nj, const long *off, const float *xp, const
                          long t0, long t1)
 {
     const long c = nv * VL;
-    float kbuf[RB * 4 * VL], hloc[RB * 4 * VL];
+    float kbuf[RB * 4 * VL];
     for (long t = t0; t < t1;) {
         const int rows = (t1 - t >= RB) ? RB : 1;
         const float *xt = xp + t * c;
-        float *ot = out + t * c;
+        float *ht = hid + t * c, *ot = out + t * c;
 #define FWD(NV)                                                                           \
-        if (rows == RB) rows_gemm(RB, NV, c, nj, off, xt, c, wt, c, b, 0, hloc, c);        \
-        else rows_gemm(1, NV, c, nj, off, xt, c, wt, c, b, 0, hloc, c);
+        if (rows == RB) rows_gemm(RB, NV, c, nj, off, xt, c, wt, c, b, 0, ht, c);          \
+        else rows_gemm(1, NV, c, nj, off, xt, c, wt, c, b, 0, ht, c);
         DISPATCH_NV(FWD)
 #undef FWD
-        for (long i = 0; i < rows * c; i++) hloc[i] = hloc[i] > 0.f ? hloc[i] : 0.f;
-        const float *src = hloc;
+        for (long i = 0; i < rows * c; i++) ht[i] = ht[i] > 0.f ? ht[i] : 0.f;
+        const float *src = ht;
         if (w1t) {
             const long zero = 0;
 #define PW(NV)                                                                            \
-            if (rows == RB) rows_gemm(RB, NV, c, 1, &zero, hloc, c, &w1t, c, b1, 0, ot, c); \
-            else rows_gemm(1, NV, c, 1, &zero, hloc, c, &w1t, c, b1, 0, ot, c);
+            if (rows == RB) rows_gemm(RB, NV, c, 1, &zero, ht, c, &w1t, c, b1, 0, ot, c);  \
+            else rows_gemm(1, NV, c, 1, &zero, ht, c, &w1t, c, b1, 0, ot, c);
             DISPATCH_NV(PW)
 #undef PW
             src = ot;
         }
-        store_rows(hid + t * c, hloc, rows * c);
         const float *xr = xt + m * c;
         const float *kt = keep_block(d, bi, t, rows, kbuf);
         if (kt) {
@@ -183,9 +166,6 @@ static void forward_rows(int nv, int nj, const long *off, const float *xp, const
         }
         t += rows;
     }
-#if defined(__AVX512F__)
-    _mm_sfence();  /* the streamed rows are visible before the caller reads them */
-#endif
 }
 
 static void split(long n, int tid, int nth, long *lo, long *hi)
