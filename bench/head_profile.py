@@ -75,9 +75,9 @@ class LayerClock:
         its forward hooks time ``forward``."""
         pre, post = self._pre(kind), self._post(kind)
 
-        def timed(x: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+        def timed(x: torch.Tensor, mask: torch.Tensor | None, *route: str) -> torch.Tensor:
             pre(module, (x, mask))
-            out = method(x, mask)
+            out = method(x, mask, *route)
             post(module, (x, mask), out)
             return out
         return timed
