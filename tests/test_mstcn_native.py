@@ -149,6 +149,9 @@ def test_a_damaged_build_is_rebuilt_not_loaded(tmp_path, monkeypatch):
     data = bytearray(first.read_bytes())
     data[len(data) // 2] ^= 0xFF
     first.write_bytes(bytes(data))
+    killed = first.parent / ".taplayer.abc123.so"  # what a build killed half-way leaves
+    killed.write_bytes(b"half")
+    os.utime(killed, (0, 0))
     again = native._built()
     assert again.exists() and again.read_bytes() != bytes(data)
     assert again.name == f"taplayer-{native.file_sha256(again)[:16]}.so"

@@ -24,6 +24,7 @@ import platform
 import shutil
 import subprocess
 import tempfile
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -78,7 +79,7 @@ def available() -> bool:
 
 
 def unavailable_reason() -> str:
-    """Why :func:`library` is ``None`` (empty while it loads)."""
+    """Why :func:`library` is ``None`` (empty where it loads)."""
     return _REASON[0] if library() is None and _REASON else ""
 
 
@@ -107,14 +108,18 @@ def _built() -> Path:
             return lib
         lib.unlink(missing_ok=True)  # damaged: its bytes are not the ones it was named for
     folder.mkdir(parents=True, exist_ok=True)
+    for stale in folder.glob(".taplayer.*.so"):  # a build killed half-way, an hour ago
+        if time.time() - stale.stat().st_mtime > 3600:
+            stale.unlink(missing_ok=True)
     fd, tmp = tempfile.mkstemp(dir=folder, prefix=".taplayer.", suffix=".so")
     os.close(fd)
     try:
         done = subprocess.run([compiler(), *FLAGS, "-o", tmp, str(SOURCE)],
                               capture_output=True, text=True, timeout=300)
         if done.returncode:
-            raise RuntimeError(f"{compiler()} could not build {SOURCE.name}: "
-                               f"{(done.stderr.strip() or 'no message').splitlines()[-1]}")
+            lines = done.stderr.strip().splitlines() or ["no message"]
+            first = next((line for line in lines if "error" in line), lines[-1])
+            raise RuntimeError(f"{compiler()} could not build {SOURCE.name}: {first.strip()}")
         final = folder / f"taplayer-{file_sha256(Path(tmp))[:16]}.so"
         os.chmod(tmp, 0o755)
         os.replace(tmp, final)

@@ -8,8 +8,8 @@
    keeps its accumulators in vector registers across every tap and the 1x1, so the hidden
    activations are read back from L1 only. Each thread owns a run of rows (forward, input
    gradient) or of frames (weight gradients, one partial sum per thread, added at the end).
-   Vectors are GCC's generic vector extension: the compiler emits AVX-512, AVX2 or NEON for
-   the CPU it builds on (-march=native). */
+   Vectors are GCC's generic vector extension of 16 floats, written for AVX-512 (the register
+   blocks assume its 32 vector registers; gb_tap_fast says whether the build has it). */
 #include <stdlib.h>
 #include <string.h>
 #ifdef _OPENMP
