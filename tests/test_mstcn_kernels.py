@@ -378,7 +378,7 @@ def test_the_default_route_follows_the_cpu(monkeypatch, vendor, capability, rout
     if compiled:
         assert kernels.gemm_route("fused-native", cpu, 32) == "native"
     for device, maps in ((cpu, 10), (torch.device("cuda"), 64)) + (((cpu, 64),) if not compiled else ()):
-        with pytest.raises(RuntimeError, match="fused-native runs on the CPU"):
+        with pytest.raises(GestureBenchError, match="fused-native runs on the CPU"):
             kernels.gemm_route("fused-native", device, maps)
     x = torch.zeros(1, 4, 5)
     assert kernels.runs_time_major(x, "fused", 64) is (compiled or route == "onednn")

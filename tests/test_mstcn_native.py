@@ -9,6 +9,7 @@ import subprocess
 import pytest
 import torch
 
+from gesturebench.errors import GestureBenchError
 from gesturebench_mstcn import kernels, native
 
 needs_native = pytest.mark.skipif(not native.available(),
@@ -126,7 +127,7 @@ def test_a_fit_on_the_compiled_route_records_it():
 def test_fused_native_says_why_it_cannot_run(monkeypatch):
     monkeypatch.setattr(native, "available", lambda: False)
     monkeypatch.setattr(native, "unavailable_reason", lambda: "no C compiler: 'cc'")
-    with pytest.raises(RuntimeError, match="no C compiler"):
+    with pytest.raises(GestureBenchError, match="no C compiler"):
         kernels.gemm_route("fused-native", torch.device("cpu"), 64)
     assert kernels.gemm_route("fused", torch.device("cpu"), 64) in ("onednn", "mkl")
 

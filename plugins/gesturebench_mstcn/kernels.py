@@ -46,6 +46,7 @@ from typing import Any
 import torch
 
 from gesturebench.device import cpu_vendor
+from gesturebench.errors import GestureBenchError
 
 from . import native
 
@@ -61,10 +62,11 @@ def gemm_route(kernels: str, device: torch.device, channels: int) -> str:
     compiled layer on a CPU where it builds (a fit on AMD Zen 5 1.4× the oneDNN route's at
     1 thread and 2.2× at 2; BENCHMARKS.md), else oneDNN on AMD's CPUs with AVX-512, where it was measured at
     1.2× (Zen 4) to twice (Zen 5) MKL's rate at these shapes, and MKL everywhere else.
-    ``fused-native`` raises where the compiled layer cannot run."""
+    ``fused-native`` is refused where the compiled layer cannot run (a one-line error that
+    says why)."""
     if kernels == "fused-native":
         if device.type != "cpu" or not native.supports(channels) or not native.available():
-            raise RuntimeError(
+            raise GestureBenchError(
                 f"kernels: fused-native runs on the CPU for {'/'.join(map(str, native.CHANNELS))}"
                 f" maps with a C compiler; here: {device.type}, {channels} maps"
                 + (f", {native.unavailable_reason()}" if device.type == "cpu" else ""))
