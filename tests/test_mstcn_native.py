@@ -105,8 +105,7 @@ def test_random_bytes_drop_the_elements_of_the_eager_mask():
         for a, b in zip(by_bits, by_keep, strict=True):
             assert torch.equal(a, b)
         hidden, out = by_bits[1], by_bits[2]
-        assert torch.equal(out, x + keep * (hidden @ w1.t() + b1)) or torch.allclose(
-            out, x + keep * (hidden @ w1.t() + b1), rtol=1e-5, atol=1e-5)
+        assert torch.allclose(out, x + keep * (hidden @ w1.t() + b1), rtol=1e-5, atol=1e-5)
 
 
 @needs_native
@@ -162,14 +161,15 @@ def test_a_damaged_build_is_rebuilt_not_loaded(tmp_path, monkeypatch):
 @needs_cc
 def test_the_build_is_keyed_by_its_source_compiler_and_cpu(tmp_path, monkeypatch):
     monkeypatch.setenv("GESTUREBENCH_CACHE", str(tmp_path))
-    base = native.build_dir()
+    base, source = native.build_dir(), native.SOURCE
     changed = tmp_path / "taplayer.c"
-    changed.write_text(native.SOURCE.read_text() + "\n/* a changed source */\n")
+    changed.write_text(source.read_text() + "\n/* a changed source */\n")
     monkeypatch.setattr(native, "SOURCE", changed)
     assert native.build_dir() != base
-    monkeypatch.setattr(native, "SOURCE", native.SOURCE)
+    monkeypatch.setattr(native, "SOURCE", source)
+    assert native.build_dir() == base
     monkeypatch.setattr(native, "_cpu_flags", lambda: "another CPU")
-    assert native.build_dir() not in (base,)
+    assert native.build_dir() != base
 
 
 def test_a_missing_or_failing_compiler_is_a_clear_error(tmp_path, monkeypatch):

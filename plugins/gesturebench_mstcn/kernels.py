@@ -60,28 +60,25 @@ def gemm_route(kernels: str, device: torch.device, channels: int) -> str:
     """What computes the fp32 layers of ``channels`` maps: ``native`` (the compiled layer,
     time-major), ``onednn`` (time-major) or ``mkl`` (channel-major). ``fused`` takes the
     compiled layer on a CPU where it builds (a fit on AMD Zen 5 1.4× the oneDNN route's at
-    1 thread and 2.2× at 2; BENCHMARKS.md), else oneDNN on AMD's CPUs with AVX-512, where it was measured at
-    1.2× (Zen 4) to twice (Zen 5) MKL's rate at these shapes, and MKL everywhere else.
+    1 thread and 2.2× at 2; BENCHMARKS.md), else :func:`eager_route`.
     ``fused-native`` is refused where the compiled layer cannot run (a one-line error that
     says why)."""
-    if kernels == "fused-native":
-        if device.type != "cpu" or not native.supports(channels) or not native.available():
-            raise GestureBenchError(
-                f"kernels: fused-native runs on the CPU for {'/'.join(map(str, native.CHANNELS))}"
-                f" maps with a C compiler; here: {device.type}, {channels} maps"
-                + (f", {native.unavailable_reason()}" if device.type == "cpu" else ""))
-        return "native"
-    if kernels == "fused-onednn":
-        return "onednn"
-    if kernels == "fused" and device.type == "cpu" and native.supports(channels) \
-            and native.available():
-        return "native"
-    return eager_route(device) if kernels == "fused" else "mkl"
+    if kernels in ("fused", "fused-native"):
+        if device.type == "cpu" and native.supports(channels) and native.available():
+            return "native"
+        if kernels == "fused":
+            return eager_route(device)
+        raise GestureBenchError(
+            f"kernels: fused-native runs on the CPU for {'/'.join(map(str, native.CHANNELS))}"
+            f" maps with a C compiler; here: {device.type}, {channels} maps"
+            + (f", {native.unavailable_reason()}" if device.type == "cpu" else ""))
+    return "onednn" if kernels == "fused-onednn" else "mkl"
 
 
 def eager_route(device: torch.device) -> str:
     """The route ``fused`` takes where the compiled layer does not run: ``onednn`` on AMD's
-    CPUs with AVX-512, ``mkl`` elsewhere."""
+    CPUs with AVX-512, where it was measured at 1.2× (Zen 4) to twice (Zen 5) MKL's rate at
+    these shapes, ``mkl`` elsewhere (Intel's CPUs, where MKL runs its AVX-512 code)."""
     if device.type == "cpu" and torch.backends.mkldnn.is_available() \
             and cpu_vendor() == "AuthenticAMD" \
             and torch.backends.cpu.get_cpu_capability() == "AVX512":
@@ -490,7 +487,7 @@ def time_major_layer(x: torch.Tensor, taps: torch.Tensor, bias: torch.Tensor,
     batch, frames, channels = x.shape
     channel_major = torch.Size((batch, channels, frames))
     dropping = training and p > 0
-    if route == "native" and x.dtype == torch.float32 and x.device.type == "cpu":
+    if runs_compiled(x, route):
         drop = native.Dropout()
         if dropping and p == 0.5:
             drop = native.Dropout(bits=keep_bits(channel_major.numel(), x.device), scale=2.0)
@@ -502,6 +499,12 @@ def time_major_layer(x: torch.Tensor, taps: torch.Tensor, bias: torch.Tensor,
     if dropping:
         keep = keep_mask(channel_major, p, x.device, x.dtype).transpose(1, 2).contiguous()
     return TimeMajorTapLayer.apply(x, taps, bias, w1, b1, keep, shifts)
+
+
+def runs_compiled(x: torch.Tensor, route: str) -> bool:
+    """Whether the compiled layer computes ``x`` on ``route``: fp32 on the CPU (fp64, the
+    tests' dtype, takes the eager time-major node)."""
+    return route == "native" and x.dtype == torch.float32 and x.device.type == "cpu"
 
 
 def runs_time_major(x: torch.Tensor, kernels: str, channels: int) -> bool:

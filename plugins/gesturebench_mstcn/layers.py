@@ -58,9 +58,8 @@ class DualDilatedLayer(nn.Module):
                    ) -> torch.Tensor:
         """The layer on time-major ``x`` ``(B, T, C)`` (``mask`` ``(B, T, 1)``) by
         ``route`` (:func:`~kernels.gemm_route`)."""
-        compiled = route == "native" and x.dtype == torch.float32 and x.device.type == "cpu"
         taps, bias, shifts = kernels.dual_conv_taps(self.conv_a, self.conv_b, self.fuse,
-                                                    compiled)
+                                                    kernels.runs_compiled(x, route))
         return masked(kernels.time_major_layer(x, taps, bias, shifts, None, self.dropout.p,
                                                self.training, route), mask)
 

@@ -34,19 +34,18 @@ from gesturebench.cache import content_key, default_root, file_sha256
 
 SOURCE = Path(__file__).with_name("taplayer.c")
 FLAGS = ("-O3", "-march=native", "-fopenmp", "-shared", "-fPIC", "-std=gnu11")
-#: channel counts the C layer takes: 16 · nv maps, nv in 1..4
+#: channel counts the C layer takes: 16 · nv maps, nv in 1..4 (and up to 8 taps a layer:
+#: MS-TCN++ has 3 or 5)
 CHANNELS = (16, 32, 48, 64)
-#: taps per layer the C layer takes (3 for a residual layer, up to 5 for a dual-dilated one)
-MAX_TAPS = 8
 
 _LONG_P = ctypes.POINTER(ctypes.c_long)
 _F = ctypes.c_void_p
 _REASON: list[str] = []
 
 
-def supports(channels: int, taps: int = 3) -> bool:
-    """Whether the C layer computes a layer of ``channels`` maps and ``taps`` taps."""
-    return channels in CHANNELS and taps <= MAX_TAPS
+def supports(channels: int) -> bool:
+    """Whether the C layer computes a layer of ``channels`` maps."""
+    return channels in CHANNELS
 
 
 @functools.cache
@@ -153,8 +152,7 @@ def forward(x: torch.Tensor, margin: int, shifts: tuple[int, ...], taps: torch.T
     """``(padded, hidden, out)`` of the layer for ``x`` ``(B, T, C)``: ``padded`` is ``x``
     with ``margin`` zero rows either side, which the backward reads. Every tensor is
     contiguous fp32; ``taps`` is ``(C, J·C)`` and ``w1`` ``(C, C)``."""
-    lib = library()
-    assert lib is not None
+    lib = _loaded()
     batch, frames, channels = x.shape
     padded = x.new_empty((batch, frames + 2 * margin, channels))
     hidden = torch.empty_like(x)
@@ -173,8 +171,7 @@ def backward(padded: torch.Tensor, frames: int, shifts: tuple[int, ...], taps: t
     """The gradients ``(x, taps, bias, w1, b1)`` of :func:`forward` for the contiguous
     upstream gradient ``grad`` ``(B, T, C)`` (``w1``'s and ``b1``'s are ``None`` without
     a 1×1)."""
-    lib = library()
-    assert lib is not None
+    lib = _loaded()
     channels = padded.shape[2]
     work = torch.empty_like(padded)
     grad_x = torch.empty_like(grad)
@@ -196,8 +193,7 @@ def dual_fold(fuse_w: torch.Tensor, fuse_b: torch.Tensor, w_a: torch.Tensor,
               ) -> tuple[torch.Tensor, torch.Tensor]:
     """:class:`~.kernels.DualTaps`'s fold in one call: ``(taps, bias)`` from the contiguous
     fp32 weights of the 1×1 fusion ``(C, 2C, 1)`` and the two convolutions ``(C, C, 3)``."""
-    lib = library()
-    assert lib is not None
+    lib = _loaded()
     channels = w_a.shape[0]
     taps = w_a.new_empty((channels, (3 if same else 5) * channels))
     bias = w_a.new_empty(channels)
@@ -210,13 +206,19 @@ def dual_fold_backward(fuse_w: torch.Tensor, w_a: torch.Tensor, b_a: torch.Tenso
                        w_b: torch.Tensor, b_b: torch.Tensor, same: bool, g_taps: torch.Tensor,
                        g_bias: torch.Tensor) -> tuple[torch.Tensor, ...]:
     """The gradients ``(fuse_w, w_a, b_a, w_b, b_b)`` of :func:`dual_fold`."""
-    lib = library()
-    assert lib is not None
+    lib = _loaded()
     grads = (torch.empty_like(fuse_w), torch.empty_like(w_a), torch.empty_like(b_a),
              torch.empty_like(w_b), torch.empty_like(b_b))
     _check(lib.gb_dual_fold_backward(w_a.shape[0], int(same), *map(_ptr, (
         fuse_w, w_a, b_a, w_b, b_b, g_taps, g_bias, *grads))))
     return grads
+
+
+def _loaded() -> ctypes.CDLL:
+    lib = library()
+    if lib is None:
+        raise RuntimeError(f"the compiled layer is not available: {unavailable_reason()}")
+    return lib
 
 
 def _check(code: int) -> None:

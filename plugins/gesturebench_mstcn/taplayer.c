@@ -44,11 +44,14 @@ int gb_tap_fast(void)
 #define LD(p) (*(const vf *)(p))
 #define ST(p, v) (*(vf *)(p) = (v))
 
-/* out[r] = init[r] + sum_j sum_k a[(r + off[j]) * lda + k] * b_j[k * ldb + :] for `rows` rows.
-   init is a bias row (ldi = 0), a matrix (ldi = C) or NULL (zero). */
+/* out[r] = init[r] + sum_j sum_k a[(r + off[j]) * lda + k * step] * b_j[k * ldb + :] for
+   `rows` rows: step 1 reads rows of a, step = lda its columns (a transposed product, the
+   weight gradients' sum over frames). init is a bias row (ldi = 0), a matrix (ldi = C, out
+   itself to accumulate) or NULL (zero). */
 static inline __attribute__((always_inline)) void rows_gemm(
     const int rows, const int nv, int kdim, int nj, const long *off, const float *a, long lda,
-    const float *const *bj, long ldb, const float *init, long ldi, float *out, long ldo)
+    long step, const float *const *bj, long ldb, const float *init, long ldi, float *out,
+    long ldo)
 {
     vf acc[RB][4];
     for (int r = 0; r < rows; r++)
@@ -60,7 +63,7 @@ static inline __attribute__((always_inline)) void rows_gemm(
             vf w[4];
             for (int v = 0; v < nv; v++) w[v] = LD(b + k * ldb + v * VL);
             for (int r = 0; r < rows; r++) {
-                vf s = (vf){0} + aj[r * lda + k];
+                vf s = (vf){0} + aj[r * lda + k * step];
                 for (int v = 0; v < nv; v++) acc[r][v] += s * w[v];
             }
         }
@@ -69,33 +72,19 @@ static inline __attribute__((always_inline)) void rows_gemm(
         for (int v = 0; v < nv; v++) ST(out + r * ldo + v * VL, acc[r][v]);
 }
 
-/* out[i] += sum_{t < n} a[t * lda + i] * b[t * ldb + :] for `rows` output rows i. */
-static inline __attribute__((always_inline)) void at_b(
-    const int rows, const int nv, int n, const float *a, long lda, const float *b, long ldb,
-    float *out, long ldo)
-{
-    vf acc[RB][4];
-    for (int r = 0; r < rows; r++)
-        for (int v = 0; v < nv; v++) acc[r][v] = LD(out + r * ldo + v * VL);
-    for (int t = 0; t < n; t++) {
-        vf w[4];
-        for (int v = 0; v < nv; v++) w[v] = LD(b + t * ldb + v * VL);
-        for (int r = 0; r < rows; r++) {
-            vf s = (vf){0} + a[t * lda + r];
-            for (int v = 0; v < nv; v++) acc[r][v] += s * w[v];
-        }
+/* F(R, NV) with R = RB or 1 rows and NV = nv vectors as constants, which the compiler
+   unrolls into register blocks */
+#define DISPATCH_NV(R, F)                                                                 \
+    switch (nv) {                                                                         \
+    case 1: F(R, 1); break;                                                               \
+    case 2: F(R, 2); break;                                                               \
+    case 3: F(R, 3); break;                                                               \
+    default: F(R, 4); break;                                                              \
     }
-    for (int r = 0; r < rows; r++)
-        for (int v = 0; v < nv; v++) ST(out + r * ldo + v * VL, acc[r][v]);
-}
-
-#define DISPATCH_NV(call_rows)                          \
-    switch (nv) {                                       \
-    case 1: call_rows(1); break;                        \
-    case 2: call_rows(2); break;                        \
-    case 3: call_rows(3); break;                        \
-    default: call_rows(4); break;                       \
-    }
+#define DISPATCH(rows, F)                                                                 \
+    do {                                                                                  \
+        if ((rows) == RB) { DISPATCH_NV(RB, F) } else { DISPATCH_NV(1, F) }               \
+    } while (0)
 
 /* Dropout's multiplier for a block of rows: a (B, T, C) float tensor, or random bytes whose
    bit n & 7 of byte n >> 3 keeps element n = (b * C + channel) * T + t, the channel-major
@@ -141,19 +130,15 @@ static void forward_rows(int nv, int nj, const long *off, const float *xp, const
         const int rows = (t1 - t >= RB) ? RB : 1;
         const float *xt = xp + t * c;
         float *ht = hid + t * c, *ot = out + t * c;
-#define FWD(NV)                                                                           \
-        if (rows == RB) rows_gemm(RB, NV, c, nj, off, xt, c, wt, c, b, 0, ht, c);          \
-        else rows_gemm(1, NV, c, nj, off, xt, c, wt, c, b, 0, ht, c);
-        DISPATCH_NV(FWD)
+#define FWD(R, NV) rows_gemm(R, NV, c, nj, off, xt, c, 1, wt, c, b, 0, ht, c)
+        DISPATCH(rows, FWD);
 #undef FWD
         for (long i = 0; i < rows * c; i++) ht[i] = ht[i] > 0.f ? ht[i] : 0.f;
         const float *src = ht;
         if (w1t) {
             const long zero = 0;
-#define PW(NV)                                                                            \
-            if (rows == RB) rows_gemm(RB, NV, c, 1, &zero, ht, c, &w1t, c, b1, 0, ot, c);  \
-            else rows_gemm(1, NV, c, 1, &zero, ht, c, &w1t, c, b1, 0, ot, c);
-            DISPATCH_NV(PW)
+#define PW(R, NV) rows_gemm(R, NV, c, 1, &zero, ht, c, 1, &w1t, c, b1, 0, ot, c)
+            DISPATCH(rows, PW);
 #undef PW
             src = ot;
         }
@@ -293,10 +278,8 @@ int gb_tap_backward(int batch, long frames, int c, int nj, const long *shifts, l
                 if (w1) {
                     for (int r = 0; r < n;) {
                         const int rows = n - r >= RB ? RB : 1;
-#define GH(NV)                                                                                \
-                        if (rows == RB) rows_gemm(RB, NV, c, 1, &zero, go + r * c, c, &w1, c, NULL, 0, dh + r * c, c); \
-                        else rows_gemm(1, NV, c, 1, &zero, go + r * c, c, &w1, c, NULL, 0, dh + r * c, c);
-                        DISPATCH_NV(GH)
+#define GH(R, NV) rows_gemm(R, NV, c, 1, &zero, go + r * c, c, 1, &w1, c, NULL, 0, dh + r * c, c)
+                        DISPATCH(rows, GH);
 #undef GH
                         r += rows;
                     }
@@ -313,10 +296,9 @@ int gb_tap_backward(int batch, long frames, int c, int nj, const long *shifts, l
                     const float *xs = xb + (m + t + shifts[j]) * c;
                     for (int o = 0; o < c;) {
                         const int rows = c - o >= RB ? RB : 1;
-#define WG(NV)                                                                                      \
-                        if (rows == RB) at_b(RB, NV, n, dh + o, c, xs, c, p_taps + o * nj * c + j * c, (long)nj * c); \
-                        else at_b(1, NV, n, dh + o, c, xs, c, p_taps + o * nj * c + j * c, (long)nj * c);
-                        DISPATCH_NV(WG)
+                        float *g_tap = p_taps + o * nj * c + j * c;
+#define WG(R, NV) rows_gemm(R, NV, n, 1, &zero, dh + o, 1, c, &xs, c, g_tap, (long)nj * c, g_tap, (long)nj * c)
+                        DISPATCH(rows, WG);
 #undef WG
                         o += rows;
                     }
@@ -326,10 +308,8 @@ int gb_tap_backward(int batch, long frames, int c, int nj, const long *shifts, l
                         for (int o = 0; o < c; o++) p_b1[o] += go[r * c + o];
                     for (int o = 0; o < c;) {
                         const int rows = c - o >= RB ? RB : 1;
-#define W1G(NV)                                                                              \
-                        if (rows == RB) at_b(RB, NV, n, go + o, c, h, c, p_w1 + o * c, c); \
-                        else at_b(1, NV, n, go + o, c, h, c, p_w1 + o * c, c);
-                        DISPATCH_NV(W1G)
+#define W1G(R, NV) rows_gemm(R, NV, n, 1, &zero, go + o, 1, c, &h, c, p_w1 + o * c, c, p_w1 + o * c, c)
+                        DISPATCH(rows, W1G);
 #undef W1G
                         o += rows;
                     }
@@ -344,10 +324,8 @@ int gb_tap_backward(int batch, long frames, int c, int nj, const long *shifts, l
                 const int rows = hi - t >= RB ? RB : 1;
                 const float *gu = g + bi * rows_out + t * c;
                 float *out = gx + bi * rows_out + t * c;
-#define GX(NV)                                                                                  \
-                if (rows == RB) rows_gemm(RB, NV, c, na, off_in, gp + t * c, c, wj, (long)nj * c, gu, c, out, c); \
-                else rows_gemm(1, NV, c, na, off_in, gp + t * c, c, wj, (long)nj * c, gu, c, out, c);
-                DISPATCH_NV(GX)
+#define GX(R, NV) rows_gemm(R, NV, c, na, off_in, gp + t * c, c, 1, wj, (long)nj * c, gu, c, out, c)
+                DISPATCH(rows, GX);
 #undef GX
                 t += rows;
             }
@@ -382,10 +360,8 @@ static void small_gemm(long m, long n, long k, const float *a, long lda, const f
         for (long r = 0; r < m;) {
             const int rows = m - r >= RB ? RB : 1;
             const float *init = acc ? out + r * ldo + q : NULL;
-#define SG(NV)                                                                                  \
-            if (rows == RB) rows_gemm(RB, NV, k, 1, &zero, a + r * lda, lda, &bq, ldb, init, ldo, out + r * ldo + q, ldo); \
-            else rows_gemm(1, NV, k, 1, &zero, a + r * lda, lda, &bq, ldb, init, ldo, out + r * ldo + q, ldo);
-            DISPATCH_NV(SG)
+#define SG(R, NV) rows_gemm(R, NV, k, 1, &zero, a + r * lda, lda, 1, &bq, ldb, init, ldo, out + r * ldo + q, ldo)
+            DISPATCH(rows, SG);
 #undef SG
             r += rows;
         }
