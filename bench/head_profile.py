@@ -22,6 +22,7 @@ import os
 import time
 from collections import defaultdict
 from collections.abc import Callable
+from types import SimpleNamespace
 from typing import Any
 
 import torch
@@ -29,10 +30,12 @@ from _machine import cpu_model  # noqa: E402  (bench/ is on sys.path)
 from head import gemm_rates, make_fold, sgemm_rate, training_flops
 
 import gesturebench
+from gesturebench_mstcn import kernels
 from gesturebench_mstcn.base import collate, make_adam
 from gesturebench_mstcn.kernels import eager_route, gemm_route
 from gesturebench_mstcn.layers import DilatedResidualLayer, DualDilatedLayer
 
+COMPILED_STAGE = kernels.compiled_stage
 #: the layer kinds timed one by one, by the module classes that compute them
 LAYER_KINDS = {DualDilatedLayer: "PG dual-dilated layer (x11)",
                DilatedResidualLayer: "R dilated residual layer (x30)"}
@@ -82,6 +85,19 @@ class LayerClock:
             return out
         return timed
 
+    def stage(self, run: Callable[..., torch.Tensor]) -> Callable[..., torch.Tensor]:
+        """``run`` (:func:`~kernels.compiled_stage`, a stage's layers as one node, which
+        bypasses their hooks) timed as the layers of its kind: all of one stage's are."""
+        def timed(x: torch.Tensor, layers: Any) -> torch.Tensor:
+            kind = LAYER_KINDS[DilatedResidualLayer if layers[0].pointwise is not None
+                               else DualDilatedLayer]
+            stage = SimpleNamespace()
+            self._pre(kind)(stage, (x,))
+            out = run(x, layers)
+            self._post(kind)(stage, (x,), out)
+            return out
+        return timed
+
     def _start(self, module: Any) -> None:
         module._clock_backward = time.thread_time()
 
@@ -103,6 +119,8 @@ class Trainer:
         self.clock = LayerClock(self.head) if clock else None
 
     def step(self, i: int, timed: bool) -> None:
+        kernels.compiled_stage = self.clock.stage(COMPILED_STAGE) if self.clock \
+            else COMPILED_STAGE
         marks = [time.thread_time()]
         x, y, mask = collate([self.videos[i % len(self.videos)]])
         marks.append(time.thread_time())

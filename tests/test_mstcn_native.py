@@ -223,3 +223,73 @@ def test_the_compiled_fold_equals_the_eager_fold(same, channels):
     for name, a, b in zip(("fuse_w", "fuse_b", "w_a", "b_a", "w_b", "b_b"), mine, ref,
                           strict=True):
         _close(a.grad, b.grad, name)
+
+
+def _stage_outputs(stage, x, per_layer):
+    """A stage's layers on ``x`` as one :class:`~kernels.NativeStage` node, or layer by layer
+    through :class:`~kernels.NativeTapLayer`: the output and every gradient."""
+    x = x.clone().requires_grad_()
+    torch.manual_seed(3)
+    parts = [layer.tap_parts(True) for layer in stage.layers]
+    if per_layer:
+        out = x
+        for layer in parts:
+            out = kernels.time_major_layer(out, layer, "native")
+    else:
+        out = kernels.compiled_stage(x, parts)
+    out.backward(torch.linspace(-1, 1, out.numel()).view_as(out))
+    grads = [x.grad] + [p.grad for p in stage.layers.parameters()]
+    for p in stage.layers.parameters():
+        p.grad = None
+    return out.detach(), grads
+
+
+@needs_native
+@pytest.mark.parametrize("kind", ["refinement", "prediction"])
+@pytest.mark.parametrize("frames", [1, 9, 300])
+@pytest.mark.parametrize("p", [0.5, 0.3, 0.0])
+@pytest.mark.parametrize("threads", [1, 2])
+def test_a_compiled_stage_is_its_layers_one_by_one(kind, frames, p, threads):
+    """One node for a stage's layers (each writing into the next one's padded rows, the
+    backward reusing its buffers) computes the layers' nodes one by one bit for bit, dropout
+    included: outputs and every gradient, for both stage kinds, videos shorter than the
+    longest dilation, 1 and 2 threads, in training and (p = 0) not."""
+    from gesturebench_mstcn.layers import PredictionGeneration, SingleStage
+
+    torch.manual_seed(0)
+    cls = PredictionGeneration if kind == "prediction" else SingleStage
+    stage = cls(7, 32, 4, 6, p)
+    stage.train(p > 0)
+    x = torch.randn(1, frames, 32)
+    previous = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        whole, grads = _stage_outputs(stage, x, per_layer=False)
+        layered, expected = _stage_outputs(stage, x, per_layer=True)
+    finally:
+        torch.set_num_threads(previous)
+    assert torch.equal(whole, layered)
+    for got, want in zip(grads, expected, strict=True):
+        assert torch.equal(got, want)
+
+
+@needs_native
+def test_a_fit_runs_its_stages_as_one_node_each(monkeypatch):
+    """A one-video fit on the compiled route calls :func:`~kernels.compiled_stage` once per
+    stage and step; a padded batch (a mask) runs its layers one by one."""
+    import gesturebench
+
+    calls = []
+    real = kernels.compiled_stage
+    monkeypatch.setattr(kernels, "compiled_stage",
+                        lambda x, layers: calls.append(len(layers)) or real(x, layers))
+    head = gesturebench.create_head("mstcn++", in_dim=6, num_classes=3, epochs=1,
+                                    num_layers_pg=3, num_layers_r=2, num_r=2)
+    videos = [torch.randn(n, 6).numpy() for n in (40, 31)]
+    head.fit(videos, [torch.randint(0, 3, (len(v),)).numpy() for v in videos])
+    assert calls == [3, 2, 2] * 2
+    calls.clear()
+    batched = gesturebench.create_head("mstcn++", in_dim=6, num_classes=3, epochs=1,
+                                       num_layers_pg=3, num_layers_r=2, num_r=2, batch_size=2)
+    batched.fit(videos, [torch.randint(0, 3, (len(v),)).numpy() for v in videos])
+    assert calls == []

@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import torch
@@ -295,11 +296,9 @@ class NativeTapLayer(torch.autograd.Function):
     def forward(ctx: Any, x: torch.Tensor, taps: torch.Tensor, bias: torch.Tensor,
                 w1: torch.Tensor | None, b1: torch.Tensor | None, drop: native.Dropout,
                 shifts: tuple[int, ...]) -> torch.Tensor:
-        frames = x.shape[1]
-        margin = max((abs(s) for s in shifts if abs(s) < frames), default=0)
         taps, w1 = taps.contiguous(), None if w1 is None else w1.contiguous()
         padded, hidden, out = native.forward(
-            x.contiguous(), margin, shifts, taps, bias.contiguous(), w1,
+            x.contiguous(), native.margin(shifts, x.shape[1]), shifts, taps, bias.contiguous(), w1,
             None if b1 is None else b1.contiguous(), drop)
         ctx.save_for_backward(padded, taps, hidden, w1)
         ctx.drop, ctx.shifts = drop, shifts
@@ -473,32 +472,140 @@ def residual_layer(x: torch.Tensor, taps: torch.Tensor, bias: torch.Tensor,
     return ResidualTapLayer.apply(x, taps, bias, w1, b1, keep, shifts)
 
 
-def time_major_layer(x: torch.Tensor, taps: torch.Tensor, bias: torch.Tensor,
-                     shifts: tuple[int, ...], pointwise_conv: torch.nn.Conv1d | None,
-                     p: float, training: bool, route: str) -> torch.Tensor:
+@dataclass(frozen=True)
+class TapParts:
+    """One residual layer as the time-major kernels take it: ``x + dropout(pointwise(relu(
+    Σ_j x[t + s_j] @ W_jᵀ + bias)))``. ``taps`` is ``(C, J·C)``, the ``W_j`` stacked along the
+    input side, or a kernel-``J`` convolution's own ``(C, C, J)`` weight, which
+    :meth:`stacked` stacks (the compiled stage does it outside autograd); ``p`` is the
+    dropout rate in effect (0 outside training)."""
+
+    taps: torch.Tensor
+    bias: torch.Tensor
+    shifts: tuple[int, ...]
+    pointwise: torch.nn.Conv1d | None
+    p: float
+
+    def stacked(self) -> torch.Tensor:
+        return self.taps if self.taps.dim() == 2 else _stack_taps(self.taps)
+
+    def pointwise_weights(self) -> tuple[torch.Tensor | None, torch.Tensor | None]:
+        """The 1×1's ``(C, C)`` weight and its bias, or ``(None, None)``."""
+        if self.pointwise is None:
+            return None, None
+        return self.pointwise.weight[:, :, 0], self.pointwise.bias
+
+
+def _stack_taps(weight: torch.Tensor) -> torch.Tensor:
+    """A conv weight ``(C_out, C_in, J)`` as input-stacked taps ``(C_out, J·C_in)``."""
+    return weight.permute(0, 2, 1).reshape(weight.shape[0], -1)
+
+
+def time_major_layer(x: torch.Tensor, layer: TapParts, route: str) -> torch.Tensor:
     """:func:`residual_layer` for time-major ``x`` ``(B, T, C)``, through
     :class:`NativeTapLayer` on the ``native`` route in fp32, else :class:`TimeMajorTapLayer`.
     The keep mask is drawn channel-major and transposed (about 2 % of a step), so that every
     route drops the same elements on the same seed: the route changes the rounding, never the
     model."""
-    w1 = b1 = None
-    if pointwise_conv is not None:
-        w1, b1 = pointwise_conv.weight[:, :, 0], pointwise_conv.bias
+    w1, b1 = layer.pointwise_weights()
+    taps = layer.stacked()
+    if runs_compiled(x, route):
+        return NativeTapLayer.apply(x, taps, layer.bias, w1, b1, native_dropout(x, layer.p),
+                                    layer.shifts)
+    keep = None
+    if layer.p > 0:
+        batch, frames, channels = x.shape
+        keep = keep_mask(torch.Size((batch, channels, frames)), layer.p, x.device, x.dtype
+                         ).transpose(1, 2).contiguous()
+    return TimeMajorTapLayer.apply(x, taps, layer.bias, w1, b1, keep, layer.shifts)
+
+
+def native_dropout(x: torch.Tensor, p: float) -> native.Dropout:
+    """Dropout at rate ``p`` for the compiled layer on time-major ``x`` ``(B, T, C)``, drawn
+    channel-major as :func:`keep_mask` draws it: at ``p = 0.5`` its random bytes themselves,
+    which the C code unpacks."""
+    if p == 0:
+        return native.Dropout()
     batch, frames, channels = x.shape
     channel_major = torch.Size((batch, channels, frames))
-    dropping = training and p > 0
-    if runs_compiled(x, route):
-        drop = native.Dropout()
-        if dropping and p == 0.5:
-            drop = native.Dropout(bits=keep_bits(channel_major.numel(), x.device), scale=2.0)
-        elif dropping:
-            drop = native.Dropout(keep=keep_mask(channel_major, p, x.device, x.dtype)
-                                  .transpose(1, 2).contiguous())
-        return NativeTapLayer.apply(x, taps, bias, w1, b1, drop, shifts)
-    keep = None
-    if dropping:
-        keep = keep_mask(channel_major, p, x.device, x.dtype).transpose(1, 2).contiguous()
-    return TimeMajorTapLayer.apply(x, taps, bias, w1, b1, keep, shifts)
+    if p == 0.5:
+        return native.Dropout(bits=keep_bits(channel_major.numel(), x.device), scale=2.0)
+    return native.Dropout(keep=keep_mask(channel_major, p, x.device, x.dtype)
+                          .transpose(1, 2).contiguous())
+
+
+def compiled_stage(x: torch.Tensor, layers: Sequence[TapParts]) -> torch.Tensor:
+    """A stage's layers on one video's time-major rows ``x`` ``(1, T, C)`` through the
+    compiled layer, as one autograd node (:class:`NativeStage`). Dropout is drawn layer by
+    layer before it runs, the order in which the per-layer nodes draw it."""
+    drops = tuple(native_dropout(x, layer.p) for layer in layers)
+    weights: list[torch.Tensor | None] = []
+    for layer in layers:
+        weights += [layer.taps, layer.bias, *layer.pointwise_weights()]
+    return NativeStage.apply(x, tuple(layer.shifts for layer in layers), drops, *weights)
+
+
+class NativeStage(torch.autograd.Function):
+    """Consecutive :class:`NativeTapLayer` layers of one video as one node. Why: each layer
+    as its own node costs about 75 µs of autograd and Python a step whatever the video's
+    length; here each layer writes its output straight into the zero-padded rows the next
+    one reads (no copy), and the backward reuses one work buffer and two gradient buffers,
+    which stay in the cache, instead of allocating three per layer (BENCHMARKS.md).
+
+    ``weights`` are four per layer: taps (:class:`TapParts`), bias, and the 1×1's ``(C, C)``
+    weight and bias or ``None``."""
+
+    @staticmethod
+    def forward(ctx: Any, x: torch.Tensor, shifts: tuple[tuple[int, ...], ...],
+                drops: tuple[native.Dropout, ...], *weights: torch.Tensor | None
+                ) -> torch.Tensor:
+        frames, channels = x.shape[1:]
+        margins = [native.margin(s, frames) for s in shifts]
+        taps = [w.contiguous() if w.dim() == 2 else _stack_taps(w)
+                for w in weights[0::4]]
+        w1s = [None if w is None else w.contiguous() for w in weights[2::4]]
+        src, padded = x.contiguous(), None
+        saved: list[torch.Tensor] = []
+        for i, (layer_shifts, drop) in enumerate(zip(shifts, drops, strict=True)):
+            following = margins[i + 1] if i + 1 < len(shifts) else 0
+            out_rows = x.new_empty((1, frames + 2 * following, channels))
+            out = out_rows[:, following:following + frames]
+            padded, hidden, _ = native.forward(
+                src, margins[i], layer_shifts, taps[i], weights[4 * i + 1].contiguous(),
+                w1s[i], _contiguous(weights[4 * i + 3]), drop, padded, out)
+            saved += [padded, hidden]
+            src, padded = out, out_rows
+        ctx.save_for_backward(*taps, *[w for w in w1s if w is not None], *saved)
+        ctx.layout = (shifts, drops, margins, [w is not None for w in w1s],
+                      [w.dim() for w in weights[0::4]])
+        return src
+
+    @staticmethod
+    def backward(ctx: Any, grad: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
+        shifts, drops, margins, has_w1, taps_dims = ctx.layout
+        n = len(shifts)
+        tensors = list(ctx.saved_tensors)
+        taps, w1_given, saved = tensors[:n], tensors[n:n + sum(has_w1)], tensors[n + sum(has_w1):]
+        given = iter(w1_given)
+        w1s = [next(given) if has else None for has in has_w1]
+        g = grad.contiguous()
+        frames, channels = g.shape[1:]
+        work = g.new_empty((frames + 2 * max(margins)) * channels)
+        buffers = (torch.empty_like(g), torch.empty_like(g))
+        grads: list[torch.Tensor | None] = [None] * (4 * n)
+        for i in reversed(range(n)):
+            padded, hidden = saved[2 * i], saved[2 * i + 1]
+            g, g_taps, g_b, g_w1, g_b1 = native.backward(
+                padded, frames, shifts[i], taps[i], hidden, w1s[i], drops[i], g,
+                work[:padded.numel()].view(padded.shape), buffers[i % 2])
+            if taps_dims[i] == 3:
+                g_taps = g_taps.view(channels, -1, channels).permute(0, 2, 1).contiguous()
+            grads[4 * i:4 * i + 4] = [g_taps, g_b, g_w1, g_b1]
+        return (g, None, None, *grads)
+
+
+def _contiguous(t: torch.Tensor | None) -> torch.Tensor | None:
+    return None if t is None else t.contiguous()
 
 
 def runs_compiled(x: torch.Tensor, route: str) -> bool:

@@ -58,10 +58,15 @@ class DualDilatedLayer(nn.Module):
                    ) -> torch.Tensor:
         """The layer on time-major ``x`` ``(B, T, C)`` (``mask`` ``(B, T, 1)``) by
         ``route`` (:func:`~kernels.gemm_route`)."""
+        return masked(kernels.time_major_layer(
+            x, self.tap_parts(kernels.runs_compiled(x, route)), route), mask)
+
+    def tap_parts(self, compiled: bool) -> kernels.TapParts:
+        """The layer as one convolution of five taps (three when the dilations are equal),
+        folded in C where ``compiled``."""
         taps, bias, shifts = kernels.dual_conv_taps(self.conv_a, self.conv_b, self.fuse,
-                                                    kernels.runs_compiled(x, route))
-        return masked(kernels.time_major_layer(x, taps, bias, shifts, None, self.dropout.p,
-                                               self.training, route), mask)
+                                                    compiled)
+        return kernels.TapParts(taps, bias, shifts, None, _rate(self.dropout))
 
 
 class DilatedResidualLayer(nn.Module):
@@ -77,8 +82,8 @@ class DilatedResidualLayer(nn.Module):
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
         if self.fused and kernels.stacks_taps(x):
-            taps, shifts = self._stacked_taps()
-            return masked(kernels.residual_layer(x, taps, self.conv_dilated.bias, shifts,
+            parts = self.tap_parts()
+            return masked(kernels.residual_layer(x, parts.stacked(), parts.bias, parts.shifts,
                                                  self.conv_1x1, self.dropout.p,
                                                  self.training), mask)
         if self.fused:
@@ -93,16 +98,18 @@ class DilatedResidualLayer(nn.Module):
                    ) -> torch.Tensor:
         """The layer on time-major ``x`` ``(B, T, C)`` (``mask`` ``(B, T, 1)``) by
         ``route`` (:func:`~kernels.gemm_route`)."""
-        taps, shifts = self._stacked_taps()
-        return masked(kernels.time_major_layer(x, taps, self.conv_dilated.bias, shifts,
-                                               self.conv_1x1, self.dropout.p, self.training,
-                                               route), mask)
+        return masked(kernels.time_major_layer(x, self.tap_parts(), route), mask)
 
-    def _stacked_taps(self) -> tuple[torch.Tensor, tuple[int, ...]]:
-        """The dilated conv's taps stacked along the input side ``(C_out, 3·C_in)``."""
-        conv = self.conv_dilated
-        return (conv.weight.permute(0, 2, 1).reshape(conv.out_channels, -1),
-                (-conv.dilation[0], 0, conv.dilation[0]))
+    def tap_parts(self, compiled: bool = False) -> kernels.TapParts:
+        """The layer as :mod:`.kernels` takes it (the dilated conv's own weight as its taps)."""
+        d = self.conv_dilated.dilation[0]
+        return kernels.TapParts(self.conv_dilated.weight, self.conv_dilated.bias, (-d, 0, d),
+                                self.conv_1x1, _rate(self.dropout))
+
+
+def _rate(dropout: nn.Dropout) -> float:
+    """The dropout rate in effect: ``p`` while training, else 0."""
+    return dropout.p if dropout.training else 0.0
 
 
 class PredictionGeneration(nn.Module):
@@ -168,8 +175,11 @@ def _run_stage_time_major(stage: PredictionGeneration | SingleStage, x: torch.Te
     else:
         f = torch.matmul(x.transpose(1, 2), w_in.t()) + b_in
     f = masked(f, mask_t)
-    for layer in stage.layers:
-        f = layer.time_major(f, mask_t, route)
+    if mask is None and f.shape[0] == 1 and kernels.runs_compiled(f, route):
+        f = kernels.compiled_stage(f, [layer.tap_parts(True) for layer in stage.layers])
+    else:
+        for layer in stage.layers:
+            f = layer.time_major(f, mask_t, route)
     w_out, b_out = stage.conv_out.weight[:, :, 0], stage.conv_out.bias[:, None]
     if f.shape[0] == 1:
         logits = torch.addmm(b_out, w_out, f[0].t())[None]

@@ -146,17 +146,27 @@ def _ptr(t: torch.Tensor | None) -> int | None:
     return None if t is None else t.data_ptr()
 
 
+def margin(shifts: tuple[int, ...], frames: int) -> int:
+    """The zero rows a layer of ``shifts`` pads a video of ``frames`` with on either side (a
+    shift as long as the video reads only padding, and is left out)."""
+    return max((abs(s) for s in shifts if abs(s) < frames), default=0)
+
+
 def forward(x: torch.Tensor, margin: int, shifts: tuple[int, ...], taps: torch.Tensor,
             bias: torch.Tensor, w1: torch.Tensor | None, b1: torch.Tensor | None,
-            drop: Dropout) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+            drop: Dropout, padded: torch.Tensor | None = None, out: torch.Tensor | None = None
+            ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """``(padded, hidden, out)`` of the layer for ``x`` ``(B, T, C)``: ``padded`` is ``x``
     with ``margin`` zero rows either side, which the backward reads. Every tensor is
-    contiguous fp32; ``taps`` is ``(C, J·C)`` and ``w1`` ``(C, C)``."""
+    contiguous fp32; ``taps`` is ``(C, J·C)`` and ``w1`` ``(C, C)``. ``padded`` and ``out``
+    may be given: where ``x`` is already ``padded``'s middle rows (a stage's previous layer
+    wrote it there), nothing is copied."""
     lib = _loaded()
     batch, frames, channels = x.shape
-    padded = x.new_empty((batch, frames + 2 * margin, channels))
+    if padded is None:
+        padded = x.new_empty((batch, frames + 2 * margin, channels))
     hidden = torch.empty_like(x)
-    out = torch.empty_like(x)
+    out = torch.empty_like(x) if out is None else out
     code = lib.gb_tap_forward(
         batch, frames, channels, len(shifts), (ctypes.c_long * len(shifts))(*shifts), margin,
         _ptr(x), _ptr(padded), _ptr(taps), _ptr(bias), _ptr(w1), _ptr(b1), *drop.args(),
@@ -167,14 +177,16 @@ def forward(x: torch.Tensor, margin: int, shifts: tuple[int, ...], taps: torch.T
 
 def backward(padded: torch.Tensor, frames: int, shifts: tuple[int, ...], taps: torch.Tensor,
              hidden: torch.Tensor, w1: torch.Tensor | None, drop: Dropout,
-             grad: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
+             grad: torch.Tensor, work: torch.Tensor | None = None,
+             grad_x: torch.Tensor | None = None) -> tuple[torch.Tensor | None, ...]:
     """The gradients ``(x, taps, bias, w1, b1)`` of :func:`forward` for the contiguous
     upstream gradient ``grad`` ``(B, T, C)`` (``w1``'s and ``b1``'s are ``None`` without
-    a 1×1)."""
+    a 1×1). ``work`` (``padded``'s size, overwritten) and ``grad_x`` (``grad``'s, not
+    ``grad`` itself) may be given, so that a stage reuses buffers still in the cache."""
     lib = _loaded()
     channels = padded.shape[2]
-    work = torch.empty_like(padded)
-    grad_x = torch.empty_like(grad)
+    work = torch.empty_like(padded) if work is None else work
+    grad_x = torch.empty_like(grad) if grad_x is None else grad_x
     grad_taps = torch.empty_like(taps)
     grad_b = grad.new_empty(channels)
     grad_w1 = grad.new_empty((channels, channels)) if w1 is not None else None

@@ -167,8 +167,9 @@ static void transpose(const float *src, long rows, long cols, long lds, float *d
         for (long j = 0; j < cols; j++) dst[j * rows + i] = src[i * lds + j];
 }
 
-/* x: (B, T, C) input, copied into xp (B, T + 2m, C) with m zero rows either side (kept for the
-   backward); taps: (C, nj * C) [W_0 | W_1 | ...]; w1: (C, C) or NULL; dropout by keep
+/* x: (B, T, C) input, copied into xp (B, T + 2m, C) with m zero rows either side, which the
+   backward reads (for one video x may already be xp + m * C, written there by the layer
+   before); taps: (C, nj * C) [W_0 | W_1 | ...]; w1: (C, C) or NULL; dropout by keep
    (B, T, C) or by bits (see struct drop), or neither; writes hid (B, T, C) after the ReLU and
    out (B, T, C). */
 int gb_tap_forward(int batch, long frames, int c, int nj, const long *shifts, long m,
@@ -204,7 +205,8 @@ int gb_tap_forward(int batch, long frames, int c, int nj, const long *shifts, lo
             float *xb = xp + bi * rows_in;
             if (tid == 0) memset(xb, 0, sizeof(float) * m * c);
             if (tid == nt - 1) memset(xb + (m + frames) * c, 0, sizeof(float) * m * c);
-            memcpy(xb + (m + lo) * c, x + bi * rows_out + lo * c, sizeof(float) * (hi - lo) * c);
+            if (x + bi * rows_out != xb + m * c)  /* else x is xp's middle rows already */
+                memcpy(xb + (m + lo) * c, x + bi * rows_out + lo * c, sizeof(float) * (hi - lo) * c);
         }
 #pragma omp barrier
         for (int bi = 0; bi < batch; bi++)
