@@ -31,9 +31,10 @@ from head import gemm_rates, make_fold, sgemm_rate, training_flops
 
 import gesturebench
 from gesturebench_mstcn import kernels
-from gesturebench_mstcn.base import collate, make_adam
+from gesturebench_mstcn.base import collate
 from gesturebench_mstcn.kernels import eager_route, gemm_route
 from gesturebench_mstcn.layers import DilatedResidualLayer, DualDilatedLayer
+from gesturebench_mstcn.optim import FlatAdam
 
 COMPILED_STAGE = kernels.compiled_stage
 #: the layer kinds timed one by one, by the module classes that compute them
@@ -114,7 +115,7 @@ class Trainer:
         self.head.train()
         self.videos = self.head._training_tensors(videos.feats, videos.labels,
                                                   torch.device("cpu"))
-        self.optimiser = make_adam(self.head.parameters(), lr=5e-4, weight_decay=0.0)
+        self.optimiser = FlatAdam(list(self.head.parameters()), lr=5e-4, weight_decay=0.0)
         self.phases: dict[str, float] = defaultdict(float)
         self.clock = LayerClock(self.head) if clock else None
 
@@ -131,7 +132,7 @@ class Trainer:
             loss = self.head.loss(out, y, mask)
         marks.append(time.thread_time())
         with torch.profiler.record_function("## backward"):
-            self.optimiser.zero_grad(set_to_none=True)
+            self.optimiser.zero_grad()
             loss.backward()
         marks.append(time.thread_time())
         with torch.profiler.record_function("## optimiser"):

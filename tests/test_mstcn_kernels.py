@@ -325,6 +325,20 @@ def test_dropout_keeps_each_element_with_probability_one_minus_p(p):
     assert torch.equal(kernels.dropout(x, p, training=True), out)
 
 
+def test_the_random_bytes_are_fair_in_every_bit_and_byte_position():
+    """``p = 0.5``'s bytes come eight from each int64 draw: every bit of every byte position
+    within a draw keeps half the elements (a draw whose top bit were fixed would fail)."""
+    torch.manual_seed(0)
+    n = 8 * 80_000
+    raw = kernels.keep_bits(n, torch.device("cpu"))
+    assert raw.dtype == torch.uint8 and raw.shape == ((n + 7) // 8,)
+    bits = (raw.long()[:, None] >> torch.arange(8)) & 1  # (bytes, bit)
+    by_position = bits.view(-1, 8, 8).double().mean(dim=0)  # (byte in the draw, bit)
+    sd = (0.25 / (n // 64)) ** 0.5
+    assert (by_position - 0.5).abs().max() < 5 * sd
+    assert kernels.keep_bits(13, torch.device("cpu")).shape == (2,)
+
+
 def test_dropout_is_the_identity_when_evaluating():
     x = torch.randn(3, 7)
     assert kernels.dropout(x, 0.5, training=False) is x

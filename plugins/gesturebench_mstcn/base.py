@@ -30,6 +30,7 @@ from gesturebench.plugins import unknown_message
 
 from .kernels import KERNELS, numerics
 from .loss import segmentation_loss
+from .optim import flat_adam
 
 #: Options every head understands, with their defaults (notes §2).
 TRAINING_DEFAULTS: dict[str, Any] = {
@@ -132,27 +133,26 @@ class TemporalHead(nn.Module, Head):
             self.reset_parameters()
             self.to(dev)
             self.train()
-            optimiser = make_adam(self.parameters(), lr=cfg["lr"],
-                                  weight_decay=cfg["weight_decay"])
             order_rng = torch.Generator().manual_seed(seed)
             task = (progress.add_task(f"fit {self.name}", total=cfg["epochs"])
                     if progress is not None else None)
-            for _ in range(cfg["epochs"]):
-                order = torch.randperm(len(videos), generator=order_rng).tolist()
-                total = torch.zeros((), device=dev)
-                for batch in iter_batches(order, cfg["batch_size"]):
-                    x, y, mask = collate([videos[i] for i in batch])
-                    loss = self.loss(self.run(x, mask), y, mask)
-                    optimiser.zero_grad(set_to_none=True)
-                    loss.backward()
-                    optimiser.step()
-                    total += loss.detach()
-                    steps += 1
-                n_batches = math.ceil(len(videos) / cfg["batch_size"])
-                losses.append(float(total) / n_batches)
-                if task is not None:
-                    progress.update(task, advance=1,
-                                    description=f"fit {self.name} loss {losses[-1]:.3f}")
+            with flat_adam(self, lr=cfg["lr"], weight_decay=cfg["weight_decay"]) as optimiser:
+                for _ in range(cfg["epochs"]):
+                    order = torch.randperm(len(videos), generator=order_rng).tolist()
+                    total = torch.zeros((), device=dev)
+                    for batch in iter_batches(order, cfg["batch_size"]):
+                        x, y, mask = collate([videos[i] for i in batch])
+                        loss = self.loss(self.run(x, mask), y, mask)
+                        optimiser.zero_grad()
+                        loss.backward()
+                        optimiser.step()
+                        total += loss.detach()
+                        steps += 1
+                    n_batches = math.ceil(len(videos) / cfg["batch_size"])
+                    losses.append(float(total) / n_batches)
+                    if task is not None:
+                        progress.update(task, advance=1,
+                                        description=f"fit {self.name} loss {losses[-1]:.3f}")
         self.eval()
         return {"epochs": cfg["epochs"], "steps": steps, "loss": losses,
                 "videos": len(videos), "frames": int(sum(len(v[1]) for v in videos)),
@@ -263,12 +263,6 @@ class TemporalHead(nn.Module, Head):
 
     def extra_repr(self) -> str:
         return f"{self.name}: in_dim={self.in_dim}, num_classes={self.num_classes}"
-
-
-def make_adam(params: Any, *, lr: float, weight_decay: float) -> torch.optim.Adam:
-    """Adam with its fused kernel: one pass over all parameters instead of a Python loop over
-    some 400 tensors, which cost 4% of a CPU step. Same update rule, float rounding aside."""
-    return torch.optim.Adam(params, lr=lr, weight_decay=weight_decay, fused=True)
 
 
 def collate(videos: Sequence[tuple[torch.Tensor, torch.Tensor]]

@@ -14,8 +14,9 @@ five taps), then ReLU, the 1×1, dropout and the residual, with a hand-written b
 same shapes. What runs those products is chosen per CPU (:func:`gemm_route`):
 
 - ``native``: the whole layer, forward and backward, compiled in C for this CPU
-  (:mod:`.native`, :class:`NativeTapLayer`) on time-major rows, one call each; the default
-  wherever a C compiler builds it and the layer has 16, 32, 48 or 64 maps;
+  (:mod:`.native`, :class:`NativeTapLayer`) on time-major rows, one call each, and for one
+  video a stage's layers as one autograd node (:class:`NativeStage`); the default wherever a
+  C compiler builds it and the layer has 16, 32, 48 or 64 maps;
 - ``mkl``: channel-major activations ``(B, C, T)`` through BLAS (:class:`ResidualTapLayer`),
   the route measured on Intel's CPUs, where MKL runs its AVX-512 code;
 - ``onednn``: time-major activations ``(B, T, C)`` through oneDNN's matmul
@@ -810,17 +811,19 @@ def keep_mask(shape: torch.Size, p: float, device: torch.device, dtype: torch.dt
     """
     if p == 0.5:
         n = math.prod(shape)
-        keep = _bit_table(device, dtype).index_select(0, keep_bits(n, device))
+        keep = _bit_table(device, dtype).index_select(0, keep_bits(n, device).long())
         return keep.view(-1)[:n].view(shape)
     keep = torch.rand(shape, device=device) >= p
     return keep.to(dtype) * (1.0 / (1.0 - p))
 
 
 def keep_bits(n: int, device: torch.device) -> torch.Tensor:
-    """The random bytes of a ``p = 0.5`` keep mask of ``n`` elements, one per int64 (int64
-    draws the same bytes as uint8 from the same state, and indexes directly): bit ``i & 7``
-    of byte ``i >> 3`` keeps element ``i``."""
-    return torch.randint(0, 256, ((n + 7) // 8,), dtype=torch.int64, device=device)
+    """The random bytes of a ``p = 0.5`` keep mask of ``n`` elements, ``(⌈n / 8⌉,)``
+    uint8: bit ``i & 7`` of byte ``i >> 3`` keeps element ``i``. They are drawn as full-range
+    int64s, eight bytes a draw: drawing each byte on its own (``randint(0, 256)``) cost
+    six times as long, 2-3 % of a CPU step."""
+    draws = torch.empty((n + 63) // 64, dtype=torch.int64, device=device)
+    return draws.random_(-2 ** 63, None).view(torch.uint8)[:(n + 7) // 8]
 
 
 _BIT_TABLES: dict[tuple[torch.device, torch.dtype], torch.Tensor] = {}

@@ -241,7 +241,7 @@ def _check(code: int) -> None:
 @dataclass(frozen=True)
 class Dropout:
     """A layer's dropout as the C layer takes it: ``keep``, the ``(B, T, C)`` multipliers;
-    or ``bits``, one random byte per int64 whose bit ``n & 7`` of byte ``n >> 3`` keeps
+    or ``bits``, uint8 random bytes whose bit ``n & 7`` of byte ``n >> 3`` keeps
     channel-major element ``n`` with multiplier ``scale`` (how :func:`~.kernels.keep_mask`
     draws ``p = 0.5``, unpacked in C); or neither."""
 

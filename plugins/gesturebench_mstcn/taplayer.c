@@ -91,7 +91,7 @@ static inline __attribute__((always_inline)) void rows_gemm(
    order in which the eager routes draw them (so that every route drops the same elements). */
 struct drop {
     const float *keep;      /* (B, T, C) multipliers, or NULL */
-    const long long *bits;  /* one random byte per value (0..255), or NULL */
+    const unsigned char *bits;  /* random bytes, or NULL */
     float scale;            /* the multiplier of a kept element (bits only) */
     long frames;
     int c;
@@ -107,8 +107,8 @@ static const float *keep_block(const struct drop *d, int bi, long t, int rows, f
     unsigned window[4 * VL];  /* channel o's bits for rows t.. in its low bits */
     for (int o = 0; o < c; o++) {
         const long n = (bi * c + o) * d->frames + t;
-        unsigned w = (unsigned)(d->bits[n >> 3] & 255);
-        if ((n & 7) + rows > 8) w |= (unsigned)(d->bits[(n >> 3) + 1] & 255) << 8;
+        unsigned w = d->bits[n >> 3];
+        if ((n & 7) + rows > 8) w |= (unsigned)d->bits[(n >> 3) + 1] << 8;
         window[o] = w >> (n & 7);
     }
     /* arithmetic, not a branch: the bits are random, so a branch would mispredict half the
@@ -174,7 +174,7 @@ static void transpose(const float *src, long rows, long cols, long lds, float *d
    out (B, T, C). */
 int gb_tap_forward(int batch, long frames, int c, int nj, const long *shifts, long m,
                    const float *x, float *xp, const float *taps, const float *b,
-                   const float *w1, const float *b1, const float *keep, const long long *bits,
+                   const float *w1, const float *b1, const float *keep, const unsigned char *bits,
                    float scale, float *hid, float *out, int nth)
 {
     if (c % VL || c > 4 * VL || nj > 8) return 1;
@@ -225,7 +225,7 @@ int gb_tap_forward(int batch, long frames, int c, int nj, const long *shifts, lo
    (the taps read other threads' rows), the input gradient of its rows. */
 int gb_tap_backward(int batch, long frames, int c, int nj, const long *shifts, long m,
                     const float *xp, const float *taps, const float *hid, const float *w1,
-                    const float *keep, const long long *bits, float scale, const float *g,
+                    const float *keep, const unsigned char *bits, float scale, const float *g,
                     float *gpad, float *gx, float *gtaps, float *gb, float *gw1, float *gb1,
                     int nth)
 {
