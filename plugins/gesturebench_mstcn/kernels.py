@@ -576,19 +576,16 @@ class NativeStage(torch.autograd.Function):
                 w1s[i], _contiguous(weights[4 * i + 3]), drop, padded, out)
             saved += [padded, hidden]
             src, padded = out, out_rows
-        ctx.save_for_backward(*taps, *[w for w in w1s if w is not None], *saved)
-        ctx.layout = (shifts, drops, margins, [w is not None for w in w1s],
-                      [w.dim() for w in weights[0::4]])
+        ctx.save_for_backward(*taps, *w1s, *saved)
+        ctx.layout = (shifts, drops, margins, [w.dim() for w in weights[0::4]])
         return src
 
     @staticmethod
     def backward(ctx: Any, grad: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
-        shifts, drops, margins, has_w1, taps_dims = ctx.layout
+        shifts, drops, margins, taps_dims = ctx.layout
         n = len(shifts)
-        tensors = list(ctx.saved_tensors)
-        taps, w1_given, saved = tensors[:n], tensors[n:n + sum(has_w1)], tensors[n + sum(has_w1):]
-        given = iter(w1_given)
-        w1s = [next(given) if has else None for has in has_w1]
+        tensors = ctx.saved_tensors
+        taps, w1s, saved = tensors[:n], tensors[n:2 * n], tensors[2 * n:]
         g = grad.contiguous()
         frames, channels = g.shape[1:]
         work = g.new_empty((frames + 2 * max(margins)) * channels)

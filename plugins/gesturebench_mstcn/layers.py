@@ -101,7 +101,8 @@ class DilatedResidualLayer(nn.Module):
         return masked(kernels.time_major_layer(x, self.tap_parts(), route), mask)
 
     def tap_parts(self, compiled: bool = False) -> kernels.TapParts:
-        """The layer as :mod:`.kernels` takes it (the dilated conv's own weight as its taps)."""
+        """The layer as :mod:`.kernels` takes it: the dilated conv's own weight as its taps,
+        whether ``compiled`` or not (there is nothing to fold)."""
         d = self.conv_dilated.dilation[0]
         return kernels.TapParts(self.conv_dilated.weight, self.conv_dilated.bias, (-d, 0, d),
                                 self.conv_1x1, _rate(self.dropout))
