@@ -297,10 +297,10 @@ class NativeTapLayer(torch.autograd.Function):
     def forward(ctx: Any, x: torch.Tensor, taps: torch.Tensor, bias: torch.Tensor,
                 w1: torch.Tensor | None, b1: torch.Tensor | None, drop: native.Dropout,
                 shifts: tuple[int, ...]) -> torch.Tensor:
-        taps, w1 = taps.contiguous(), None if w1 is None else w1.contiguous()
+        taps, w1 = taps.contiguous(), _contiguous(w1)
         padded, hidden, out = native.forward(
             x.contiguous(), native.margin(shifts, x.shape[1]), shifts, taps, bias.contiguous(), w1,
-            None if b1 is None else b1.contiguous(), drop)
+            _contiguous(b1), drop)
         ctx.save_for_backward(padded, taps, hidden, w1)
         ctx.drop, ctx.shifts = drop, shifts
         return out
@@ -488,7 +488,7 @@ class TapParts:
     p: float
 
     def stacked(self) -> torch.Tensor:
-        return self.taps if self.taps.dim() == 2 else _stack_taps(self.taps)
+        return _stack_taps(self.taps)
 
     def pointwise_weights(self) -> tuple[torch.Tensor | None, torch.Tensor | None]:
         """The 1×1's ``(C, C)`` weight and its bias, or ``(None, None)``."""
@@ -497,9 +497,10 @@ class TapParts:
         return self.pointwise.weight[:, :, 0], self.pointwise.bias
 
 
-def _stack_taps(weight: torch.Tensor) -> torch.Tensor:
-    """A conv weight ``(C_out, C_in, J)`` as input-stacked taps ``(C_out, J·C_in)``."""
-    return weight.permute(0, 2, 1).reshape(weight.shape[0], -1)
+def _stack_taps(taps: torch.Tensor) -> torch.Tensor:
+    """:class:`TapParts`'s taps as input-stacked ``(C_out, J·C_in)``: a conv weight
+    ``(C_out, C_in, J)`` stacked, stacked taps as they are."""
+    return taps if taps.dim() == 2 else taps.permute(0, 2, 1).reshape(taps.shape[0], -1)
 
 
 def time_major_layer(x: torch.Tensor, layer: TapParts, route: str) -> torch.Tensor:
@@ -513,12 +514,16 @@ def time_major_layer(x: torch.Tensor, layer: TapParts, route: str) -> torch.Tens
     if runs_compiled(x, route):
         return NativeTapLayer.apply(x, taps, layer.bias, w1, b1, native_dropout(x, layer.p),
                                     layer.shifts)
-    keep = None
-    if layer.p > 0:
-        batch, frames, channels = x.shape
-        keep = keep_mask(torch.Size((batch, channels, frames)), layer.p, x.device, x.dtype
-                         ).transpose(1, 2).contiguous()
+    keep = _time_major_keep(x, layer.p) if layer.p > 0 else None
     return TimeMajorTapLayer.apply(x, taps, layer.bias, w1, b1, keep, layer.shifts)
+
+
+def _time_major_keep(x: torch.Tensor, p: float) -> torch.Tensor:
+    """:func:`keep_mask` for time-major ``x`` ``(B, T, C)``, drawn channel-major (the order
+    every route draws in) and transposed."""
+    batch, frames, channels = x.shape
+    return keep_mask(torch.Size((batch, channels, frames)), p, x.device, x.dtype
+                     ).transpose(1, 2).contiguous()
 
 
 def native_dropout(x: torch.Tensor, p: float) -> native.Dropout:
@@ -527,12 +532,9 @@ def native_dropout(x: torch.Tensor, p: float) -> native.Dropout:
     which the C code unpacks."""
     if p == 0:
         return native.Dropout()
-    batch, frames, channels = x.shape
-    channel_major = torch.Size((batch, channels, frames))
     if p == 0.5:
-        return native.Dropout(bits=keep_bits(channel_major.numel(), x.device), scale=2.0)
-    return native.Dropout(keep=keep_mask(channel_major, p, x.device, x.dtype)
-                          .transpose(1, 2).contiguous())
+        return native.Dropout(bits=keep_bits(x.numel(), x.device), scale=2.0)
+    return native.Dropout(keep=_time_major_keep(x, p))
 
 
 def compiled_stage(x: torch.Tensor, layers: Sequence[TapParts]) -> torch.Tensor:
@@ -562,9 +564,8 @@ class NativeStage(torch.autograd.Function):
                 ) -> torch.Tensor:
         frames, channels = x.shape[1:]
         margins = [native.margin(s, frames) for s in shifts]
-        taps = [w.contiguous() if w.dim() == 2 else _stack_taps(w)
-                for w in weights[0::4]]
-        w1s = [None if w is None else w.contiguous() for w in weights[2::4]]
+        taps = [_stack_taps(w).contiguous() for w in weights[0::4]]
+        w1s = [_contiguous(w) for w in weights[2::4]]
         src, padded = x.contiguous(), None
         saved: list[torch.Tensor] = []
         for i, (layer_shifts, drop) in enumerate(zip(shifts, drops, strict=True)):
