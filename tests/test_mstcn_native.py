@@ -109,6 +109,32 @@ def test_random_bytes_drop_the_elements_of_the_eager_mask():
 
 
 @needs_native
+@pytest.mark.parametrize("channels", [16, 48, 64])
+def test_the_saved_relu_output_is_the_same_stored_either_way(channels):
+    """The forward stores the ReLU output past the caches where it starts on a 64-byte
+    boundary, and plainly where it does not: both give the same tensors bit for bit, and the
+    backward reads either the same."""
+    x, taps, bias, w1, b1 = _layer(1, 301, channels, (-4, 0, 4), True)
+    drop = native.Dropout(bits=kernels.keep_bits(x.numel(), x.device), scale=2.0)
+    room = torch.empty(x.numel() + 16)
+    shift = 1 if room.data_ptr() % 64 == 0 else 0
+    misaligned = room[shift:shift + x.numel()].view_as(x)
+    assert misaligned.data_ptr() % 64 != 0
+    aligned = native.forward(x, 4, (-4, 0, 4), taps, bias, w1, b1, drop)
+    assert aligned[1].data_ptr() % 64 == 0
+    plain = native.forward(x, 4, (-4, 0, 4), taps, bias, w1, b1, drop, hidden=misaligned)
+    assert plain[1].data_ptr() == misaligned.data_ptr()
+    for a, b in zip(aligned, plain, strict=True):
+        assert torch.equal(a, b)
+    grad = torch.randn_like(x)
+    for a, b in zip(native.backward(aligned[0], 301, (-4, 0, 4), taps, aligned[1], w1, drop,
+                                    grad),
+                    native.backward(plain[0], 301, (-4, 0, 4), taps, plain[1], w1, drop, grad),
+                    strict=True):
+        assert torch.equal(a, b)
+
+
+@needs_native
 def test_a_fit_on_the_compiled_route_records_it():
     import gesturebench
 

@@ -154,18 +154,20 @@ def margin(shifts: tuple[int, ...], frames: int) -> int:
 
 def forward(x: torch.Tensor, margin: int, shifts: tuple[int, ...], taps: torch.Tensor,
             bias: torch.Tensor, w1: torch.Tensor | None, b1: torch.Tensor | None,
-            drop: Dropout, padded: torch.Tensor | None = None, out: torch.Tensor | None = None
+            drop: Dropout, padded: torch.Tensor | None = None, out: torch.Tensor | None = None,
+            hidden: torch.Tensor | None = None
             ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """``(padded, hidden, out)`` of the layer for ``x`` ``(B, T, C)``: ``padded`` is ``x``
     with ``margin`` zero rows either side, which the backward reads. Every tensor is
     contiguous fp32; ``taps`` is ``(C, J·C)`` and ``w1`` ``(C, C)``. ``padded`` and ``out``
     may be given: where ``x`` is already ``padded``'s middle rows (a stage's previous layer
-    wrote it there), nothing is copied."""
+    wrote it there), nothing is copied. ``hidden`` may be given too; the C layer stores it
+    past the caches where it starts on a 64-byte boundary (every fresh tensor does)."""
     lib = _loaded()
     batch, frames, channels = x.shape
     if padded is None:
         padded = x.new_empty((batch, frames + 2 * margin, channels))
-    hidden = torch.empty_like(x)
+    hidden = torch.empty_like(x) if hidden is None else hidden
     out = torch.empty_like(x) if out is None else out
     code = lib.gb_tap_forward(
         batch, frames, channels, len(shifts), (ctypes.c_long * len(shifts))(*shifts), margin,

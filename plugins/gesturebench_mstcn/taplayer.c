@@ -43,6 +43,22 @@ int gb_tap_fast(void)
 
 #define LD(p) (*(const vf *)(p))
 #define ST(p, v) (*(vf *)(p) = (v))
+/* a store past the caches (a non-temporal store; the address 64-byte aligned), and the fence
+   that makes such stores visible to every thread */
+#if defined(__AVX512F__)
+#include <immintrin.h>
+#define STREAM(p, v) _mm512_stream_ps((p), (__m512)(v))
+#define STREAM_FENCE() _mm_sfence()
+#else
+#define STREAM(p, v) ST(p, v)
+#define STREAM_FENCE() ((void)0)
+#endif
+/* x in every lane: one broadcast load (`(vf){0} + x` would add to zero first, which the
+   compiler must keep, since 0 + -0 is +0) */
+static inline __attribute__((always_inline)) vf bcast(float x)
+{
+    return (vf){x, x, x, x, x, x, x, x, x, x, x, x, x, x, x, x};
+}
 
 /* out[r] = init[r] + sum_j sum_k a[(r + off[j]) * lda + k * step] * b_j[k * ldb + :] for
    `rows` rows: step 1 reads rows of a, step = lda its columns (a transposed product, the
@@ -63,7 +79,7 @@ static inline __attribute__((always_inline)) void rows_gemm(
             vf w[4];
             for (int v = 0; v < nv; v++) w[v] = LD(b + k * ldb + v * VL);
             for (int r = 0; r < rows; r++) {
-                vf s = (vf){0} + aj[r * lda + k * step];
+                const vf s = bcast(aj[r * lda + k * step]);
                 for (int v = 0; v < nv; v++) acc[r][v] += s * w[v];
             }
         }
@@ -126,18 +142,26 @@ static void forward_rows(int nv, int nj, const long *off, const float *xp, const
 {
     const long c = nv * VL;
     float kbuf[RB * 4 * VL];
+    float hbuf[RB * 4 * VL] __attribute__((aligned(64)));
+    /* the ReLU output is read again only by the backward, so it is stored past the caches,
+       which keep the rows the next layer reads (a fit's forward 1.15x faster at 1 thread;
+       BENCHMARKS.md). Rows of 16 * nv floats keep an aligned start aligned. */
+    const int stream = !((unsigned long)hid & 63);
     for (long t = t0; t < t1;) {
         const int rows = (t1 - t >= RB) ? RB : 1;
         const float *xt = xp + t * c;
         float *ht = hid + t * c, *ot = out + t * c;
-#define FWD(R, NV) rows_gemm(R, NV, c, nj, off, xt, c, 1, wt, c, b, 0, ht, c)
+        float *hb = stream ? hbuf : ht;
+#define FWD(R, NV) rows_gemm(R, NV, c, nj, off, xt, c, 1, wt, c, b, 0, hb, c)
         DISPATCH(rows, FWD);
 #undef FWD
-        for (long i = 0; i < rows * c; i++) ht[i] = ht[i] > 0.f ? ht[i] : 0.f;
-        const float *src = ht;
+        for (long i = 0; i < rows * c; i++) hb[i] = hb[i] > 0.f ? hb[i] : 0.f;
+        if (stream)
+            for (long i = 0; i < rows * c; i += VL) STREAM(ht + i, LD(hb + i));
+        const float *src = hb;
         if (w1t) {
             const long zero = 0;
-#define PW(R, NV) rows_gemm(R, NV, c, 1, &zero, ht, c, 1, &w1t, c, b1, 0, ot, c)
+#define PW(R, NV) rows_gemm(R, NV, c, 1, &zero, hb, c, 1, &w1t, c, b1, 0, ot, c)
             DISPATCH(rows, PW);
 #undef PW
             src = ot;
@@ -151,6 +175,7 @@ static void forward_rows(int nv, int nj, const long *off, const float *xp, const
         }
         t += rows;
     }
+    if (stream) STREAM_FENCE();
 }
 
 static void split(long n, int tid, int nth, long *lo, long *hi)
