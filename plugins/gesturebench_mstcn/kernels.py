@@ -549,11 +549,13 @@ def compiled_stage(x: torch.Tensor, layers: Sequence[TapParts]) -> torch.Tensor:
 
 
 class NativeStage(torch.autograd.Function):
-    """Consecutive :class:`NativeTapLayer` layers of one video as one node. Why: each layer
-    as its own node costs about 75 µs of autograd and Python a step whatever the video's
-    length; here each layer writes its output straight into the zero-padded rows the next
-    one reads (no copy), and the backward reuses one work buffer and two gradient buffers,
-    which stay in the cache, instead of allocating three per layer (BENCHMARKS.md).
+    """Consecutive :class:`NativeTapLayer` layers of one video as one node, one C call each
+    way (:func:`native.stage_forward`). Why: each layer as its own node costs about 75 µs of
+    autograd and Python a step whatever the video's length, and each layer as its own C call
+    about 35 µs more; here each layer writes its output straight into the zero-padded rows
+    the next one reads (no copy), and the backward reuses one work buffer and two gradient
+    buffers, which stay in the cache, instead of allocating three per layer
+    (BENCHMARKS.md).
 
     ``weights`` are four per layer: taps (:class:`TapParts`), bias, and the 1×1's ``(C, C)``
     weight and bias or ``None``."""
@@ -562,44 +564,29 @@ class NativeStage(torch.autograd.Function):
     def forward(ctx: Any, x: torch.Tensor, shifts: tuple[tuple[int, ...], ...],
                 drops: tuple[native.Dropout, ...], *weights: torch.Tensor | None
                 ) -> torch.Tensor:
-        frames, channels = x.shape[1:]
-        margins = [native.margin(s, frames) for s in shifts]
-        taps = [_stack_taps(w).contiguous() for w in weights[0::4]]
-        w1s = [_contiguous(w) for w in weights[2::4]]
-        src, padded = x.contiguous(), None
-        saved: list[torch.Tensor] = []
-        for i, (layer_shifts, drop) in enumerate(zip(shifts, drops, strict=True)):
-            following = margins[i + 1] if i + 1 < len(shifts) else 0
-            out_rows = x.new_empty((1, frames + 2 * following, channels))
-            out = out_rows[:, following:following + frames]
-            padded, hidden, _ = native.forward(
-                src, margins[i], layer_shifts, taps[i], weights[4 * i + 1].contiguous(),
-                w1s[i], _contiguous(weights[4 * i + 3]), drop, padded, out)
-            saved += [padded, hidden]
-            src, padded = out, out_rows
-        ctx.save_for_backward(*taps, *w1s, *saved)
-        ctx.layout = (shifts, drops, margins, [w.dim() for w in weights[0::4]])
-        return src
+        layers = [native.StageLayer(_stack_taps(taps).contiguous(), bias.contiguous(),
+                                    _contiguous(w1), _contiguous(b1), layer_shifts, drop)
+                  for taps, bias, w1, b1, layer_shifts, drop in zip(
+                      weights[0::4], weights[1::4], weights[2::4], weights[3::4], shifts,
+                      drops, strict=True)]
+        out, rows = native.stage_forward(x.contiguous(), layers)
+        ctx.save_for_backward(*(t for layer in layers
+                                for t in (layer.taps, layer.bias, layer.w1, layer.b1)))
+        ctx.rows, ctx.drops = rows, drops  # the C description points into both
+        ctx.taps_dims = [w.dim() for w in weights[0::4]]
+        return out
 
     @staticmethod
     def backward(ctx: Any, grad: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
-        shifts, drops, margins, taps_dims = ctx.layout
-        n = len(shifts)
-        tensors = ctx.saved_tensors
-        taps, w1s, saved = tensors[:n], tensors[n:2 * n], tensors[2 * n:]
-        g = grad.contiguous()
-        frames, channels = g.shape[1:]
-        work = g.new_empty((frames + 2 * max(margins)) * channels)
-        buffers = (torch.empty_like(g), torch.empty_like(g))
-        grads: list[torch.Tensor | None] = [None] * (4 * n)
-        for i in reversed(range(n)):
-            padded, hidden = saved[2 * i], saved[2 * i + 1]
-            g, g_taps, g_b, g_w1, g_b1 = native.backward(
-                padded, frames, shifts[i], taps[i], hidden, w1s[i], drops[i], g,
-                work[:padded.numel()].view(padded.shape), buffers[i % 2])
-            if taps_dims[i] == 3:
+        kept = ctx.saved_tensors  # unpacked, so that autograd checks nothing was changed
+        g, layer_grads = native.stage_backward(ctx.rows, grad.contiguous(),
+                                               [w1 is not None for w1 in kept[2::4]])
+        channels = grad.shape[2]
+        grads: list[torch.Tensor | None] = []
+        for (g_taps, g_b, g_w1, g_b1), dims in zip(layer_grads, ctx.taps_dims, strict=True):
+            if dims == 3:
                 g_taps = g_taps.view(channels, -1, channels).permute(0, 2, 1).contiguous()
-            grads[4 * i:4 * i + 4] = [g_taps, g_b, g_w1, g_b1]
+            grads += [g_taps, g_b, g_w1, g_b1]
         return (g, None, None, *grads)
 
 

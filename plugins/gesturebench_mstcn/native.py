@@ -3,7 +3,8 @@
 Why: at a video's 2,000 frames × 64 maps an eager layer is a dozen small ops, and each
 oneDNN product costs about 13 µs before it computes anything; the C layer runs a whole
 layer's forward, and its whole backward, as one call that keeps each block of rows in
-registers across every tap and the 1×1 (BENCHMARKS.md).
+registers across every tap and the 1×1, and a stage's layers as one call each way
+(:func:`stage_forward`, :func:`stage_backward`; BENCHMARKS.md).
 
 It is built once per machine with the system's C compiler (``$CC``, else ``cc``) and
 ``-march=native``, under ``<cache>/derived/mstcn-native/<key>/``. The key is the content the
@@ -41,6 +42,19 @@ CHANNELS = (16, 32, 48, 64)
 _LONG_P = ctypes.POINTER(ctypes.c_long)
 _F = ctypes.c_void_p
 _REASON: list[str] = []
+#: the most taps a layer may have
+MAX_TAPS = 8
+
+
+class Layer(ctypes.Structure):
+    """``struct gb_layer`` (``taplayer.c``): one layer of a stage, for :func:`stage_forward`
+    and :func:`stage_backward`."""
+
+    _fields_ = [("nj", ctypes.c_long), ("m", ctypes.c_long),
+                ("shifts", ctypes.c_long * MAX_TAPS),
+                *((name, _F) for name in ("taps", "b", "w1", "b1", "keep", "bits")),
+                ("scale", ctypes.c_double),
+                *((name, _F) for name in ("xp", "hid", "gtaps", "gb", "gw1", "gb1"))]
 
 
 def supports(channels: int) -> bool:
@@ -65,10 +79,13 @@ def library() -> ctypes.CDLL | None:
         ctypes.c_int]
     lib.gb_tap_backward.argtypes = common + [_F] * 6 + [ctypes.c_float] + [_F] * 7 + [
         ctypes.c_int]
+    stage = [ctypes.c_int, ctypes.c_long, ctypes.c_int, ctypes.POINTER(Layer)]
+    lib.gb_stage_forward.argtypes = stage + [_F] * 2 + [ctypes.c_int]
+    lib.gb_stage_backward.argtypes = stage + [_F] * 4 + [ctypes.c_int]
     lib.gb_dual_fold.argtypes = [ctypes.c_int, ctypes.c_int] + [_F] * 8
     lib.gb_dual_fold_backward.argtypes = [ctypes.c_int, ctypes.c_int] + [_F] * 12
-    for fn in (lib.gb_tap_forward, lib.gb_tap_backward, lib.gb_dual_fold,
-               lib.gb_dual_fold_backward):
+    for fn in (lib.gb_tap_forward, lib.gb_tap_backward, lib.gb_stage_forward,
+               lib.gb_stage_backward, lib.gb_dual_fold, lib.gb_dual_fold_backward):
         fn.restype = ctypes.c_int
     return lib
 
@@ -154,21 +171,18 @@ def margin(shifts: tuple[int, ...], frames: int) -> int:
 
 def forward(x: torch.Tensor, margin: int, shifts: tuple[int, ...], taps: torch.Tensor,
             bias: torch.Tensor, w1: torch.Tensor | None, b1: torch.Tensor | None,
-            drop: Dropout, padded: torch.Tensor | None = None, out: torch.Tensor | None = None,
-            hidden: torch.Tensor | None = None
+            drop: Dropout, hidden: torch.Tensor | None = None
             ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """``(padded, hidden, out)`` of the layer for ``x`` ``(B, T, C)``: ``padded`` is ``x``
     with ``margin`` zero rows either side, which the backward reads. Every tensor is
-    contiguous fp32; ``taps`` is ``(C, J·C)`` and ``w1`` ``(C, C)``. ``padded`` and ``out``
-    may be given: where ``x`` is already ``padded``'s middle rows (a stage's previous layer
-    wrote it there), nothing is copied. ``hidden`` may be given too; the C layer stores it
-    past the caches where it starts on a 64-byte boundary (every fresh tensor does)."""
+    contiguous fp32; ``taps`` is ``(C, J·C)`` and ``w1`` ``(C, C)``. ``hidden`` may be given:
+    the C layer stores it past the caches where it starts on a 64-byte boundary, as every
+    fresh tensor does, and plainly elsewhere."""
     lib = _loaded()
     batch, frames, channels = x.shape
-    if padded is None:
-        padded = x.new_empty((batch, frames + 2 * margin, channels))
+    padded = x.new_empty((batch, frames + 2 * margin, channels))
     hidden = torch.empty_like(x) if hidden is None else hidden
-    out = torch.empty_like(x) if out is None else out
+    out = torch.empty_like(x)
     code = lib.gb_tap_forward(
         batch, frames, channels, len(shifts), (ctypes.c_long * len(shifts))(*shifts), margin,
         _ptr(x), _ptr(padded), _ptr(taps), _ptr(bias), _ptr(w1), _ptr(b1), *drop.args(),
@@ -179,16 +193,14 @@ def forward(x: torch.Tensor, margin: int, shifts: tuple[int, ...], taps: torch.T
 
 def backward(padded: torch.Tensor, frames: int, shifts: tuple[int, ...], taps: torch.Tensor,
              hidden: torch.Tensor, w1: torch.Tensor | None, drop: Dropout,
-             grad: torch.Tensor, work: torch.Tensor | None = None,
-             grad_x: torch.Tensor | None = None) -> tuple[torch.Tensor | None, ...]:
+             grad: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
     """The gradients ``(x, taps, bias, w1, b1)`` of :func:`forward` for the contiguous
     upstream gradient ``grad`` ``(B, T, C)`` (``w1``'s and ``b1``'s are ``None`` without
-    a 1×1). ``work`` (``padded``'s size, overwritten) and ``grad_x`` (``grad``'s, not
-    ``grad`` itself) may be given, so that a stage reuses buffers still in the cache."""
+    a 1×1)."""
     lib = _loaded()
     channels = padded.shape[2]
-    work = torch.empty_like(padded) if work is None else work
-    grad_x = torch.empty_like(grad) if grad_x is None else grad_x
+    work = torch.empty_like(padded)
+    grad_x = torch.empty_like(grad)
     grad_taps = torch.empty_like(taps)
     grad_b = grad.new_empty(channels)
     grad_w1 = grad.new_empty((channels, channels)) if w1 is not None else None
@@ -200,6 +212,77 @@ def backward(padded: torch.Tensor, frames: int, shifts: tuple[int, ...], taps: t
         _ptr(grad_b), _ptr(grad_w1), _ptr(grad_b1), torch.get_num_threads())
     _check(code)
     return grad_x, grad_taps, grad_b, grad_w1, grad_b1
+
+
+@dataclass(frozen=True)
+class StageLayer:
+    """One layer of a stage for :func:`stage_forward`: contiguous fp32 ``taps`` ``(C, J·C)``,
+    ``bias``, the 1×1's ``(C, C)`` weight and bias or ``None``, its shifts and dropout."""
+
+    taps: torch.Tensor
+    bias: torch.Tensor
+    w1: torch.Tensor | None
+    b1: torch.Tensor | None
+    shifts: tuple[int, ...]
+    drop: Dropout
+
+
+@dataclass
+class StageRows:
+    """What :func:`stage_forward` leaves for :func:`stage_backward`: each layer's padded
+    input and ReLU output, and the layers' description that points into them."""
+
+    frames: int
+    tensors: list[torch.Tensor]
+    layers: ctypes.Array[Layer]
+
+
+def stage_forward(x: torch.Tensor, layers: list[StageLayer]
+                  ) -> tuple[torch.Tensor, StageRows]:
+    """A stage's layers on one video's contiguous rows ``x`` ``(1, T, C)`` in one call: the
+    output, and the rows the backward reads. Each layer writes its output into the next
+    one's padded rows. Each layer's rows are their own tensors: one buffer for the whole
+    stage (10-17 MB) went back to the kernel at every step and came back as 7,000 page
+    faults (BENCHMARKS.md)."""
+    frames, channels = x.shape[1:]
+    described = (Layer * len(layers))()
+    tensors: list[torch.Tensor] = []
+    for layer, d in zip(layers, described, strict=True):
+        if len(layer.shifts) > MAX_TAPS:
+            raise RuntimeError(f"the C layer takes at most {MAX_TAPS} taps")
+        d.nj, d.m = len(layer.shifts), margin(layer.shifts, frames)
+        d.shifts[:len(layer.shifts)] = layer.shifts
+        d.taps, d.b, d.w1, d.b1 = (_ptr(t) for t in (layer.taps, layer.bias, layer.w1,
+                                                       layer.b1))
+        d.keep, d.bits, d.scale = layer.drop.args()
+        padded, hidden = x.new_empty((frames + 2 * d.m, channels)), torch.empty_like(x)
+        d.xp, d.hid = padded.data_ptr(), hidden.data_ptr()
+        tensors += [padded, hidden]
+    out = torch.empty_like(x)
+    _check(_loaded().gb_stage_forward(len(layers), frames, channels, described, _ptr(x),
+                                      _ptr(out), torch.get_num_threads()))
+    return out, StageRows(frames, tensors, described)
+
+
+def stage_backward(saved: StageRows, grad: torch.Tensor, has_w1: list[bool]
+                   ) -> tuple[torch.Tensor, list[tuple[torch.Tensor | None, ...]]]:
+    """The gradients of :func:`stage_forward` for the contiguous upstream ``grad``: the
+    input's, and ``(taps, bias, w1, b1)`` for each layer (``None`` for a 1×1 it has not)."""
+    channels = grad.shape[2]
+    grads: list[tuple[torch.Tensor | None, ...]] = []
+    for d, pointwise in zip(saved.layers, has_w1, strict=True):
+        g_taps = grad.new_empty((channels, d.nj * channels))
+        g_b = grad.new_empty(channels)
+        g_w1 = grad.new_empty((channels, channels)) if pointwise else None
+        g_b1 = grad.new_empty(channels) if pointwise else None
+        d.gtaps, d.gb, d.gw1, d.gb1 = (_ptr(t) for t in (g_taps, g_b, g_w1, g_b1))
+        grads.append((g_taps, g_b, g_w1, g_b1))
+    work = grad.new_empty(max(t.numel() for t in saved.tensors[0::2]))
+    buffers = (torch.empty_like(grad), torch.empty_like(grad))
+    _check(_loaded().gb_stage_backward(len(grads), saved.frames, channels, saved.layers,
+                                       _ptr(grad), _ptr(work), _ptr(buffers[0]),
+                                       _ptr(buffers[1]), torch.get_num_threads()))
+    return buffers[0], grads
 
 
 def dual_fold(fuse_w: torch.Tensor, fuse_b: torch.Tensor, w_a: torch.Tensor,

@@ -374,6 +374,59 @@ int gb_tap_backward(int batch, long frames, int c, int nj, const long *shifts, l
     return 0;
 }
 
+/* ---- a stage: consecutive layers of one video ------------------------------------------ */
+
+/* One layer of a stage as gb_stage_forward and gb_stage_backward take it (every field 8 bytes,
+   so native.py's ctypes mirror has no padding to agree on): its taps and 1x1 as
+   gb_tap_forward takes them, its dropout, its padded input rows xp (T + 2m, C) and ReLU output
+   hid (T, C), which the forward writes and the backward reads, and the gradients the backward
+   writes (gw1, gb1 only with w1). */
+struct gb_layer {
+    long nj, m;
+    long shifts[8];
+    const float *taps, *b, *w1, *b1, *keep;
+    const unsigned char *bits;
+    double scale;
+    float *xp, *hid, *gtaps, *gb, *gw1, *gb1;
+};
+
+/* the n layers in turn on one video's rows x (T, C): layer i writes its output into the middle
+   rows of layer i + 1's xp (which then copies nothing), the last into out */
+int gb_stage_forward(int n, long frames, int c, const struct gb_layer *layers, const float *x,
+                     float *out, int nth)
+{
+    for (int i = 0; i < n; i++) {
+        const struct gb_layer *l = layers + i;
+        const float *in = i ? l->xp + l->m * c : x;
+        float *o = i + 1 < n ? layers[i + 1].xp + layers[i + 1].m * c : out;
+        const int code = gb_tap_forward(1, frames, c, (int)l->nj, l->shifts, l->m, in, l->xp,
+                                        l->taps, l->b, l->w1, l->b1, l->keep, l->bits,
+                                        (float)l->scale, l->hid, o, nth);
+        if (code) return code;
+    }
+    return 0;
+}
+
+/* the backward of gb_stage_forward for the upstream gradient g (T, C): layer i's input
+   gradient goes to buf0 for even i and buf1 for odd i (so the stage's is in buf0); work holds
+   (T + 2m, C) for the widest margin */
+int gb_stage_backward(int n, long frames, int c, const struct gb_layer *layers, const float *g,
+                      float *work, float *buf0, float *buf1, int nth)
+{
+    const float *gi = g;
+    for (int i = n - 1; i >= 0; i--) {
+        const struct gb_layer *l = layers + i;
+        float *gx = i % 2 ? buf1 : buf0;
+        const int code = gb_tap_backward(1, frames, c, (int)l->nj, l->shifts, l->m, l->xp,
+                                         l->taps, l->hid, l->w1, l->keep, l->bits,
+                                         (float)l->scale, gi, work, gx, l->gtaps, l->gb,
+                                         l->gw1, l->gb1, nth);
+        if (code) return code;
+        gi = gx;
+    }
+    return 0;
+}
+
 /* ---- the dual-dilated layer's fold ----------------------------------------------------- */
 
 /* out (m, n) = a (m, k) @ b (k, n) (+ out where acc), for n a multiple of VL */
