@@ -569,18 +569,21 @@ class NativeStage(torch.autograd.Function):
                   for taps, bias, w1, b1, layer_shifts, drop in zip(
                       weights[0::4], weights[1::4], weights[2::4], weights[3::4], shifts,
                       drops, strict=True)]
-        out, rows = native.stage_forward(x.contiguous(), layers)
-        ctx.save_for_backward(*(t for layer in layers
-                                for t in (layer.taps, layer.bias, layer.w1, layer.b1)))
-        ctx.rows, ctx.drops = rows, drops  # the C description points into both
+        out, activations, rows = native.stage_forward(x.contiguous(), layers)
+        # the C description points into these, and into the dropout's tensors
+        ctx.save_for_backward(*activations, *(t for layer in layers
+                                              for t in (layer.taps, layer.bias, layer.w1,
+                                                        layer.b1)))
+        ctx.rows, ctx.drops = rows, drops
         ctx.taps_dims = [w.dim() for w in weights[0::4]]
         return out
 
     @staticmethod
     def backward(ctx: Any, grad: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
         kept = ctx.saved_tensors  # unpacked, so that autograd checks nothing was changed
+        weights = kept[2 * len(ctx.drops):]
         g, layer_grads = native.stage_backward(ctx.rows, grad.contiguous(),
-                                               [w1 is not None for w1 in kept[2::4]])
+                                               [w1 is not None for w1 in weights[2::4]])
         channels = grad.shape[2]
         grads: list[torch.Tensor | None] = []
         for (g_taps, g_b, g_w1, g_b1), dims in zip(layer_grads, ctx.taps_dims, strict=True):

@@ -229,21 +229,22 @@ class StageLayer:
 
 @dataclass
 class StageRows:
-    """What :func:`stage_forward` leaves for :func:`stage_backward`: each layer's padded
-    input and ReLU output, and the layers' description that points into them."""
+    """What :func:`stage_backward` reads of :func:`stage_forward`: the layers' description,
+    which points into the padded inputs and ReLU outputs that the forward returned (the
+    caller keeps them alive until the backward)."""
 
     frames: int
-    tensors: list[torch.Tensor]
     layers: ctypes.Array[Layer]
+    widest: int  # the largest padded input, in floats: the backward's work space
 
 
 def stage_forward(x: torch.Tensor, layers: list[StageLayer]
-                  ) -> tuple[torch.Tensor, StageRows]:
+                  ) -> tuple[torch.Tensor, list[torch.Tensor], StageRows]:
     """A stage's layers on one video's contiguous rows ``x`` ``(1, T, C)`` in one call: the
-    output, and the rows the backward reads. Each layer writes its output into the next
-    one's padded rows. Each layer's rows are their own tensors: one buffer for the whole
-    stage (10-17 MB) went back to the kernel at every step and came back as 7,000 page
-    faults (BENCHMARKS.md)."""
+    output, each layer's padded input and ReLU output, and what the backward reads. Each
+    layer writes its output into the next one's padded rows. Each layer's rows are their own
+    tensors: one buffer for the whole stage (10-17 MB) went back to the kernel at every step
+    and came back as 7,000 page faults (BENCHMARKS.md)."""
     frames, channels = x.shape[1:]
     described = (Layer * len(layers))()
     tensors: list[torch.Tensor] = []
@@ -261,7 +262,7 @@ def stage_forward(x: torch.Tensor, layers: list[StageLayer]
     out = torch.empty_like(x)
     _check(_loaded().gb_stage_forward(len(layers), frames, channels, described, _ptr(x),
                                       _ptr(out), torch.get_num_threads()))
-    return out, StageRows(frames, tensors, described)
+    return out, tensors, StageRows(frames, described, max(t.numel() for t in tensors[0::2]))
 
 
 def stage_backward(saved: StageRows, grad: torch.Tensor, has_w1: list[bool]
@@ -277,7 +278,7 @@ def stage_backward(saved: StageRows, grad: torch.Tensor, has_w1: list[bool]
         g_b1 = grad.new_empty(channels) if pointwise else None
         d.gtaps, d.gb, d.gw1, d.gb1 = (_ptr(t) for t in (g_taps, g_b, g_w1, g_b1))
         grads.append((g_taps, g_b, g_w1, g_b1))
-    work = grad.new_empty(max(t.numel() for t in saved.tensors[0::2]))
+    work = grad.new_empty(saved.widest)
     buffers = (torch.empty_like(grad), torch.empty_like(grad))
     _check(_loaded().gb_stage_backward(len(grads), saved.frames, channels, saved.layers,
                                        _ptr(grad), _ptr(work), _ptr(buffers[0]),
