@@ -552,7 +552,7 @@ class NativeStage(torch.autograd.Function):
     """Consecutive :class:`NativeTapLayer` layers of one video as one node, one C call each
     way (:func:`native.stage_forward`). Why: each layer as its own node costs about 75 µs of
     autograd and Python a step whatever the video's length, and each layer as its own C call
-    about 35 µs more; here each layer writes its output straight into the zero-padded rows
+    about 25 µs more each way; here each layer writes its output straight into the zero-padded rows
     the next one reads (no copy), and the backward reuses one work buffer and two gradient
     buffers, which stay in the cache, instead of allocating three per layer
     (BENCHMARKS.md).
