@@ -319,3 +319,23 @@ def test_a_fit_runs_its_stages_as_one_node_each(monkeypatch):
                                        num_layers_pg=3, num_layers_r=2, num_r=2, batch_size=2)
     batched.fit(videos, [torch.randint(0, 3, (len(v),)).numpy() for v in videos])
     assert calls == []
+
+
+@needs_native
+def test_a_compiled_stage_node_guards_its_saved_rows():
+    """The stage node's saved rows and weights are autograd's saved tensors: a second
+    backward, or a weight changed in place before the backward, is refused as for any node."""
+    from gesturebench_mstcn.layers import SingleStage
+
+    torch.manual_seed(0)
+    stage = SingleStage(7, 16, 4, 3, 0.5).train()
+    x = torch.randn(1, 40, 16, requires_grad=True)
+    out = kernels.compiled_stage(x, [layer.tap_parts(True) for layer in stage.layers])
+    out.sum().backward()
+    with pytest.raises(RuntimeError, match="second time"):
+        out.sum().backward()
+    out = kernels.compiled_stage(x, [layer.tap_parts(True) for layer in stage.layers])
+    with torch.no_grad():
+        stage.layers[1].conv_1x1.weight.add_(1.0)
+    with pytest.raises(RuntimeError, match="inplace operation"):
+        out.sum().backward()

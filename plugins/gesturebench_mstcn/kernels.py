@@ -552,9 +552,9 @@ class NativeStage(torch.autograd.Function):
     """Consecutive :class:`NativeTapLayer` layers of one video as one node, one C call each
     way (:func:`native.stage_forward`). Why: each layer as its own node costs about 75 µs of
     autograd and Python a step whatever the video's length, and each layer as its own C call
-    about 25 µs more each way; here each layer writes its output straight into the zero-padded rows
-    the next one reads (no copy), and the backward reuses one work buffer and two gradient
-    buffers, which stay in the cache, instead of allocating three per layer
+    about 25 µs more each way; here each layer writes its output straight into the
+    zero-padded rows the next one reads (no copy), and the backward reuses one work buffer
+    and two gradient buffers, which stay in the cache, instead of allocating three per layer
     (BENCHMARKS.md).
 
     ``weights`` are four per layer: taps (:class:`TapParts`), bias, and the 1×1's ``(C, C)``
@@ -580,10 +580,8 @@ class NativeStage(torch.autograd.Function):
 
     @staticmethod
     def backward(ctx: Any, grad: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
-        kept = ctx.saved_tensors  # unpacked, so that autograd checks nothing was changed
-        weights = kept[2 * len(ctx.drops):]
-        g, layer_grads = native.stage_backward(ctx.rows, grad.contiguous(),
-                                               [w1 is not None for w1 in weights[2::4]])
+        _ = ctx.saved_tensors  # unpacked, so that autograd checks that nothing was changed
+        g, layer_grads = native.stage_backward(ctx.rows, grad.contiguous())
         channels = grad.shape[2]
         grads: list[torch.Tensor | None] = []
         for (g_taps, g_b, g_w1, g_b1), dims in zip(layer_grads, ctx.taps_dims, strict=True):

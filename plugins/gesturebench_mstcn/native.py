@@ -265,13 +265,14 @@ def stage_forward(x: torch.Tensor, layers: list[StageLayer]
     return out, tensors, StageRows(frames, described, max(t.numel() for t in tensors[0::2]))
 
 
-def stage_backward(saved: StageRows, grad: torch.Tensor, has_w1: list[bool]
+def stage_backward(saved: StageRows, grad: torch.Tensor
                    ) -> tuple[torch.Tensor, list[tuple[torch.Tensor | None, ...]]]:
     """The gradients of :func:`stage_forward` for the contiguous upstream ``grad``: the
     input's, and ``(taps, bias, w1, b1)`` for each layer (``None`` for a 1×1 it has not)."""
     channels = grad.shape[2]
     grads: list[tuple[torch.Tensor | None, ...]] = []
-    for d, pointwise in zip(saved.layers, has_w1, strict=True):
+    for d in saved.layers:
+        pointwise = bool(d.w1)
         g_taps = grad.new_empty((channels, d.nj * channels))
         g_b = grad.new_empty(channels)
         g_w1 = grad.new_empty((channels, channels)) if pointwise else None
