@@ -86,6 +86,9 @@ def test_labels_other_and_the_unannotated_tail(fixture_root, tmp_path):
     assert (labels[:6] == 0).all() and (labels[48:] == UNLABELED).all()  # G0; tail unlabeled
     assert labels[36:48].tolist() == [7] * 12  # class id n is label value n
     assert eight.keep_labels(3) == ("G0", "G1", "G2")  # "other", G1, G2: 3 labels
+    assert len(eight.keep_labels(8)) == 8
+    with pytest.raises(GestureBenchError, match="keep_labels 9 is past every label number"):
+        eight.keep_labels(9)
     check_dataset_contract(eight)
     as_class = create_dataset("sar-rarp50", root=str(fixture_root), cache_root=str(tmp_path),
                               unlabeled="class")

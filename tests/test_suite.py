@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 import textwrap
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -189,3 +191,92 @@ def test_an_encoder_option_contradicting_its_experiment_is_rejected_at_its_line(
     load_suite(write(tmp_path, CONTRADICTION.replace("{tuning_users: fold}",
                                                      "{tuning_users: paper}")))
     load_suite(write(tmp_path, CONTRADICTION.replace("    options: {tuning_users: fold}\n", "")))
+
+
+@pytest.mark.parametrize(("old", "new", "message"), [
+    ("folds: [B]", "folds: [B]\nseeds: [0, 1, 0]", r":4: seeds: seed 0 is listed twice"),
+    ("folds: [B]", "folds: [B, C, B]", r":3: folds: fold 'B' is listed twice"),
+    ("root: auto}", "root: auto, tasks: [Suturing, Suturing]}",
+     r":2: dataset.tasks: task 'Suturing' is listed twice"),
+    ("    protocol: within-task", "    protocol: within-task\n    tasks: [Suturing, Suturing]",
+     r":7: experiments\[0\].tasks: task 'Suturing' is listed twice"),
+    ("gestures: [none, G1-G5]", "gestures: [G1-G5, [G1, G2], G1-G5]",
+     r":11: experiments\[1\].grid: gestures value 'G1-G5' is listed twice"),
+    ("gestures: [none, G1-G5]", "gestures: [[G1, G2], [G1, G2]]",
+     r"gestures value \['G1', 'G2'\] is listed twice"),
+])
+def test_a_value_listed_twice_is_an_error_at_its_line(tmp_path, old, new, message):
+    p = write(tmp_path, GOOD.replace(old, new))
+    with pytest.raises(SuiteError, match=message):
+        load_suite(p)
+
+
+@pytest.mark.parametrize(("dataset", "folds", "message"), [
+    ("{name: synthetic, root: auto, users: 3}", "[B, F]",
+     r":3: folds\[1\]: unknown fold 'F'; known: B, C, D"),
+    ("{name: synthetic, root: auto}", "[B, Z]",
+     r":3: folds\[1\]: unknown fold 'Z'; known: B, C, D, E, F, G, H, I"),
+    ("{name: synthetic, root: auto, users: 1}", "[B]", r":3: folds\[0\]: unknown fold 'B'"),
+])
+def test_validate_checks_synthetic_folds_without_generating_the_data(
+        tmp_path, monkeypatch, capsys, dataset, folds, message):
+    monkeypatch.setenv("GESTUREBENCH_CACHE", str(tmp_path / "cache"))
+    text = GOOD.replace("{name: synthetic, root: auto}", dataset).replace("[B]", folds, 1)
+    assert main(["validate", str(write(tmp_path, text))]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and re.search(message, err), err
+    assert not (tmp_path / "cache").exists()  # the generator's options answered
+
+
+def test_the_synthetic_catalogue_is_what_the_generator_writes(tmp_path):
+    """The catalogue that plans and validates a synthetic suite without data lists the same
+    videos, tasks and folds as the generated tree, read by the loader."""
+    from gesturebench_jigsaws.catalogue import synthetic_catalogue
+    from gesturebench_jigsaws.synthetic import SyntheticDataset
+
+    options = {"users": 3, "trials": 2, "tasks": ["Knot_Tying"], "extra_tasks": ["Suturing"],
+               "min_seconds": 3, "max_seconds": 4, "fps": 5, "width": 32, "height": 24}
+    data = SyntheticDataset(root=tmp_path / "tree", **options)
+    plan = synthetic_catalogue(**options)
+    assert plan.tasks == data.tasks == ("Knot_Tying",)
+    assert [v.id for v in plan.pool_videos()] == [v.id for v in data.pool_videos()]
+    assert [v.id for v in plan.videos()] == [v.id for v in data.videos()]
+    assert ([(f.name, f.train, f.test) for f in plan.folds("Knot_Tying")]
+            == [(f.name, f.train, f.test) for f in data.folds("Knot_Tying")])
+    assert plan.vocabulary("Knot_Tying").ids == data.vocabulary("Knot_Tying").ids
+    assert plan.keep_labels(12) == data.keep_labels(12)
+
+
+def test_validate_reads_the_folds_of_a_dataset_without_a_catalogue(tmp_path, capsys):
+    """A third-party dataset that declares no catalogue has its folds checked from its data,
+    where the data is present."""
+    import types
+
+    from gesturebench import plugins
+    from gesturebench.hookspecs import hookimpl
+    from gesturebench.plugins import PluginHost
+    from gesturebench_jigsaws.jigsaws import JigsawsDataset
+    from gesturebench_jigsaws.synth import SynthParams, generate
+
+    root = tmp_path / "tree"
+    generate(root, SynthParams(users=2, tasks=("Suturing",), trials=1, min_seconds=3,
+                               max_seconds=3, fps=5, width=32, height=24))
+
+    @hookimpl
+    def gesturebench_register_datasets(register: Any) -> None:
+        register("plain-tree", JigsawsDataset, summary="a JIGSAWS tree, no catalogue")
+
+    host = PluginHost()
+    host.register(types.SimpleNamespace(
+        gesturebench_register_datasets=gesturebench_register_datasets), name="plain_tree")
+    plugins.reset(host)
+    try:
+        text = GOOD.replace("{name: synthetic, root: auto}",
+                            f"{{name: plain-tree, root: '{root}'}}")
+        assert main(["validate", str(write(tmp_path, text))]) == 0
+        capsys.readouterr()
+        assert main(["validate", str(write(tmp_path, text.replace("[B]", "[B, D]")))]) == 2
+        err = capsys.readouterr().err
+        assert ":3: folds[1]: unknown fold 'D'; known: B, C" in err, err
+    finally:
+        plugins.reset()

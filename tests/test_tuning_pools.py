@@ -62,6 +62,14 @@ def test_keep_labels_map_onto_each_datasets_numbering(ds):
     assert rarp45_catalogue().keep_labels(6) == ("G1", "G2", "G3", "G4", "G5")
     with pytest.raises(GestureBenchError, match="keeps no gesture"):
         ds.keep_labels(1)
+    # past the last label number keeps everything: a typo (111 for 11), refused on data and
+    # catalogues alike, with the largest useful number
+    for dataset, k, last in ((ds, 111, 16), (jigsaws_catalogue(), 17, 16),
+                             (rarp45_catalogue(), 9, 8)):
+        assert len(dataset.keep_labels(last)) == len(dataset.full_vocabulary().ids)
+        with pytest.raises(GestureBenchError, match=f"keep_labels {k} is past every label "
+                                                    f"number .*keep_labels {last} keeps every"):
+            dataset.keep_labels(k)
 
 
 def test_a_subset_is_never_cut_down_to_one_tasks_vocabulary(ds):

@@ -1,8 +1,9 @@
-"""``gesturebench validate SUITE``: schema and every plugin name, exit 0 or 2."""
+"""``gesturebench validate SUITE``: schema, every plugin name, tasks and folds, exit 0 or 2."""
 
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
 from gesturebench.console import make_console
 from gesturebench.errors import GestureBenchError
@@ -16,37 +17,49 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def check_tasks(suite: Suite) -> None:
-    """Every task an experiment names is one of its dataset's (a typo fails here, at its
-    line, with the closest name, not later in ``run``). The dataset's declared catalogue
-    answers without reading the data; without one, the data is opened where it is present."""
+    """Every task and fold an experiment names is one of its dataset's (a typo fails here, at
+    its line, with the closest name, not later in ``run``). The dataset's declared catalogue
+    answers without reading the data (its folds were checked with the schema); without one,
+    the data is opened where it is present."""
     from gesturebench.plugins import did_you_mean, registry
     from gesturebench.stages.plan import open_dataset
     from gesturebench.stages.specs import DatasetRef
     from gesturebench.suite.model import open_catalogue
 
-    known: dict[str, list[str] | None] = {}
+    opened: dict[str, tuple[Any, bool]] = {}  # dataset, whether the data was read
     for ei, exp in suite.experiments():
-        if not exp.tasks:
+        folds = exp.folds if exp.folds is not None else suite.config.folds
+        if not exp.tasks and folds == "all":
             continue
         dcfg = exp.dataset or suite.config.dataset
         key = dcfg.model_dump_json()
-        if key not in known:
+        if key not in opened:
             ref = DatasetRef.of(dcfg)
-            options = ref.plugin_options()
             try:
                 if registry("datasets").get(dcfg.name).catalogue is not None:
-                    tasks = list(open_catalogue(dcfg.name, options).tasks)
+                    opened[key] = (open_catalogue(dcfg.name, ref.plugin_options()), False)
                 else:
-                    tasks = list(open_dataset(ref, allow_catalogue=False)[0].tasks)
+                    opened[key] = (open_dataset(ref, allow_catalogue=False)[0], True)
             except GestureBenchError:
-                tasks = None  # no data here to ask: `run` checks the tasks
-            known[key] = tasks
-        tasks = known[key]
-        for j, task in enumerate(exp.tasks):
-            if tasks is not None and task not in tasks:
+                opened[key] = (None, False)  # no data here to ask: `run` checks them
+        dataset, read = opened[key]
+        if dataset is None:
+            continue
+        tasks = list(dataset.tasks)
+        for j, task in enumerate(exp.tasks or ()):
+            if task not in tasks:
                 raise suite.error(("experiments", ei, "tasks", j),
                                   f"unknown task {task!r}{did_you_mean(task, tasks)}; the "
                                   f"dataset {dcfg.name!r} has {', '.join(tasks)}")
+        if read and folds != "all":
+            protocol = registry("protocols").create(exp.protocol)
+            known = sorted({name for t in exp.tasks or tasks
+                            for name in protocol.fold_names(dataset, t)})
+            at = ("experiments", ei, "folds") if exp.folds is not None else ("folds",)
+            for j, name in enumerate(folds):
+                if name not in known:
+                    raise suite.error(at + (j,), f"unknown fold {name!r}"
+                                      f"{did_you_mean(name, known)}; known: {', '.join(known)}")
 
 
 def run(args: argparse.Namespace) -> int:

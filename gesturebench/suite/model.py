@@ -59,6 +59,16 @@ class _Open(BaseModel):
         return dict(self.model_extra or {})
 
 
+def _distinct(values: Any, what: str) -> Any:
+    """A list of seeds, folds, tasks or a grid axis's values runs each once: a repeat is a
+    typo (``seeds: [0, 0]`` would count one run twice in a mean ± std)."""
+    if isinstance(values, list):
+        for i, v in enumerate(values):
+            if v in values[:i]:  # by equality: a grid's values may be lists
+                raise ValueError(f"{what} {v!r} is listed twice")
+    return values
+
+
 class DatasetConfig(_Open):
     """A suite's ``dataset:``: a registered dataset, its folder, its tasks and its options."""
 
@@ -69,6 +79,11 @@ class DatasetConfig(_Open):
         "from the catalogue"))
     tasks: list[str] | None = Field(None, description=(
         "the tasks this instance serves; unset: the dataset's default (its tasks)"))
+
+    @field_validator("tasks")
+    @classmethod
+    def _each_once(cls, v: Any) -> Any:
+        return _distinct(v, "task")
 
 
 class HeadConfig(_Open):
@@ -209,6 +224,18 @@ class ExperimentConfig(_Strict):
             raise ValueError("at least one encoder is required")
         return v
 
+    @field_validator("seeds", "folds", "tasks")
+    @classmethod
+    def _each_once(cls, v: Any, info: Any) -> Any:
+        return _distinct(v, info.field_name[:-1])
+
+    @field_validator("grid")
+    @classmethod
+    def _values_once(cls, v: dict[str, list[Any]]) -> dict[str, list[Any]]:
+        for axis, values in v.items():
+            _distinct(values, f"{axis} value")
+        return v
+
     @field_validator("name")
     @classmethod
     def _plain_name(cls, v: str) -> str:
@@ -243,6 +270,11 @@ class SuiteConfig(_Strict):
         "where models run (`auto`: CUDA when present); `run --device` overrides"))
     experiments: list[ExperimentConfig] = Field(description=(
         "the experiments; their names are unique"))
+
+    @field_validator("seeds", "folds")
+    @classmethod
+    def _each_once(cls, v: Any, info: Any) -> Any:
+        return _distinct(v, info.field_name[:-1])
 
     @field_validator("name")
     @classmethod

@@ -26,4 +26,5 @@ def gesturebench_register_datasets(register: Any) -> None:
     register("synthetic", "gesturebench_jigsaws.synthetic:SyntheticDataset",
              options="gesturebench_jigsaws.options:SyntheticOptions", label="synthetic",
              capabilities=("generate", "default"),  # data synth's default layout
+             catalogue="gesturebench_jigsaws.catalogue:synthetic_catalogue",
              summary="generated JIGSAWS-layout data (root: auto generates it once into the cache)")

@@ -55,6 +55,24 @@ def check_int(dataset: str, option: str, value: Any, minimum: int = 0) -> int:
     return number
 
 
+def labels_below(dataset: str, gesture_ids: tuple[str, ...], k: Any) -> tuple[str, ...]:
+    """The paper code's ``--keep_labels K``: the gestures whose label number (``Gn`` is ``n``;
+    0 is the unlabeled frames, or G0) is below ``k``. A ``k`` past every number is refused
+    as the typo it is (``111`` for ``11``), since it keeps everything."""
+    k = check_int(dataset, "keep_labels", k, minimum=1)
+    numbers = [int(g[1:]) for g in gesture_ids]
+    kept = tuple(g for g, n in zip(gesture_ids, numbers, strict=True) if n < k)
+    if not kept:
+        raise GestureBenchError(f"{dataset}: keep_labels {k} keeps no gesture (label 0 is the "
+                                f"unlabeled frames; keep_labels {min(numbers) + 1} keeps "
+                                f"G{min(numbers)})")
+    if k > max(numbers) + 1:
+        raise GestureBenchError(f"{dataset}: keep_labels {k} is past every label number (the "
+                                f"last is {max(numbers)}; keep_labels {max(numbers) + 1} keeps "
+                                "every gesture, as gestures: all does)")
+    return kept
+
+
 def as_name_list(value: Any) -> list[str] | None:
     """``None``, ``"A,B"``, ``"A"`` or a sequence of names → list (``None`` stays ``None``)."""
     if value is None:
@@ -156,13 +174,7 @@ class LoadedDataset(Dataset):
     def keep_labels(self, k: int) -> tuple[str, ...]:
         """Label number 0 marks unlabeled frames (JIGSAWS' lead-in, tail and gaps, RARP-45's
         "Other") and number ``n`` is gesture ``Gn``; ``k`` keeps the numbers below ``k``."""
-        k = check_int(self.name, "keep_labels", k, minimum=1)
-        known = self.gesture_ids()
-        kept = tuple(g for g in known if int(g[1:]) < k)
-        if not kept:
-            raise GestureBenchError(f"{self.name}: keep_labels {k} keeps no gesture (label 0 "
-                                    "is the unlabeled frames; keep_labels 2 keeps G1)")
-        return kept
+        return labels_below(self.name, self.gesture_ids(), k)
 
     def gesture_ids(self) -> tuple[str, ...]:
         """Every gesture id of the dataset's label numbering, in number order."""

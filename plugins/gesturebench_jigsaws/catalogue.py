@@ -1,8 +1,10 @@
-"""Data-free stand-ins of JIGSAWS and RARP-45 for planning (``run --dry-run`` without data).
+"""Data-free stand-ins of JIGSAWS, RARP-45 and the synthetic data, for planning (``run
+--dry-run`` without data) and for ``validate``'s fold and task checks.
 
 They list the standard structure (tasks, users B–I with five trials each, the task grammars,
-RARP-45's 26/10 official split) so that protocols can expand folds and count stages. Their
-videos point nowhere: a catalogue can be planned, never run.
+RARP-45's 26/10 official split; for the synthetic data, what the generator's options make) so
+that protocols can expand folds and count stages. Their videos point nowhere: a catalogue can
+be planned, never run.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ import numpy as np
 from gesturebench.errors import DataError
 from gesturebench.interfaces import Dataset, Fold, Video, Vocabulary
 
-from .base import as_name_list
+from .base import as_name_list, labels_below
 from .gestures import jigsaws_vocabulary, rarp45_vocabulary
 
 #: gestures that occur in each JIGSAWS task's transcriptions
@@ -69,10 +71,7 @@ class _Catalogue(Dataset):
 
     def keep_labels(self, k: int) -> tuple[str, ...]:
         """Label 0 is unlabeled and ``n`` is ``Gn``, as in the datasets themselves."""
-        kept = tuple(g for g in self._gesture_ids if int(g[1:]) < int(k))
-        if not kept:
-            raise DataError(f"{self.name}: keep_labels {k} keeps no gesture")
-        return kept
+        return labels_below(self.name, self._gesture_ids, k)
 
     def labels(self, video: Video) -> np.ndarray:
         raise DataError(f"{self.name}: planned from the catalogue; no data to read")
@@ -92,22 +91,51 @@ def jigsaws_catalogue(tasks: Any = None, unlabeled: str = "drop", g14_text: str 
     """Served ``tasks`` (default: all three); the others are in the tuning pool, as a
     release on disk would have them."""
     wanted = as_name_list(tasks) or list(TASK_GRAMMARS)
-    unknown = [t for t in wanted if t not in TASK_GRAMMARS]
+    return _jigsaws_layout("jigsaws", TASK_GRAMMARS, wanted, list(TASK_GRAMMARS), USERS,
+                           TRIALS, 30.0, JIGSAWS_MEAN_FRAMES, unlabeled, g14_text)
+
+
+def synthetic_catalogue(tasks: Any = ("Suturing", "Knot_Tying"), extra_tasks: Any = None,
+                        unlabeled: str = "drop", g14_text: str = "jigsaws", **options: Any
+                        ) -> Dataset:
+    """What the generator's options make, without generating it: every user letter of
+    ``users`` with ``trials`` trials of each of ``tasks`` (served) and ``extra_tasks`` (the
+    tuning pool only), each of the mean length of ``min_seconds`` and ``max_seconds``."""
+    from .synth import GRAMMARS
+    from .synthetic import CATALOGUE_OPTIONS, synth_params
+
+    params = synth_params("synthetic", tasks=tasks, extra_tasks=extra_tasks,
+                          **{k: v for k, v in options.items() if k in CATALOGUE_OPTIONS})
+    served = as_name_list(tasks) or list(params.tasks)
+    frames = round((params.min_seconds + params.max_seconds) / 2 * params.fps)
+    return _jigsaws_layout("synthetic", GRAMMARS, served, list(params.tasks),
+                           params.user_letters, params.trials, params.fps, frames, unlabeled,
+                           g14_text)
+
+
+def _jigsaws_layout(name: str, grammars: dict[str, tuple[str, ...]], wanted: list[str],
+                    on_disk: list[str], users: str, trials: int, fps: float, frames: int,
+                    unlabeled: str, g14_text: str) -> Dataset:
+    """A JIGSAWS-layout catalogue: ``trials`` videos per user of each task ``on_disk``, LOUO
+    folds for the ``wanted`` ones and the rest in the tuning pool, as the loader reads such a
+    tree (a task of one user has no fold: it would have nothing to train on)."""
+    unknown = [t for t in wanted if t not in on_disk]
     if unknown:
-        raise DataError(f"jigsaws: unknown task {unknown[0]!r}; known: {', '.join(TASK_GRAMMARS)}")
+        raise DataError(f"{name}: unknown task {unknown[0]!r}; known: {', '.join(on_disk)}")
     videos, pool, folds, vocabs = [], [], {}, {}
-    for task in TASK_GRAMMARS:
-        vids = [Video(f"{task}_{u}{t:03d}", task, u, f"{t:03d}", Path("/catalogue"), 30.0,
-                      JIGSAWS_MEAN_FRAMES) for u in USERS for t in range(1, TRIALS + 1)]
-        vocabs[task] = jigsaws_vocabulary(TASK_GRAMMARS[task], g14_text)
+    for task in on_disk:
+        vids = [Video(f"{task}_{u}{t:03d}", task, u, f"{t:03d}", Path("/catalogue"), fps,
+                      frames) for u in users for t in range(1, trials + 1)]
+        vocabs[task] = jigsaws_vocabulary(grammars[task], g14_text)
         if task not in wanted:
             pool += vids
             continue
         videos += vids
         folds[task] = [Fold(u, task, tuple(v.id for v in vids if v.user != u),
-                            tuple(v.id for v in vids if v.user == u)) for u in USERS]
+                            tuple(v.id for v in vids if v.user == u))
+                       for u in users if len(users) > 1]
     folds = {t: folds[t] for t in wanted if t in folds}
-    return _Catalogue("jigsaws", videos, folds, vocabs, unlabeled,
+    return _Catalogue(name, videos, folds, vocabs, unlabeled,
                       jigsaws_vocabulary(g14_text=g14_text), pool)
 
 

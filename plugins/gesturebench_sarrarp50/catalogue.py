@@ -14,6 +14,7 @@ import numpy as np
 
 from gesturebench.errors import DataError
 from gesturebench.interfaces import Dataset, Fold, Video, Vocabulary
+from gesturebench_jigsaws.base import labels_below
 
 from .dataset import FPS, TASK, cv_folds, vocabulary
 
@@ -46,10 +47,7 @@ class SarRarp50Catalogue(Dataset):
         return vocabulary(self.other)
 
     def keep_labels(self, k: int) -> tuple[str, ...]:
-        kept = tuple(g for g in vocabulary(self.other).ids if int(g[1:]) < int(k))
-        if not kept:
-            raise DataError(f"{self.name}: keep_labels {k} keeps no gesture")
-        return kept
+        return labels_below(self.name, vocabulary(self.other).ids, k)
 
     def folds(self, task: str, scheme: str | None = None) -> list[Fold]:
         if (scheme or ("cv" if self.cv_folds else "official")) == "cv":
