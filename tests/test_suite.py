@@ -280,3 +280,27 @@ def test_validate_reads_the_folds_of_a_dataset_without_a_catalogue(tmp_path, cap
         assert ":3: folds[1]: unknown fold 'D'; known: B, C" in err, err
     finally:
         plugins.reset()
+
+
+def test_a_root_that_cannot_be_opened_is_an_error_at_its_line(tmp_path, monkeypatch, capsys):
+    """A run names the suite's ``root:`` line when the dataset will not open there; a
+    dataset that can generate itself says how to write one."""
+    monkeypatch.setenv("GESTUREBENCH_CACHE", str(tmp_path / "cache"))
+    (tmp_path / "empty").mkdir()
+    cases = [
+        (GOOD.replace("root: auto", f"root: {tmp_path / 'none'}"),
+         f":2: dataset.root: dataset 'synthetic': root {tmp_path / 'none'} does not exist; "
+         f"`gesturebench data synth {tmp_path / 'none'} --dataset synthetic"),
+        (GOOD.replace("name: synthetic, root: auto", f"name: jigsaws, root: {tmp_path / 'empty'}"),
+         ":2: dataset.root: jigsaws: no task folder"),
+        (GOOD.replace("    protocol: within-task",
+                      f"    protocol: within-task\n    dataset: {{name: jigsaws, root: "
+                      f"{tmp_path / 'gone'}}}"),
+         f":7: experiments[0].dataset.root: dataset 'jigsaws': root {tmp_path / 'gone'} does "
+         "not exist"),
+    ]
+    for text, message in cases:
+        assert main(["run", str(write(tmp_path, text)), "--out", str(tmp_path / "run")]) == 2
+        err = capsys.readouterr().err
+        assert len(err.strip().splitlines()) == 1 and message in err, err
+        assert not (tmp_path / "none").exists()

@@ -28,7 +28,7 @@ from pydantic import ValidationError
 
 from gesturebench import __version__
 from gesturebench.cache import Cache, content_key
-from gesturebench.capabilities import LABEL_TEXTS, READS_FILES, TEXT, VIDEO_USERS
+from gesturebench.capabilities import GENERATE, LABEL_TEXTS, READS_FILES, TEXT, VIDEO_USERS
 from gesturebench.device import planned_precision
 from gesturebench.errors import DataError, GestureBenchError
 from gesturebench.interfaces import (
@@ -73,6 +73,7 @@ from gesturebench.suite.model import (
     grid_points,
     open_catalogue,
 )
+from gesturebench.suite.reading import Path_, SuiteError
 
 # --------------------------------------------------------------------------------------------
 
@@ -164,7 +165,9 @@ def open_dataset(ref: DatasetRef, *, allow_catalogue: bool) -> tuple[Dataset, bo
     if root is None or "${" in root:
         raise GestureBenchError(f"dataset {ref.name!r}: root is not set ({root!r})")
     if missing:
-        raise GestureBenchError(f"dataset {ref.name!r}: root {root} does not exist")
+        hint = (f"; `gesturebench data synth {root} --dataset {ref.name} --set KEY=VALUE` "
+                "writes one there" if GENERATE in reg.get(ref.name).capabilities else "")
+        raise GestureBenchError(f"dataset {ref.name!r}: root {root} does not exist{hint}")
     return reg.create(ref.name, root=root, **options), True
 
 
@@ -270,10 +273,17 @@ class Planner:
 
     # ---- what the suite names, opened or keyed once each ---------------------------------
 
-    def dataset_for(self, dcfg: DatasetConfig) -> tuple[DatasetRef, Dataset, _Videos]:
+    def dataset_for(self, dcfg: DatasetConfig, at: Path_) -> tuple[DatasetRef, Dataset, _Videos]:
+        """The dataset opened once; a root that cannot be opened is an error at the suite's
+        ``root:`` line (``at`` is where ``dcfg`` is written)."""
         ref = DatasetRef.of(dcfg)
         if ref.key not in self._datasets:
-            ds, available = open_dataset(ref, allow_catalogue=self.allow_catalogue)
+            try:
+                ds, available = open_dataset(ref, allow_catalogue=self.allow_catalogue)
+            except SuiteError:
+                raise
+            except GestureBenchError as exc:
+                raise self.suite.error(at + ("root",), str(exc)) from None
             self._datasets[ref.key] = (ds, _Videos(ds, available))
         return (ref, *self._datasets[ref.key])
 
@@ -319,7 +329,9 @@ class Planner:
 
     def add_experiment(self, ei: int, exp: Any) -> None:
         suite, cfg = self.suite, self.suite.config
-        dataset_ref, dataset, videos = self.dataset_for(exp.dataset or cfg.dataset)
+        dataset_ref, dataset, videos = self.dataset_for(
+            exp.dataset or cfg.dataset,
+            ("experiments", ei, "dataset") if exp.dataset is not None else ("dataset",))
         self.plan.data_available &= videos.available
         build = videos.available if self.build_encoders is None else self.build_encoders
         head: HeadConfig = exp.head or cfg.head
