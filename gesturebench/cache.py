@@ -91,6 +91,19 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
 
 
 def _atomic_write_parts(path: Path, parts: Iterable[bytes | memoryview]) -> None:
+    """Write ``parts`` to a temporary file beside ``path``, then rename it over ``path``. A
+    symbolic link is written through (the file it names is replaced, not the link), and a
+    device, pipe or socket (``--out /dev/stdout``) is written to directly: a rename would put
+    a plain file in its place."""
+    try:
+        mode = path.stat().st_mode  # through links
+    except OSError:
+        mode = stat.S_IFREG  # nothing there yet (or unreadable: the write will say so)
+    if not stat.S_ISREG(mode) and not stat.S_ISDIR(mode):
+        _write_in_place(path, parts)
+        return
+    if path.is_symlink():
+        path = Path(os.path.realpath(path))
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
@@ -104,6 +117,18 @@ def _atomic_write_parts(path: Path, parts: Iterable[bytes | memoryview]) -> None
     except BaseException as exc:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
+        name_the_file(exc, path)
+        raise
+
+
+def _write_in_place(path: Path, parts: Iterable[bytes | memoryview]) -> None:
+    """Write to a file that is not a plain one (a device, a pipe), as the shell's ``>``
+    does: there is nothing to make atomic."""
+    try:
+        with open(path, "wb") as f:
+            for part in parts:
+                f.write(part)
+    except OSError as exc:
         name_the_file(exc, path)
         raise
 

@@ -125,7 +125,12 @@ def report_error(exc: BaseException, *, debug: bool, command: str | None = None)
         err_console.print(f"error: {exc}", markup=False, highlight=False)
         return code
     faults.log_exception(exc, header={"command": command or "?"})
-    line = faults.one_line(exc)
+    if code == 2 and isinstance(exc, OSError) and faults.blame(exc)[0] is None:
+        # the machine's (a full disk, a missing folder), not a bug: what, and which file
+        line = f"{faults.message(exc)}; log: {faults.log_of(exc)}" if faults.log_of(exc) \
+            else faults.message(exc)
+    else:
+        line = faults.one_line(exc)
     if faults.log_of(exc) is None:
         line += "; no log (no writable log folder)"
     if code == 1:

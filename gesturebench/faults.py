@@ -11,6 +11,7 @@ import contextlib
 import errno
 import os
 import platform
+import stat
 import sys
 import tempfile
 import time
@@ -319,6 +320,22 @@ def check_writable(folder: Path, what: str, *, create: bool = True) -> None:
         raise GestureBenchError(f"{what} {folder} is not writable: {message(exc)}") from None
 
 
+def check_output_file(path: Path, what: str) -> None:
+    """The folder of a file that a command writes when its work is done (``report --out``,
+    ``calibrate --out``) must be writable now, so that a bad path fails before the work; a
+    device or pipe there (``--out /dev/stdout``) is written in place, so has nothing to
+    check. Creates nothing."""
+    path = Path(path).expanduser()
+    try:
+        mode = path.stat().st_mode
+    except OSError:
+        mode = stat.S_IFREG  # nothing there yet
+    if stat.S_ISDIR(mode):
+        raise GestureBenchError(f"{what} {path} is a folder, not a file")
+    if stat.S_ISREG(mode):
+        check_writable(path.parent, f"{what} {path}: its folder", create=False)
+
+
 def check_tree_writable(root: Path, what: str, *, depth: int = 2, create: bool = True) -> None:
     """:func:`check_writable` of ``root``, then every folder below it up to ``depth`` levels
     must be writable too (a read-only ``features/`` or shard folder of a cache would
@@ -348,6 +365,6 @@ def check_tree_writable(root: Path, what: str, *, depth: int = 2, create: bool =
         level = below
 
 
-__all__ = ["DEBUG_ENV", "Terminated", "blame", "check_tree_writable", "check_writable", "debug_enabled", "format_log",
-           "is_user_error", "log_exception", "log_of", "mark", "message", "one_line",
+__all__ = ["DEBUG_ENV", "Terminated", "blame", "check_output_file", "check_tree_writable",
+           "check_writable", "debug_enabled", "format_log", "is_user_error", "log_exception", "log_of", "mark", "message", "one_line",
            "traceback_text", "write_log"]

@@ -65,6 +65,33 @@ def test_atomic_write_has_normal_permissions(tmp_path):
     assert [p.name for p in target.parent.iterdir()] == ["doc.json"]
 
 
+def test_a_link_is_written_through_and_a_pipe_in_place(tmp_path):
+    """``--out`` may name a link, or a pipe or device (``/dev/stdout``): the file a link names
+    is replaced and the link kept, and a pipe is written to, never replaced by a plain file
+    (as root, a rename over ``/dev/full`` would replace the device)."""
+    import stat
+    import threading
+
+    from gesturebench.cache import atomic_write_text
+
+    target, link = tmp_path / "real.tex", tmp_path / "link.tex"
+    link.symlink_to(target)  # dangling: the write creates what it names
+    atomic_write_text(link, "first")
+    atomic_write_text(link, "second")
+    assert link.is_symlink() and target.read_text() == "second"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link.tex", "real.tex"]
+
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    got: list[bytes] = []
+    reader = threading.Thread(target=lambda: got.append(fifo.read_bytes()), daemon=True)
+    reader.start()
+    atomic_write_text(fifo, "through the pipe")
+    reader.join(timeout=30)
+    assert got == [b"through the pipe"] and stat.S_ISFIFO(fifo.lstat().st_mode)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link.tex", "pipe", "real.tex"]
+
+
 def test_a_folder_is_written_whole_or_not_at_all(tmp_path):
     out = tmp_path / "tree"
     with pytest.raises(RuntimeError), atomic_folder(out) as scratch:

@@ -419,6 +419,55 @@ def test_cli_writes_formats(tmp_path, tables_a, capsys):
     assert "Table 1: Gesture recognition" in text and "66.13 ± 0.13†" in text
 
 
+def test_cli_outputs_that_cannot_be_written_fail_first_and_pipes_are_written(tmp_path, capsys):
+    """A bad ``--out`` or ``--plots`` fails in one line before any table is built, creating
+    nothing; a pipe (as ``/dev/stdout`` is) gets the tables and stays a pipe."""
+    import stat
+    import threading
+
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    for args, message in (
+            (["--out", f"{blocker}/t.tex"], f"--out {blocker}/t.tex: its folder {blocker} is a "
+                                            "file, not a folder"),
+            (["--format", "latex", "--out", f"{blocker}/per/"], f"--out {blocker}/per is not "
+                                                                "writable"),
+            (["--format", "csv", "--out", str(tmp_path / "x.csv"), "--plots",
+              f"{blocker}/png"], f"--plots {blocker}/png is not writable")):
+        assert main(["report", str(RUN_A), *args]) == 2
+        err = capsys.readouterr().err
+        assert len(err.strip().splitlines()) == 1 and message in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a-file"]
+
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    got: list[bytes] = []
+    reader = threading.Thread(target=lambda: got.append(fifo.read_bytes()), daemon=True)
+    reader.start()
+    assert main(["report", str(RUN_A), "--format", "csv", "--out", str(fifo)]) == 0
+    reader.join(timeout=30)
+    assert got and got[0].startswith(b"table,run,row") and stat.S_ISFIFO(fifo.lstat().st_mode)
+
+
+def test_a_full_disk_under_the_report_is_named_not_blamed_on_the_code(tmp_path, capsys,
+                                                                      monkeypatch):
+    import errno
+
+    from gesturebench import cache
+
+    def full(src, dst, *args, **kwargs):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(cache.os, "replace", full)
+    monkeypatch.setenv("GESTUREBENCH_CACHE", str(tmp_path / "cache"))
+    assert main(["report", str(RUN_A), "--out", str(tmp_path / "t.tex")]) == 2
+    (line,) = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("error")]
+    # (the log cannot be written either: every rename fails here)
+    assert line.startswith(f"error: no space left on device: {tmp_path / 't.tex'}; "), line
+    assert "gesturebench itself" not in line and "raised at" not in line
+    assert not [p for p in tmp_path.iterdir() if p.name != "cache"]  # no temporary file left
+
+
 def test_cli_compare_and_plots(tmp_path, capsys):
     assert main(["report", str(RUN_A), "--compare", str(RUN_B), "--table", "1",
                  "--format", "markdown", "--plots", str(tmp_path / "png")]) == 0

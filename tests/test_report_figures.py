@@ -227,6 +227,16 @@ def test_html_puts_published_values_beside_and_options_are_checked(tmp_path, cap
     assert main(["report", str(fixture), "--plots", str(tmp_path), "--videos", "0"]) == 2
 
 
+def test_a_misspelt_video_is_refused_before_anything_is_drawn(run_dir, tmp_path, capsys):
+    out = tmp_path / "png"
+    assert main(["report", str(run_dir), "--plots", str(out), "--videos", "T_B001,T_C02"]) == 2
+    err = capsys.readouterr().err
+    assert "--videos: 'T_C02' is not a test video of this run (did you mean 'T_C002'?)" in err
+    assert "T_B001, T_B002, T_B003, T_C001, T_C002, T_C003" in err and not out.exists()
+    assert main(["report", str(run_dir), "--plots", str(out), "--videos", "T_B001,T_C002"]) == 0
+    assert sorted(p.name for p in out.rglob("T_*.png")) == ["T_B001.png", "T_C002.png"]
+
+
 CHROMIUM_SKIP = "no chromium (Debian: apt-get install chromium; .ci/run installs it)"
 
 

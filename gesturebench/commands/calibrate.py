@@ -410,6 +410,7 @@ def run(args: argparse.Namespace) -> int:
     from gesturebench.cache import atomic_write_json
     from gesturebench.console import make_console
     from gesturebench.device import numerics_record, resolve_device, resolve_precision
+    from gesturebench.faults import check_output_file
     from gesturebench.stages.estimate import SCHEMA, calibration_path, variant
     from gesturebench.stages.extract import available_cores, default_workers
 
@@ -430,6 +431,7 @@ def run(args: argparse.Namespace) -> int:
     machine = (torch.cuda.get_device_name(0) if device.startswith("cuda") else
                f"{platform.processor() or platform.machine()} CPU")
     out = args.out or calibration_path()
+    check_output_file(Path(out), "--out" if args.out else "the calibration file")
     units = {"grab": "frames/s per decode worker (grab only)",
              "decode": "frames/s per decode worker (640x480 -> 224)",
              "encode": f"inputs/s ({precision})", "tune": "window frames/s per device",

@@ -58,6 +58,10 @@ def run(args: argparse.Namespace) -> int:
 
     if args.stride < 1:
         raise GestureBenchError(f"--stride must be >= 1, got {args.stride}")
+    if args.export is not None:  # before the extraction, which may take hours
+        from gesturebench.faults import check_writable
+
+        check_writable(Path(args.export), "--export", create=False)
     options = dict(args.option)
     if args.weights is not None:
         options["weights"] = args.weights

@@ -97,6 +97,20 @@ def _is_dir_target(out: str) -> bool:
     return Path(out).is_dir() or out.endswith((os.sep, "/"))
 
 
+def _check_outputs(args: argparse.Namespace, fmt: str) -> None:
+    """``--out`` and ``--plots`` can be written, before any table is built (creates
+    nothing)."""
+    from gesturebench.faults import check_output_file, check_writable
+
+    if args.out is not None:
+        if _is_dir_target(args.out):
+            check_writable(Path(args.out), "--out", create=False)
+        else:
+            check_output_file(Path(args.out), "--out")
+    if args.plots is not None:
+        check_writable(Path(args.plots), "--plots", create=False)
+
+
 def _format(args: argparse.Namespace) -> str:
     if args.format:
         return args.format
@@ -203,6 +217,7 @@ def run(args: argparse.Namespace) -> int:
     if args.compare is not None and args.significance is not None:
         raise GestureBenchError("--compare and --significance: choose one (the test compares "
                                 "rows of one run)")
+    _check_outputs(args, fmt)
     err = make_console(stderr=True, highlight=False, soft_wrap=True)
     layouts = registered_layouts()
     references = _reference_values(layouts, args.reference)
@@ -221,6 +236,8 @@ def run(args: argparse.Namespace) -> int:
 
         videos = VideoChoice.parse(args.videos)
     results = _load(args.run_dir, err)
+    if videos is not None:
+        videos.check(results)
     plain = tables_of(args.run_dir, results)
     if args.significance is not None:
         from gesturebench.report.significance import apply_significance

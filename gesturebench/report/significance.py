@@ -115,9 +115,12 @@ def apply_significance(tables: Sequence[Table], baseline: str | None) -> list[Ta
     a user error (one line, with the row labels there are)."""
     out = [with_significance(t, baseline) for t in tables]
     if baseline is not None and not any(t.baseline for t in out):
+        from gesturebench.plugins import did_you_mean
+
         labels = sorted({r.label for t in tables for r in t.rows if r.computed})
         raise GestureBenchError(f"--significance {baseline!r}: no table has a row with this "
-                                f"label (rows: {', '.join(labels) or 'none'})")
+                                f"label{did_you_mean(baseline, labels)} (rows: "
+                                f"{', '.join(labels) or 'none'})")
     return out
 
 

@@ -54,6 +54,22 @@ class VideoChoice:
             raise GestureBenchError(f"--videos {text!r}: give a count, 'all' or video ids")
         return cls(count=None, ids=ids)
 
+    def check(self, results: Sequence[Result]) -> None:
+        """Every id given is a test video of a drawn cell: a misspelt one would draw
+        nothing, silently."""
+        from gesturebench.plugins import did_you_mean
+
+        if not self.ids:
+            return
+        known = sorted({v.video for r in with_predictions(results)
+                        for v in read_segmentations(r.predictions).videos}, key=natural_key)
+        for v in self.ids:
+            if v not in known:
+                shown = ", ".join(known[:6]) + (", ..." if len(known) > 6 else "")
+                raise GestureBenchError(f"--videos: {v!r} is not a test video of this run"
+                                        f"{did_you_mean(v, known)} (its test videos: "
+                                        f"{shown or 'none with predictions'})")
+
     def pick(self, videos: Sequence[str]) -> list[str]:
         ordered = sorted(videos, key=natural_key)
         if self.ids:

@@ -100,7 +100,10 @@ def synthetic_catalogue(tasks: Any = ("Suturing", "Knot_Tying"), extra_tasks: An
                         ) -> Dataset:
     """What the generator's options make, without generating it: every user letter of
     ``users`` with ``trials`` trials of each of ``tasks`` (served) and ``extra_tasks`` (the
-    tuning pool only), each of the mean length of ``min_seconds`` and ``max_seconds``."""
+    tuning pool only), each of the mean length of ``min_seconds`` and ``max_seconds``. A
+    tree on disk made with other options is read as it is (with a warning), but a suite's
+    fold and task names are checked against its own options: give the ones it was made
+    with."""
     from .synth import GRAMMARS
     from .synthetic import CATALOGUE_OPTIONS, synth_params
 
