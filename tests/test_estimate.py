@@ -353,11 +353,11 @@ def test_decoding_is_scaled_to_the_datasets_frame_size(tiny_plan) -> None:
     assert at["sized"] != pytest.approx(at["flat"])
 
 
-def test_tuning_counts_reading_its_clips_from_each_videos_start(tiny_plan, tmp_path,
+def test_tuning_counts_reading_its_clips(tiny_plan, tmp_path,
                                                                 tiny_jigsaws_root) -> None:
-    """Each clip is decoded from its video's first frame, so reading grows with the square
-    of a video's length: counted at the decode rates (added on a CPU), left out of a rate
-    marked ``"reading": "not counted"``."""
+    """Each clip seeks to its first frame (after one hashing pass over its video), so
+    reading grows with a video's length: counted at the decode rates (added on a CPU), left
+    out of a rate marked ``"reading": "not counted"``."""
     from gesturebench.stages.estimate import _clip_grabs, _windows
 
     bp = {"name": "bridge-prompt-vit-b16", "weights": "random", "preset": "tiny", "epochs": 2,
@@ -368,14 +368,16 @@ def test_tuning_counts_reading_its_clips_from_each_videos_start(tiny_plan, tmp_p
     work = stage_work(plan_suite(suite, device="cpu")[1])
     (w,) = [w for w in work.values() if w["kind"] == "tune"]
     assert w["grabs"] > w["window_frames"] > 0 and w["pixels"]
-    assert _clip_grabs(4000, 4) == pytest.approx(4 * _clip_grabs(2000, 4), rel=0.05)
+    assert w["hashed"] == w["frames"]
+    assert _clip_grabs(4000, 4) == pytest.approx(2 * _clip_grabs(2000, 4), rel=0.05)
     step = {"value": 100.0, "fixed_s": 1.0, "per_epoch_s": 0.5}
     rates = {"grab": {"value": 1000.0}, "decode": {"value": 250.0}}
     cpu = Calibration("cpu", "cpu", 2, {**rates, "tune:bridge-prompt": step})
     whole = Calibration("paper", "cuda", 2, {**rates, "tune:bridge-prompt":
                                              {**step, "reading": "not counted"}})
     steps = 1.0 + 0.5 * w["epochs"] + w["window_frames"] / 100
-    reading = w["grabs"] / 1000 + w["window_frames"] * (1 / 250 - 1 / 1000)
+    reading = (w["grabs"] / 1000 + w["window_frames"] * (1 / 250 - 1 / 1000)
+               + w["hashed"] / 250)
     assert w["readers"] == 2  # Bridge-Prompt reads the next batch in 2 threads by default
     alone = {**w, "readers": 0}  # an encoder that reads its clips inside the step
     assert stage_seconds(alone, cpu)[0] == pytest.approx(steps + reading)
@@ -390,7 +392,8 @@ def test_tuning_counts_reading_its_clips_from_each_videos_start(tiny_plan, tmp_p
     assert stage_seconds(w, whole)[0] == pytest.approx(steps)
     # windows as the sampler places them: one every 16 x stride frames, the last padded
     assert _windows(256, 16) == 1 and _windows(257, 16) == 2 and _windows(0, 4) == 0
-    assert _clip_grabs(100, 4) == 61 + 100  # windows end at frames 60 and 99 (padded)
+    # the first from the video's start (it starts within NEAR_START), the second after a seek
+    assert _clip_grabs(100, 4) == 61 + 36  # windows 0-60 and 64-99 (the last padded)
 
 
 def test_calibrate_says_why_an_encoder_without_pixels_is_not_timed() -> None:

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from gesturebench.cache import content_key
-from gesturebench.data.video import read_frames
+from gesturebench.data.seek import ClipReader
 from gesturebench.errors import GestureBenchError
 from gesturebench.interfaces import (
     UNLABELED,
@@ -116,8 +116,9 @@ def make_tuning_data(dataset: Dataset, plan: TuningPlan, *, frames: int = WINDOW
     ``full_vocabulary``: the task's vocabulary, or, when the tuning videos span several tasks
     (``tuning_tasks: all``), the union of those tasks' vocabularies. A subset's gestures are
     selected from every pooled video (:func:`compact_timeline`).
-    ``read_clip(clip, size=size)`` decodes a clip with :func:`read_frames` (``size=None``:
-    whole frames at the video's resolution).
+    ``read_clip(clip, size=size)`` decodes a clip (``size=None``: whole frames at the
+    video's resolution), seeking into a video file where each frame checks against its
+    sequential decode (:class:`~gesturebench.data.seek.ClipReader`), else from its start.
     """
     leaked = sorted(set(plan.video_ids) & set(plan.held_out))
     if leaked:
@@ -144,9 +145,10 @@ def make_tuning_data(dataset: Dataset, plan: TuningPlan, *, frames: int = WINDOW
     strides = tuple(strides if strides is not None else dataset.default_strides)
     clips = sample_clips(labels_by_video, frames=frames, strides=strides, keep=keep)
     paths = {v.id: v.path for v in videos}
+    reader = ClipReader(paths)
 
     def read_clip(clip: Clip, size: int | None = size) -> np.ndarray:
-        return read_frames(paths[clip.video_id], clip.frames, size)
+        return reader(clip.video_id, clip.frames, size)
 
     meta: dict[str, Any] = {"frames": frames, "strides": list(strides), "size": size,
                             "tasks": tasks, "clips_per_stride":

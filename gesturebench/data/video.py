@@ -1,10 +1,12 @@
 """Streamed video decoding with OpenCV: frames on demand, in flat memory.
 
 Every reader walks the file once from the start, calling ``grab()`` for every frame and
-``retrieve()`` only for the frames it wants. Seeking (``CAP_PROP_POS_FRAMES``) is never used:
-on MJPG/XVID/H.264 AVIs it lands on key frames, silently returning the wrong frame, so a
-sequential grab loop is the only way to get exact, reproducible frame indices. Nothing here
-holds more than a bounded number of frames, however long the video.
+``retrieve()`` only for the frames it wants. Seeking (``CAP_PROP_POS_FRAMES``) is not used
+here: on some AVIs it lands on another frame (a key frame, a misleading timestamp),
+silently, so a sequential grab loop is the only way to get exact, reproducible frame
+indices without a reference. (:mod:`gesturebench.data.seek` seeks for tuning clips, checking
+every frame it keeps against the hashes of one such sequential pass.) Nothing here holds
+more than a bounded number of frames, however long the video.
 
 Frames come out as ``(H, W, 3)`` uint8 **RGB** (OpenCV decodes BGR; it is converted once, after
 resizing, where it is cheapest).

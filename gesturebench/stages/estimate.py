@@ -25,8 +25,11 @@ The work of a stage, and the throughput that divides it:
   ``gesturebench calibrate`` measures the three from the stage's own work (building the
   encoder, its own tuning: every part its step trains, saving it) at two lengths and two
   epoch counts; a ``torchrun: N`` stage has N GPUs. Reading the clips is counted apart, at
-  the ``grab`` and ``decode`` rates (each clip is decoded from its video's first frame:
-  ``grabs``), overlapped with the steps over the decode workers on a GPU. On a CPU it is
+  the ``grab`` and ``decode`` rates (each clip seeks to its first frame, or is read from its
+  video's first frame where it starts near it: ``grabs``; and one pass over every tuning
+  video records its frames' hashes, ``hashed``, at the decode rate: kept in the cache, so an
+  upper bound where stages share videos), overlapped with the steps over the decode
+  workers on a GPU. On a CPU it is
   added to the steps, unless the encoder reads the next batch in threads during a step (its
   option ``workers``, as Bridge-Prompt's): then the steps (at the calibration's torch
   ``threads``) and the reading share the ``cores``;
@@ -264,14 +267,19 @@ def _windows(n: int, stride: int) -> int:
 
 
 def _clip_grabs(n: int, stride: int) -> int:
-    """Frames grabbed in one epoch to read a video's clips at ``stride``: a clip is decoded
-    from the video's first frame up to its last (:func:`gesturebench.data.video.read_frames`
-    does not seek), so window ``k`` grabs up to frame ``min(16 k stride + 15 stride, n - 1)``."""
+    """Frames grabbed in one epoch to read a video's clips at ``stride``
+    (:class:`gesturebench.data.seek.ClipReader`): window ``k`` spans frames ``16 k stride``
+    to ``min(16 k stride + 15 stride, n - 1)``, grabbed after a seek to its first frame, or
+    from the video's first frame where it starts within ``NEAR_START`` frames of it."""
     from gesturebench.data.clips import WINDOW_FRAMES
+    from gesturebench.data.seek import NEAR_START
 
     span = WINDOW_FRAMES * stride
-    return sum(min(k * span + (WINDOW_FRAMES - 1) * stride, n - 1) + 1
-               for k in range(_windows(n, stride)))
+    total = 0
+    for k in range(_windows(n, stride)):
+        start, last = k * span, min(k * span + (WINDOW_FRAMES - 1) * stride, n - 1)
+        total += last + 1 - (start if start >= NEAR_START else 0)
+    return total
 
 
 def _work(s: Any, frames: _Frames, default_strides: tuple[int, ...]) -> dict[str, Any]:
@@ -310,6 +318,7 @@ def _work(s: Any, frames: _Frames, default_strides: tuple[int, ...]) -> dict[str
                 "window_frames": WINDOW_FRAMES * epochs * sum(
                     _windows(n, int(d)) for n in counts for d in strides),
                 "grabs": epochs * sum(_clip_grabs(n, int(d)) for n in counts for d in strides),
+                "hashed": sum(counts),
                 "pixels": frames.pixels(p.dataset, p.plan.video_ids[0])
                 if p.plan.video_ids else None,
                 "gpus": int(p.encoder.torchrun or 1),
@@ -389,7 +398,8 @@ def stage_seconds(work: dict[str, Any], cal: Calibration) -> tuple[float | None,
             return fixed + steps, None
         grab = _per_decoded_frame(cal.entry("grab"), work.get("pixels"))
         decode = _per_decoded_frame(cal.entry("decode"), work.get("pixels"))
-        reading = work["grabs"] * grab + work["window_frames"] * max(0.0, decode - grab)
+        reading = (work["grabs"] * grab + work["window_frames"] * max(0.0, decode - grab)
+                   + work.get("hashed", 0) * decode)
         if cal.device == "cpu":  # the readers share the cores with the step
             readers = int(work.get("readers") or 0)
             if not readers or not cal.cores:  # read in the step itself
