@@ -105,3 +105,19 @@ def test_reader_threads_share_one_hash_pass(video, tmp_path, monkeypatch):
     assert len(calls) == 1
     for i, f in enumerate(frames):
         assert np.array_equal(got[i], read_frames(video, f, 24))
+
+
+def test_a_video_whose_seeks_all_miss_is_read_from_the_start(video, tmp_path, monkeypatch):
+    real_set = cv2.VideoCapture.set
+    tried = []
+
+    def misleading(cap, prop, value):
+        tried.append(value)
+        return real_set(cap, prop, value + 1 if prop == cv2.CAP_PROP_POS_FRAMES else value)
+
+    monkeypatch.setattr(cv2.VideoCapture, "set", misleading)
+    reader = seek.ClipReader({"v": video}, Cache(tmp_path / "cache"))
+    for start in range(60, 160, 10):
+        frames = list(range(start, start + 16))
+        assert np.array_equal(reader("v", frames, 24), read_frames(video, frames, 24))
+    assert len(tried) == reader.fallbacks == seek.GIVE_UP_AFTER and reader.seeks == 0

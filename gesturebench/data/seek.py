@@ -102,22 +102,29 @@ def read_frames_seeking(path: Path | str, indices: Sequence[int], size: int | No
     return np.stack([got[int(i)] for i in idx]), True
 
 
+#: a video whose first seeks all land elsewhere is read from the start from then on
+GIVE_UP_AFTER = 3
+
+
 class ClipReader:
     """A dataset's clips read by seeking (:func:`read_frames_seeking`), each video's hashes
-    taken once (in the cache) when its first clip past the start is read. Safe to call from
-    reader threads. ``seeks`` and ``fallbacks`` count how the clips were read."""
+    taken once (in the cache) when its first clip past the start is read; a video whose
+    first ``GIVE_UP_AFTER`` seeks all miss is read from the start after them. Safe to call
+    from reader threads. ``seeks`` and ``fallbacks`` count how the clips were read."""
 
     def __init__(self, paths: dict[str, Path], cache: Any = None) -> None:
         self.paths = paths
         self.cache = cache
         self.seeks = self.fallbacks = 0
         self._hashes: dict[str, np.ndarray] = {}
+        self._misses: dict[str, int] = dict.fromkeys(paths, 0)  # -1: a seek held
         self._locks: dict[str, threading.Lock] = {v: threading.Lock() for v in paths}
         self._count = threading.Lock()
 
     def __call__(self, video_id: str, frames: Sequence[int], size: int | None) -> np.ndarray:
         path = self.paths[video_id]
-        if is_frame_source(path) or min(frames) < NEAR_START:
+        if is_frame_source(path) or min(frames) < NEAR_START \
+                or self._misses[video_id] >= GIVE_UP_AFTER:
             return read_frames(path, frames, size)
         with self._locks[video_id]:
             if video_id not in self._hashes:
@@ -126,10 +133,14 @@ class ClipReader:
         with self._count:
             if held:
                 self.seeks += 1
+                self._misses[video_id] = -1
             else:
                 self.fallbacks += 1
+                if self._misses[video_id] >= 0:
+                    self._misses[video_id] += 1
         return out
 
 
-__all__ = ["CACHE_KIND", "ClipReader", "HASHER_VERSION", "NEAR_START", "cached_frame_hashes",
+__all__ = ["CACHE_KIND", "GIVE_UP_AFTER", "ClipReader", "HASHER_VERSION", "NEAR_START",
+           "cached_frame_hashes",
            "frame_hashes", "read_frames_seeking"]
