@@ -2,7 +2,7 @@
 
 Why: :func:`~gesturebench.data.video.read_frames` decodes from the video's first frame up to
 the clip's last (seeking can land on another frame than asked for, silently), so a tuning
-epoch decodes each video about as many times as it has clips: 95 % of a RARP-45 tuning's
+epoch decodes each video about as many times as it has clips: 98 % of a RARP-45 tuning's
 decoding is frames before the clips. Here each video is decoded once from the start to
 record a hash of every frame (cached by the video's content, kind ``frame-hashes``); a clip
 then seeks to its first frame, and every frame it keeps is checked against the hash of the
