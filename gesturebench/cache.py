@@ -95,11 +95,7 @@ def _atomic_write_parts(path: Path, parts: Iterable[bytes | memoryview]) -> None
     symbolic link is written through (the file it names is replaced, not the link), and a
     device, pipe or socket (``--out /dev/stdout``) is written to directly: a rename would put
     a plain file in its place."""
-    try:
-        mode = path.stat().st_mode  # through links
-    except OSError:
-        mode = stat.S_IFREG  # nothing there yet (or unreadable: the write will say so)
-    if not stat.S_ISREG(mode) and not stat.S_ISDIR(mode):
+    if writes_in_place(path):
         _write_in_place(path, parts)
         return
     if path.is_symlink():
@@ -119,6 +115,16 @@ def _atomic_write_parts(path: Path, parts: Iterable[bytes | memoryview]) -> None
             os.unlink(tmp)
         name_the_file(exc, path)
         raise
+
+
+def writes_in_place(path: Path) -> bool:
+    """Whether ``path`` (through links) is a device, pipe or socket, which a write goes into
+    directly rather than replaces: nothing there, a plain file or a folder is not."""
+    try:
+        mode = path.stat().st_mode
+    except OSError:
+        return False  # nothing there yet (or unreadable: the write will say so)
+    return not stat.S_ISREG(mode) and not stat.S_ISDIR(mode)
 
 
 def _write_in_place(path: Path, parts: Iterable[bytes | memoryview]) -> None:

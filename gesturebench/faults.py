@@ -11,7 +11,6 @@ import contextlib
 import errno
 import os
 import platform
-import stat
 import sys
 import tempfile
 import time
@@ -325,14 +324,12 @@ def check_output_file(path: Path, what: str) -> None:
     ``calibrate --out``) must be writable now, so that a bad path fails before the work; a
     device or pipe there (``--out /dev/stdout``) is written in place, so has nothing to
     check. Creates nothing."""
+    from gesturebench.cache import writes_in_place
+
     path = Path(path).expanduser()
-    try:
-        mode = path.stat().st_mode
-    except OSError:
-        mode = stat.S_IFREG  # nothing there yet
-    if stat.S_ISDIR(mode):
+    if path.is_dir():
         raise GestureBenchError(f"{what} {path} is a folder, not a file")
-    if stat.S_ISREG(mode):
+    if not writes_in_place(path):
         check_writable(path.parent, f"{what} {path}: its folder", create=False)
 
 

@@ -97,7 +97,7 @@ def _is_dir_target(out: str) -> bool:
     return Path(out).is_dir() or out.endswith((os.sep, "/"))
 
 
-def _check_outputs(args: argparse.Namespace, fmt: str) -> None:
+def _check_outputs(args: argparse.Namespace) -> None:
     """``--out`` and ``--plots`` can be written, before any table is built (creates
     nothing)."""
     from gesturebench.faults import check_output_file, check_writable
@@ -217,7 +217,7 @@ def run(args: argparse.Namespace) -> int:
     if args.compare is not None and args.significance is not None:
         raise GestureBenchError("--compare and --significance: choose one (the test compares "
                                 "rows of one run)")
-    _check_outputs(args, fmt)
+    _check_outputs(args)
     err = make_console(stderr=True, highlight=False, soft_wrap=True)
     layouts = registered_layouts()
     references = _reference_values(layouts, args.reference)

@@ -142,5 +142,4 @@ class ClipReader:
 
 
 __all__ = ["CACHE_KIND", "GIVE_UP_AFTER", "ClipReader", "HASHER_VERSION", "NEAR_START",
-           "cached_frame_hashes",
-           "frame_hashes", "read_frames_seeking"]
+           "cached_frame_hashes", "frame_hashes", "read_frames_seeking"]

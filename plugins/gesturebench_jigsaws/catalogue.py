@@ -105,10 +105,10 @@ def synthetic_catalogue(tasks: Any = ("Suturing", "Knot_Tying"), extra_tasks: An
     fold and task names are checked against its own options: give the ones it was made
     with."""
     from .synth import GRAMMARS
-    from .synthetic import CATALOGUE_OPTIONS, synth_params
+    from .synthetic import SyntheticDataset, synth_params
 
-    params = synth_params("synthetic", tasks=tasks, extra_tasks=extra_tasks,
-                          **{k: v for k, v in options.items() if k in CATALOGUE_OPTIONS})
+    params = synth_params("synthetic", tasks=tasks, extra_tasks=extra_tasks, **{
+        k: v for k, v in options.items() if k in SyntheticDataset.GENERATOR_OPTIONS})
     served = as_name_list(tasks) or list(params.tasks)
     frames = round((params.min_seconds + params.max_seconds) / 2 * params.fps)
     return _jigsaws_layout("synthetic", GRAMMARS, served, list(params.tasks),

@@ -22,9 +22,6 @@ from .layouts import JIGSAWS_TASKS
 from .synth import SynthParams, generate, write_tree
 
 CACHE_KIND = "synthetic"
-#: the generator's options that shape the tree (users, trials, lengths), for its catalogue
-CATALOGUE_OPTIONS = ("seed", "users", "trials", "min_seconds", "max_seconds", "fps", "width",
-                     "height", "codec")
 
 
 class SyntheticDataset(JigsawsDataset):
