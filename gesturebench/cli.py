@@ -28,6 +28,12 @@ from gesturebench.errors import GestureBenchError, GestureBenchWarning
 err_console = make_console(stderr=True, highlight=False, soft_wrap=True)
 
 
+_DESCRIPTION = ("Benchmark surgical gesture recognition: run a suite of encoders, heads and "
+                "protocols,\nthen build its tables with `gesturebench report`.")
+_EPILOG = ("exit codes: 0 ok; 1 some cells failed, or a bug (its log is named); 2 bad input or "
+           "usage.\nStart with: gesturebench run suites/demo.yaml")
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # one line, exit 2
         err_console.print(f"{self.prog}: error: {message}", markup=False)
@@ -35,18 +41,13 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="gesturebench", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="gesturebench", description=_DESCRIPTION, epilog=_EPILOG,
+                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"gesturebench {__version__}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in COMMAND_MODULES:
-        try:
-            module = importlib.import_module(f"gesturebench.commands.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name == f"gesturebench.commands.{name}":
-                continue  # not built yet
-            raise
-        module.add_parser(sub)
+        importlib.import_module(f"gesturebench.commands.{name}").add_parser(sub)
     for command in sub.choices.values():  # `gesturebench run ... --debug` works too
         with contextlib.suppress(argparse.ArgumentError):
             command.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,

@@ -28,7 +28,8 @@ needs=())``:
   without the data), so that ``--dry-run`` plans without data.
 - ``weights_files`` (encoders): a callable ``(options) -> [(path, note), ...]`` (or
   ``"module:attr"``) naming the local weights files those options read, so that
-  ``run --dry-run`` lists them, present or missing, without building the encoder.
+  ``validate`` notes those this machine lacks and ``run --dry-run`` lists them, present or
+  missing, without building the encoder (keep it in a module without torch).
 - ``override``: ``True`` to take a name another plugin registers too (a built-in keeps its
   names otherwise).
 - ``needs``: the other plugins (entry-point names, as ``gesturebench plugins`` lists them)

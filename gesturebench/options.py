@@ -8,11 +8,13 @@ plugin modules that import no torch, so validation stays cheap.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Collection
 from typing import Any
 
 from pydantic import BaseModel, ConfigDict, ValidationError
 
 from gesturebench.plugins import did_you_mean
+from gesturebench.weights import weights_kind
 
 
 class PluginOptions(BaseModel):
@@ -43,8 +45,8 @@ def option_problems(model: type[BaseModel] | None, options: dict[str, Any],
         for err in exc.errors():
             loc = tuple(err["loc"])
             msg = err["msg"].removeprefix("Value error, ")
-            problems.append((loc, f"{what} option {'.'.join(map(str, loc)) or '(options)'}: "
-                                  f"{msg}{by}"))
+            field = f"option {'.'.join(map(str, loc))}" if loc else "options"
+            problems.append((loc, f"{what} {field}: {msg}{by}"))
     return problems
 
 
@@ -78,3 +80,29 @@ def precision_fields(model: type[BaseModel] | None) -> dict[str, str]:
         if isinstance(extra, dict) and isinstance(extra.get(PRECISION_OF), str):
             out[name] = str(extra[PRECISION_OF])
     return out
+
+
+def check_weights_tag(weights: str,
+                      tags: Collection[str] | Callable[[], Collection[str]]) -> str:
+    """``weights`` as given when it is ``random``, a file path or one of ``tags``; otherwise a
+    ``ValueError`` with "did you mean", for an encoder's ``weights`` validator: a misspelt tag
+    (``openia``, ``randon``) then fails at its file:line, not when a stage builds the encoder.
+    ``tags`` may be a callable, called only for a tag, where listing them is costly."""
+    if weights_kind(weights) != "tag":
+        return weights
+    known = list(tags() if callable(tags) else tags)
+    if weights in known:
+        return weights
+    use = (f"random, a file path, or one of the tags: {', '.join(known)}" if known else
+           "random or a file path (no weights tags)")
+    raise ValueError(f"unknown weights {weights!r}{did_you_mean(weights, ['random', *known])}; "
+                     f"use {use}")
+
+
+def check_preset_weights(preset: str | None, weights: str) -> None:
+    """A preset is a small random model of the family: no published weights fit it, so a tag
+    with a preset (often the default tag, ``weights`` left unset) is a ``ValueError``."""
+    if preset is not None and weights_kind(weights) == "tag":
+        raise ValueError(f"preset {preset!r} has no pretrained weights, and weights is "
+                         f"{weights!r}; use weights: random, or a file saved from a {preset} "
+                         "model")

@@ -361,7 +361,10 @@ def missing_name_message(what: str, name: str, known: list[str]) -> str:
 
 
 def did_you_mean(name: str, known: list[str]) -> str:
-    close = difflib.get_close_matches(str(name), known, n=1, cutoff=0.5)
+    """`` (did you mean 'x'?)`` for the closest known name, or ``""``. A name that differs
+    in case alone (fold ``b`` for ``B``) is the closest, though too short for difflib."""
+    same_case = [k for k in known if str(k).casefold() == str(name).casefold()]
+    close = same_case or difflib.get_close_matches(str(name), known, n=1, cutoff=0.5)
     return f" (did you mean {close[0]!r}?)" if close else ""
 
 

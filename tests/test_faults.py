@@ -379,7 +379,7 @@ def _copy_without(root: Path, dest: Path, transcripts: list[str]) -> Path:
 def test_runs_that_would_run_nothing_are_exit_2_with_the_reason(env, data_root, capsys):
     no_seeds = write_suite(env / "s.yaml", data_root, extra="seeds: []\n")
     code, _, err = cli(capsys, "run", str(no_seeds), "--out", "run")
-    assert code == 2 and "plans no cells: no seeds" in err
+    assert code == 2 and "s.yaml:" in err and "seeds: no seed listed" in err
     # every test video of fold C lost its transcription: fold C has nothing to score
     root = _copy_without(data_root, env / "noC", ["C001"])
     suite = write_suite(env / "c.yaml", root)

@@ -197,7 +197,7 @@ def test_a_head_refuses_an_option_combination_at_validate_without_being_imported
     assert main(["validate", str(suite)]) == 2
     out = capsys.readouterr()
     assert (out.out + out.err).strip().splitlines() == [
-        f"error: {suite}:4: head: head 'windowed' option (options): stride 3 is longer than "
+        f"error: {suite}:4: head: head 'windowed' options: stride 3 is longer than "
         "the window 2 (plugin 'windowed')"]
     assert "gbfix_objects" not in sys.modules  # refused from the options model alone
     suite.write_text(suite.read_text().replace("stride: 3", "stride: 2"))

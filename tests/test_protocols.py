@@ -65,6 +65,15 @@ def test_zero_shot_records_unseen_gestures(ds):
     assert kt.unseen == ("G11", "G12", "G13", "G14", "G15")
 
 
+@pytest.mark.parametrize("gestures", ["G1-G50", "G0-G3", ["G1", "G16"], "G99"])
+def test_zero_shot_refuses_gestures_outside_the_label_space(ds, gestures):
+    """G1-G50 for G1-G5 would tune on every gesture; a gap inside the numbering (G7, absent
+    from this tree) is spanned by ranges without complaint (test above)."""
+    with pytest.raises(GestureBenchError, match=r"outside this dataset's gestures: G1, G2"):
+        create_protocol("zero-shot").plan(ds, tasks=["Suturing"], folds=["B"], tunes=True,
+                                          options={"gestures": gestures})
+
+
 def test_zero_shot_none_means_untuned_and_all_unseen(ds):
     (p,) = create_protocol("zero-shot").plan(ds, tasks=["Knot_Tying"], folds=["B"], tunes=True,
                                              options={"gestures": "none"})

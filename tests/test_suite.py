@@ -211,12 +211,105 @@ def test_a_value_listed_twice_is_an_error_at_its_line(tmp_path, old, new, messag
         load_suite(p)
 
 
+@pytest.mark.parametrize(("old", "new", "message"), [
+    ("folds: [B]", "folds: []", r":3: folds: no fold listed"),
+    ("folds: [B]", "folds: [B]\nseeds: []", r":4: seeds: no seed listed"),
+    ("root: auto}", "root: auto, tasks: []}", r":2: dataset.tasks: no task listed"),
+    ("gestures: [none, G1-G5]", "gestures: []",
+     r":11: experiments\[1\].grid: no gestures value listed"),
+    ("folds: [B]", "folds: [B]\nseeds: [0, -1]",
+     r":4: seeds\[1\]: Input should be greater than or equal to 0"),
+    ("folds: [B]", "folds: [B]\nseeds: [true]", r":4: seeds\[0\]: Input should be a valid int"),
+    ("folds: [B]", "folds: [B]\nseeds: ['1']", r":4: seeds\[0\]: Input should be a valid int"),
+    ("root: auto}", "root: auto, min_seconds: 30, max_seconds: 10}",
+     r":2: dataset: dataset 'synthetic' options: min_seconds \(30\) is over max_seconds"),
+    # what the generator cannot make fails at the suite's line, not when data is generated
+    ("root: auto}", "root: auto, tasks: [Knot-Tying]}",
+     r":2: dataset: .*unknown task 'Knot-Tying' \(did you mean 'Knot_Tying'\?\)"),
+    ("root: auto}", "root: auto, extra_tasks: [Needle_Pasing]}", r"unknown task 'Needle_Pasing'"),
+    ("root: auto}", "root: auto, users: 26}", r"users must be 1..25, got 26"),
+    ("root: auto}", "root: auto, codec: mjpg}", r"codec must be one of MJPG, XVID"),
+    ("root: auto}", "root: auto, fps: 500}", r"fps must be 1..120"),
+    ("{name: synthetic, root: auto}", "{name: jigsaws, root: /x, tasks: [Suturng]}",
+     r":2: dataset.tasks: dataset 'jigsaws' option tasks: unknown task 'Suturng' \(did you "
+     r"mean 'Suturing'\?\)"),
+])
+def test_a_list_that_runs_nothing_or_a_bad_seed_is_an_error_at_its_line(tmp_path, old, new,
+                                                                        message):
+    p = write(tmp_path, GOOD.replace(old, new))
+    with pytest.raises(SuiteError, match=message):
+        load_suite(p)
+
+
+def test_a_suite_without_experiments_is_an_error(tmp_path):
+    p = write(tmp_path, "name: t\ndataset: {name: synthetic}\nexperiments: []\n")
+    with pytest.raises(SuiteError, match=r":3: experiments: no experiment listed"):
+        load_suite(p)
+
+
+@pytest.mark.parametrize(("encoder", "message"), [
+    ("{name: clip-vit-b16, weights: openia}",
+     r":7: experiments\[0\].encoders\[1\].weights: .*unknown weights 'openia' \(did you mean "
+     r"'openai'\?\)"),
+    ("{name: clip-rn50, weights: actionclip-k400}",  # a ViT-B/16 checkpoint only
+     r"unknown weights 'actionclip-k400'; use random, a file path, or one of the tags: openai, "),
+    ("{name: bridge-prompt-rn50, weights: randon}", r"unknown weights 'randon' \(did you mean "
+     r"'random'\?\)"),
+    ("{name: i3d-r50, weights: kinetics-400}", r"did you mean 'kinetics400'\?"),
+    ("{name: i3d-inception, weights: rgb_imagenet}", r"did you mean 'rgb-imagenet'\?"),
+    ("{name: r3d-50, weights: kinetics400}",
+     r"unknown weights 'kinetics400'; use random or a file path \(no weights tags\)"),
+    # a preset is a small random model: the default tag cannot be loaded into it
+    ("{name: clip-vit-b16, preset: tiny}",
+     r":7: experiments\[0\].encoders\[1\]: encoder 'clip-vit-b16' options: preset 'tiny' has "
+     r"no pretrained weights, and weights is 'openai'"),
+    ("{name: bridge-prompt-vit-b16, preset: tiny, weights: actionclip-k400}",
+     r"preset 'tiny' has no pretrained weights"),
+    ("{name: resnet3d, preset: tiny}", r"weights is 'kinetics400'"),
+    ("{name: i3d-inception, preset: tiny}", r"weights is 'rgb-imagenet'"),
+])
+def test_weights_that_cannot_be_loaded_are_an_error_at_their_line(tmp_path, encoder, message):
+    p = write(tmp_path, GOOD.replace("{name: clip-rn50, weights: random}", encoder))
+    with pytest.raises(SuiteError, match=message):
+        load_suite(p)
+
+
+@pytest.mark.parametrize("encoder", [
+    "{name: clip-rn50, weights: yfcc15m}",  # open_clip's own tag, looked up in open_clip
+    "{name: clip-vit-b16, weights: actionclip-k400}", "{name: i3d-r50, weights: kinetics400}",
+    "{name: clip-rn50, preset: tiny, weights: random}", "{name: r3d-50, weights: ./any.pt}",
+])
+def test_weights_that_can_be_loaded_pass(tmp_path, encoder):
+    load_suite(write(tmp_path, GOOD.replace("{name: clip-rn50, weights: random}", encoder)))
+
+
+def test_validate_names_missing_weights_files_and_imports_no_torch(tmp_path):
+    """The notes come from what the plugins declare, so validating stays light."""
+    p = write(tmp_path, GOOD.replace(
+        "{name: clip-rn50, weights: random}",
+        f"{{name: i3d-r50, weights: {tmp_path / 'k400.pyth'}}}, "
+        f"{{name: r3d-50, weights: {tmp_path / 'r3d.pth'}}}"))
+    (tmp_path / "r3d.pth").write_bytes(b"present")
+    code = ("import sys; from gesturebench.cli import main; rc = main(['validate', sys.argv[1]]);"
+            "print('HEAVY', [m for m in ('torch', 'open_clip') if m in sys.modules]); "
+            "sys.exit(rc)")
+    proc = subprocess.run([sys.executable, "-c", code, str(p)], capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "HEAVY []" in proc.stdout
+    notes = [line for line in proc.stdout.splitlines() if line.startswith("note:")]
+    assert notes == [f"note: video ResNet weights: {tmp_path / 'k400.pyth'} is not on this "
+                     f"machine ({p}:7); `run` will need it"]
+
+
 @pytest.mark.parametrize(("dataset", "folds", "message"), [
     ("{name: synthetic, root: auto, users: 3}", "[B, F]",
      r":3: folds\[1\]: unknown fold 'F'; known: B, C, D"),
     ("{name: synthetic, root: auto}", "[B, Z]",
      r":3: folds\[1\]: unknown fold 'Z'; known: B, C, D, E, F, G, H, I"),
     ("{name: synthetic, root: auto, users: 1}", "[B]", r":3: folds\[0\]: unknown fold 'B'"),
+    ("{name: synthetic, root: auto, users: 3}", "[b]",  # a name in another case is closest
+     r":3: folds\[0\]: unknown fold 'b' \(did you mean 'B'\?\); known: B, C, D"),
 ])
 def test_validate_checks_synthetic_folds_without_generating_the_data(
         tmp_path, monkeypatch, capsys, dataset, folds, message):

@@ -12,7 +12,7 @@ import pytest
 from gesturebench.cli import main
 from gesturebench.data.video import count_frames, iter_frames
 from gesturebench.errors import GestureBenchError
-from gesturebench_jigsaws import synth
+from gesturebench_jigsaws import synth, synth_params
 from gesturebench_jigsaws.jigsaws import JigsawsDataset
 from gesturebench_jigsaws.synth import GRAMMARS, SynthParams, generate
 from gesturebench_jigsaws.synthetic import SyntheticDataset
@@ -180,7 +180,7 @@ def test_synthetic_dataset_generates_once_into_the_cache(tmp_path, monkeypatch):
     assert ds.synthetic and ds.name == "synthetic"
     assert ds.root.parent.parent == tmp_path / "synthetic"
     assert [v.id for v in ds.videos()] == ["Knot_Tying_B001", "Knot_Tying_C001"]
-    assert ds.config()["generator"]["generator"] == synth.GENERATOR_VERSION
+    assert ds.config()["generator"]["generator"] == synth_params.GENERATOR_VERSION
     assert ds.default_strides == (4, 8, 16)
     monkeypatch.setattr("gesturebench_jigsaws.synthetic.write_tree",
                         lambda *a, **k: pytest.fail("generated twice"))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import Any
 
 from gesturebench.console import make_console
@@ -62,6 +63,30 @@ def check_tasks(suite: Suite) -> None:
                                       f"{did_you_mean(name, known)}; known: {', '.join(known)}")
 
 
+def missing_weights(suite: Suite) -> list[tuple[str, str, str]]:
+    """``(file, what, file:line)`` for each weights file that the suite's encoders declare
+    and this machine lacks, each once: not an error (weights may be put in place before
+    ``run``, or the suite run elsewhere), but worth saying before ``run`` stops on it."""
+    from gesturebench.plugins import registry
+    from gesturebench.suite.model import combine_parts, encoder_entries
+
+    found: dict[str, tuple[str, str, str]] = {}
+    for ei, exp in suite.experiments():
+        for j, entry in enumerate(encoder_entries(exp)):
+            at = ("experiments", ei, "encoders", j)
+            parts = ([(at + ("combine", k), p) for k, p in enumerate(combine_parts(entry))]
+                     if entry.combine is not None else [(at, entry)])
+            for where, part in parts:
+                try:
+                    files = registry("encoders").get(part.name).needed_files(part.options)
+                except GestureBenchError:
+                    continue  # its plugin's own problem; the schema check has spoken
+                for path, what in files:
+                    if not Path(path).expanduser().is_file():
+                        found.setdefault(path, (path, what, suite.where(where + ("weights",))))
+    return list(found.values())
+
+
 def run(args: argparse.Namespace) -> int:
     suite = load_suite(args.suite, strict_env=False)
     check_tasks(suite)
@@ -71,4 +96,7 @@ def run(args: argparse.Namespace) -> int:
     for var, line in suite.unresolved_env:
         console.print(f"note: ${{{var}}} is not set ({args.suite}:{line}); "
                       "`run` will need it", markup=False)
+    for path, what, where in missing_weights(suite):
+        console.print(f"note: {what}: {path} is not on this machine ({where}); `run` will "
+                      "need it", markup=False)
     return 0

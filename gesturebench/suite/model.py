@@ -17,7 +17,7 @@ import typing
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import (
     BaseModel,
@@ -59,10 +59,17 @@ class _Open(BaseModel):
         return dict(self.model_extra or {})
 
 
+#: A seed names result folders and seeds numpy, which refuses negative ones.
+Seed = Annotated[int, Field(ge=0, strict=True)]
+
+
 def _distinct(values: Any, what: str) -> Any:
     """A list of seeds, folds, tasks or a grid axis's values runs each once: a repeat is a
-    typo (``seeds: [0, 0]`` would count one run twice in a mean ± std)."""
+    typo (``seeds: [0, 0]`` would count one run twice in a mean ± std), and an empty list
+    would run nothing, silently."""
     if isinstance(values, list):
+        if not values:
+            raise ValueError(f"no {what} listed: name at least one, or leave the key out")
         for i, v in enumerate(values):
             if v in values[:i]:  # by equality: a grid's values may be lists
                 raise ValueError(f"{what} {v!r} is listed twice")
@@ -212,7 +219,7 @@ class ExperimentConfig(_Strict):
         "this experiment's extraction; unset: the suite's"))
     scoring: ScoringConfig | None = Field(None, description=(
         "this experiment's scoring; unset: the suite's"))
-    seeds: list[int] | None = Field(None, description=(
+    seeds: list[Seed] | None = Field(None, description=(
         "this experiment's seeds; unset: the suite's"))
     folds: FoldsSpec | None = Field(None, description=(
         "this experiment's folds; unset: the suite's"))
@@ -255,8 +262,8 @@ class SuiteConfig(_Strict):
     folds: FoldsSpec = Field("all", description=(
         "the folds that run; a name the dataset does not have is an error with \"did you "
         "mean\""))
-    seeds: list[int] = Field(default_factory=lambda: [0], description=(
-        "every cell runs once per seed (tuning and head training)"))
+    seeds: list[Seed] = Field(default_factory=lambda: [0], description=(
+        "every cell runs once per seed (tuning and head training); each a whole number >= 0"))
     head: HeadConfig = Field(default_factory=HeadConfig, description=(
         "the head of every experiment that names none"))
     extract: ExtractConfig = Field(default_factory=ExtractConfig, description=(
@@ -287,6 +294,8 @@ class SuiteConfig(_Strict):
     @field_validator("experiments")
     @classmethod
     def _unique(cls, v: list[ExperimentConfig]) -> list[ExperimentConfig]:
+        if not v:
+            raise ValueError("no experiment listed: a suite runs at least one")
         seen: set[str] = set()
         for e in v:
             if e.name in seen:

@@ -15,6 +15,7 @@ from pydantic import Field, create_model, model_validator
 
 from gesturebench.errors import GestureBenchError
 from gesturebench.options import PluginOptions, precision_option
+from gesturebench_clip.options import ClipWeightsRules
 
 from . import options as _options
 from .options import BridgePromptOptions
@@ -43,3 +44,19 @@ def _fields() -> dict[str, Any]:
 
 
 BridgePromptModel = create_model("BridgePromptModel", __base__=_Base, **_fields())
+
+
+class _ArchOptions(BridgePromptModel, ClipWeightsRules):  # type: ignore[misc,valid-type]
+    """The weights check needs the CLIP architecture: each encoder has its own model."""
+
+
+class BridgePromptVitB16Options(_ArchOptions):
+    """``bridge-prompt-vit-b16``."""
+
+    ARCH = "ViT-B-16"
+
+
+class BridgePromptRn50Options(_ArchOptions):
+    """``bridge-prompt-rn50``."""
+
+    ARCH = "RN50"

@@ -14,15 +14,14 @@ __version__ = "0.1.0"
 
 @hookimpl
 def gesturebench_register_encoders(register: Any) -> None:
-    options = "gesturebench_clip.options:ClipOptions"
     files = "gesturebench_clip.encoder:clip_weights_files"
     # "text": embed_texts gives label texts in the joint space (with feature: proj)
     register("clip-vit-b16", "gesturebench_clip.encoder:clip_vit_b16",
-             options=options, label="CLIP-ViT", family="clip", capabilities=("text",),
-             weights_files=files,
+             options="gesturebench_clip.options:ClipVitB16Options", label="CLIP-ViT",
+             family="clip", capabilities=("text",), weights_files=files,
              summary="CLIP ViT-B/16 frame features (open_clip; 768-D pre-projection CLS by "
                      "default, as the paper)")
     register("clip-rn50", "gesturebench_clip.encoder:clip_rn50",
-             options=options, label="CLIP-ResNet50", family="clip", capabilities=("text",),
-             weights_files=files,
+             options="gesturebench_clip.options:ClipRn50Options", label="CLIP-ResNet50",
+             family="clip", capabilities=("text",), weights_files=files,
              summary="CLIP RN50 frame features (open_clip; 1024-D attention-pool output)")

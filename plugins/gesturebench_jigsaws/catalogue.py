@@ -104,7 +104,7 @@ def synthetic_catalogue(tasks: Any = ("Suturing", "Knot_Tying"), extra_tasks: An
     tree on disk made with other options is read as it is (with a warning), but a suite's
     fold and task names are checked against its own options: give the ones it was made
     with."""
-    from .synth import GRAMMARS
+    from .synth_params import GRAMMARS
     from .synthetic import SyntheticDataset, synth_params
 
     params = synth_params("synthetic", tasks=tasks, extra_tasks=extra_tasks, **{

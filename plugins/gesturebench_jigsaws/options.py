@@ -4,9 +4,15 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, field_validator, model_validator
 
+from gesturebench.errors import GestureBenchError
 from gesturebench.options import PluginOptions
+from gesturebench.plugins import did_you_mean
+
+from .base import as_name_list
+from .layouts import JIGSAWS_TASKS
+from .synth_params import SynthParams
 
 Names = list[str] | str | None
 
@@ -28,6 +34,15 @@ class JigsawsOptions(_Common):
     tasks: Names = Field(None, description="Suturing, Knot_Tying, Needle_Passing (all present)")
     capture: Literal[1, 2] = Field(1, description="camera: 1 (left) or 2 (right)")
     g14_text: G14Text = Field("jigsaws", description=G14_DESCRIPTION)
+
+    @field_validator("tasks")
+    @classmethod
+    def _jigsaws_tasks(cls, v: Names) -> Names:
+        for task in as_name_list(v) or ():
+            if task not in JIGSAWS_TASKS:
+                raise ValueError(f"unknown task {task!r}{did_you_mean(task, list(JIGSAWS_TASKS))}"
+                                 f"; JIGSAWS has {', '.join(JIGSAWS_TASKS)}")
+        return v
 
 
 class Rarp45Options(_Common):
@@ -51,3 +66,22 @@ class SyntheticOptions(_Common):
     capture: Literal[1, 2] = Field(1, description="camera the loader reads")
     g14_text: G14Text = Field("jigsaws", description=G14_DESCRIPTION)
     progress: bool = Field(False, description="show generation progress")
+
+    @model_validator(mode="after")
+    def _generator_can_make_it(self) -> SyntheticOptions:
+        """The generator's own checks (tasks it has a grammar for, at most 25 users, its
+        codecs, ...), so that a suite learns of them at its line, not when data is made."""
+        if self.min_seconds > self.max_seconds:
+            raise ValueError(f"min_seconds ({self.min_seconds:g}) is over max_seconds "
+                             f"({self.max_seconds:g}): the shortest video cannot be longer "
+                             "than the longest")
+        served = as_name_list(self.tasks) or list(SynthParams.tasks)
+        extra = [t for t in as_name_list(self.extra_tasks) or () if t not in served]
+        try:
+            SynthParams(seed=self.seed, users=self.users, tasks=(*served, *extra),
+                        trials=self.trials, min_seconds=self.min_seconds,
+                        max_seconds=self.max_seconds, fps=self.fps, width=self.width,
+                        height=self.height, codec=self.codec)
+        except GestureBenchError as exc:
+            raise ValueError(str(exc).removeprefix("synth: ")) from None
+        return self

@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -28,76 +28,13 @@ from gesturebench.cache import atomic_folder
 from gesturebench.errors import GestureBenchError
 
 from . import layouts
-
-#: bump when the generated videos or transcriptions change for the same parameters
-GENERATOR_VERSION = "synth-v3"  # v2: kinematics files; v3: depth and tissue tension
-USER_LETTERS = "BCDEFGHIJKLMNOPQRSTUVWXYZ"  # JIGSAWS users are B–I; A is unused there too
-CODECS = ("MJPG", "XVID")
-
-#: the gestures each task's grammar uses (every one appears in every generated video)
-GRAMMARS: dict[str, tuple[str, ...]] = {
-    "Suturing": ("G1", "G2", "G3", "G4", "G5", "G6", "G8", "G9", "G10", "G11"),
-    "Knot_Tying": ("G1", "G11", "G12", "G13", "G14", "G15"),
-    "Needle_Passing": ("G1", "G2", "G3", "G4", "G5", "G6", "G8", "G11"),
-}
+from .synth_params import GRAMMARS, SynthParams
 
 #: nominal duration of each gesture in seconds (scaled by the user's speed and per instance)
 BASE_SECONDS: dict[str, float] = {
     "G1": 2.0, "G2": 1.6, "G3": 2.0, "G4": 1.6, "G5": 1.3, "G6": 2.0, "G7": 1.8, "G8": 1.3,
     "G9": 1.6, "G10": 1.6, "G11": 2.0, "G12": 1.8, "G13": 2.2, "G14": 1.6, "G15": 2.0,
 }
-
-
-@dataclass(frozen=True)
-class SynthParams:
-    """Everything that determines the generated files (it keys the cache entry)."""
-
-    seed: int = 0
-    users: int = 8
-    tasks: tuple[str, ...] = ("Suturing", "Knot_Tying")
-    trials: int = 3
-    min_seconds: float = 20.0
-    max_seconds: float = 40.0
-    fps: float = 10.0
-    width: int = 160
-    height: int = 120
-    codec: str = "MJPG"
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "tasks", tuple(self.tasks))
-        if not 1 <= self.users <= len(USER_LETTERS):
-            raise GestureBenchError(f"synth: users must be 1..{len(USER_LETTERS)}, got "
-                                    f"{self.users}")
-        for task in self.tasks:
-            if task not in GRAMMARS:
-                raise GestureBenchError(f"synth: unknown task {task!r}; known: "
-                                        f"{', '.join(GRAMMARS)}")
-        if not self.tasks or len(set(self.tasks)) != len(self.tasks):
-            raise GestureBenchError(f"synth: tasks must be distinct and non-empty, got "
-                                    f"{list(self.tasks)}")
-        if not 1 <= self.trials <= 999:
-            raise GestureBenchError(f"synth: trials must be 1..999, got {self.trials}")
-        if not 0 < self.min_seconds <= self.max_seconds:
-            raise GestureBenchError(f"synth: need 0 < min_seconds <= max_seconds, got "
-                                    f"{self.min_seconds}, {self.max_seconds}")
-        if not 1 <= self.fps <= 120:
-            raise GestureBenchError(f"synth: fps must be 1..120, got {self.fps}")
-        if self.width < 32 or self.height < 24:
-            raise GestureBenchError(f"synth: frames must be at least 32x24, got "
-                                    f"{self.width}x{self.height}")
-        if self.codec not in CODECS:
-            raise GestureBenchError(f"synth: codec must be one of {', '.join(CODECS)}, got "
-                                    f"{self.codec!r}")
-
-    @property
-    def user_letters(self) -> str:
-        return USER_LETTERS[: self.users]
-
-    def to_json(self) -> dict[str, Any]:
-        doc = asdict(self)
-        doc["tasks"] = list(self.tasks)
-        doc["generator"] = GENERATOR_VERSION
-        return doc
 
 
 # ---- styles -----------------------------------------------------------------------------------

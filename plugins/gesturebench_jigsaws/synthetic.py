@@ -19,7 +19,8 @@ from gesturebench.errors import GestureBenchError
 from .base import as_name_list, check_int, reject_unknown_options
 from .jigsaws import JigsawsDataset
 from .layouts import JIGSAWS_TASKS
-from .synth import SynthParams, generate, write_tree
+from .synth import generate, write_tree
+from .synth_params import SynthParams
 
 CACHE_KIND = "synthetic"
 

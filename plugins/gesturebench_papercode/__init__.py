@@ -23,12 +23,12 @@ def gesturebench_register_encoders(register: Any) -> None:
     register("i3d-inception", "gesturebench_papercode.encoder:i3d_inception",
              options="gesturebench_papercode.options:InceptionI3dOptions", label="I3D",
              family="paper-code", tuning=tuning, needs=needs,
-             weights_files="gesturebench_papercode.encoder:InceptionI3dEncoder.weights_files",
+             weights_files="gesturebench_papercode.options:InceptionI3dOptions.weights_files",
              summary="Inception-v1 I3D as the paper's code (rgb-imagenet, BCE fine-tuning per "
                      "fold): 1024-D per frame, each frame fed alone")
     register("r3d-50", "gesturebench_papercode.encoder:r3d_50",
              options="gesturebench_papercode.options:Resnet3dOptions", label="3DResNet",
              family="paper-code", tuning=tuning, needs=needs,
-             weights_files="gesturebench_papercode.encoder:Resnet3dEncoder.weights_files",
+             weights_files="gesturebench_papercode.options:Resnet3dOptions.weights_files",
              summary="3D-ResNet-50 as the paper's code (from scratch per fold, 16 classes with "
                      "background): 2048-D per frame repeated 16 times")

@@ -32,7 +32,7 @@ from torch import nn
 from gesturebench.cache import atomic_write_bytes
 from gesturebench.errors import GestureBenchError
 from gesturebench.interfaces import Encoder, EncoderSpec, TuningData
-from gesturebench.weights import read_state_dict, weights_file_sha256, weights_kind
+from gesturebench.weights import read_state_dict, weights_file_sha256
 from gesturebench_papercode import weights as W
 from gesturebench_papercode.i3d import InceptionI3d
 from gesturebench_papercode.options import (
@@ -62,7 +62,8 @@ def validated(model: type[PaperCodeOptions], name: str, options: Mapping[str, An
         where = ".".join(str(p) for p in err["loc"]) or "(options)"
         known = ", ".join(model.model_fields)
         hint = f"; known: {known}" if err["type"] == "extra_forbidden" else ""
-        raise GestureBenchError(f"{name}: option {where}: {err['msg']}{hint}") from None
+        msg = err["msg"].removeprefix("Value error, ")
+        raise GestureBenchError(f"{name}: option {where}: {msg}{hint}") from None
 
 
 class PaperCodeEncoder(Encoder):
@@ -70,34 +71,19 @@ class PaperCodeEncoder(Encoder):
 
     NAME: ClassVar[str]
     OPTIONS: ClassVar[type[PaperCodeOptions]]
-    TAGS: ClassVar[tuple[str, ...]] = ()
     MEAN_STD: ClassVar[tuple[tuple[float, float, float], tuple[float, float, float]]]
     AUGMENT: ClassVar[str]
     CROP_SCALE: ClassVar[float]  #: read this much larger than input_size before cropping
-
-    @classmethod
-    def weights_files(cls, options: Mapping[str, Any]) -> list[tuple[Path, str]]:
-        """The file a real run reads its weights from (``--dry-run`` lists it)."""
-        weights = str(options.get("weights", cls.OPTIONS.model_fields["weights"].default))
-        if weights_kind(weights) == "path":
-            return [(Path(weights).expanduser(), f"{cls.NAME} weights")]
-        if weights in cls.TAGS:
-            return [(W.i3d_tag_file(options.get("cache_dir")), f"{cls.NAME} weights "
-                     f"{weights!r}, {W.I3D_PUBLISHED}")]
-        return []
 
     def __init__(self, **options: Any) -> None:
         opts = validated(self.OPTIONS, self.NAME, options)
         self.opts = opts
         tiny = opts.preset == "tiny"
-        if tiny and weights_kind(opts.weights) == "tag":
-            raise GestureBenchError(f"{self.NAME}: preset 'tiny' has no pretrained weights; use "
-                                    "weights=random or a file saved from a tiny model")
         self.seed = int(opts.seed)
         self.frames_per_clip = int(opts.frames_per_clip or (TINY_FRAMES if tiny else FULL_FRAMES))
         self.clip_stride = int(opts.clip_stride or (TINY_STRIDE if tiny else FULL_STRIDE))
-        self.resolved = W.resolve(self.NAME, opts.weights, self.TAGS, cache_dir=opts.cache_dir,
-                                  seed=self.seed)
+        self.resolved = W.resolve(self.NAME, opts.weights, self.OPTIONS.WEIGHT_TAGS,
+                                  cache_dir=opts.cache_dir, seed=self.seed)
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(self.seed)
             self.net = self.build(tiny)
@@ -244,7 +230,6 @@ class PaperCodeEncoder(Encoder):
 class InceptionI3dEncoder(PaperCodeEncoder):
     NAME = "i3d-inception"
     OPTIONS = InceptionI3dOptions
-    TAGS = (W.I3D_TAG,)
     MEAN_STD = MINUS_ONE_TO_ONE
     AUGMENT = "crop-flip"
     #: ``crop: resize`` only: the centre square, shorter side resized to 226, then a random 224

@@ -9,15 +9,41 @@ arguments with these models too, so a suite and ``create_encoder`` see the same 
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, ClassVar, Literal
 
-from pydantic import Field
+from pydantic import Field, field_validator, model_validator
 
-from gesturebench.options import PluginOptions, precision_option
+from gesturebench.options import (
+    PluginOptions,
+    check_preset_weights,
+    check_weights_tag,
+    precision_option,
+)
+from gesturebench.weights import weights_kind
+from gesturebench_papercode.weights import I3D_PUBLISHED, I3D_TAG, i3d_tag_file
 
 
 class PaperCodeOptions(PluginOptions):
     """What both paper-code baselines accept."""
+
+    #: the encoder these options build, and the weights tags it knows (besides random and
+    #: a file path)
+    ENCODER: ClassVar[str]
+    WEIGHT_TAGS: ClassVar[tuple[str, ...]] = ()
+
+    @classmethod
+    def weights_files(cls, options: Mapping[str, Any]) -> list[tuple[Path, str]]:
+        """The file a real run reads its weights from (``validate`` and ``--dry-run`` list
+        it); here, not beside the network, so that asking imports no torch."""
+        weights = str(options.get("weights", cls.model_fields["weights"].default))
+        if weights_kind(weights) == "path":
+            return [(Path(weights).expanduser(), f"{cls.ENCODER} weights")]
+        if weights in cls.WEIGHT_TAGS:
+            return [(i3d_tag_file(options.get("cache_dir")), f"{cls.ENCODER} weights "
+                     f"{weights!r}, {I3D_PUBLISHED}")]
+        return []
 
     weights: str = Field("random", description="random or a file path")
     preset: Literal["tiny"] | None = Field(
@@ -61,10 +87,22 @@ class PaperCodeOptions(PluginOptions):
         "auto", "training-3d", "tuning autocast (auto: bf16 only where this machine's bf16 3D "
         "convolutions pass the self-test)")
 
+    @field_validator("weights")
+    @classmethod
+    def _known_tag(cls, v: str) -> str:
+        return check_weights_tag(v, cls.WEIGHT_TAGS)
+
+    @model_validator(mode="after")
+    def _preset_weights(self) -> PaperCodeOptions:
+        check_preset_weights(self.preset, self.weights)
+        return self
+
 
 class InceptionI3dOptions(PaperCodeOptions):
     """``i3d-inception``: Inception-v1 I3D from ImageNet-inflated weights, fine-tuned."""
 
+    ENCODER = "i3d-inception"
+    WEIGHT_TAGS = (I3D_TAG,)
     weights: str = Field("rgb-imagenet", description="random, rgb-imagenet "
                          "($GESTUREBENCH_WEIGHTS/i3d/rgb_imagenet.pt, pytorch-i3d's file) or a "
                          "file path in that state-dict layout")
@@ -78,6 +116,7 @@ class InceptionI3dOptions(PaperCodeOptions):
 class Resnet3dOptions(PaperCodeOptions):
     """``r3d-50``: Hara et al.'s 3D-ResNet-50, trained from scratch with 16 classes."""
 
+    ENCODER = "r3d-50"
     weights: str = Field("random", description="random (the code: trained from scratch) or a "
                          "file path in the code's resnet.py state-dict layout")
     temporal: Literal["window", "single", "repeat"] = Field(

@@ -17,6 +17,7 @@ and Needle Passing's G2–G5. A task's unseen gestures are its vocabulary minus 
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -79,6 +80,23 @@ def tuning_videos(dataset: Dataset, fold: Fold, target: str, tuning_tasks: Any,
         return tuple(sorted(v.id for v in pool if v.id not in held))
     test_users = {v.user for v in dataset.videos() if v.id in held}
     return tuple(sorted(v.id for v in pool if v.user not in test_users and v.id not in held))
+
+
+_GESTURE_NUMBER = re.compile(r"G(\d+)")
+
+
+def outside_label_space(subset: Sequence[str], known: Sequence[str]) -> list[str]:
+    """The gestures of ``subset`` that cannot be the dataset's: past its lowest or highest
+    number (``G16`` on JIGSAWS's G1-G15), or unlike its ids. A gap inside the numbering
+    (JIGSAWS's rare G7, absent from some trees) is no typo: a range may span it."""
+    numbers = [int(m.group(1)) for g in known if (m := _GESTURE_NUMBER.fullmatch(g))]
+    out = []
+    for g in subset:
+        m = _GESTURE_NUMBER.fullmatch(g)
+        if g not in known and (m is None or not numbers
+                               or not min(numbers) <= int(m.group(1)) <= max(numbers)):
+            out.append(g)
+    return out
 
 
 def pool_gestures(dataset: Dataset, video_ids: Sequence[str]) -> list[str]:
@@ -182,6 +200,15 @@ class ZeroShot(_Base):
     def plan(self, dataset: Dataset, *, tasks: Sequence[str], folds: Sequence[str] | None,
              tunes: bool, options: Mapping[str, Any]) -> list[FoldPlan]:
         subset = self.subset(dataset, options)
+        if isinstance(subset, tuple):
+            known = dataset.full_vocabulary().ids
+            foreign = outside_label_space(subset, known)
+            if foreign:  # G1-G50 for G1-G5 would tune on every gesture, silently
+                raise GestureBenchError(
+                    f"zero-shot: gestures {options.get('gestures')!r} names "
+                    f"{', '.join(foreign[:3])}{', ...' if len(foreign) > 3 else ''} "
+                    f"({len(foreign)} in all), outside this dataset's gestures: "
+                    f"{', '.join(known)}")
         axes = normalise_axes(options)
         if options.get("keep_labels") is not None and isinstance(subset, tuple):
             axes["gestures"] = list(subset)  # what the cut-off means on this dataset

@@ -25,13 +25,13 @@ from gesturebench.weights import (
     require_file,
     weights_kind,
 )
+from gesturebench_pytorchvideo.options import TAGS
 
 if TYPE_CHECKING:  # pragma: no cover
     import torch
 
 VideoArch = Literal["i3d_r50", "slow_r50"]
 ZOO_ROOT = "https://dl.fbaipublicfiles.com/pytorchvideo/model_zoo/kinetics"
-TAGS: tuple[str, ...] = ("kinetics400",)
 PRESETS: tuple[str, ...] = ("tiny",)
 #: Kinetics normalisation of the pytorchvideo model zoo (hub/README.md).
 KINETICS_MEAN = (0.45, 0.45, 0.45)

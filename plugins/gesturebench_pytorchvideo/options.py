@@ -2,11 +2,22 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import Field
+from pydantic import Field, field_validator, model_validator
 
-from gesturebench.options import PluginOptions, precision_option
+from gesturebench.options import (
+    PluginOptions,
+    check_preset_weights,
+    check_weights_tag,
+    precision_option,
+)
+from gesturebench.weights import weights_kind
+
+#: The weights tags of both architectures (pytorchvideo's Kinetics-400 8x8 checkpoints).
+TAGS: tuple[str, ...] = ("kinetics400",)
 
 
 class VideoResNetOptions(PluginOptions):
@@ -31,6 +42,26 @@ class VideoResNetOptions(PluginOptions):
     tune_precision: Literal["auto", "fp32", "bf16"] = precision_option(
         "auto", "training-3d", "tuning autocast (auto: bf16 only where this machine's bf16 3D "
         "convolutions pass the self-test)")
+
+    @field_validator("weights")
+    @classmethod
+    def _known_tag(cls, v: str) -> str:
+        return check_weights_tag(v, TAGS)
+
+    @model_validator(mode="after")
+    def _preset_weights(self) -> VideoResNetOptions:
+        check_preset_weights(self.preset, self.weights)
+        return self
+
+
+def weights_files(options: Mapping[str, Any]) -> list[tuple[Path, str]]:
+    """The local file behind ``weights`` when it is a path (``validate`` and ``--dry-run``
+    list it). The ``kinetics400`` tag is left out: it is downloaded into torch.hub's cache on
+    first use, and the offline error names that file."""
+    weights = str(options.get("weights", VideoResNetOptions.model_fields["weights"].default))
+    if weights_kind(weights) == "path":
+        return [(Path(weights).expanduser(), "video ResNet weights")]
+    return []
 
 
 def tuning_mode(options: dict[str, Any]) -> str:
