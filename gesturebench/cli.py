@@ -13,6 +13,7 @@ import argparse
 import contextlib
 import importlib
 import os
+import re
 import signal
 import sys
 import threading
@@ -36,8 +37,18 @@ _EPILOG = ("exit codes: 0 ok; 1 some cells failed, or a bug (its log is named); 
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # one line, exit 2
-        err_console.print(f"{self.prog}: error: {message}", markup=False)
+        err_console.print(f"{self.prog}: error: {message}{_choice_hint(message)}", markup=False)
         raise SystemExit(2)
+
+
+def _choice_hint(message: str) -> str:
+    """"did you mean" for argparse's ``invalid choice: 'tex' (choose from ...)``."""
+    from gesturebench.plugins import did_you_mean
+
+    match = re.search(r"invalid choice: '([^']*)' \(choose from (.*)\)$", message)
+    if match is None:
+        return ""
+    return did_you_mean(match.group(1), re.findall(r"'([^']*)'", match.group(2)))
 
 
 def build_parser() -> argparse.ArgumentParser:

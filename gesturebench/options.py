@@ -50,6 +50,20 @@ def option_problems(model: type[BaseModel] | None, options: dict[str, Any],
     return problems
 
 
+def refuse_bad_options(kind: str, name: str, options: dict[str, Any]) -> None:
+    """The check a suite's options get, for the commands that take a plugin's options on
+    the command line (``extract --option``, ``data inspect --set``): the first problem as a
+    one-line :class:`GestureBenchError`, before any data is read or model built."""
+    from gesturebench.errors import GestureBenchError
+    from gesturebench.plugins import registry
+
+    entry = registry(kind).get(name)
+    problems = option_problems(entry.options_model(), options, f"{kind[:-1]} {name!r}",
+                               entry.plugin)
+    if problems:
+        raise GestureBenchError(problems[0][1])
+
+
 def resolved_options(model: type[BaseModel] | None, options: dict[str, Any]) -> dict[str, Any]:
     """Every option with its default filled in, as JSON (what a cache key must see, so that
     a changed default re-keys the stages it affects)."""

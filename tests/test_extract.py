@@ -372,3 +372,19 @@ def test_progress_reports_every_frame(video: Video) -> None:
         task = p.add_task("x", total=10)
         p.advance(task, 5)
         assert "frames/s" in str(FramesPerSecondColumn().render(p.tasks[0]))
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    (["--weights", "randon"], "option weights: unknown weights 'randon' (did you mean 'random'?)"),
+    (["--weights", "random", "--option", "preset=tiy"], "option preset: Input should be 'tiny'"),
+    (["--weights", "random", "--dataset-option", "user=3"],
+     "unknown dataset 'synthetic' option 'user' (did you mean 'users'?)"),
+])
+def test_extract_checks_its_options_before_reading_data(tmp_path, capsys, argv, message):
+    """The same check a suite's options get: the root below does not exist, and the option
+    is what the one-line error names."""
+    code = main(["extract", "--encoder", "clip-vit-b16", "--dataset", "synthetic", "--root",
+                 str(tmp_path / "absent"), "--cache", str(tmp_path / "cache"), *argv])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and message in err, err
+    assert not (tmp_path / "cache").exists()

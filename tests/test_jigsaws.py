@@ -298,7 +298,7 @@ def test_inspect_summary_and_errors(tree, tmp_path, capsys):
     assert "Suturing" in out and "minutes" in out and "G10" in out and "warning" in out
     assert main(["data", "inspect", "--dataset", "jigsaws", "--root", str(tree),
                  "--set", "bogus=1"]) == 2
-    assert "unknown option 'bogus'" in capsys.readouterr().err
+    assert "unknown dataset 'jigsaws' option 'bogus'" in capsys.readouterr().err
     assert main(["data", "inspect", "--dataset", "jigsaw", "--root", str(tree)]) == 2
     assert "did you mean 'jigsaws'" in capsys.readouterr().err
 

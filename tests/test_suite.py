@@ -67,6 +67,19 @@ def test_validate_cli_one_line_exit_2_no_traceback(tmp_path):
     assert "Traceback" not in proc.stderr + proc.stdout
 
 
+@pytest.mark.parametrize(("argv", "hint"), [
+    (["rnu", "x.yaml"], "(did you mean 'run'?)"),
+    (["report", "runs/x", "--format", "tex"], "(did you mean 'latex'?)"),
+    (["cache", "lss"], "(did you mean 'ls'?)"),
+])
+def test_a_misspelt_choice_on_the_command_line_gets_did_you_mean(capsys, argv, hint):
+    with pytest.raises(SystemExit) as stop:
+        main(argv)
+    err = capsys.readouterr().err.strip()
+    assert stop.value.code == 2 and len(err.splitlines()) == 1
+    assert "invalid choice" in err and err.endswith(hint), err
+
+
 def test_validate_ok_exits_0(tmp_path, capsys):
     assert main(["validate", str(write(tmp_path, GOOD))]) == 0
     assert "ok" in capsys.readouterr().out

@@ -117,9 +117,11 @@ def inspect_document(dataset: Any, scheme: str | None = None) -> dict[str, Any]:
 
 def run_inspect(args: argparse.Namespace) -> int:
     from gesturebench import create_dataset
+    from gesturebench.options import refuse_bad_options
     from gesturebench.plugins import plugin_stdout
 
     options = args.options
+    refuse_bad_options("datasets", args.dataset, {"root": args.root, **options})
     with plugin_stdout():  # a dataset plugin's prints never mix with the JSON on stdout
         dataset = create_dataset(args.dataset, root=args.root, **options)
         dataset.load(progress=not args.json)  # frame counting can take a while

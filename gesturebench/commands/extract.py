@@ -54,6 +54,7 @@ def run(args: argparse.Namespace) -> int:
     from gesturebench import create_dataset, create_encoder
     from gesturebench.console import make_console
     from gesturebench.device import resolve_device, resolve_precision
+    from gesturebench.options import refuse_bad_options
     from gesturebench.stages.extract import FeatureStore, encoder_key, extraction_progress
 
     if args.stride < 1:
@@ -65,6 +66,8 @@ def run(args: argparse.Namespace) -> int:
     options = dict(args.option)
     if args.weights is not None:
         options["weights"] = args.weights
+    refuse_bad_options("encoders", args.encoder, options)
+    refuse_bad_options("datasets", args.dataset, {"root": args.root, **args.dataset_option})
     dataset: Dataset = create_dataset(args.dataset, root=args.root, **args.dataset_option)
     tasks = _tasks(dataset, args.task)
     videos = [v for v in dataset.videos() if v.task in tasks]
