@@ -42,12 +42,24 @@ def option_problems(model: type[BaseModel] | None, options: dict[str, Any],
     try:
         model.model_validate({k: v for k, v in options.items() if k not in unknown})
     except ValidationError as exc:
-        for err in exc.errors():
-            loc = tuple(err["loc"])
+        by_loc: dict[tuple[str | int, ...], list[str]] = {}
+        for err in exc.errors():  # a union's branches are one option: their messages join
+            loc = tuple(p for p in err["loc"] if not is_union_branch(p))
             msg = err["msg"].removeprefix("Value error, ")
+            by_loc.setdefault(loc, [])
+            if msg not in by_loc[loc]:
+                by_loc[loc].append(msg)
+        for loc, messages in by_loc.items():
             field = f"option {'.'.join(map(str, loc))}" if loc else "options"
-            problems.append((loc, f"{what} {field}: {msg}{by}"))
+            problems.append((loc, f"{what} {field}: {'; or '.join(messages)}{by}"))
     return problems
+
+
+def is_union_branch(part: str | int) -> bool:
+    """Whether a pydantic error location part names a union's branch (``str``,
+    ``list[str]``, ``literal['all']``, ``function-after[...]``), not a key or an index."""
+    return isinstance(part, str) and (part in ("str", "int", "float", "bool", "none")
+                                      or "[" in part or part.startswith("function-"))
 
 
 def refuse_bad_options(kind: str, name: str, options: dict[str, Any]) -> None:

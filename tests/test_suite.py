@@ -254,6 +254,28 @@ def test_a_list_that_runs_nothing_or_a_bad_seed_is_an_error_at_its_line(tmp_path
         load_suite(p)
 
 
+@pytest.mark.parametrize(("old", "new", "message"), [
+    # an entry given as a mapping is not also told that it is no string
+    ("{name: clip-rn50, weights: random}", "{name: clip-rn50, label: ''}",
+     r":7: experiments\[0\].encoders\[1\].label: an empty label"),
+    # an option of two forms says both, in one line
+    ("    protocol: within-task", "    protocol: within-task\n    options: {tuning_tasks: al}",
+     r":7: experiments\[0\].options.tuning_tasks: protocol 'within-task' option tuning_tasks: "
+     r"Input should be 'all' or 'target'; or Input should be a valid list"),
+])
+def test_one_line_per_mistake_where_a_value_may_take_two_forms(tmp_path, old, new, message):
+    with pytest.raises(SuiteError) as err:
+        load_suite(write(tmp_path, GOOD.replace(old, new)))
+    lines = str(err.value).splitlines()
+    assert len(lines) == 1 and re.search(message, lines[0]), lines
+
+
+def test_table_may_be_written_as_a_number(tmp_path):
+    suite = load_suite(write(tmp_path, GOOD.replace("    protocol: within-task",
+                                                    "    protocol: within-task\n    table: 1")))
+    assert suite.config.experiments[0].table == "1"
+
+
 def test_a_suite_without_experiments_is_an_error(tmp_path):
     p = write(tmp_path, "name: t\ndataset: {name: synthetic}\nexperiments: []\n")
     with pytest.raises(SuiteError, match=r":3: experiments: no experiment listed"):

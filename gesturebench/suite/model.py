@@ -30,6 +30,7 @@ from pydantic import (
 
 from gesturebench.capabilities import DEFAULT
 from gesturebench.errors import GestureBenchError
+from gesturebench.options import is_union_branch
 from gesturebench.plugins import did_you_mean
 from gesturebench.suite.reading import (
     Path_,
@@ -111,6 +112,15 @@ class EncoderConfig(_Open):
         "the display label (`label: BP-ViT`): in reports (unset: the plugin's registered "
         "`label`, else the name) and in cell names (unset: the name); two entries of one "
         "experiment with the same label are numbered. Never part of a key"))
+
+    @field_validator("label")
+    @classmethod
+    def _visible_label(cls, v: str | None) -> str | None:
+        if v is not None and not v.strip():
+            raise ValueError("an empty label would leave its rows unnamed; leave it out for "
+                             "the plugin's label")
+        return v
+
     torchrun: int | None = Field(None, ge=1, description=(
         "run this encoder's tune stages under `torchrun --nproc_per_node N` (multi-GPU DDP, "
         "as the paper's two GPUs); unset: in the stage's own process"))
@@ -203,6 +213,11 @@ class ExperimentConfig(_Strict):
         "task × metric)"))
     encoders: list[str | EncoderConfig] = Field(description=(
         "encoder names or encoder mappings; at least one"))
+
+    @field_validator("table", mode="before")
+    @classmethod
+    def _table_tag(cls, v: Any) -> Any:  # `table: 1` is the paper's Table 1, as `"1"`
+        return str(v) if isinstance(v, int) and not isinstance(v, bool) else v
     grid: dict[str, list[Any]] = Field(default_factory=dict, description=(
         "protocol options whose cartesian product gives the experiment's conditions; an axis "
         "must be an option of the protocol's options model"))
@@ -409,6 +424,15 @@ def _line(lines: dict[Path_, int], loc: Path_) -> int:
     return next((lines[loc[:n]] for n in range(len(loc), -1, -1) if loc[:n] in lines), 1)
 
 
+def _plainly_other_branch(err: Any) -> bool:
+    """A union branch's type error for a value that is plainly of the other branch (a
+    mapping or a list where a string or a literal was one choice): noise beside the errors
+    of the branch it is."""
+    raw = err["loc"]
+    return (bool(raw) and is_union_branch(raw[-1]) and isinstance(err.get("input"), (dict, list))
+            and err["type"] in ("string_type", "literal_error"))
+
+
 def _validation_error(exc: ValidationError, path: Path, lines: dict[Path_, int]) -> SuiteError:
     """Every schema problem, one line each; unknown keys first (a misspelt key is usually
     also the cause of the "missing" error that follows it)."""
@@ -416,9 +440,10 @@ def _validation_error(exc: ValidationError, path: Path, lines: dict[Path_, int])
     meant: set[Path_] = set()  # keys an unknown key was probably meant to be
     errors = sorted(exc.errors(), key=lambda e: e["type"] != "extra_forbidden")
     for err in errors:
-        loc: Path_ = tuple(p for p in err["loc"] if not (isinstance(p, str) and (
-            p in ("str", "list[str]", "EncoderConfig", "literal['all']")
-            or p.startswith(("function-", "literal[")))))
+        if _plainly_other_branch(err):
+            continue
+        loc: Path_ = tuple(p for p in err["loc"]
+                           if not (is_union_branch(p) or p == "EncoderConfig"))
         if err["type"] == "extra_forbidden":
             model = _model_at(loc[:-1])
             known = sorted(model.model_fields) if model is not None else []

@@ -23,6 +23,7 @@ from typing import Any
 
 from gesturebench.errors import GestureBenchError
 from gesturebench.interfaces import Dataset, Fold, FoldPlan, Protocol, TuningPlan, Video
+from gesturebench.plugins import did_you_mean
 
 from .gestures import axis_text, check_keep_labels, parse_gestures
 
@@ -61,8 +62,9 @@ def pool_of(dataset: Dataset, tuning_tasks: Any, target: str) -> list[Video]:
     on_disk = sorted({v.task for v in pool})
     unknown = [t for t in tuning_tasks if t not in on_disk]
     if unknown:
-        raise GestureBenchError(f"tuning_tasks: no task {unknown[0]!r} in the dataset; "
-                                f"tasks: {', '.join(on_disk)}")
+        raise GestureBenchError(f"tuning_tasks: no task {unknown[0]!r} in the dataset"
+                                f"{did_you_mean(unknown[0], on_disk)}; tasks: "
+                                f"{', '.join(on_disk)}")
     return [v for v in pool if v.task in set(tuning_tasks)]
 
 
