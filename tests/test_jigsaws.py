@@ -236,6 +236,22 @@ def test_transcription_errors(tmp_path, text, line, match):
     assert str(err.value).startswith(f"{path}:{line}: ")
 
 
+def test_a_one_frame_boundary_overlap_is_mended_with_a_warning(tmp_path):
+    """``1 10 G1`` then ``10 20 G2`` (an inclusive end read as exclusive): frame 10 is G2's,
+    as in the paper's code, where the later line overwrites; two frames shared are an error."""
+    write_jigsaws(tmp_path, [("Suturing", "B", "001", 20, "1 10 G1\n10 20 G2\n")])
+    ds = JigsawsDataset(tmp_path, cache_root=tmp_path / "c")
+    video = ds.videos()[0]
+    ids = ds.vocabulary("Suturing").ids
+    assert [ids[k] for k in ds.labels(video)] == ["G1"] * 9 + ["G2"] * 11
+    path = tmp_path / "Suturing" / "transcriptions" / "Suturing_B001.txt"
+    assert any(w.startswith(f"{path}:2: segment G2 overlaps the segment on line 1 (G1) by 1 "
+                            "frame(s)") for w in ds.warnings)
+    write_jigsaws(tmp_path, [("Suturing", "B", "001", 20, "1 10 G1\n9 20 G2\n")])
+    with pytest.raises(DataError, match=r":2: segment G2 overlaps .* by 2 frame\(s\)$"):
+        JigsawsDataset(tmp_path, cache_root=tmp_path / "c").videos()
+
+
 def test_tolerance_zero_makes_any_overrun_an_error(tmp_path):
     write_jigsaws(tmp_path, [("Suturing", "B", "001", 20, "1 21 G1\n")])
     with pytest.raises(DataError, match="1 past the end; tolerance 0"):

@@ -146,6 +146,14 @@ def test_segment_errors(tmp_path, text, line, match):
     assert str(err.value).startswith(f"{seg}:{line}: ")
 
 
+def test_a_one_frame_boundary_overlap_is_mended(tmp_path):
+    write_rarp(tmp_path, [("train", "Log_A", 20, "0 10 1\n9 20 2\n")])
+    ds = Rarp45Dataset(tmp_path, cache_root=tmp_path / "c")
+    ids = ds.vocabulary(ds.tasks[0]).ids
+    assert [ids[k] for k in ds.labels(ds.videos()[0])] == ["G1"] * 9 + ["G2"] * 11
+    assert any("overlaps the segment on line 1 (G1) by 1 frame(s)" in w for w in ds.warnings)
+
+
 def test_duplicate_video_ids(tmp_path):
     write_rarp(tmp_path, [("train", "Log_A", 5, "0 5 1\n"), ("test", "Log_A", 5, "0 5 1\n")])
     with pytest.raises(DataError, match="video id 'Log_A' is also used"):

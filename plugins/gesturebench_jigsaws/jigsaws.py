@@ -144,7 +144,8 @@ class JigsawsDataset(LoadedDataset):
                                         "video skipped")
                         continue
                     try:
-                        segs = parse_jigsaws_transcription(f.transcription, JIGSAWS_DESCRIPTIONS)
+                        segs = parse_jigsaws_transcription(
+                            f.transcription, JIGSAWS_DESCRIPTIONS, warnings=warnings)
                         video = self._read_video(f, warnings)
                         segments[f.id] = fit_to_frames(segs, video.n_frames, self.tolerance,
                                                        warnings)

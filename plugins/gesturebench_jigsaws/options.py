@@ -21,7 +21,8 @@ class _Common(PluginOptions):
     root: str | None = Field(None, description="the dataset's folder (auto: generated)")
     unlabeled: Literal["drop", "class"] = Field(
         "drop", description="frames no label covers: dropped (the paper) or one extra class")
-    tolerance: int = Field(5, ge=0, description="frames a label file may overrun its video")
+    tolerance: int = Field(5, ge=0, description="frames a label file may overrun its video "
+                           "(clamped, with a warning)")
     cache_root: str | None = Field(None, description="where parsed label files are cached")
 
 

@@ -74,7 +74,7 @@ class Rarp45Dataset(OneTaskDataset):
                     warnings.append(f"{f.video}: no segments file ({f.segments.name}); "
                                     "video skipped")
                     continue
-                segs = parse_rarp45_segments(f.segments, RARP45_IDS)
+                segs = parse_rarp45_segments(f.segments, RARP45_IDS, warnings=warnings)
                 info = probe(f.video)
                 n_frames = self._count_frames(f.video)
                 if n_frames == 0:

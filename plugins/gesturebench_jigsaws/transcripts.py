@@ -65,22 +65,46 @@ def _int(path: Path, no: int, value: str, what: str) -> int:
         raise DataError(f"{path}:{no}: {what} {value!r} is not an integer") from None
 
 
-def _check_overlaps(segments: list[LabelledSegment]) -> list[LabelledSegment]:
+#: Two segments that share this many frames disagree on their boundary, by an inclusive
+#: against exclusive end (``1 52 G1`` then ``52 90 G5``): mended, with a warning.
+BOUNDARY_FRAMES = 1
+
+
+def _resolve_overlaps(segments: list[LabelledSegment],
+                      warnings: list[str] | None) -> list[LabelledSegment]:
+    """Segments sorted by start, none overlapping. Two that share :data:`BOUNDARY_FRAMES`
+    frames (the paper's code lets the later line overwrite them): the earlier one ends where
+    the later starts, noted in ``warnings``. A wider overlap, or any without ``warnings``, is
+    a :class:`DataError` naming both lines."""
     ordered = sorted(segments, key=lambda s: (s.start, s.line))
-    for prev, cur in zip(ordered, ordered[1:]):  # noqa: B905 - offset by one on purpose
-        if cur.start < prev.end:
+    out: list[LabelledSegment] = []
+    for cur in ordered:
+        prev = out[-1] if out else None
+        if prev is None or cur.start >= prev.end:
+            out.append(cur)
+            continue
+        shared = min(prev.end, cur.end) - cur.start
+        if shared > BOUNDARY_FRAMES or warnings is None:
             raise DataError(f"{cur.where}: segment {cur.label} overlaps the segment on line "
-                            f"{prev.line} ({prev.label})")
-    return ordered
+                            f"{prev.line} ({prev.label}) by {shared} frame(s)")
+        out.pop()
+        if cur.start > prev.start:
+            out.append(LabelledSegment(prev.start, cur.start, prev.label, prev.path, prev.line))
+        warnings.append(f"{cur.where}: segment {cur.label} overlaps the segment on line "
+                        f"{prev.line} ({prev.label}) by {shared} frame(s); that one now ends "
+                        "where this one starts")
+        out.append(cur)
+    return out
 
 
-def parse_jigsaws_transcription(path: Path,
-                                known: Collection[str] | None = None) -> list[LabelledSegment]:
+def parse_jigsaws_transcription(path: Path, known: Collection[str] | None = None, *,
+                                warnings: list[str] | None = None) -> list[LabelledSegment]:
     """Read a JIGSAWS transcription: lines ``start end Gk``, 1-based and inclusive.
 
     Returns segments sorted by start, converted to 0-based half-open ``[start-1, end)``.
     ``known`` restricts the gesture ids (``None``: any ``G<number>``). Malformed lines,
-    unknown labels and overlapping segments raise :class:`DataError` naming ``file:line``.
+    unknown labels and overlapping segments (but for a one-frame boundary, mended and noted
+    in ``warnings`` where given) raise :class:`DataError` naming ``file:line``.
     """
     path = Path(path)
     segments = []
@@ -100,14 +124,16 @@ def parse_jigsaws_transcription(path: Path,
         segments.append(LabelledSegment(start - 1, end, label, path, no))
     if not segments:  # a video without one labelled frame can neither train nor be scored
         raise DataError(f"{path}:1: empty transcription: no 'start end Gk' line")
-    return _check_overlaps(segments)
+    return _resolve_overlaps(segments, warnings)
 
 
-def parse_rarp45_segments(path: Path, ids: Mapping[int, str | None]) -> list[LabelledSegment]:
+def parse_rarp45_segments(path: Path, ids: Mapping[int, str | None], *,
+                          warnings: list[str] | None = None) -> list[LabelledSegment]:
     """Read a RARP-45 segments file: lines ``start end id``, 0-based, end exclusive.
 
     ``ids`` maps each valid integer id to a gesture id, or to ``None`` for ids that mark
     unlabeled frames (0, "Other"); those segments are validated and then left out.
+    Overlaps: as :func:`parse_jigsaws_transcription`.
     """
     path = Path(path)
     segments = []
@@ -127,7 +153,7 @@ def parse_rarp45_segments(path: Path, ids: Mapping[int, str | None]) -> list[Lab
                             "(end is exclusive)")
         label = ids[raw]
         segments.append(LabelledSegment(start, end, label if label is not None else "", path, no))
-    return [s for s in _check_overlaps(segments) if s.label]
+    return [s for s in _resolve_overlaps(segments, warnings) if s.label]
 
 
 def fit_to_frames(segments: Sequence[LabelledSegment], n_frames: int, tolerance: int,
