@@ -23,7 +23,7 @@ class _Common(PluginOptions):
         "drop", description="frames no label covers: dropped (the paper) or one extra class")
     tolerance: int = Field(5, ge=0, description="frames a label file may overrun its video "
                            "(clamped, with a warning)")
-    cache_root: str | None = Field(None, description="where parsed label files are cached")
+    cache_root: str | None = Field(None, description="where frame counts are cached (default: the gesturebench cache)")
 
 
 G14Text = Literal["jigsaws", "paper"]
