@@ -270,6 +270,16 @@ def test_one_line_per_mistake_where_a_value_may_take_two_forms(tmp_path, old, ne
     assert len(lines) == 1 and re.search(message, lines[0]), lines
 
 
+def test_top_level_x_keys_hold_anchors_and_are_ignored(tmp_path):
+    text = ('x-tiny: &tiny {weights: random, preset: tiny}\nx-unused: "${GB_NEVER_SET}"\n'
+            + GOOD.replace("{name: clip-rn50, weights: random}", "{name: clip-rn50, <<: *tiny}"))
+    suite = load_suite(write(tmp_path, text))
+    entry = suite.config.experiments[0].encoders[1]
+    assert entry.options == {"weights": "random", "preset": "tiny"}
+    with pytest.raises(SuiteError, match=r":1: y-tiny: unknown key 'y-tiny'"):
+        load_suite(write(tmp_path, text.replace("x-tiny", "y-tiny")))
+
+
 def test_table_may_be_written_as_a_number(tmp_path):
     suite = load_suite(write(tmp_path, GOOD.replace("    protocol: within-task",
                                                     "    protocol: within-task\n    table: 1")))

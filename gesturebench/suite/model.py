@@ -348,7 +348,8 @@ def load_suite(path: str | Path, *, strict_env: bool = True, check_plugins: bool
     path = Path(path)
     raw, lines = load_yaml_mapping(path)
     unresolved: list[tuple[str, int]] = []
-    data = substitute_env(raw, (), lines, unresolved, strict_env, path)
+    shared = {k: v for k, v in raw.items() if not is_extension_key(k)}  # anchors' holders
+    data = substitute_env(shared, (), lines, unresolved, strict_env, path)
     try:
         config = SuiteConfig.model_validate(data)
     except ValidationError as exc:
@@ -366,6 +367,11 @@ def load_suite(path: str | Path, *, strict_env: bool = True, check_plugins: bool
                 pass
         raise schema from None
     return load_checked(config, path, lines, raw, unresolved, check_plugins)
+
+
+def is_extension_key(key: Any) -> bool:
+    """A top-level ``x-...`` key: a place for YAML anchors that no model reads."""
+    return isinstance(key, str) and key.startswith("x-")
 
 
 def load_checked(config: SuiteConfig, path: Path, lines: dict[Path_, int], raw: dict[str, Any],
