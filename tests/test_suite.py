@@ -442,3 +442,18 @@ def test_a_root_that_cannot_be_opened_is_an_error_at_its_line(tmp_path, monkeypa
         err = capsys.readouterr().err
         assert len(err.strip().splitlines()) == 1 and message in err, err
         assert not (tmp_path / "none").exists()
+
+
+def test_an_only_pattern_that_matches_no_cell_names_the_experiments(tmp_path, monkeypatch,
+                                                                    capsys):
+    monkeypatch.setenv("GESTUREBENCH_CACHE", str(tmp_path / "cache"))
+    tiny = "{name: clip-rn50, weights: random, preset: tiny}"  # planned in a second or two
+    text = (GOOD.replace("[clip-vit-b16, {name: clip-rn50, weights: random}]", f"[{tiny}]")
+            .replace("[bridge-prompt-vit-b16]", f"[{tiny}]")
+            .replace("root: auto}", "root: auto, tasks: [Suturing], users: 2, trials: 1, "
+                                    "min_seconds: 3, max_seconds: 4}"))
+    code = main(["run", str(write(tmp_path, text)), "--dry-run", "--only", "ecn"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1, err
+    assert "--only 'ecn' matches no cell (did you mean 'enc*'?)" in err
+    assert err.endswith("(experiments: enc, zs)")

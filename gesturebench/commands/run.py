@@ -48,13 +48,20 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace, out: TextIO) -> int:
+    from gesturebench.plugins import did_you_mean
+
     cache = Cache(args.cache)
     options = args.executor_option
     suite, plan = plan_suite(args.suite, dry_run=args.dry_run, only=args.only,
                              device=args.device, out=args.out, cache=cache,
                              executor=args.executor, executor_options=options)
     if args.only and not plan.cells:
-        raise GestureBenchError(f"--only {args.only!r} matches no cell")
+        names = [e.name for e in suite.config.experiments]
+        raise GestureBenchError(
+            f"--only {args.only!r} matches no cell"
+            f"{did_you_mean(args.only, [f'{n}*' for n in names])}; a cell is "
+            f"named EXPERIMENT/ENCODER/.../TASK/FOLD/seed=N, so 'NAME*' selects an experiment "
+            f"(experiments: {', '.join(names)})")
     device = plan.device
     console = make_console()
     from gesturebench.stages.rekey import legacy_tunings, rekey_tunings
