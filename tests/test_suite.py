@@ -366,6 +366,25 @@ def test_validate_checks_synthetic_folds_without_generating_the_data(
     assert not (tmp_path / "cache").exists()  # the generator's options answered
 
 
+@pytest.mark.parametrize(("old", "new", "message"), [
+    ("gestures: [none, G1-G5]", "gestures: [none, G1-G50]",
+     r":8: experiments\[1\]: zero-shot: gestures 'G1-G50' names G16, G17, G18, ... \(35 in "
+     r"all\), outside this dataset's gestures"),
+    ("    protocol: zero-shot", "    protocol: zero-shot\n    options: {tuning_tasks: "
+     "[Suturng]}", r":8: experiments\[1\]: tuning_tasks: no task 'Suturng' in the dataset "
+     r"\(did you mean 'Suturing'\?\)"),
+])
+def test_validate_plans_each_condition_on_the_catalogue(tmp_path, monkeypatch, capsys, old,
+                                                        new, message):
+    """What the protocol refuses in `run` fails `validate` too, with no data made and no
+    encoder built."""
+    monkeypatch.setenv("GESTUREBENCH_CACHE", str(tmp_path / "cache"))
+    assert main(["validate", str(write(tmp_path, GOOD.replace(old, new)))]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and re.search(message, err), err
+    assert not (tmp_path / "cache").exists()
+
+
 def test_the_synthetic_catalogue_is_what_the_generator_writes(tmp_path):
     """The catalogue that plans and validates a synthetic suite without data lists the same
     videos, tasks and folds as the generated tree, read by the loader."""
