@@ -286,6 +286,22 @@ def test_table_may_be_written_as_a_number(tmp_path):
     assert suite.config.experiments[0].table == "1"
 
 
+@pytest.mark.parametrize("encoders", [
+    "[clip-vit-b16, clip-vit-b16]", "[clip-vit-b16, {name: clip-vit-b16}]",
+    "[{name: clip-rn50, weights: random}, clip-vit-b16, {weights: random, name: clip-rn50}]",
+])
+def test_an_encoder_entry_listed_twice_is_an_error(tmp_path, encoders):
+    p = write(tmp_path, GOOD.replace("[clip-vit-b16, {name: clip-rn50, weights: random}]",
+                                     encoders))
+    with pytest.raises(SuiteError, match=r":7: experiments\[0\].encoders: encoders\[\d\] "
+                                         r"repeats encoders\[0\], options and label alike"):
+        load_suite(p)
+    # other options, or another label, make another row
+    load_suite(write(tmp_path, GOOD.replace("{name: clip-rn50, weights: random}]",
+                                            "{name: clip-rn50, weights: random}, "
+                                            "{name: clip-rn50, weights: random, seed: 1}]")))
+
+
 def test_a_suite_without_experiments_is_an_error(tmp_path):
     p = write(tmp_path, "name: t\ndataset: {name: synthetic}\nexperiments: []\n")
     with pytest.raises(SuiteError, match=r":3: experiments: no experiment listed"):

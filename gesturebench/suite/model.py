@@ -244,6 +244,13 @@ class ExperimentConfig(_Strict):
     def _non_empty(cls, v: list[Any]) -> list[Any]:
         if not v:
             raise ValueError("at least one encoder is required")
+        seen: list[Any] = []
+        for i, entry in enumerate(v):  # the same entry twice would be one row, shown twice
+            same = (EncoderConfig(name=entry) if isinstance(entry, str) else entry).model_dump()
+            if same in seen:
+                raise ValueError(f"encoders[{i}] repeats encoders[{seen.index(same)}], options "
+                                 "and label alike; give one of them other options or remove it")
+            seen.append(same)
         return v
 
     @field_validator("seeds", "folds", "tasks")
