@@ -262,6 +262,9 @@ def test_a_list_that_runs_nothing_or_a_bad_seed_is_an_error_at_its_line(tmp_path
     ("    protocol: within-task", "    protocol: within-task\n    options: {tuning_tasks: al}",
      r":7: experiments\[0\].options.tuning_tasks: protocol 'within-task' option tuning_tasks: "
      r"Input should be 'all' or 'target'; or Input should be a valid list"),
+    # the suite's own keys alike
+    ("folds: [B]", "folds: B", r":3: folds: Input should be 'all'; or Input should be a valid "
+                               r"list"),
 ])
 def test_one_line_per_mistake_where_a_value_may_take_two_forms(tmp_path, old, new, message):
     with pytest.raises(SuiteError) as err:

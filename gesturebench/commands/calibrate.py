@@ -46,7 +46,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="timed seconds per measurement (default 1, quick set 0.3)")
     p.add_argument("--full", action=argparse.BooleanOptionalAction, default=None,
                    help="the full set: longer tuning and fit runs (default on a GPU; on a "
-                        "CPU the quick set, a few minutes)")
+                        "CPU the quick set: about a minute for tiny encoders, but each "
+                        "full-size encoder's own tuning takes minutes there)")
     add_pairs_option(p, "--encoder-option",
                      help="an option for every encoder (YAML value), e.g. preset=tiny: the "
                         "figures are then those of that variant, and serve suite entries "

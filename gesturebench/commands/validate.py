@@ -9,7 +9,7 @@ from typing import Any
 
 from gesturebench.console import make_console
 from gesturebench.errors import GestureBenchError
-from gesturebench.suite.model import Suite, load_suite
+from gesturebench.suite.model import DatasetConfig, Suite, load_suite
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -25,7 +25,7 @@ class _Datasets:
     def __init__(self) -> None:
         self._opened: dict[str, tuple[Any, bool]] = {}  # dataset, whether data was read
 
-    def open(self, dcfg: Any) -> tuple[Any, bool]:
+    def open(self, dcfg: DatasetConfig) -> tuple[Any, bool]:
         from gesturebench.plugins import registry
         from gesturebench.stages.plan import open_dataset
         from gesturebench.stages.specs import DatasetRef

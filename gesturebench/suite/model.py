@@ -449,7 +449,8 @@ def _plainly_other_branch(err: Any) -> bool:
 def _validation_error(exc: ValidationError, path: Path, lines: dict[Path_, int]) -> SuiteError:
     """Every schema problem, one line each; unknown keys first (a misspelt key is usually
     also the cause of the "missing" error that follows it)."""
-    unknown, other = [], []
+    unknown: list[str] = []
+    other: dict[Path_, list[str]] = {}  # a union's branches at one key: one line
     meant: set[Path_] = set()  # keys an unknown key was probably meant to be
     errors = sorted(exc.errors(), key=lambda e: e["type"] != "extra_forbidden")
     for err in errors:
@@ -471,8 +472,11 @@ def _validation_error(exc: ValidationError, path: Path, lines: dict[Path_, int])
             msg = f"missing required key {loc[-1]!r}"
         else:
             msg = err["msg"].removeprefix("Value error, ")
-        other.append(f"{path}:{_line(lines, loc)}: {format_path(loc)}: {msg}")
-    return SuiteError("\n".join(dict.fromkeys(unknown + other)))
+        if msg not in other.setdefault(loc, []):
+            other[loc].append(msg)
+    joined = [f"{path}:{_line(lines, loc)}: {format_path(loc)}: {'; or '.join(msgs)}"
+              for loc, msgs in other.items()]
+    return SuiteError("\n".join(dict.fromkeys(unknown + joined)))
 
 
 def _fill_defaults(suite: Suite) -> None:
