@@ -13,6 +13,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, ValidationError
 
+from gesturebench.errors import GestureBenchError
 from gesturebench.plugins import did_you_mean
 from gesturebench.weights import weights_kind
 
@@ -66,7 +67,6 @@ def refuse_bad_options(kind: str, name: str, options: dict[str, Any]) -> None:
     """The check a suite's options get, for the commands that take a plugin's options on
     the command line (``extract --option``, ``data inspect --set``): the first problem as a
     one-line :class:`GestureBenchError`, before any data is read or model built."""
-    from gesturebench.errors import GestureBenchError
     from gesturebench.plugins import registry
 
     entry = registry(kind).get(name)

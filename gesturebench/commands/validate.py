@@ -85,8 +85,8 @@ def check_protocol_plans(suite: Suite, datasets: _Datasets) -> None:
     from gesturebench.plugins import registry
     from gesturebench.stages.plan import protocol_options
     from gesturebench.suite.model import (
-        ENCODER_PROTOCOL_OPTIONS,
         combine_parts,
+        condition_options,
         encoder_entries,
         grid_points,
     )
@@ -109,11 +109,10 @@ def check_protocol_plans(suite: Suite, datasets: _Datasets) -> None:
                 parts = combine_parts(entry) if entry.combine is not None else [entry]
                 tunes = any(encoders.get(p.name).tuning_mode(p.options) != "none"
                             for p in parts)
-                options = {**point, **{k: entry.options[k] for k in ENCODER_PROTOCOL_OPTIONS
-                                       if k in entry.options}}
                 try:
+                    options = protocol_options(model, condition_options(point, entry))
                     protocol.plan(dataset, tasks=tasks, folds=folds, tunes=tunes,
-                                  options=protocol_options(model, options))
+                                  options=options)
                 except GestureBenchError as exc:
                     raise suite.error(("experiments", ei), str(exc)) from None
 

@@ -62,13 +62,13 @@ from gesturebench.stages.specs import (
     TuneSpec,
 )
 from gesturebench.suite.model import (
-    ENCODER_PROTOCOL_OPTIONS,
     DatasetConfig,
     EncoderConfig,
     ExtractConfig,
     HeadConfig,
     Suite,
     combine_parts,
+    condition_options,
     encoder_entries,
     grid_points,
     open_catalogue,
@@ -370,10 +370,7 @@ class Planner:
                 # a combined entry's parts are keyed (and shared) one by one
                 info = self.combined_info(entry, build) if entry.combine is not None \
                     else self.encoder_for(entry, build)
-                options = dict(point)
-                for key in ENCODER_PROTOCOL_OPTIONS:  # e.g. one encoder asks for the code's leak
-                    if key in entry.options:  # validate rejected a different experiment value
-                        options[key] = entry.options[key]
+                options = condition_options(point, entry)  # e.g. one asks for the code's leak
                 try:
                     fold_plans = protocol.plan(dataset, tasks=tasks, folds=folds,
                                                tunes=info.mode != "none",

@@ -505,6 +505,13 @@ def _default(reg: Any, suite: Suite, at: Path_) -> str:
 ENCODER_PROTOCOL_OPTIONS = ("tuning_users",)
 
 
+def condition_options(point: dict[str, Any], entry: EncoderConfig) -> dict[str, Any]:
+    """The protocol options of one cell: the grid point's, with those the encoder entry sets
+    for its own cells (``validate`` refused a different experiment value)."""
+    return {**point, **{k: entry.options[k] for k in ENCODER_PROTOCOL_OPTIONS
+                        if k in entry.options}}
+
+
 def _check_contradictions(suite: Suite) -> None:
     """An option set on an encoder entry and, differently, on its experiment (``options`` or a
     ``grid`` value) is a contradiction: the planner would have to drop one value silently."""
