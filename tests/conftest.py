@@ -21,6 +21,12 @@ def pytest_configure(config: pytest.Config) -> None:
         path = tempfile.mkdtemp(prefix="gesturebench-machine-")
         _MADE.append(path)
         os.environ["GESTUREBENCH_MACHINE_DIR"] = path
+    # Weights caches of their own: a test never finds (or writes) the user's downloads, so
+    # what it expects of a missing tagged file holds on a machine that has them too.
+    caches = tempfile.mkdtemp(prefix="gesturebench-test-caches-")
+    _MADE.append(caches)
+    os.environ["HF_HUB_CACHE"] = os.path.join(caches, "huggingface")
+    os.environ["TORCH_HOME"] = os.path.join(caches, "torch")
 
 
 def pytest_unconfigure(config: pytest.Config) -> None:

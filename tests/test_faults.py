@@ -366,6 +366,19 @@ def test_yaml_alias_expansion_is_refused_in_one_line(env, data_root, capsys):
     assert cli(capsys, "validate", str(suite))[0] == 0
 
 
+@pytest.mark.parametrize(("text", "line"), [
+    ("name: t\n\n\nx: " + "[" * 5000 + "]" * 5000 + "\n", 4),  # flow nesting on line 4
+    ("name: t\nx:\n" + "".join(" " * i + "a:\n" for i in range(1, 1500)), None),  # indents
+])
+def test_yaml_nested_too_deeply_is_one_line_at_its_line(env, capsys, text, line):
+    (env / "deep.yaml").write_text(text)
+    code, _, err = cli(capsys, "validate", "deep.yaml")
+    (message,) = lines(err)
+    assert code == 2 and message.endswith(": invalid YAML: nested too deeply"), message
+    at = int(message.split(":")[2])
+    assert at == line if line is not None else 2 < at <= text.count("\n"), message
+
+
 # ---- runs with nothing to run, unwritable folders ---------------------------------------------
 
 

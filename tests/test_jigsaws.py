@@ -252,6 +252,29 @@ def test_a_one_frame_boundary_overlap_is_mended_with_a_warning(tmp_path):
         JigsawsDataset(tmp_path, cache_root=tmp_path / "c").videos()
 
 
+@pytest.mark.parametrize(("text", "labels"), [
+    # a one-frame segment at the start of a longer one: only that frame changes hands
+    ("1 20 G1\n1 1 G2\n", ["G2"] + ["G1"] * 19),
+    # ... read first: the later line (G1) keeps the frame, G2 has none left
+    ("1 1 G2\n1 20 G1\n", ["G1"] * 20),
+    # one frame inside a longer segment: the longer one keeps both sides
+    ("1 20 G1\n8 8 G3\n", ["G1"] * 7 + ["G3"] + ["G1"] * 12),
+    # the boundary written the other way round: the earlier line loses nothing it keeps alone
+    ("10 20 G2\n1 10 G1\n", ["G1"] * 10 + ["G2"] * 10),
+    # a one-frame boundary at each end of one segment
+    ("1 10 G1\n10 15 G2\n15 20 G3\n", ["G1"] * 9 + ["G2"] * 5 + ["G3"] * 6),
+])
+def test_every_one_frame_overlap_is_mended_as_the_later_line_overwrites(tmp_path, text,
+                                                                         labels):
+    """The paper's code fills a label array line by line: what it reads is what we read,
+    whichever way round the two segments share their frame."""
+    write_jigsaws(tmp_path, [("Suturing", "B", "001", 20, text)])
+    ds = JigsawsDataset(tmp_path, cache_root=tmp_path / "c")
+    ids = ds.vocabulary("Suturing").ids
+    assert [ids[k] if k >= 0 else None for k in ds.labels(ds.videos()[0])] == labels
+    assert any("this later line keeps the shared frame(s)" in w for w in ds.warnings)
+
+
 def test_tolerance_zero_makes_any_overrun_an_error(tmp_path):
     write_jigsaws(tmp_path, [("Suturing", "B", "001", 20, "1 21 G1\n")])
     with pytest.raises(DataError, match="1 past the end; tolerance 0"):
@@ -331,3 +354,47 @@ def test_video_name_must_match_pattern(tmp_path):
     write_video(tmp_path / "Suturing" / "video" / "Suturing_notes_capture1.avi", 5)
     ds = JigsawsDataset(tmp_path, cache_root=tmp_path / "c")
     assert [v.id for v in ds.videos()] == ["Suturing_B001"]
+
+
+def test_a_named_pipe_for_a_video_or_a_transcription_fails_and_never_blocks(tmp_path):
+    """A FIFO named like data would block the first read forever: refused before opening."""
+    import os
+
+    write_jigsaws(tmp_path, [("Suturing", "B", "001", 20, "1 20 G1\n")])
+    video = tmp_path / "Suturing" / "video" / "Suturing_B001_capture1.avi"
+    video.unlink()
+    os.mkfifo(video)
+    with pytest.raises(DataError, match=rf"{video}: not a regular file \(a named pipe"):
+        JigsawsDataset(tmp_path, cache_root=tmp_path / "c").videos()
+    video.unlink()
+    write_video(video, 20)
+    text = tmp_path / "Suturing" / "transcriptions" / "Suturing_B001.txt"
+    text.unlink()
+    os.mkfifo(text)
+    with pytest.raises(DataError, match="no usable video"):  # as if it had none
+        JigsawsDataset(tmp_path, cache_root=tmp_path / "c").videos()
+
+
+def test_a_transcription_not_in_utf8_names_its_line(tmp_path):
+    write_jigsaws(tmp_path, [("Suturing", "B", "001", 20, None)])
+    text = tmp_path / "Suturing" / "transcriptions" / "Suturing_B001.txt"
+    text.parent.mkdir(parents=True, exist_ok=True)
+    text.write_bytes(b"1 10 G1 \r\n11 20 G2 \xa0\r\n")
+    with pytest.raises(DataError, match=rf"^{text}:2: not UTF-8 text \(byte 0xa0\)"):
+        JigsawsDataset(tmp_path, cache_root=tmp_path / "c").videos()
+
+
+@pytest.mark.parametrize("folder", ["suturing", "Knot Tying", "needle-passing"])
+def test_a_task_folder_spelt_otherwise_is_named_not_ignored(tmp_path, folder):
+    write_jigsaws(tmp_path, [("Suturing", "B", "001", 20, "1 20 G1\n")])
+    (tmp_path / folder).mkdir()
+    ds = JigsawsDataset(tmp_path, cache_root=tmp_path / "c")
+    ds.videos()
+    assert any(w.startswith(f"{tmp_path / folder}: named like the ") and "rename it" in w
+               for w in ds.warnings), ds.warnings
+    shutil.rmtree(tmp_path / "Suturing")
+    (tmp_path / folder).rmdir()
+    (tmp_path / "suturing" / "video").mkdir(parents=True)
+    with pytest.raises(DataError, match=rf"{tmp_path / 'suturing'} is spelt otherwise than "
+                                        "Suturing: rename it"):
+        JigsawsDataset(tmp_path, cache_root=tmp_path / "c")

@@ -4,6 +4,7 @@ standardisation on the fold's training users only (recomputed here), signal, and
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -282,3 +283,39 @@ def test_a_non_finite_training_value_fails_its_cells_naming_its_file_and_line(
     (doc,) = load_results(tmp_path / "run", include_failed=True)
     assert doc["status"] == "failed"
     assert f"{bad}:7: non-finite value 'inf' in column 41" in doc["error"]
+
+
+def test_extract_reads_kinematics_and_keys_them_by_content(tiny_jigsaws_root, tmp_path, capsys):
+    """``gesturebench extract`` gives a no-pixels encoder's own signal (nothing decoded), and
+    an edited kinematics file is extracted again, not served from the cache."""
+    root = tmp_path / "JIGSAWS"
+    shutil.copytree(tiny_jigsaws_root, root)
+    args = ["extract", "--encoder", "jigsaws-kinematics", "--option", "standardise=none",
+            "--option", "groups=[psm_position]", "--dataset", "jigsaws", "--root", str(root),
+            "--task", "Suturing", "--cache", str(tmp_path / "cache"), "--quiet", "--export",
+            str(tmp_path / "out")]
+    assert main(args) == 0, capsys.readouterr().err
+    assert " 0 from the cache" in capsys.readouterr().err
+    ds = create_dataset("jigsaws", root=str(root), tasks=["Suturing"],
+                        cache_root=str(tmp_path / "c"))
+    video = ds.videos()[0]
+    kin = kinematics_path(video.id, video_path=video.path)
+    exported = np.load(tmp_path / "out" / f"{video.id}.npy")
+    cols = GROUPS["psm_position"]
+    assert np.array_equal(exported, read_kinematics(kin)[:video.n_frames, cols].astype(np.float16))
+    rows = kin.read_text().splitlines()
+    kin.write_text("\n".join(" ".join("1.0" for _ in r.split()) for r in rows) + "\n")
+    assert main(args) == 0
+    assert "1 extracted" in capsys.readouterr().err
+    assert np.load(tmp_path / "out" / f"{video.id}.npy")[0].tolist() == [1.0] * len(cols)
+
+
+def test_kinematics_text_faults_name_the_file_and_line(tmp_path):
+    kin, _ = _kinematics_tree(tmp_path, rows=3)
+    lines = kin.read_bytes().splitlines(keepends=True)
+    kin.write_bytes(b"\xef\xbb\xbf" + b"".join(lines))  # a byte-order mark is fine
+    assert read_kinematics(kin).shape == (3, 76)
+    kin.write_bytes(lines[0] + lines[1] + b"0.5 \xe9" + lines[2][4:])
+    with pytest.raises(DataError, match=rf"^{kin}:3: not UTF-8 text \(byte 0xe9\); expected a "
+                                        "kinematics file$"):
+        read_kinematics(kin)

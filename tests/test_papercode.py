@@ -454,7 +454,9 @@ def test_paper_code_dry_run_needs_no_data_and_names_the_weights_files(
     weights = tmp_path / "weights"
     assert [(f["path"], f["present"]) for f in info["weights_files"]] == [
         (str(weights / "actionclip" / "vit-b-16-32f.pt"), False),
-        (str(weights / "i3d" / "rgb_imagenet.pt"), False)]
+        (str(weights / "i3d" / "rgb_imagenet.pt"), False),
+        (str(weights / "open_clip" / "RN50-openai.safetensors"), False),  # the (OpenAI) rows
+        (str(weights / "open_clip" / "ViT-B-16-openai.safetensors"), False)]
     assert "ActionCLIP" in info["weights_files"][0]["note"]
     cells = [c["cell"] for c in info["cells"]]
     for table in ("table1-jigsaws-encoders/I3D/", "table1-jigsaws-encoders/3DResNet/",
@@ -471,6 +473,6 @@ def test_paper_code_dry_run_needs_no_data_and_names_the_weights_files(
     monkeypatch.setenv("COLUMNS", "400")
     assert main(["run", suite, "--dry-run"]) == 0
     out = capsys.readouterr().out
-    assert "weights files a real run reads: 2" in out
+    assert "weights files a real run reads: 4" in out
     assert f"missing {weights / 'actionclip' / 'vit-b-16-32f.pt'}" in out
     assert f"present {target}" in out

@@ -153,7 +153,7 @@ def test_disabling_protocols_imports_none_of_it_and_disables_openvocab() -> None
 # Every cross-plugin import is declared
 # --------------------------------------------------------------------------------------------
 
-#: ``"gesturebench_clip.encoder:clip_weights_files"``-style references (lazy factories and
+#: ``"gesturebench_clip.encoder:vit_b16_weights_files"``-style references (lazy factories and
 #: rules), which import the named module as surely as an import statement
 _REF = re.compile(r"^(gesturebench_\w+)(\.\w+)*:")
 

@@ -154,6 +154,18 @@ def test_a_one_frame_boundary_overlap_is_mended(tmp_path):
     assert any("overlaps the segment on line 1 (G1) by 1 frame(s)" in w for w in ds.warnings)
 
 
+def test_a_one_frame_overlap_with_other_keeps_the_gesture_around_it(tmp_path):
+    """Id 0 (Other) written later over one frame of G1: that frame is unlabeled, G1 keeps
+    the rest, and the warning names Other's frames as unlabeled, not as an empty label."""
+    write_rarp(tmp_path, [("train", "Log_A", 20, "0 20 1\n0 1 0\n")])
+    ds = Rarp45Dataset(tmp_path, cache_root=tmp_path / "c")
+    ids = ds.vocabulary(ds.tasks[0]).ids
+    labels = ds.labels(ds.videos()[0])
+    assert labels[0] < 0 and [ids[k] for k in labels[1:]] == ["G1"] * 19
+    assert any("segment unlabeled overlaps the segment on line 1 (G1) by 1 frame(s)" in w
+               for w in ds.warnings)
+
+
 def test_duplicate_video_ids(tmp_path):
     write_rarp(tmp_path, [("train", "Log_A", 5, "0 5 1\n"), ("test", "Log_A", 5, "0 5 1\n")])
     with pytest.raises(DataError, match="video id 'Log_A' is also used"):
@@ -166,3 +178,45 @@ def test_nested_deeper_is_found(tmp_path):
     (d / "EndoscopeImageMemory_0_sync.segments.txt").write_text("0 6 5\n")
     ds = Rarp45Dataset(tmp_path, cache_root=tmp_path / "c")
     assert [v.id for v in ds.videos()] == ["Log_Q"]
+
+
+def test_both_cameras_of_a_recording_give_the_left_one(tmp_path):
+    """The paper's code reads ``EndoscopeImageMemory_0_sync``; a folder that also holds the
+    right camera is one video, not a clash of ids."""
+    write_rarp(tmp_path, [("train", "Log_A", 20, "0 20 1\n"), ("test", "Log_B", 20, "0 20 2\n")])
+    d = rarp_video_dir(tmp_path, "train", "Log_A")
+    write_video(d / "EndoscopeImageMemory_1_sync.avi", 20)
+    (d / "EndoscopeImageMemory_1_sync.segments.txt").write_text("0 20 3\n")
+    ds = Rarp45Dataset(tmp_path, cache_root=tmp_path / "c")
+    assert [(v.id, v.path.name) for v in ds.videos()] == [
+        ("Log_A", "EndoscopeImageMemory_0_sync.avi"), ("Log_B", "EndoscopeImageMemory_0_sync.avi")]
+    assert not any("EndoscopeImageMemory_1" in w for w in ds.warnings)
+
+
+def test_files_that_fit_no_video_are_warned_not_dropped_silently(tmp_path):
+    write_rarp(tmp_path, [("train", "Log_A", 20, "0 20 1\n"), ("test", "Log_B", 20, "0 20 2\n")])
+    lone = rarp_video_dir(tmp_path, "train", "Log_C")
+    lone.mkdir(parents=True)
+    (lone / "EndoscopeImageMemory_0_sync.segments.txt").write_text("0 20 1\n")
+    upper = rarp_video_dir(tmp_path, "train", "Log_D")
+    write_video(upper / "EndoscopeImageMemory_0_sync.AVI", 20)
+    plain = rarp_video_dir(tmp_path, "test", "Log_E")
+    write_video(plain / "EndoscopeImageMemory_0.avi", 20)
+    ds = Rarp45Dataset(tmp_path, cache_root=tmp_path / "c")
+    assert [v.id for v in ds.videos()] == ["Log_A", "Log_B"]
+    warned = "\n".join(ds.warnings)
+    assert f"{lone / 'EndoscopeImageMemory_0_sync.segments.txt'}: a segments file without " \
+           "its video" in warned
+    assert f"{upper / 'EndoscopeImageMemory_0_sync.AVI'}: not named as a RARP-45 video" in warned
+    assert f"{plain / 'EndoscopeImageMemory_0.avi'}: not named as a RARP-45 video" in warned
+
+
+def test_a_linked_video_folder_is_followed(tmp_path):
+    write_rarp(tmp_path / "a", [("train", "Log_A", 20, "0 20 1\n"), ("test", "Log_B", 20,
+                                                                     "0 20 2\n")])
+    write_rarp(tmp_path / "disk2", [("train", "Log_C", 20, "0 20 3\n")])
+    (tmp_path / "a" / "RARP-45_train" / "train" / "Log_C").symlink_to(
+        tmp_path / "disk2" / "RARP-45_train" / "train" / "Log_C", target_is_directory=True)
+    ds = Rarp45Dataset(tmp_path / "a", cache_root=tmp_path / "c")
+    assert {v.id: ds.split_of(v) for v in ds.videos()} == {"Log_A": "train", "Log_B": "test",
+                                                           "Log_C": "train"}

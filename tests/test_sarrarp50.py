@@ -300,3 +300,45 @@ def test_the_table_names_rows_not_scored_as_the_challenge_scores():
     assert scoring_differs(result(6)) is None and scoring_differs(result(6, "class")) is None
     assert scoring_differs(result(1, "unlabeled")) == (
         "stride 1, not 6 (one frame per 10 Hz row), 'other' unlabeled, not a class")
+
+
+def _splits(root: Path, tmp_path: Path) -> dict[str, str]:
+    ds = create_dataset("sar-rarp50", root=str(root), cache_root=str(tmp_path / "cache"))
+    return {v.id: ds.split_of(v) for v in ds.videos()}
+
+
+@pytest.mark.parametrize("folder", ["testing_set", "SAR_RARP50_test_set", "Test", "test-2"])
+def test_a_test_folder_is_known_by_a_word_of_its_name(fixture_root, tmp_path, folder):
+    root = tmp_path / "sar"
+    shutil.copytree(fixture_root, root)
+    (root / "test").rename(root / folder)
+    assert _splits(root, tmp_path)["video_41"] == "test"
+
+
+def test_linked_folders_are_followed_and_a_loop_is_read_once(fixture_root, tmp_path):
+    """A split folder on another disk, linked in, keeps its videos (``rglob`` on Python 3.11
+    would skip it); a link back up the tree neither loops nor doubles a video."""
+    root = tmp_path / "sar"
+    shutil.copytree(fixture_root, root)
+    elsewhere = tmp_path / "other-disk" / "test"
+    elsewhere.parent.mkdir()
+    (root / "test").rename(elsewhere)
+    (root / "test").symlink_to(elsewhere, target_is_directory=True)
+    (root / "train1" / "up").symlink_to(root, target_is_directory=True)
+    assert _splits(root, tmp_path) == {"video_01": "train", "video_02": "train",
+                                       "video_03": "train", "video_41": "test"}
+
+
+def test_an_official_test_video_that_trains_and_missing_rows_are_warned(fixture_root, tmp_path):
+    root = tmp_path / "sar"
+    shutil.copytree(fixture_root, root)
+    (root / "test").rename(root / "held_out")  # no word of it says test
+    labels = root / "train1" / "video_03" / "action_discrete.txt"
+    rows = labels.read_text().splitlines()
+    labels.write_text("\n".join(rows[:2] + rows[5:]) + "\n")  # frames 12-24 not annotated
+    ds = create_dataset("sar-rarp50", root=str(root), cache_root=str(tmp_path / "cache"))
+    assert {v.id: ds.split_of(v) for v in ds.videos()}["video_41"] == "train"
+    assert any("video_41 is an official test video (41-50)" in w for w in ds.warnings)
+    (gap,) = [w for w in ds.warnings if "gap(s)" in w]
+    assert gap.startswith(f"{labels}:2: 1 gap(s) in the 10 Hz annotations") and \
+        "from frame 6 (line 2) to 30 (line 3)" in gap

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 import subprocess
 import sys
@@ -347,6 +348,22 @@ def test_weights_that_can_be_loaded_pass(tmp_path, encoder):
     load_suite(write(tmp_path, GOOD.replace("{name: clip-rn50, weights: random}", encoder)))
 
 
+def validate_notes(suite: Path, home: Path) -> list[str]:
+    """``validate``'s notes in a fresh process whose weights caches are all under ``home``
+    (ours, torch.hub's, Hugging Face's), checking that it imported neither torch nor
+    open_clip."""
+    env = {**os.environ, "GESTUREBENCH_WEIGHTS": str(home / "weights"),
+           "TORCH_HOME": str(home / "torch"), "HF_HUB_CACHE": str(home / "hf")}
+    code = ("import sys; from gesturebench.cli import main; rc = main(['validate', sys.argv[1]]);"
+            "print('HEAVY', [m for m in ('torch', 'open_clip') if m in sys.modules]); "
+            "sys.exit(rc)")
+    proc = subprocess.run([sys.executable, "-c", code, str(suite)], capture_output=True,
+                          text=True, timeout=120, env=env)
+    assert proc.returncode == 0, proc.stderr
+    assert "HEAVY []" in proc.stdout
+    return [line for line in proc.stdout.splitlines() if line.startswith("note:")]
+
+
 def test_validate_names_missing_weights_files_and_imports_no_torch(tmp_path):
     """The notes come from what the plugins declare, so validating stays light."""
     p = write(tmp_path, GOOD.replace(
@@ -354,16 +371,77 @@ def test_validate_names_missing_weights_files_and_imports_no_torch(tmp_path):
         f"{{name: i3d-r50, weights: {tmp_path / 'k400.pyth'}}}, "
         f"{{name: r3d-50, weights: {tmp_path / 'r3d.pth'}}}"))
     (tmp_path / "r3d.pth").write_bytes(b"present")
-    code = ("import sys; from gesturebench.cli import main; rc = main(['validate', sys.argv[1]]);"
-            "print('HEAVY', [m for m in ('torch', 'open_clip') if m in sys.modules]); "
-            "sys.exit(rc)")
-    proc = subprocess.run([sys.executable, "-c", code, str(p)], capture_output=True,
-                          text=True, timeout=120)
-    assert proc.returncode == 0, proc.stderr
-    assert "HEAVY []" in proc.stdout
-    notes = [line for line in proc.stdout.splitlines() if line.startswith("note:")]
-    assert notes == [f"note: video ResNet weights: {tmp_path / 'k400.pyth'} is not on this "
-                     f"machine ({p}:7); `run` will need it"]
+    vit = tmp_path / "weights" / "open_clip" / "ViT-B-16-openai.safetensors"
+    # clip-vit-b16 (line 7) and bridge-prompt-vit-b16 (line 10) read one file: one note
+    assert validate_notes(p, tmp_path) == [
+        "note: CLIP ViT-B-16 weights 'openai', from https://huggingface.co/timm/"
+        f"vit_base_patch16_clip_224.openai/resolve/main/open_clip_model.safetensors: {vit} is "
+        f"not on this machine ({p}:7); `run` will need it",
+        f"note: video ResNet weights: {tmp_path / 'k400.pyth'} is not on this machine ({p}:7); "
+        "`run` will need it"]
+
+
+def put_in_hf_cache(hf: Path, repo: str, name: str) -> None:
+    """A file as huggingface_hub's cache holds a download (refs/main → a snapshot)."""
+    folder = hf / f"models--{repo.replace('/', '--')}"
+    (folder / "refs").mkdir(parents=True)
+    (folder / "refs" / "main").write_text("0" * 40)
+    (folder / "snapshots" / ("0" * 40)).mkdir(parents=True)
+    (folder / "snapshots" / ("0" * 40) / name).write_bytes(b"weights")
+
+
+@pytest.mark.parametrize(("encoder", "place", "missing"), [
+    ("clip-rn50", "weights/open_clip/RN50-openai.pt", "weights/open_clip/RN50-openai.safetensors"),
+    ("bridge-prompt-rn50", "hf:timm/resnet50_clip.openai/open_clip_model.safetensors",
+     "weights/open_clip/RN50-openai.safetensors"),
+    ("{name: clip-vit-b16, weights: openai}",
+     "hf:timm/vit_base_patch16_clip_224.openai/open_clip_pytorch_model.bin",
+     "weights/open_clip/ViT-B-16-openai.safetensors"),
+    ("i3d-r50", "torch/hub/checkpoints/I3D_8x8_R50.pyth", "torch/hub/checkpoints/I3D_8x8_R50.pyth"),
+    ("{name: resnet3d, weights: kinetics400}", "torch/hub/checkpoints/SLOW_8x8_R50.pyth",
+     "torch/hub/checkpoints/SLOW_8x8_R50.pyth"),
+])
+def test_validate_looks_for_tagged_weights_where_a_run_does(tmp_path, encoder, place, missing):
+    """A tag's file is noted missing at the place the offline error names, and not noted
+    where a run would find it: put there by hand, or in the Hugging Face or torch.hub cache."""
+    text = textwrap.dedent(f"""\
+        name: t
+        dataset: {{name: synthetic, root: auto}}
+        folds: [B]
+        experiments:
+          - {{name: enc, protocol: within-task, encoders: [{encoder}]}}
+        """)
+    p = write(tmp_path, text)
+    notes = validate_notes(p, tmp_path)
+    assert len(notes) == 1 and f"{tmp_path / missing} is not on this machine ({p}:5)" in notes[0]
+    if place.startswith("hf:"):
+        repo, _, name = place[3:].rpartition("/")
+        put_in_hf_cache(tmp_path / "hf", repo, name)
+    else:
+        (tmp_path / place).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / place).write_bytes(b"weights")
+    assert validate_notes(p, tmp_path) == []
+
+
+def test_torch_free_weights_places_agree_with_the_libraries(monkeypatch, tmp_path):
+    """validate finds tagged weights without torch or open_clip, from copies of what those
+    libraries say: open_clip's Hugging Face locations, torch.hub's folder."""
+    import open_clip
+    import torch.hub
+
+    from gesturebench_clip.models import HUB_LOCATIONS
+    from gesturebench_pytorchvideo.models import torch_hub_dir
+
+    for (arch, tag), hub in HUB_LOCATIONS.items():
+        assert open_clip.get_pretrained_cfg(arch, tag)["hf_hub"] == hub
+    for env in ({}, {"XDG_CACHE_HOME": str(tmp_path / "xdg")},
+                {"XDG_CACHE_HOME": str(tmp_path / "xdg"), "TORCH_HOME": str(tmp_path / "th")},
+                {"TORCH_HOME": "~/th"}):
+        for name in ("XDG_CACHE_HOME", "TORCH_HOME"):
+            monkeypatch.delenv(name, raising=False)
+        for name, value in env.items():
+            monkeypatch.setenv(name, value)
+        assert torch_hub_dir() == Path(torch.hub.get_dir()), env
 
 
 @pytest.mark.parametrize(("dataset", "folds", "message"), [

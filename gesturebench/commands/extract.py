@@ -88,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
             features[video.id] = store.get_or_extract(
                 encoder, video, encoder_key=key, stride=args.stride,
                 batch_size=args.batch_size, device=device, precision=precision,
-                progress=progress, mmap=True)
+                progress=progress, mmap=True, name=args.encoder)
             progress.advance(overall, len(features[video.id]))
     cached = len(videos) - store.encoder_calls
     console.print(f"{len(videos)} videos: {store.encoder_calls} extracted, {cached} from the "

@@ -161,6 +161,7 @@ def video_fingerprint(path: Path | str) -> str:
     path = Path(path)
     if is_frame_source(path):
         return _frames_fingerprint(path)
+    _refuse_special(path)
     try:
         size = path.stat().st_size
         h = hashlib.sha256(f"gesturebench-video-v1:{size}:".encode())
@@ -182,6 +183,12 @@ def _os_reason(exc: OSError) -> str:
     return text[0].lower() + text[1:]
 
 
+def _refuse_special(path: Path) -> None:
+    """A named pipe or a device named like a video would block the first read: refused."""
+    if path.exists() and not path.is_dir() and not path.is_file():
+        raise VideoDecodeError(path, "not a regular file (a named pipe or a device)")
+
+
 def _check_readable(path: Path) -> None:
     """OpenCV says only "cannot open" for every reason; ask the system first, so that a
     permission problem says "permission denied" and not "corrupt video"."""
@@ -189,6 +196,7 @@ def _check_readable(path: Path) -> None:
         raise VideoDecodeError(path, "is a directory, not a video file")
     if not path.exists():
         raise VideoDecodeError(path, "video file not found")
+    _refuse_special(path)
     try:
         with open(path, "rb") as f:
             head = f.read(1)

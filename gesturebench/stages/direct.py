@@ -3,13 +3,12 @@
 Such an encoder is registered with the capability ``no-pixels`` and implements
 :meth:`gesturebench.interfaces.Encoder.encode_video`, reading its own per-video signal aligned
 to the frames that the dataset reports (``video.n_frames``); the extract stage then decodes
-nothing. Every other encoder goes through :func:`gesturebench.stages.extract.extract_videos`.
+nothing. :func:`gesturebench.stages.extract.encoder_features` chooses between the two.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -26,20 +25,14 @@ def reads_pixels(name: str) -> bool:
     return NO_PIXELS not in registry("encoders").get(name).capabilities
 
 
-def encoder_features(encoder: Any, videos: Sequence[Video], *, name: str, stride: int = 1,
-                     **extract: Any) -> Iterator[tuple[Video, np.ndarray]]:
-    """``(video, features)`` for each video, as ``extract_videos`` gives them."""
-    if reads_pixels(name):
-        from gesturebench.stages.extract import extract_videos
-
-        yield from extract_videos(encoder, videos, stride=stride, **extract)
-        return
-    for video in videos:
-        array = np.asarray(encoder.encode_video(video, stride=stride), dtype=np.float16)
-        expected = (math.ceil(video.n_frames / stride), encoder.spec.feature_dim)
-        if array.shape != expected:
-            raise GestureBenchError(f"{encoder.spec.name}: encode_video gave {array.shape} "
-                                    f"for {video.id}; expected {expected}")
-        if not np.isfinite(array).all():
-            raise GestureBenchError(f"{encoder.spec.name}: non-finite features for {video.id}")
-        yield video, array
+def direct_features(encoder: Any, video: Video, *, stride: int = 1) -> np.ndarray:
+    """The float16 features of ``video`` from a no-pixels encoder's ``encode_video``, checked
+    for the shape and finiteness that decoded features have."""
+    array = np.asarray(encoder.encode_video(video, stride=stride), dtype=np.float16)
+    expected = (math.ceil(video.n_frames / stride), encoder.spec.feature_dim)
+    if array.shape != expected:
+        raise GestureBenchError(f"{encoder.spec.name}: encode_video gave {array.shape} "
+                                f"for {video.id}; expected {expected}")
+    if not np.isfinite(array).all():
+        raise GestureBenchError(f"{encoder.spec.name}: non-finite features for {video.id}")
+    return array

@@ -63,7 +63,7 @@ EXTRACTOR_VERSION = keys.EXTRACTOR_VERSION
 FEATURES_KIND = "features"
 
 __all__ = ["EXTRACTOR_VERSION", "BatchModel", "ExtractStats", "FeatureStore", "FramesPerSecondColumn",
-           "available_cores", "default_workers", "encoder_key", "extract_video", "extract_videos",
+           "available_cores", "default_workers", "encoder_features", "encoder_key", "extract_video", "extract_videos",
            "extraction_progress"]
 
 
@@ -294,6 +294,20 @@ class BatchModel:
         return list(touched.values())
 
 
+def encoder_features(encoder: Encoder, videos: Sequence[Video], *, name: str, stride: int = 1,
+                     **extract: Any) -> Iterator[tuple[Video, np.ndarray]]:
+    """``(video, features)`` for each video: decoded and encoded by :func:`extract_videos`,
+    or, for an encoder whose plugin declares ``no-pixels``, its own signal
+    (:func:`gesturebench.stages.direct.direct_features`)."""
+    from gesturebench.stages.direct import direct_features, reads_pixels
+
+    if reads_pixels(name):
+        yield from extract_videos(encoder, videos, stride=stride, **extract)
+        return
+    for video in videos:
+        yield video, direct_features(encoder, video, stride=stride)
+
+
 def extract_videos(encoder: Encoder, videos: Sequence[Video], *, stride: int = 1,
                    batch_size: int | None = None, device: str = "cpu",
                    precision: str = "auto", workers: int | None = 1,
@@ -453,22 +467,35 @@ class FeatureStore:
     def get_or_extract(self, encoder: Encoder, video: Video, *, encoder_key: str | None = None,
                        stride: int = 1, batch_size: int | None = None, device: str = "cpu",
                        precision: str = "auto", progress: Progress | None = None,
-                       mmap: bool = False) -> np.ndarray:
+                       mmap: bool = False, name: str | None = None) -> np.ndarray:
         """The cached features of ``video``, extracting (and caching) them if missing or
-        damaged."""
+        damaged. ``name``, the encoder's registered name, is asked what its plugin declares:
+        ``no-pixels`` (it gives its own signal) and ``reads-files`` (those files key the
+        features too); ``None``: it reads pixels, and nothing else."""
+        from gesturebench.capabilities import NO_PIXELS, READS_FILES
+        from gesturebench.plugins import registry
+        from gesturebench.stages.direct import direct_features
+        from gesturebench.stages.keys import files_fingerprint
+
+        declared = registry("encoders").get(name).capabilities if name is not None else ()
         dev = resolve_device(device)
         prec = resolve_precision(dev, precision)
         ekey = encoder_key or _encoder_key(encoder)
-        key = self.key(ekey, video_fingerprint(video.path), stride, n_frames=video.n_frames,
-                       precision=prec)
+        content = video_fingerprint(video.path)
+        if READS_FILES in declared:  # what it reads besides the frames keys its features too
+            content = f"{content}+{files_fingerprint(encoder.files_read(video))}"
+        key = self.key(ekey, content, stride, n_frames=video.n_frames, precision=prec)
         expected = (math.ceil(video.n_frames / stride), encoder.spec.feature_dim)
         cached = self.cache.get_array(self.kind, key, mmap=mmap)
         if cached is not None and cached.shape == expected and cached.dtype == np.float16:
             return cached
         if cached is not None:  # a well-formed entry of the wrong shape: never trust it
             self.cache.discard(self.kind, key)
-        features = extract_video(encoder, video, stride=stride, batch_size=batch_size,
-                                 device=dev, precision=prec, progress=progress)
+        if NO_PIXELS not in declared:
+            features = extract_video(encoder, video, stride=stride, batch_size=batch_size,
+                                     device=dev, precision=prec, progress=progress)
+        else:  # a no-pixels encoder reads its own signal: nothing to decode
+            features = direct_features(encoder, video, stride=stride)
         self.encoder_calls += 1
         self.cache.stats[f"{self.kind}.extract"] += 1
         self.cache.put_array(self.kind, key, features, meta={

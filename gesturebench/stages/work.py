@@ -163,8 +163,8 @@ class StageWorker:
         shutil.rmtree(workdir, ignore_errors=True)  # resume checkpoints are no longer needed
 
     def _extract(self, stage: Stage, spec: ExtractSpec, cache: Cache) -> None:
-        from gesturebench.stages.direct import encoder_features, reads_pixels
-        from gesturebench.stages.extract import ExtractStats, default_workers
+        from gesturebench.stages.direct import reads_pixels
+        from gesturebench.stages.extract import ExtractStats, default_workers, encoder_features
 
         t0 = time.perf_counter()
         dataset = self.dataset(spec.dataset)

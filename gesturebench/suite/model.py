@@ -269,7 +269,8 @@ class ExperimentConfig(_Strict):
     @classmethod
     def _plain_name(cls, v: str) -> str:
         if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", v):
-            raise ValueError("use letters, digits, '-', '_' or '.' only")
+            raise ValueError("a letter or digit, then letters, digits, '-', '_' or '.' (it names "
+                             "a folder of the run)")
         return v
 
 

@@ -184,16 +184,20 @@ def load_yaml_mapping(path: Path) -> tuple[dict[str, Any], dict[Path_, int]]:
     every key path in it. ``${VAR}`` is left as written (see :func:`substitute_env`)."""
     text = _read_text(path)
     lines: dict[Path_, int] = {}
+    loader = yaml.SafeLoader(text)
     try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
+        node = loader.get_single_node()
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         position = getattr(exc, "position", None)  # a ReaderError (a control character)
         line = f":{mark.line + 1}" if mark else (
             f":{text.count(chr(10), 0, position) + 1}" if isinstance(position, int) else "")
         raise SuiteError(f"{path}{line}: invalid YAML: {_problem(exc)}") from None
-    except RecursionError:
-        raise SuiteError(f"{path}: invalid YAML: nested too deeply") from None
+    except RecursionError:  # the line where reading stopped: where the nesting ran too deep
+        raise SuiteError(f"{path}:{loader.get_mark().line + 1}: invalid YAML: nested too "
+                         "deeply") from None
+    finally:
+        loader.dispose()
     if node is None:
         raise SuiteError(f"{path}:1: the suite is empty")
     try:
@@ -211,8 +215,9 @@ def parse_value(text: str) -> Any:
     """``text`` read as a suite file reads a value: ``2`` an int, ``0.5`` a float, ``true`` a
     bool, ``[a, b]`` a list, ``{k: v}`` a mapping, a date the text it is written as, nothing
     ``None``, anything else a string. ``ValueError`` (its reason, one line) otherwise."""
+    loader = yaml.SafeLoader(text)
     try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
+        node = loader.get_single_node()
     except yaml.YAMLError as exc:
         raise ValueError(f"not a YAML value ({_problem(exc)})") from None
     except RecursionError:

@@ -20,7 +20,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import io
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -30,7 +30,7 @@ import torch
 from gesturebench.cache import atomic_write_bytes
 from gesturebench.errors import GestureBenchError
 from gesturebench.interfaces import Gesture, LabelText, TuningData
-from gesturebench_clip.encoder import ClipEncoder, clip_weights_files
+from gesturebench_clip.encoder import ClipEncoder
 from gesturebench_clip.models import (
     Arch,
     clip_preprocess_spec,
@@ -73,11 +73,6 @@ def state_sha256(state: dict[str, torch.Tensor]) -> str:
 class BridgePromptEncoder(ClipEncoder):
     """CLIP prompt-tuned with Bridge-Prompt, used as a frame encoder: the CLIP encoder's
     image tower, with tuning, the tuned text tower and their weights on top."""
-
-    @classmethod
-    def weights_files(cls, options: Mapping[str, Any]) -> list[tuple[Path, str]]:
-        """The local weights file ``options`` read, for ``run --dry-run`` to list."""
-        return clip_weights_files(options)
 
     def __init__(self, arch: Arch, name: str, **options: Any) -> None:
         opts = BridgePromptOptions.from_kwargs(**options)

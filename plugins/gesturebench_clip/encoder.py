@@ -26,18 +26,23 @@ import numpy as np
 
 from gesturebench.errors import GestureBenchError
 from gesturebench.interfaces import Encoder, EncoderSpec, Gesture, LabelText
-from gesturebench.weights import weights_kind
+from gesturebench.weights import weights_dir, weights_kind
 from gesturebench_clip import actionclip
 from gesturebench_clip.models import (
     FEATURES,
+    HUB_LOCATIONS,
     Arch,
     build_clip,
     clip_preprocess_spec,
     clip_weights,
     clip_weights_sha256,
     feature_dim,
+    hub_cached_file,
+    hub_files,
+    hub_repo,
     image_features,
     is_vit,
+    own_tag_file,
 )
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -113,17 +118,38 @@ class ClipEncoder(Encoder):
         return embed_prompts(self.model, open_clip.get_tokenizer(self.arch), texts)
 
 
-def clip_weights_files(options: Mapping[str, Any]) -> list[tuple[Path, str]]:
-    """The local file behind ``weights``, for ``--dry-run``: the ``actionclip-k400`` file or a
-    path. open_clip tags are left out: open_clip finds them in several caches or downloads
-    them."""
+def clip_weights_files(arch: Arch, options: Mapping[str, Any]) -> list[tuple[Path, str]]:
+    """The local file behind ``weights``, for ``validate`` and ``--dry-run``: a path, the
+    ``actionclip-k400`` file, or an ``openai`` tag's file where it was found (put by hand, or in
+    the Hugging Face cache) and else where the offline error asks for it. Rarer open_clip tags
+    are left out: looking them up imports open_clip (and torch)."""
     weights = str(options.get("weights", "openai"))
+    cache_dir = options.get("cache_dir")
     if weights == actionclip.TAG:
-        return [(actionclip.tag_file(options.get("cache_dir")),
+        return [(actionclip.tag_file(cache_dir),
                  f"CLIP weights {weights!r}, published in {actionclip.ZOO}")]
     if weights_kind(weights) == "path":
         return [(Path(weights).expanduser(), "CLIP weights")]
-    return []
+    hub = HUB_LOCATIONS.get((arch, weights))
+    if hub is None:
+        return []
+    found = own_tag_file(arch, weights, cache_dir) or hub_cached_file(hub, cache_dir)
+    if found is not None:
+        return [(found, f"CLIP {arch} weights {weights!r}")]
+    name = hub_files(hub)[0]
+    target = weights_dir(cache_dir) / "open_clip" / f"{arch}-{weights}{Path(name).suffix}"
+    return [(target, f"CLIP {arch} weights {weights!r}, from "
+                     f"https://huggingface.co/{hub_repo(hub)}/resolve/main/{name}")]
+
+
+def vit_b16_weights_files(options: Mapping[str, Any]) -> list[tuple[Path, str]]:
+    """:func:`clip_weights_files` of ViT-B/16 (``clip-vit-b16``, ``bridge-prompt-vit-b16``)."""
+    return clip_weights_files("ViT-B-16", options)
+
+
+def rn50_weights_files(options: Mapping[str, Any]) -> list[tuple[Path, str]]:
+    """:func:`clip_weights_files` of RN50 (``clip-rn50``, ``bridge-prompt-rn50``)."""
+    return clip_weights_files("RN50", options)
 
 
 def check_options(name: str, cls: type, options: dict[str, Any], skip: int = 2) -> None:

@@ -95,6 +95,46 @@ def _quiet_open_clip() -> Iterator[None]:
         logger.setLevel(level)
 
 
+#: open_clip's Hugging Face locations of the tags that are found without importing open_clip
+#: (``validate`` and ``--dry-run`` stay torch-free); a test checks them against open_clip.
+HUB_LOCATIONS: dict[tuple[str, str], str] = {
+    ("ViT-B-16", "openai"): "timm/vit_base_patch16_clip_224.openai/",
+    ("RN50", "openai"): "timm/resnet50_clip.openai/",
+}
+
+
+def own_tag_file(arch: str, tag: str, cache_dir: str | None = None) -> Path | None:
+    """The file of ``tag`` put by hand (or downloaded) in ``<weights_dir>/open_clip/``."""
+    own = weights_dir(cache_dir) / "open_clip"
+    for suffix in (".safetensors", ".bin", ".pt"):
+        candidate = own / f"{arch}-{tag}{suffix}"
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+def hub_repo(hub: str) -> str:
+    """The repository of an open_clip ``hf_hub`` location (``repo/`` or ``repo/file``)."""
+    return hub.rstrip("/") if hub.endswith("/") else hub.rsplit("/", 1)[0]
+
+
+def hub_files(hub: str) -> tuple[str, ...]:
+    """The file names that an open_clip ``hf_hub`` location may hold, in open_clip's order."""
+    return _HF_FILES if hub.endswith("/") else (hub.rsplit("/", 1)[1],)
+
+
+def hub_cached_file(hub: str, cache_dir: str | None = None) -> Path | None:
+    """The file of an open_clip ``hf_hub`` location in the Hugging Face cache, if it is there
+    (no network: only the cache is read)."""
+    from huggingface_hub import try_to_load_from_cache
+
+    for name in hub_files(hub):
+        hit = try_to_load_from_cache(hub_repo(hub), name, cache_dir=cache_dir)
+        if isinstance(hit, str) and Path(hit).is_file():
+            return Path(hit)
+    return None
+
+
 def resolve_clip_weights(arch: Arch, weights: str = "openai", *, cache_dir: str | None = None,
                          seed: int = 0) -> ResolvedWeights:
     """Find the file behind ``weights`` without loading it.
@@ -119,25 +159,18 @@ def resolve_clip_weights(arch: Arch, weights: str = "openai", *, cache_dir: str 
         raise GestureBenchError(f"unknown weights {weights!r} for CLIP {arch}; use random, a file "
                                 f"path, or one of the tags: {', '.join(tags)}")
     own = weights_dir(cache_dir) / "open_clip"
-    for suffix in (".safetensors", ".bin", ".pt"):
-        candidate = own / f"{arch}-{weights}{suffix}"
-        if candidate.is_file():
-            return ResolvedWeights("tag", weights, candidate, seed)
+    found = own_tag_file(arch, weights, cache_dir)
+    if found is not None:
+        return ResolvedWeights("tag", weights, found, seed)
     sources: list[tuple[str, Path]] = []
     hub = cfg.get("hf_hub") or ""
     if hub:
-        repo, filename = hub.rstrip("/"), None
-        if not hub.endswith("/"):
-            repo, filename = hub.rsplit("/", 1)
-        from huggingface_hub import try_to_load_from_cache
-
-        for name in ([filename] if filename else list(_HF_FILES)):
-            hit = try_to_load_from_cache(repo, name, cache_dir=cache_dir)
-            if isinstance(hit, str) and Path(hit).is_file():
-                return ResolvedWeights("tag", weights, Path(hit), seed)
-            suffix = Path(name).suffix
-            sources.append((f"https://huggingface.co/{repo}/resolve/main/{name}",
-                            own / f"{arch}-{weights}{suffix}"))
+        hit = hub_cached_file(hub, cache_dir)
+        if hit is not None:
+            return ResolvedWeights("tag", weights, hit, seed)
+        for name in hub_files(hub):
+            sources.append((f"https://huggingface.co/{hub_repo(hub)}/resolve/main/{name}",
+                            own / f"{arch}-{weights}{Path(name).suffix}"))
     url = cfg.get("url") or ""
     if url:
         legacy = Path(cache_dir or Path.home() / ".cache" / "clip").expanduser() / Path(url).name

@@ -77,11 +77,13 @@ class JigsawsDataset(LoadedDataset):
         self.tolerance = check_int(self.name, "tolerance", tolerance, minimum=0)
         present = layouts.jigsaws_tasks_present(self.root)
         wanted = as_name_list(tasks)
+        self._lookalikes = layouts.jigsaws_task_lookalikes(self.root)
         if wanted is None:
             if not present:
                 raise DataError(f"{self.name}: no task folder (<Task>/video or "
                                 f"frames/<Task>/video for "
-                                f"{', '.join(layouts.JIGSAWS_TASKS)}) under {self.root}")
+                                f"{', '.join(layouts.JIGSAWS_TASKS)}) under {self.root}"
+                                f"{self._rename_hint()}")
             wanted = list(present)
         for task in wanted:
             if task not in layouts.JIGSAWS_TASKS:
@@ -89,13 +91,18 @@ class JigsawsDataset(LoadedDataset):
                                         f"{', '.join(layouts.JIGSAWS_TASKS)}")
             if task not in present:
                 raise DataError(f"{self.name}: task {task} requested but "
-                                f"{self.root / task / layouts.JIGSAWS_VIDEO_DIR} does not exist")
+                                f"{self.root / task / layouts.JIGSAWS_VIDEO_DIR} does not exist"
+                                f"{self._rename_hint()}")
         self._requested = tuple(t for t in layouts.JIGSAWS_TASKS if t in wanted)
         #: every task on disk: the ones not served are read only for tuning pools
         self._present: tuple[str, ...] = tuple(present)
         self._tasks: tuple[str, ...] = self._requested
         self._vocabularies: dict[str, Vocabulary] = {}
         self._transcripts: dict[str, Path] = {}
+
+    def _rename_hint(self) -> str:
+        return "".join(f"; {self.root / folder} is spelt otherwise than {task}: rename it"
+                       for folder, task in self._lookalikes.items())
 
     # ---- loading --------------------------------------------------------------------------
 
@@ -108,6 +115,9 @@ class JigsawsDataset(LoadedDataset):
         if not videos:
             raise DataError(f"{self.name}: no usable video under {self.root}")
         self._index(videos, segments)
+        warnings.extend(f"{self.root / folder}: named like the {task} folder, which JIGSAWS "
+                        f"spells {task}; not read (rename it)"
+                        for folder, task in self._lookalikes.items())
         self._warnings = warnings
         self._videos = videos
 

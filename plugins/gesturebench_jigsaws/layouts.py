@@ -29,18 +29,23 @@ path depth in the paper's code and another public repository), not confirmed aga
 archives, so the search is deliberately tolerant: every ``*_sync.avi`` found at any depth below
 ``RARP-45_train`` / ``RARP-45_test`` is a video, its segments file is the same name with
 ``.segments.txt`` in place of ``.avi``, and its id is the first folder below the split folder
-(an inner ``train``/``test`` folder is skipped if present). ``root`` may also be one of the
-``RARP-45_*`` folders itself. Change the constants below, and nothing else, if the real
+(an inner ``train``/``test`` folder is skipped if present). A folder that holds both
+cameras (``EndoscopeImageMemory_0_sync.avi`` and ``_1_sync.avi``) gives the left one, ``_0``,
+which the paper's code reads. Linked folders are followed. Files that look like data but fit
+no video (a segments file alone, ``.AVI``, a name without ``_sync``) are skipped with a
+warning. ``root`` may also be one of the ``RARP-45_*`` folders itself. Change the constants below, and nothing else, if the real
 archives differ.
 """
 
 from __future__ import annotations
 
+import fnmatch
 import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
 
+from gesturebench.data.tree import find_below, folders_below
 from gesturebench.errors import DataError
 
 # ---- JIGSAWS ---------------------------------------------------------------------------------
@@ -97,6 +102,20 @@ def jigsaws_tasks_present(root: Path) -> tuple[str, ...]:
                  or jigsaws_frames_dir(root, t).is_dir())
 
 
+def jigsaws_task_lookalikes(root: Path) -> dict[str, str]:
+    """``{folder: task}`` for the folders under ``root`` that name a task in another spelling
+    (``suturing``, ``Knot Tying``, ``needle-passing``): never read, so a loader says so."""
+    def plain(name: str) -> str:
+        return re.sub(r"[^a-z]", "", name.lower())
+
+    known = {plain(t): t for t in JIGSAWS_TASKS}
+    try:
+        names = sorted(e.name for e in os.scandir(root) if e.is_dir())
+    except OSError:
+        return {}
+    return {n: known[plain(n)] for n in names if n not in JIGSAWS_TASKS and plain(n) in known}
+
+
 def readable_folder(folder: Path) -> Path:
     """``folder``, after checking it can be listed: a glob in a folder we may not read finds
     nothing, which would then be reported as "no video" instead of "permission denied"."""
@@ -135,7 +154,11 @@ def find_jigsaws_transcriptions(root: Path, task: str) -> list[Path]:
 RARP45_SPLITS: tuple[str, ...] = ("train", "test")
 RARP45_SPLIT_DIR = "RARP-45_{split}"  #: the archive folder of each split
 RARP45_VIDEO_GLOB = "*_sync.avi"  #: searched at any depth below the split folder
+#: the left endoscope camera: the one read where a folder holds both (the paper's code globs it)
+RARP45_CAMERA = "EndoscopeImageMemory_0_sync.avi"
 RARP45_SEGMENTS_SUFFIX = ".segments.txt"  #: replaces ``.avi`` in the video's name
+#: other names a video may have been saved under (warned about, never read)
+RARP45_VIDEO_SUFFIXES = (".avi", ".mp4", ".mov", ".mkv")
 
 
 @dataclass(frozen=True)
@@ -170,16 +193,48 @@ def find_rarp45_videos(root: Path) -> list[Rarp45File]:
     found: list[Rarp45File] = []
     seen: dict[str, Path] = {}
     for split, split_dir in rarp45_split_dirs(root).items():
-        for folder in (split_dir, *(p for p in split_dir.rglob("*") if p.is_dir())):
+        for folder in (split_dir, *folders_below(split_dir)):
             readable_folder(folder)
-        for video in sorted(split_dir.rglob(RARP45_VIDEO_GLOB)):
+        for video in find_below(split_dir, RARP45_VIDEO_GLOB):
             parts = video.relative_to(split_dir).parts
             if len(parts) > 1 and parts[0] in RARP45_SPLITS:
                 parts = parts[1:]
             video_id = parts[0] if len(parts) > 1 else video.stem
             if video_id in seen:
+                other = seen[video_id]
+                if other.parent == video.parent and RARP45_CAMERA in (video.name, other.name):
+                    # both cameras of one recording: the left one, as the paper's code reads
+                    keep = video if video.name == RARP45_CAMERA else other
+                    seen[video_id] = keep
+                    found = [f for f in found if f.id != video_id]
+                    found.append(Rarp45File(split, video_id, keep, rarp45_segments_path(keep)))
+                    continue
                 raise DataError(f"{video}: RARP-45 video id {video_id!r} is also used by "
-                                f"{seen[video_id]}")
+                                f"{other}")
             seen[video_id] = video
             found.append(Rarp45File(split, video_id, video, rarp45_segments_path(video)))
-    return found
+    return sorted(found, key=lambda f: (RARP45_SPLITS.index(f.split), f.id))
+
+
+def rarp45_strays(root: Path, found: list[Rarp45File]) -> list[str]:
+    """Warnings for the files below the split folders that look like RARP-45 data but are no
+    found video's: a segments file without its video, a video named otherwise than
+    ``*_sync.avi`` (``.AVI``, ``.mp4``, no ``_sync``). Skipping them silently would shrink a
+    split without a word."""
+    videos = {f.video for f in found}
+    segments = {f.segments for f in found}
+    out = []
+    for split_dir in rarp45_split_dirs(root).values():
+        for path in find_below(split_dir, "*"):
+            name = path.name.lower()
+            if name.endswith(RARP45_SEGMENTS_SUFFIX):
+                video = path.with_name(path.name[:-len(RARP45_SEGMENTS_SUFFIX)] + ".avi")
+                if path in segments or video.is_file():  # the other camera's: not a stray
+                    continue
+                out.append(f"{path}: a segments file without its video "
+                           f"({path.name[:-len(RARP45_SEGMENTS_SUFFIX)]}.avi); skipped")
+            elif (name.endswith(RARP45_VIDEO_SUFFIXES) and path not in videos
+                  and path.is_file() and not fnmatch.fnmatchcase(path.name, RARP45_VIDEO_GLOB)):
+                out.append(f"{path}: not named as a RARP-45 video ({RARP45_VIDEO_GLOB}); "
+                           "skipped")
+    return out

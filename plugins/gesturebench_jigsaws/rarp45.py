@@ -63,7 +63,7 @@ class Rarp45Dataset(OneTaskDataset):
     def _load(self, progress: bool) -> None:
         found = layouts.find_rarp45_videos(self.root)
         videos: dict[str, Video] = {}
-        warnings: list[str] = []
+        warnings: list[str] = layouts.rarp45_strays(self.root, found)
         vocab = rarp45_vocabulary()
         index = {g: vocab.index(g) for g in vocab.ids}
         bar = progress_bar(progress, f"{self.name}: counting frames", len(found))

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gesturebench.data.textfiles import read_data_text
 from gesturebench.errors import DataError
 from gesturebench.interfaces import UNLABELED
 
@@ -44,12 +45,7 @@ def gesture_number(gesture_id: str) -> int:
 
 
 def _lines(path: Path) -> list[tuple[int, list[str]]]:
-    try:
-        text = Path(path).read_text(encoding="utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise DataError(f"{path}: not a text file ({exc.reason})") from None
-    except OSError as exc:
-        raise DataError(f"{path}: cannot read ({exc.strerror})") from None
+    text = read_data_text(path, "segments file")
     out = []
     for no, raw in enumerate(text.splitlines(), start=1):
         fields = raw.replace(",", " ").split()
@@ -72,29 +68,54 @@ BOUNDARY_FRAMES = 1
 
 def _resolve_overlaps(segments: list[LabelledSegment],
                       warnings: list[str] | None) -> list[LabelledSegment]:
-    """Segments sorted by start, none overlapping. Two that share :data:`BOUNDARY_FRAMES`
-    frames (the paper's code lets the later line overwrite them): the earlier one ends where
-    the later starts, noted in ``warnings``. A wider overlap, or any without ``warnings``, is
-    a :class:`DataError` naming both lines."""
+    """Segments sorted by start, none overlapping. Two that share at most
+    :data:`BOUNDARY_FRAMES` frames are mended as the paper's code reads them, the later line
+    overwriting the shared frames (a segment around the other keeps its frames on both
+    sides), and noted in ``warnings``. A wider overlap, or any without ``warnings``, is a
+    :class:`DataError` naming both lines."""
     ordered = sorted(segments, key=lambda s: (s.start, s.line))
+    overlaps = []
+    for i, cur in enumerate(ordered):
+        for prev in ordered[:i]:
+            shared = min(prev.end, cur.end) - cur.start
+            if shared <= 0:
+                continue
+            first, later = sorted((prev, cur), key=lambda s: s.line)
+            if shared > BOUNDARY_FRAMES or warnings is None:
+                raise DataError(f"{later.where}: segment {_shown(later)} overlaps the segment "
+                                f"on line {first.line} ({_shown(first)}) by {shared} frame(s)")
+            overlaps.append((first, later, shared))
+    if not overlaps:
+        return ordered
+    assert warnings is not None
+    for first, later, shared in overlaps:
+        warnings.append(f"{later.where}: segment {_shown(later)} overlaps the segment on line "
+                        f"{first.line} ({_shown(first)}) by {shared} frame(s); this later line "
+                        "keeps the shared frame(s)")
+    return _painted(ordered)
+
+
+def _painted(segments: Sequence[LabelledSegment]) -> list[LabelledSegment]:
+    """The runs left when each segment's frames are labelled in line order, a later line
+    overwriting an earlier one (the paper's code fills its label array so)."""
+    base = min(s.start for s in segments)
+    owner: list[LabelledSegment | None] = [None] * (max(s.end for s in segments) - base)
+    for seg in sorted(segments, key=lambda s: s.line):
+        owner[seg.start - base:seg.end - base] = [seg] * (seg.end - seg.start)
     out: list[LabelledSegment] = []
-    for cur in ordered:
-        prev = out[-1] if out else None
-        if prev is None or cur.start >= prev.end:
-            out.append(cur)
-            continue
-        shared = min(prev.end, cur.end) - cur.start
-        if shared > BOUNDARY_FRAMES or warnings is None:
-            raise DataError(f"{cur.where}: segment {cur.label} overlaps the segment on line "
-                            f"{prev.line} ({prev.label}) by {shared} frame(s)")
-        out.pop()
-        if cur.start > prev.start:
-            out.append(LabelledSegment(prev.start, cur.start, prev.label, prev.path, prev.line))
-        warnings.append(f"{cur.where}: segment {cur.label} overlaps the segment on line "
-                        f"{prev.line} ({prev.label}) by {shared} frame(s); that one now ends "
-                        "where this one starts")
-        out.append(cur)
+    run_start = 0
+    for i in range(1, len(owner) + 1):
+        if i == len(owner) or owner[i] is not owner[run_start]:
+            seg = owner[run_start]
+            if seg is not None:
+                out.append(LabelledSegment(base + run_start, base + i, seg.label, seg.path,
+                                           seg.line))
+            run_start = i
     return out
+
+
+def _shown(segment: LabelledSegment) -> str:
+    return segment.label or "unlabeled"
 
 
 def parse_jigsaws_transcription(path: Path, known: Collection[str] | None = None, *,

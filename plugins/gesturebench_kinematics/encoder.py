@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from gesturebench.cache import atomic_write_text
+from gesturebench.data.textfiles import read_data_text
 from gesturebench.errors import DataError, GestureBenchError, GestureBenchWarning
 from gesturebench.interfaces import Encoder, EncoderSpec, TuningData, Video
 
@@ -73,22 +74,21 @@ def read_kinematics(path: Path) -> np.ndarray:
     if memo in _ROWS:
         return _ROWS[memo]
     rows = []
-    with open(path, encoding="utf-8") as f:
-        for no, line in enumerate(f, start=1):
-            fields = line.split()
-            if not fields:
-                continue
-            if len(fields) != N_COLUMNS:
-                raise DataError(f"{path}:{no}: {len(fields)} values, expected {N_COLUMNS}")
-            try:
-                values = [float(x) for x in fields]
-            except ValueError:
-                raise DataError(f"{path}:{no}: not a number among its values") from None
-            if not all(math.isfinite(v) for v in values):
-                column = next(i for i, v in enumerate(values) if not math.isfinite(v))
-                raise DataError(f"{path}:{no}: non-finite value {fields[column]!r} in column "
-                                f"{column + 1}")
-            rows.append(values)
+    for no, line in enumerate(read_data_text(path, "kinematics file").splitlines(), start=1):
+        fields = line.split()
+        if not fields:
+            continue
+        if len(fields) != N_COLUMNS:
+            raise DataError(f"{path}:{no}: {len(fields)} values, expected {N_COLUMNS}")
+        try:
+            values = [float(x) for x in fields]
+        except ValueError:
+            raise DataError(f"{path}:{no}: not a number among its values") from None
+        if not all(math.isfinite(v) for v in values):
+            column = next(i for i, v in enumerate(values) if not math.isfinite(v))
+            raise DataError(f"{path}:{no}: non-finite value {fields[column]!r} in column "
+                            f"{column + 1}")
+        rows.append(values)
     if not rows:
         raise DataError(f"{path}: no kinematics row")
     array = np.asarray(rows, dtype=np.float64)

@@ -12,6 +12,7 @@ or a plain state dict), or ``random`` (seeded).
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
@@ -25,7 +26,7 @@ from gesturebench.weights import (
     require_file,
     weights_kind,
 )
-from gesturebench_pytorchvideo.options import TAGS
+from gesturebench_pytorchvideo.options import TAGS, VideoResNetOptions
 
 if TYPE_CHECKING:  # pragma: no cover
     import torch
@@ -61,13 +62,42 @@ TINY_BLOCKS_PER_STAGE = 1
 TINY_INPUT_SIZE = 64
 
 
+def torch_hub_dir() -> Path:
+    """``torch.hub.get_dir()`` without importing torch, so that ``validate`` stays light:
+    ``$TORCH_HOME/hub``, where ``$TORCH_HOME`` defaults to ``$XDG_CACHE_HOME/torch`` and that
+    to ``~/.cache/torch`` (a test checks it against torch's)."""
+    cache = os.environ.get("XDG_CACHE_HOME", os.path.join("~", ".cache"))
+    return Path(os.environ.get("TORCH_HOME", os.path.join(cache, "torch"))).expanduser() / "hub"
+
+
 def hub_checkpoint_dir(cache_dir: str | os.PathLike[str] | None = None) -> Path:
     """``cache_dir``, else torch.hub's checkpoint folder (``$TORCH_HOME/hub/checkpoints``)."""
     if cache_dir:
         return Path(cache_dir).expanduser()
-    import torch.hub
+    return torch_hub_dir() / "checkpoints"
 
-    return Path(torch.hub.get_dir()) / "checkpoints"
+
+def video_weights_files(arch: VideoArch, options: Mapping[str, Any]) -> list[tuple[Path, str]]:
+    """The local file a real run reads ``weights`` from (``validate`` and ``--dry-run`` list
+    it): a path, or the ``kinetics400`` checkpoint in torch.hub's cache (or ``cache_dir``)."""
+    weights = str(options.get("weights", VideoResNetOptions.model_fields["weights"].default))
+    if weights_kind(weights) == "path":
+        return [(Path(weights).expanduser(), "video ResNet weights")]
+    if weights in TAGS:
+        entry = ZOO[arch]
+        return [(hub_checkpoint_dir(options.get("cache_dir")) / entry.checkpoint,
+                 f"{arch} weights {weights!r}, from {ZOO_ROOT}/{entry.checkpoint}")]
+    return []
+
+
+def i3d_r50_weights_files(options: Mapping[str, Any]) -> list[tuple[Path, str]]:
+    """:func:`video_weights_files` of ``i3d-r50``."""
+    return video_weights_files("i3d_r50", options)
+
+
+def slow_r50_weights_files(options: Mapping[str, Any]) -> list[tuple[Path, str]]:
+    """:func:`video_weights_files` of ``resnet3d`` (Slow-R50)."""
+    return video_weights_files("slow_r50", options)
 
 
 def resolve_video_weights(arch: VideoArch, weights: str = "kinetics400", *,

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from pathlib import Path
 from typing import Any, Literal
 
 from pydantic import Field, field_validator, model_validator
@@ -14,7 +12,6 @@ from gesturebench.options import (
     check_weights_tag,
     precision_option,
 )
-from gesturebench.weights import weights_kind
 
 #: The weights tags of both architectures (pytorchvideo's Kinetics-400 8x8 checkpoints).
 TAGS: tuple[str, ...] = ("kinetics400",)
@@ -52,16 +49,6 @@ class VideoResNetOptions(PluginOptions):
     def _preset_weights(self) -> VideoResNetOptions:
         check_preset_weights(self.preset, self.weights)
         return self
-
-
-def weights_files(options: Mapping[str, Any]) -> list[tuple[Path, str]]:
-    """The local file behind ``weights`` when it is a path (``validate`` and ``--dry-run``
-    list it). The ``kinetics400`` tag is left out: it is downloaded into torch.hub's cache on
-    first use, and the offline error names that file."""
-    weights = str(options.get("weights", VideoResNetOptions.model_fields["weights"].default))
-    if weights_kind(weights) == "path":
-        return [(Path(weights).expanduser(), "video ResNet weights")]
-    return []
 
 
 def tuning_mode(options: dict[str, Any]) -> str:

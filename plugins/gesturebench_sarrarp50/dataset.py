@@ -125,6 +125,10 @@ class SarRarp50Dataset(OneTaskDataset):
                 self._labels[f.id] = L.to_labels(ids, index)
                 self._split[f.id] = f.split
                 self._label_files[f.id] = f.labels
+                if f.split == "train" and layout.official_split(f.id) == "test":
+                    warnings.append(f"{f.video.parent}: {f.id} is an official test video "
+                                    "(41-50), but no folder above it is a test folder "
+                                    "(test/, testing_set/, ...); here it trains")
         finally:
             bar.close()
         self._warnings = warnings

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gesturebench.data.textfiles import read_data_text
 from gesturebench.errors import DataError
 from gesturebench.interfaces import UNLABELED
 
@@ -50,12 +51,7 @@ def annotation_period(fps: float) -> int:
 def parse_action_discrete(path: Path) -> list[Annotation]:
     """The annotations of one file, in order; one-line :class:`DataError` on any bad line."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise DataError(f"{path}: not a text file ({exc.reason})") from None
-    except OSError as exc:
-        raise DataError(f"{path}: cannot read ({exc.strerror})") from None
+    text = read_data_text(path, "action_discrete.txt")
     out: list[Annotation] = []
     for no, raw in enumerate(text.splitlines(), start=1):
         fields = raw.replace(",", " ").split()
@@ -102,6 +98,14 @@ def expand(annotations: list[Annotation], path: Path, n_frames: int, fps: float,
             continue
         end = nxt.frame if nxt is not None else a.frame + period
         out[a.frame:min(end, n_frames)] = a.class_id
+    gaps = [(a, b) for a, b in zip(annotations, annotations[1:], strict=False)
+             if b.frame - a.frame >= 2 * period and a.frame < n_frames]
+    if gaps:
+        a, b = gaps[0]
+        warnings.append(f"{path}:{a.line}: {len(gaps)} gap(s) in the {ANNOTATION_HZ:g} Hz "
+                        f"annotations (one row every {period} frames), the first from frame "
+                        f"{a.frame} (line {a.line}) to {b.frame} (line {b.line}); each row is "
+                        "held until the next")
     tail = n_frames - min(n_frames, annotations[-1].frame + period)
     if tail > 0:
         warnings.append(f"{path}: the video has {tail} frame(s) after the last annotation "
