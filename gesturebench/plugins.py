@@ -18,7 +18,7 @@ import os
 import sys
 import traceback
 import warnings
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from importlib import metadata
 from typing import Any, Generic, TypeVar
@@ -286,6 +286,8 @@ class Registry(Generic[T]):
         self.contested: dict[str, str] = {}  #: names two plugins claim → the error
         self.kept: dict[str, str] = {}  #: names a built-in kept from another plugin → why
         self._warned: set[str] = set()
+        #: installed plugins that are off (GESTUREBENCH_DISABLE_PLUGINS, or a need of theirs)
+        self.disabled_plugins: tuple[str, ...] = ()
 
     def add(self, entry: Entry) -> tuple[str, tuple[str, ...]] | None:
         """Add ``entry``; a name claimed twice gives ``(problem, plugins to blame)``."""
@@ -336,8 +338,8 @@ class Registry(Generic[T]):
         try:
             return self.entries[name]
         except KeyError:
-            raise UnknownNameError(missing_name_message(self.kind[:-1], name,
-                                                        self.names())) from None
+            raise UnknownNameError(missing_name_message(self.kind[:-1], name, self.names(),
+                                                        self.disabled_plugins)) from None
 
     def create(self, name: str, **config: Any) -> T:
         return self.get(name).create(**config)
@@ -349,12 +351,18 @@ def unknown_message(what: str, name: str, known: list[str]) -> str:
            f"{', '.join(known) or '(none)'}"
 
 
-def missing_name_message(what: str, name: str, known: list[str]) -> str:
+def missing_name_message(what: str, name: str, known: list[str],
+                         disabled: Sequence[str] = ()) -> str:
     """:func:`unknown_message` for a plugin name; with no close match, where names come
-    from (an installed plugin without an entry point registers nothing)."""
+    from: a plugin that is off (``disabled``), or one not installed (an installed plugin
+    without an entry point registers nothing)."""
     message = unknown_message(what, name, known)
     if did_you_mean(name, known):
         return message
+    if disabled:
+        return (f"{message}; installed plugins that are off may register it: "
+                f"{', '.join(disabled)} ({DISABLE_ENV}, or a plugin they need is off; "
+                "`gesturebench plugins` says which)")
     return (f"{message}; no installed plugin registers it: install the plugin that does, "
             "with an entry point in the group 'gesturebench' ([project.entry-points."
             "gesturebench] in its pyproject.toml); `gesturebench plugins` lists what is found")
@@ -406,6 +414,12 @@ class PluginHost:
                 continue
             self.plugins.append(PluginInfo(ep.name, version, module=ep.value,
                                            unknown_hooks=unknown_hooks(module)))
+        installed = sorted({ep.name for ep in metadata.entry_points(group=hookspecs.PROJECT)})
+        for name in sorted(disabled - set(installed)):
+            warnings.warn(f"{DISABLE_ENV} names {name!r}, which is no installed plugin"
+                          f"{did_you_mean(name, installed)}; installed: "
+                          f"{', '.join(installed) or '(none)'}", GestureBenchWarning,
+                          stacklevel=2)
 
     def _register_module(self, plugin: Any, name: str) -> None:
         # pluggy refuses hookimpls of unknown hooks only on check_pending(); leave typos to
@@ -453,6 +467,9 @@ class PluginHost:
                     info.registered += 1
                 if claimed and info.name in claimed[1]:
                     info.conflicts.append(claimed[0])
+        off = sorted(self.disabled | {i.name for i in self.plugins if i.disabled})
+        for registry in self.registries.values():
+            registry.disabled_plugins = tuple(off)
 
     def _disable_dependants(self, staged: list[Entry]) -> None:
         """Record each plugin's needs (the union over its entries: a plugin's modules share

@@ -150,7 +150,7 @@ def test_bad_calibration_files_are_one_line_errors(tmp_path) -> None:
     bad.write_text(json.dumps({"schema": 1, "rates": {"decode": {"value": "fast"}}}))
     with pytest.raises(GestureBenchError, match=r"rates\.decode: needs a numeric"):
         load_calibration(bad)
-    with pytest.raises(GestureBenchError, match="unknown GPU class 'h900'; known: a40, h100"):
+    with pytest.raises(GestureBenchError, match=r"unknown GPU class 'h900' \(did you mean 'h100'\?\); known: a40, h100"):
         gpu_class("h900")
 
 
@@ -406,3 +406,21 @@ def test_calibrate_says_why_an_encoder_without_pixels_is_not_timed() -> None:
     with pytest.raises(GestureBenchError, match=r"reads no pixels: its tuning \(standardise\)"):
         measure_tune("jigsaws-kinematics", "cpu")
     assert measure_tune("jigsaws-kinematics", "cpu", {"standardise": "none"}) == {}
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--dry-run", "--estimate", "a4O"], "unknown GPU class 'a4O' (did you mean 'a40'?); known: "
+                                          "a40, h100"),
+    (["--json"], "--json goes with --dry-run"),
+    (["--estimate", "a40"], "--estimate goes with --dry-run"),
+])
+def test_dry_run_flags_are_checked_before_anything_is_printed(tmp_path, tiny_jigsaws_root,
+                                                              capsys, args, message) -> None:
+    suite = write_tiny_suite(tmp_path / "suite.yaml",
+                             [{"name": "clip-vit-b16", "weights": "random", "preset": "tiny"}],
+                             dataset={"name": "jigsaws", "root": str(tiny_jigsaws_root),
+                                      "tasks": ["Suturing"]}, folds=("B",), head_epochs=1)
+    assert main(["run", str(suite), "--out", str(tmp_path / "run"), *args]) == 2
+    out = capsys.readouterr()
+    assert out.out == "" and out.err.strip() == f"error: {message}"
+    assert not (tmp_path / "run").exists()

@@ -388,3 +388,14 @@ def test_extract_checks_its_options_before_reading_data(tmp_path, capsys, argv, 
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1 and message in err, err
     assert not (tmp_path / "cache").exists()
+
+
+@pytest.mark.parametrize(("flag", "value"), [("--stride", "0"), ("--stride", "-1"),
+                                             ("--batch-size", "0"), ("--batch-size", "-5")])
+def test_extract_refuses_a_count_below_one(tmp_path, capsys, flag, value):
+    code = main(["extract", "--encoder", "clip-vit-b16", "--option", "preset=tiny",
+                 "--weights", "random", "--dataset", "synthetic", "--root", "auto",
+                 "--cache", str(tmp_path / "cache"), flag, value])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and err == [f"error: {flag} must be >= 1, got {value}"]
+    assert not (tmp_path / "cache").exists()

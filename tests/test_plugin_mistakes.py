@@ -202,3 +202,25 @@ def test_a_head_refuses_an_option_combination_at_validate_without_being_imported
     assert "gbfix_objects" not in sys.modules  # refused from the options model alone
     suite.write_text(suite.read_text().replace("stride: 3", "stride: 2"))
     assert main(["validate", str(suite)]) == 0
+
+
+def test_a_name_of_a_plugin_that_is_off_says_so(monkeypatch) -> None:
+    """An encoder of a disabled plugin is not "not installed": the message names the
+    installed plugins that are off (and those disabled because they need one)."""
+    monkeypatch.setenv("GESTUREBENCH_DISABLE_PLUGINS", "clip")
+    host = PluginHost()
+    with pytest.raises(UnknownNameError) as err:
+        host.registry("encoders").get("clip-vit-b16")
+    assert str(err.value).endswith(
+        "installed plugins that are off may register it: bridge_prompt, clip, papercode "
+        "(GESTUREBENCH_DISABLE_PLUGINS, or a plugin they need is off; `gesturebench plugins` "
+        "says which)")
+
+
+def test_a_misspelt_plugin_to_disable_is_warned(monkeypatch) -> None:
+    monkeypatch.setenv("GESTUREBENCH_DISABLE_PLUGINS", "clipp")
+    with pytest.warns(GestureBenchWarning, match=r"GESTUREBENCH_DISABLE_PLUGINS names 'clipp', "
+                                                 r"which is no installed plugin \(did you mean "
+                                                 r"'clip'\?\)"):
+        host = PluginHost()
+    assert host.registry("encoders").get("clip-vit-b16").plugin == "clip"

@@ -152,6 +152,23 @@ def test_predictions_path_cannot_leave_the_run_folder(tmp_path, capsys):
     assert "predictions" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("damage", [b"", b"not a zip", b"PK\x03\x04truncated"])
+@pytest.mark.parametrize("outputs", [("--plots", "figs"), ("--format", "html", "--out", "page"),
+                                     ("--format", "csv", "--out", "tables/", "--plots", "figs")])
+def test_a_damaged_predictions_file_is_one_line_and_nothing_is_written(tmp_path, capsys,
+                                                                       damage, outputs):
+    run = write_run(tmp_path / "run")
+    victim = sorted((run / "predictions").iterdir())[3]
+    victim.write_bytes(damage)
+    code = main(["report", str(run), *[str(tmp_path / o) if o in ("figs", "page", "tables/")
+                                       else o for o in outputs]])
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert code == 2 and len(err) == 1 and err[0].startswith(f"error: {victim}: not a "
+                                                             "predictions file"), err
+    for name in ("figs", "page", "tables"):
+        assert not (tmp_path / name).exists() or not any((tmp_path / name).rglob("*"))
+
+
 class _Page(HTMLParser):
     def __init__(self) -> None:
         super().__init__()

@@ -342,3 +342,11 @@ def test_an_official_test_video_that_trains_and_missing_rows_are_warned(fixture_
     (gap,) = [w for w in ds.warnings if "gap(s)" in w]
     assert gap.startswith(f"{labels}:2: 1 gap(s) in the 10 Hz annotations") and \
         "from frame 6 (line 2) to 30 (line 3)" in gap
+
+
+@pytest.mark.parametrize("option", ["max_seconds=.inf", "min_seconds=.nan", "width=100000"])
+def test_synth_refuses_endless_or_giant_videos(tmp_path, capsys, option):
+    assert main(["data", "synth", str(tmp_path / "gen"), "--layout", "sar-rarp50", "--set",
+                 option]) == 2
+    assert "sar-rarp50 generator: " in capsys.readouterr().err
+    assert not (tmp_path / "gen").exists()

@@ -159,6 +159,34 @@ def test_env_vars(tmp_path, monkeypatch):
     assert load_suite(p).config.dataset.root == "/data/J"
 
 
+@pytest.mark.parametrize("value", ["${GB_X:auto}", "${GB_X:=auto}", "${ GB_X }", "${GB_X",
+                                   "/data/${GB_X", "${GB_A:-${GB_B:-auto}}", "$${GB_X"])
+def test_a_variable_written_otherwise_is_an_error_at_its_line(tmp_path, monkeypatch, value):
+    """Shell forms this does not read (``:=``, spaces, nesting, an unclosed brace) would be
+    kept as literal text and planned as a folder name: they fail at their line instead."""
+    monkeypatch.setenv("GB_X", "/data/J")
+    text = GOOD.replace("{name: synthetic, root: auto}", f'{{name: jigsaws, root: "{value}"}}')
+    with pytest.raises(SuiteError, match=r":2: dataset.root: .* is not a variable this reads: "
+                                         r"write \$\{VAR\} or \$\{VAR:-default\}"):
+        load_suite(write(tmp_path, text), strict_env=False)
+
+
+def test_an_unquoted_variable_in_a_flow_mapping_gets_a_hint(tmp_path):
+    text = GOOD.replace("{name: synthetic, root: auto}", "{name: jigsaws, root: ${GB_X:-auto}}")
+    with pytest.raises(SuiteError, match=r':2: invalid YAML: .*; inside \{ \} a \$\{VAR\} '
+                                         r'value is quoted: root: "\$\{VAR\}"'):
+        load_suite(write(tmp_path, text))
+
+
+def test_an_empty_root_says_so(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("GESTUREBENCH_CACHE", str(tmp_path / "cache"))
+    monkeypatch.delenv("GB_X", raising=False)
+    text = GOOD.replace("{name: synthetic, root: auto}", '{name: jigsaws, root: "${GB_X:-}"}')
+    assert main(["run", str(write(tmp_path, text)), "--out", str(tmp_path / "run")]) == 2
+    assert "root is empty (a variable set to nothing, or a ${VAR:-} default?)" in \
+        capsys.readouterr().err
+
+
 def test_parse_gestures():
     assert parse_gestures("none") is None and parse_gestures(None) is None
     assert parse_gestures("all") == "all"

@@ -165,8 +165,11 @@ def test_refuses_non_empty_out(tmp_path, capsys):
     ({"users": 0}, "users must be"),
     ({"tasks": ("Peg_Transfer",)}, "unknown task 'Peg_Transfer'"),
     ({"min_seconds": 5, "max_seconds": 2}, "min_seconds <= max_seconds"),
+    ({"max_seconds": float("inf")}, r"max_seconds <= 3600.0, got \S+, inf"),
+    ({"min_seconds": float("nan")}, "min_seconds <= max_seconds"),
     ({"codec": "H264"}, "codec must be one of"),
-    ({"width": 8}, "at least 32x24"),
+    ({"width": 8}, "32x24 to 4096x4096"),
+    ({"height": 10**6}, "32x24 to 4096x4096"),
 ])
 def test_bad_params(change, match):
     with pytest.raises(GestureBenchError, match=match):

@@ -59,6 +59,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.stride < 1:
         raise GestureBenchError(f"--stride must be >= 1, got {args.stride}")
+    if args.batch_size is not None and args.batch_size < 1:
+        raise GestureBenchError(f"--batch-size must be >= 1, got {args.batch_size}")
     if args.export is not None:  # before the extraction, which may take hours
         from gesturebench.faults import check_writable
 

@@ -149,6 +149,16 @@ def _reference_values(layouts: list[tuple[str, TableLayout]], name: str | None
     return list(having[name].reference_values())
 
 
+def check_predictions(results: list[Result]) -> None:
+    """Read every predictions file that the figures will, so that a damaged one is one line
+    naming it before a table or a figure is written, not a crash halfway through them."""
+    from gesturebench.report.timelines import with_predictions
+    from gesturebench.run.segmentations import read_segmentations
+
+    for path in sorted({r.predictions for r in with_predictions(results)}):
+        read_segmentations(path)
+
+
 def segmentation_plots(results: list[Result], out: Path, videos: VideoChoice, err: Console
                        ) -> list[Path]:
     """Timelines and confusion matrices, from the run folder's predictions files."""
@@ -238,6 +248,7 @@ def run(args: argparse.Namespace) -> int:
     results = _load(args.run_dir, err)
     if videos is not None:
         videos.check(results)
+        check_predictions(results)  # a damaged one fails here, before any file is written
     plain = tables_of(args.run_dir, results)
     if args.significance is not None:
         from gesturebench.report.significance import apply_significance

@@ -50,6 +50,14 @@ def run(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace, out: TextIO) -> int:
     from gesturebench.plugins import did_you_mean
 
+    # what goes with --dry-run is refused before any planning (and any output)
+    for flag, given in (("--json", args.json), ("--estimate", args.estimate is not None)):
+        if given and not args.dry_run:
+            raise GestureBenchError(f"{flag} goes with --dry-run")
+    if args.estimate is not None:
+        from gesturebench.stages.estimate import gpu_class
+
+        gpu_class(args.estimate)  # a misspelt class fails here, not after the plan is printed
     cache = Cache(args.cache)
     options = args.executor_option
     suite, plan = plan_suite(args.suite, dry_run=args.dry_run, only=args.only,
@@ -93,8 +101,6 @@ def _run(args: argparse.Namespace, out: TextIO) -> int:
                 estimates, notes = estimates_for(plan, args.estimate)
                 print_estimate(plan, estimates, console, notes)
         return 0
-    if args.estimate:
-        raise GestureBenchError("--estimate goes with --dry-run")
     for line in rekey_tunings(plan, cache):
         console.print(f"note: {line}", markup=False, highlight=False)
     run_dir = args.out or default_run_dir(suite)

@@ -125,6 +125,9 @@ def result_files(run_dir: Path) -> list[Path]:
     run_dir = Path(run_dir)
     found = sorted((run_dir / "results").rglob(RESULT_FILE))
     manifest = run_dir / MANIFEST
+    if manifest.exists() and not manifest.is_file():
+        raise GestureBenchError(f"{manifest}: not a file (a run writes its manifest there); "
+                                "remove it to report every result file")
     if not manifest.is_file():  # results written by hand, or by an older gesturebench
         return found
     try:
@@ -134,11 +137,17 @@ def result_files(run_dir: Path) -> list[Path]:
         raise GestureBenchError(f"{manifest}: damaged run manifest (not the JSON a run "
                                 "writes); remove it to report every result file") from None
     state = doc.get("state", "finished")
+    lost = [p for p in listed if not p.is_file()]
     if state != "finished":
-        missing = sum(1 for p in listed if not p.is_file())
         warnings.warn(f"{run_dir}: the run is unfinished ({MANIFEST} says {state!r}); "
-                      f"{missing} of its {len(listed)} cells have no result yet; rerun it to "
+                      f"{len(lost)} of its {len(listed)} cells have no result yet; rerun it to "
                       "resume", GestureBenchWarning, stacklevel=2)
+    elif lost:  # the run wrote them: something removed them since
+        names = ", ".join(str(p.relative_to(run_dir)) for p in lost[:3])
+        warnings.warn(f"{run_dir}: {len(lost)} of the {len(listed)} cells that the finished "
+                      f"run wrote have no result file now (removed since?): {names}"
+                      + (", ..." if len(lost) > 3 else "") + "; rerun the suite into this "
+                      "folder to restore them", GestureBenchWarning, stacklevel=2)
     keep = set(listed)
     others = [p for p in found if p not in keep]
     if others:
@@ -153,6 +162,9 @@ def load_report_results(run_dir: Path | str) -> list[Result]:
     """All results of a run, failed cells included (``Result.ok`` is false; they carry no
     metrics). A run without any successful result is a user error (one line)."""
     run_dir = Path(run_dir)
+    if run_dir.exists() and not run_dir.is_dir():
+        raise GestureBenchError(f"{run_dir}: a file, not a run folder (give the --out "
+                                "folder of `gesturebench run`)")
     if not run_dir.is_dir():
         raise GestureBenchError(f"{run_dir}: no such run directory")
     files = result_files(run_dir)

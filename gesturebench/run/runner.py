@@ -44,6 +44,7 @@ from gesturebench.results import (
     slug,
     write_result,
 )
+from gesturebench.run.folder import RUN_LOCK, check_run_folder, run_folder_lock
 from gesturebench.run.segmentations import write_segmentations
 from gesturebench.stages.guard import (
     LOGS_DIR,
@@ -262,16 +263,20 @@ def run_plan(plan: Plan, *, run_dir: Path, cache: Cache, device: str = "auto",
     if not plan.cells:
         raise GestureBenchError(f"{plan.suite.path}: the plan has no cells; nothing would run")
     new = _first_missing(run_dir)  # what a refused run must not leave behind
+    check_run_folder(run_dir)
     check_writable(run_dir, "out folder")
-    check_writable(run_dir / LOGS_DIR, "out folder")
-    check_tree_writable(cache.root, "cache")
     try:
-        return _run_plan(plan, run_dir=run_dir, cache=cache, device=device, executor=executor,
-                         executor_options=executor_options, console=console, progress=progress,
-                         debug=faults.debug_enabled() if debug is None else debug,
-                         keep_earlier=keep_earlier)
+        with run_folder_lock(run_dir):
+            check_writable(run_dir / LOGS_DIR, "out folder")
+            check_tree_writable(cache.root, "cache")
+            return _run_plan(plan, run_dir=run_dir, cache=cache, device=device,
+                             executor=executor, executor_options=executor_options,
+                             console=console, progress=progress,
+                             debug=faults.debug_enabled() if debug is None else debug,
+                             keep_earlier=keep_earlier)
     except GestureBenchError:
         if new is not None:
+            (run_dir / RUN_LOCK).unlink(missing_ok=True)
             _remove_empty(run_dir / LOGS_DIR, new)
         raise
     except (KeyboardInterrupt, SystemExit):

@@ -11,6 +11,8 @@ are those the score stage scored: every ``stride``-th frame whose label the data
 from __future__ import annotations
 
 import io
+import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -111,5 +113,8 @@ def read_segmentations(path: Path) -> Segmentations:
                 for i, v in enumerate(data["videos"]))
             return Segmentations(tuple(str(c) for c in data["classes"]),
                                  tuple(str(t) for t in data["texts"]), videos)
-    except (OSError, KeyError, ValueError) as exc:
-        raise GestureBenchError(f"{path}: not a predictions file: {exc}") from None
+    except (OSError, KeyError, ValueError, IndexError, EOFError, zipfile.BadZipFile,
+            zlib.error) as exc:  # truncated, overwritten or not an archive at all
+        raise GestureBenchError(f"{path}: not a predictions file ({type(exc).__name__}: "
+                                f"{exc}); rerun the suite into its folder to write it "
+                                "again") from None

@@ -154,7 +154,10 @@ def gpu_class(name: str) -> Calibration:
     known = gpu_classes()
     key = name.strip().lower()
     if key not in known:
-        raise GestureBenchError(f"unknown GPU class {name!r}; known: {', '.join(known) or 'none'}")
+        from gesturebench.plugins import did_you_mean
+
+        raise GestureBenchError(f"unknown GPU class {name!r}{did_you_mean(key, list(known))}; "
+                                f"known: {', '.join(known) or 'none'}")
     return load_calibration(known[key], key)
 
 

@@ -164,6 +164,9 @@ def open_dataset(ref: DatasetRef, *, allow_catalogue: bool) -> tuple[Dataset, bo
         return open_catalogue(ref.name, options), False
     if root is None or "${" in root:
         raise GestureBenchError(f"dataset {ref.name!r}: root is not set ({root!r})")
+    if not root.strip():
+        raise GestureBenchError(f"dataset {ref.name!r}: root is empty (a variable set to "
+                                "nothing, or a ${VAR:-} default?)")
     if missing:
         hint = (f"; `gesturebench data synth {root} --dataset {ref.name} --set KEY=VALUE` "
                 "writes one there" if GENERATE in reg.get(ref.name).capabilities else "")

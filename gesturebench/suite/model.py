@@ -564,7 +564,7 @@ def check_plugin_names(suite: Suite) -> None:
         reg = registry(kind)
         if name not in reg:
             problems.append(str(suite.error(at, reg.contested.get(name) or missing_name_message(
-                kind[:-1], name, reg.names()))))
+                kind[:-1], name, reg.names(), reg.disabled_plugins))))
             return None
         return reg.get(name)
 

@@ -146,6 +146,14 @@ def substitute_env(obj: Any, path: Path_, lines: dict[Path_, int], unresolved: l
     if not isinstance(obj, str) or "${" not in obj:
         return obj
 
+    rest = _ENV.sub("", obj)
+    bad = next((m.group(0) for m in _ENV.finditer(obj) if "${" in (m.group(2) or "")), None)
+    if bad is not None or "${" in rest:
+        shown = bad or rest[rest.index("${"):][:40]
+        raise SuiteError(f"{file}:{lines.get(path, 0)}: {format_path(path)}: {shown!r} is not "
+                         "a variable this reads: write ${VAR} or ${VAR:-default} (a default "
+                         "holds no '}' and no '${')")
+
     def repl(m: re.Match[str]) -> str:
         var, default = m.group(1), m.group(2)
         value = os.environ.get(var) or default
@@ -192,7 +200,10 @@ def load_yaml_mapping(path: Path) -> tuple[dict[str, Any], dict[Path_, int]]:
         position = getattr(exc, "position", None)  # a ReaderError (a control character)
         line = f":{mark.line + 1}" if mark else (
             f":{text.count(chr(10), 0, position) + 1}" if isinstance(position, int) else "")
-        raise SuiteError(f"{path}{line}: invalid YAML: {_problem(exc)}") from None
+        at = text.splitlines()[mark.line:mark.line + 1] if mark else []
+        hint = ('; inside { } a ${VAR} value is quoted: root: "${VAR}" (its braces are '
+                "YAML's otherwise)") if at and "${" in at[0] else ""
+        raise SuiteError(f"{path}{line}: invalid YAML: {_problem(exc)}{hint}") from None
     except RecursionError:  # the line where reading stopped: where the nesting ran too deep
         raise SuiteError(f"{path}:{loader.get_mark().line + 1}: invalid YAML: nested too "
                          "deeply") from None

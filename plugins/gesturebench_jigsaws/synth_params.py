@@ -17,6 +17,8 @@ from gesturebench.plugins import did_you_mean
 GENERATOR_VERSION = "synth-v3"  # v2: kinematics files; v3: depth and tissue tension
 USER_LETTERS = "BCDEFGHIJKLMNOPQRSTUVWXYZ"  # JIGSAWS users are B–I; A is unused there too
 CODECS = ("MJPG", "XVID")
+MAX_SECONDS = 3600.0  #: an hour per video: longer is a typo (or .inf), not a test tree
+MAX_SIDE = 4096  #: pixels per frame side
 
 #: the gestures each task's grammar uses (every one appears in every generated video)
 GRAMMARS: dict[str, tuple[str, ...]] = {
@@ -56,13 +58,13 @@ class SynthParams:
                                     f"{list(self.tasks)}")
         if not 1 <= self.trials <= 999:
             raise GestureBenchError(f"synth: trials must be 1..999, got {self.trials}")
-        if not 0 < self.min_seconds <= self.max_seconds:
-            raise GestureBenchError(f"synth: need 0 < min_seconds <= max_seconds, got "
-                                    f"{self.min_seconds}, {self.max_seconds}")
+        if not 0 < self.min_seconds <= self.max_seconds <= MAX_SECONDS:  # nan fails too
+            raise GestureBenchError(f"synth: need 0 < min_seconds <= max_seconds <= "
+                                    f"{MAX_SECONDS}, got {self.min_seconds}, {self.max_seconds}")
         if not 1 <= self.fps <= 120:
             raise GestureBenchError(f"synth: fps must be 1..120, got {self.fps}")
-        if self.width < 32 or self.height < 24:
-            raise GestureBenchError(f"synth: frames must be at least 32x24, got "
+        if not (32 <= self.width <= MAX_SIDE and 24 <= self.height <= MAX_SIDE):
+            raise GestureBenchError(f"synth: frames must be 32x24 to {MAX_SIDE}x{MAX_SIDE}, got "
                                     f"{self.width}x{self.height}")
         if self.codec not in CODECS:
             raise GestureBenchError(f"synth: codec must be one of {', '.join(CODECS)}, got "

@@ -24,6 +24,7 @@ import numpy as np
 from gesturebench.cache import atomic_folder
 from gesturebench.errors import GestureBenchError
 from gesturebench_jigsaws.base import GENERATED_MARKER, check_int, reject_unknown_options
+from gesturebench_jigsaws.synth_params import MAX_SECONDS, MAX_SIDE
 
 from .labels import annotation_period
 from .layout import LABELS_FILE, VIDEO_FILE
@@ -120,11 +121,13 @@ def _params(options: dict[str, Any]) -> dict[str, Any]:
         except (TypeError, ValueError):
             raise GestureBenchError(f"sar-rarp50 generator: {key} must be a number, got "
                                     f"{p[key]!r}") from None
-    if not 0 < p["min_seconds"] <= p["max_seconds"] or not 1 <= p["fps"] <= 120:
-        raise GestureBenchError("sar-rarp50 generator: need 0 < min_seconds <= max_seconds "
-                                "and 1 <= fps <= 120")
-    if p["train"] + p["test"] > 99 or p["width"] < 32 or p["height"] < 24:
-        raise GestureBenchError("sar-rarp50 generator: at most 99 videos of at least 32x24")
+    if not 0 < p["min_seconds"] <= p["max_seconds"] <= MAX_SECONDS or not 1 <= p["fps"] <= 120:
+        raise GestureBenchError(f"sar-rarp50 generator: need 0 < min_seconds <= max_seconds <= "
+                                f"{MAX_SECONDS:g} and 1 <= fps <= 120")
+    if (p["train"] + p["test"] > 99 or not 32 <= p["width"] <= MAX_SIDE
+            or not 24 <= p["height"] <= MAX_SIDE):
+        raise GestureBenchError(f"sar-rarp50 generator: at most 99 videos of 32x24 to "
+                                f"{MAX_SIDE}x{MAX_SIDE}")
     return p
 
 
