@@ -51,6 +51,31 @@ def _choice_hint(message: str) -> str:
     return did_you_mean(match.group(1), re.findall(r"'([^']*)'", match.group(2)))
 
 
+def _subcommands(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+    return next((dict(a.choices) for a in parser._actions
+                 if isinstance(a, argparse._SubParsersAction)), {})
+
+
+def _command_parser(parser: argparse.ArgumentParser, raw: Sequence[str]
+                    ) -> argparse.ArgumentParser:
+    """The (sub)command parser that ``raw`` selects (``data synth``'s for ``data synth ...``)."""
+    current = parser
+    for token in raw:
+        current = _subcommands(current).get(token, current)
+    return current
+
+
+def _option_hint(parser: argparse.ArgumentParser, extra: Sequence[str]) -> str:
+    """"did you mean" for the first unknown option that is close to one of ``parser``'s."""
+    from gesturebench.plugins import did_you_mean
+
+    options = [o for a in parser._actions for o in a.option_strings]
+    for token in extra:
+        if token.startswith("-") and (hint := did_you_mean(token.split("=", 1)[0], options)):
+            return hint
+    return ""
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="gesturebench", description=_DESCRIPTION, epilog=_EPILOG,
                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -59,7 +84,10 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in COMMAND_MODULES:
         importlib.import_module(f"gesturebench.commands.{name}").add_parser(sub)
-    for command in sub.choices.values():  # `gesturebench run ... --debug` works too
+    pending = list(sub.choices.values())  # `gesturebench run ... --debug` works too,
+    while pending:                         # and `gesturebench data synth ... --debug`
+        command = pending.pop()
+        pending.extend(_subcommands(command).values())
         with contextlib.suppress(argparse.ArgumentError):
             command.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                                  help="show tracebacks on errors")
@@ -162,7 +190,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     debug = "--debug" in raw
     try:
         parser = build_parser()
-        args = parser.parse_args(raw)
+        args, extra = parser.parse_known_args(raw)
+        if extra:
+            leaf = _command_parser(parser, raw)
+            leaf.error(f"unrecognized arguments: {' '.join(extra)}{_option_hint(leaf, extra)}")
     except SystemExit:
         raise
     except Exception as exc:  # a command module or plugin that breaks the parser itself

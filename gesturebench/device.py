@@ -47,7 +47,11 @@ def resolve_device(device: str = "auto") -> str:
     if kind == "cuda" and not torch.cuda.is_available():
         raise GestureBenchError(f"device {device!r} requested but no CUDA GPU is visible")
     if kind not in ("cpu", "cuda", "mps", "xpu"):
-        raise GestureBenchError(f"unknown device {device!r}; use auto, cpu or cuda[:N]")
+        from gesturebench.plugins import did_you_mean
+
+        raise GestureBenchError(f"unknown device {device!r}"
+                                f"{did_you_mean(kind, ['auto', 'cpu', 'cuda'])}; use auto, cpu "
+                                "or cuda[:N]")
     return device
 
 

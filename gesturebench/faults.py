@@ -316,7 +316,10 @@ def check_writable(folder: Path, what: str, *, create: bool = True) -> None:
             os.close(fd)
             os.unlink(probe)
     except OSError as exc:
-        raise GestureBenchError(f"{what} {folder} is not writable: {message(exc)}") from None
+        # the probe's own name means nothing to the user: say what the folder refused
+        reason = (exc.strerror[0].lower() + exc.strerror[1:]) if exc.strerror else message(exc)
+        where = "" if target == folder else f" (its nearest existing parent, {target})"
+        raise GestureBenchError(f"{what} {folder} is not writable{where}: {reason}") from None
 
 
 def check_output_file(path: Path, what: str) -> None:

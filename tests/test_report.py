@@ -305,6 +305,13 @@ def test_generic_layout_escaping_and_label_clash(tables_a):
     assert r"Tiny\_ViT 50% & #1" in render([t], "markdown")
 
 
+def test_markdown_escape_specials():
+    from gesturebench.report.markdown import escape as md_escape
+
+    assert md_escape("a_b|c*d`e<f>g[h]i\\j $x$") == (
+        r"a\_b\|c\*d\`e\<f\>g\[h\]i\\j \$x\$")
+
+
 def test_latex_escape_specials():
     assert latex_escape("a_b%c&d#e$f{g}h~i^j\\k") == (
         r"a\_b\%c\&d\#e\$f\{g\}h\textasciitilde{}i\textasciicircum{}j\textbackslash{}k")

@@ -97,3 +97,24 @@ def test_report_on_what_is_not_a_run_folder_says_what_it_is(env, data_root, caps
     code, _, err = cli(capsys, "report", "run")
     assert code == 2 and lines(err) == ["error: run/manifest.json: not a file (a run writes its "
                                         "manifest there); remove it to report every result file"]
+
+
+def test_an_unwritable_folder_is_named_not_the_probe_file(tmp_path, monkeypatch):
+    """The probe file is ours: the error says which folder refused, and why."""
+    import errno
+    import tempfile
+
+    from gesturebench.errors import GestureBenchError
+    from gesturebench.faults import check_writable
+
+    def refuse(dir: str, prefix: str) -> tuple[int, str]:
+        raise OSError(errno.EROFS, "Read-only file system", f"{dir}/{prefix}x1y2")
+
+    monkeypatch.setattr(tempfile, "mkstemp", refuse)
+    with pytest.raises(GestureBenchError) as err:
+        check_writable(tmp_path / "out", "out folder")
+    assert str(err.value) == f"out folder {tmp_path / 'out'} is not writable: read-only file system"
+    with pytest.raises(GestureBenchError) as err:
+        check_writable(tmp_path / "a" / "b", "--plots", create=False)
+    assert str(err.value) == (f"--plots {tmp_path / 'a' / 'b'} is not writable (its nearest "
+                              f"existing parent, {tmp_path}): read-only file system")

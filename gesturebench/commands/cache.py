@@ -83,6 +83,9 @@ def run(args: argparse.Namespace) -> int:
         return _explain(cache, args, console)
     if args.key is not None:
         raise GestureBenchError(f"cache {args.action} takes no key")
+    for flag, given in (("--json", args.json), ("--suite", args.suite is not None)):
+        if given:
+            raise GestureBenchError(f"{flag} goes with cache explain, not cache {args.action}")
     if args.action == "ls":
         entries = _entries(cache)
         table = Table(title=str(cache.root))

@@ -44,7 +44,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cache", type=Path, default=None,
                    help="cache folder (default $GESTUREBENCH_CACHE or ~/.cache/gesturebench)")
     p.add_argument("--export", type=Path, default=None, help="also write features to DIR")
-    p.add_argument("--format", default="npy", choices=("npy", "mstcn"),
+    p.add_argument("--format", default=None, choices=("npy", "mstcn"),
                    help="export layout (default npy)")
     p.add_argument("--quiet", action="store_true", help="no progress display")
     p.set_defaults(func=run)
@@ -61,6 +61,8 @@ def run(args: argparse.Namespace) -> int:
         raise GestureBenchError(f"--stride must be >= 1, got {args.stride}")
     if args.batch_size is not None and args.batch_size < 1:
         raise GestureBenchError(f"--batch-size must be >= 1, got {args.batch_size}")
+    if args.format is not None and args.export is None:
+        raise GestureBenchError("--format goes with --export DIR (the layout it writes there)")
     if args.export is not None:  # before the extraction, which may take hours
         from gesturebench.faults import check_writable
 
@@ -97,12 +99,12 @@ def run(args: argparse.Namespace) -> int:
                   f"cache ({store.cache.root}); encoder key {key[:12]}, {precision}, "
                   f"{encoder.spec.feature_dim}-D", highlight=False)
     if args.export is not None:
-        if args.format == "npy":
+        if (args.format or "npy") == "npy":
             export_npy(args.export, features)
         else:
             export_mstcn(args.export, dataset, videos, features, stride=args.stride,
                          tasks=tasks)
-        console.print(f"exported {len(features)} videos ({args.format}) to {args.export}",
+        console.print(f"exported {len(features)} videos ({args.format or 'npy'}) to {args.export}",
                       highlight=False)
     return 0
 
@@ -111,7 +113,10 @@ def _tasks(dataset: Dataset, wanted: list[str]) -> list[str]:
     available = list(dataset.tasks)
     unknown = [t for t in wanted if t not in available]
     if unknown:
-        raise GestureBenchError(f"unknown task(s) {', '.join(unknown)}; this dataset has "
+        from gesturebench.plugins import did_you_mean
+
+        raise GestureBenchError(f"unknown task(s) {', '.join(unknown)}"
+                                f"{did_you_mean(unknown[0], available)}; this dataset has "
                                 f"{', '.join(available)}")
     return wanted or available
 

@@ -20,9 +20,10 @@ REFERENCE = "docs/plugins.md"
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("plugins", help="list plugins and what they register")
-    p.add_argument("--json", action="store_true", help="machine-readable output")
-    p.add_argument("--markdown", action="store_true",
-                   help=f"the reference page of the built-in plugins ({REFERENCE})")
+    form = p.add_mutually_exclusive_group()
+    form.add_argument("--json", action="store_true", help="machine-readable output")
+    form.add_argument("--markdown", action="store_true",
+                      help=f"the reference page of the built-in plugins ({REFERENCE})")
     p.add_argument("--lazy", action="store_true",
                    help="do not import the factories (faster; broken factories go unnoticed)")
     p.set_defaults(func=run)

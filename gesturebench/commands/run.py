@@ -50,6 +50,9 @@ def run(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace, out: TextIO) -> int:
     from gesturebench.plugins import did_you_mean
 
+    if args.only is not None and not args.only.strip():
+        raise GestureBenchError("--only '' is an empty pattern: give a glob of cell names "
+                                "(NAME* selects an experiment)")
     # what goes with --dry-run is refused before any planning (and any output)
     for flag, given in (("--json", args.json), ("--estimate", args.estimate is not None)):
         if given and not args.dry_run:

@@ -319,7 +319,10 @@ def select_tables(tables: Sequence[Table], wanted: Sequence[str] | None) -> list
             keys[t.number] = t
     unknown = [w for w in wanted if w not in keys]
     if unknown:
-        raise GestureBenchError(f"no table {unknown[0]!r} in this run (tables: "
+        from gesturebench.plugins import did_you_mean
+
+        raise GestureBenchError(f"no table {unknown[0]!r} in this run"
+                                f"{did_you_mean(unknown[0], list(keys))} (tables: "
                                 f"{', '.join(t.id for t in tables)})")
     picked = {id(keys[w]) for w in wanted}
     return [t for t in tables if id(t) in picked]

@@ -7,11 +7,12 @@ from collections.abc import Sequence
 
 from gesturebench.report.table import Shown, Table
 
-_MD_SPECIAL = re.compile(r"([\\|*_`<>\[\]])")
+_MD_SPECIAL = re.compile(r"([\\|*_`<>\[\]$])")
 
 
 def escape(text: str) -> str:
-    """Backslash-escape what Markdown would read as markup (``\\ | * _ ` < > [ ]``)."""
+    """Backslash-escape what Markdown would read as markup (``\\ | * _ ` < > [ ]``, and ``$``,
+    which GitHub reads as the start of maths)."""
     return _MD_SPECIAL.sub(r"\\\1", str(text))
 
 

@@ -275,7 +275,8 @@ class OneTaskDataset(LoadedDataset):
 
 
 def progress_bar(enabled: bool, description: str, total: int) -> Any:
-    """A rich progress bar, or a no-op stand-in when disabled (tests, --json)."""
+    """A rich progress bar on stderr; a no-op stand-in off a terminal (where a transient bar
+    would leave a blank line) and when disabled (tests, --json)."""
     if not enabled:
         return _NoProgress()
     from rich.progress import (
@@ -286,8 +287,13 @@ def progress_bar(enabled: bool, description: str, total: int) -> Any:
         TimeRemainingColumn,
     )
 
+    from gesturebench.console import make_console
+
+    console = make_console(stderr=True)
+    if not console.is_terminal:
+        return _NoProgress()
     bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                   TimeRemainingColumn(), transient=True)
+                   TimeRemainingColumn(), transient=True, console=console)
     bar.start()
     bar.add_task(description, total=total)
     return _RichProgress(bar)
@@ -310,3 +316,14 @@ class _RichProgress:
 
     def close(self) -> None:
         self.bar.stop()
+
+
+def check_scheme(dataset: str, scheme: str, schemes: Sequence[str]) -> str:
+    """``scheme`` if ``dataset`` has that fold scheme; else one line, with "did you mean"."""
+    if scheme not in schemes:
+        from gesturebench.plugins import did_you_mean
+
+        raise GestureBenchError(f"{dataset}: unknown fold scheme {scheme!r}"
+                                f"{did_you_mean(scheme, list(schemes))}; known: "
+                                f"{', '.join(schemes)}")
+    return scheme

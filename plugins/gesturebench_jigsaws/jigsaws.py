@@ -21,6 +21,7 @@ from .base import (
     LoadedDataset,
     as_name_list,
     check_int,
+    check_scheme,
     check_unlabeled,
     progress_bar,
     reject_unknown_options,
@@ -228,9 +229,7 @@ class JigsawsDataset(LoadedDataset):
         """``louo`` (default): one fold per user of ``task``, named by the user letter.
         ``loso``: one fold per super-trial, the trial's last digit ("1".."5")."""
         scheme = scheme or "louo"
-        if scheme not in SCHEMES:
-            raise GestureBenchError(f"{self.name}: unknown fold scheme {scheme!r}; known: "
-                                    f"{', '.join(SCHEMES)}")
+        check_scheme(self.name, scheme, SCHEMES)
         self.load()
         self._check_task(task)
         groups: dict[str, list[str]] = defaultdict(list)

@@ -18,6 +18,7 @@ from .base import (
     OneTaskDataset,
     as_name_list,
     check_int,
+    check_scheme,
     check_unlabeled,
     progress_bar,
     reject_unknown_options,
@@ -110,9 +111,7 @@ class Rarp45Dataset(OneTaskDataset):
         when given). A split with an empty side gives no fold (and a warning)."""
         self._check_task(task)
         scheme = scheme or ("explicit" if self.test_videos is not None else "official")
-        if scheme not in SCHEMES:
-            raise GestureBenchError(f"{self.name}: unknown fold scheme {scheme!r}; known: "
-                                    f"{', '.join(SCHEMES)}")
+        check_scheme(self.name, scheme, SCHEMES)
         if scheme == "explicit" and self.test_videos is None:
             raise GestureBenchError(f"{self.name}: fold scheme 'explicit' needs test_videos")
         ids = [v.id for v in self.videos()]

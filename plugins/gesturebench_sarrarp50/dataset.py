@@ -23,6 +23,7 @@ from gesturebench.interfaces import Fold, Video, Vocabulary
 from gesturebench_jigsaws.base import (
     OneTaskDataset,
     check_int,
+    check_scheme,
     check_unlabeled,
     progress_bar,
     reject_unknown_options,
@@ -146,9 +147,7 @@ class SarRarp50Dataset(OneTaskDataset):
         the training videos); the default is ``cv`` when ``cv_folds`` is set."""
         self._check_task(task)
         scheme = scheme or ("cv" if self.cv_folds else "official")
-        if scheme not in SCHEMES:
-            raise GestureBenchError(f"{self.name}: unknown fold scheme {scheme!r}; known: "
-                                    f"{', '.join(SCHEMES)}")
+        check_scheme(self.name, scheme, SCHEMES)
         ids = [v.id for v in self.videos()]
         train = [i for i in ids if self._split[i] == "train"]
         if scheme == "cv":
