@@ -199,6 +199,9 @@ def test_only_selects_cells_and_their_stages(finished):
                                           if c.name.startswith("within/")}
     assert set(sub.stages) < set(plan.stages)
     assert not any(s.kind == "tune" for s in sub.stages.values())
+    # a fold as the results folders spell it
+    _, by_folder = plan_suite(suite_path, only="within/*/fold=B/*", device="cpu")
+    assert {c.name for c in by_folder.cells} == {c.name for c in sub.cells}
 
 
 def test_failing_cell_is_recorded_and_others_go_on(finished, tmp_path):

@@ -21,7 +21,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("suite", help="suite YAML file, e.g. suites/demo.yaml")
     p.add_argument("--out", type=Path, help="run directory (default: runs/<suite name>)")
     p.add_argument("--dry-run", action="store_true", help="print the plan and exit")
-    p.add_argument("--only", metavar="PATTERN", help="run only cells matching this glob")
+    p.add_argument("--only", metavar="PATTERN",
+                   help="run only cells matching this glob (cells: EXPERIMENT/ENCODER/.../"
+                        "TASK/FOLD/seed=N; fold=B matches fold B)")
     p.add_argument("--executor", help="local or slurm (default: the suite's, else local)")
     add_pairs_option(p, "--executor-option",
                      help="executor option, e.g. partition=gpu, gpus=2, time=240, mem=64")

@@ -22,6 +22,7 @@ holds both, built by :class:`gesturebench.stages.plan.Planner`.
 from __future__ import annotations
 
 import fnmatch
+import re
 from collections import Counter
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Annotated, Any, ClassVar, Literal
@@ -423,9 +424,11 @@ class Plan:
         return {s.spec.dataset.key: s.spec.dataset for s in self.stages.values()}
 
     def select(self, pattern: str | None) -> Plan:
-        """The sub-plan of cells whose name matches ``pattern`` and their upstream stages."""
+        """The sub-plan of cells whose name matches ``pattern`` and their upstream stages.
+        ``fold=B``, as the results folders spell a fold, matches the cell name's ``B``."""
         if not pattern:
             return self
+        pattern = re.sub(r"(^|/)fold=", r"\1", pattern)
         cells = [c for c in self.cells if fnmatch.fnmatch(c.name, f"*{pattern}*")]
         needed: set[str] = set()
         todo = [c.score for c in cells]
