@@ -6,7 +6,13 @@
 #   gesturebench run suites/paper.yaml --executor slurm --executor-option partition=gpu
 #
 # It follows the paper's text where the text is explicit and its code where the text is
-# silent. Tuning pools are the code's (`tuning_tasks: all`: every task on disk, Needle Passing
+# silent, but for three places where it follows the code although the text says otherwise
+# (each one named again where it is used): Needle Passing is in the tuning pools, which the
+# text omits "due to data quality"; RARP-45's subsets are the code's keep_labels 3 and 6, where
+# the text says gestures 1-3 and 1-6; and the I3D / 3D-ResNet baselines are pytorchvideo's
+# Kinetics R50 networks, where the text cites Carreira's Inception I3D and Hara's 3D-ResNet
+# (suites/paper-code.yaml runs those, `i3d-inception` and `r3d-50`). Tuning pools are the
+# code's (`tuning_tasks: all`: every task on disk, Needle Passing
 # included, although only Knot Tying and Suturing are evaluated), but leak-free
 # (`tuning_users: fold`: no video of a fold's test user, of any task, is tuned on);
 # suites/paper-code.yaml runs the code's leak (`tuning_users: paper`) for comparison. The
