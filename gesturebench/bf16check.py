@@ -340,8 +340,16 @@ def selftest_record(*, recheck: bool = False,
     record = None if recheck else _load(path, identity)
     if record is None:
         record = {"identity": identity, **(run or run_selftest)(), "checked": time.strftime("%Y-%m-%dT%H:%M:%S")}
-        with contextlib.suppress(OSError):  # unwritable: keep it for this process only
+        try:
             atomic_write_json(path, record)
+        except OSError as exc:  # unwritable: kept for this process only, and said so
+            import warnings
+
+            from gesturebench.errors import GestureBenchWarning
+
+            warnings.warn(f"cannot save the bf16 self-test verdict at {path} "
+                          f"({exc.strerror or exc}; is ${MACHINE_DIR_ENV} a folder?): it runs "
+                          "again in the next process", GestureBenchWarning, stacklevel=2)
     record["path"] = str(path)
     _MEMO[memo_key] = record
     return record

@@ -108,6 +108,19 @@ def test_the_verdict_is_cached_per_machine_and_a_damaged_file_is_rerun(tmp_path,
         bf16check.selftest_record(run=fake_run)
         assert json.loads(path.read_text())["checks"] == ALL_PASS
     assert len(runs) == 4
+
+
+def test_a_verdict_that_cannot_be_saved_is_warned(tmp_path, monkeypatch) -> None:
+    from gesturebench.errors import GestureBenchWarning
+
+    (tmp_path / "a-file").write_text("")
+    monkeypatch.setenv("GESTUREBENCH_MACHINE_DIR", str(tmp_path / "a-file"))
+    bf16check.forget()
+    with pytest.warns(GestureBenchWarning, match=r"cannot save the bf16 self-test verdict at "
+                                                 r".*a-file/bf16-selftest-.*: it runs again"):
+        record = bf16check.selftest_record(run=lambda: {"checks": ALL_PASS, "seconds": 0.0})
+    assert record["checks"] == ALL_PASS
+    bf16check.forget()
     bf16check.forget()
 
 

@@ -123,3 +123,14 @@ def test_only_common_folds_are_paired():
     test = table.rows[1].cells["T/acc"].test
     assert test.n == 2 and test.mean_difference == pytest.approx(10.5)
     assert test.p == pytest.approx(0.5) and not test.significant
+
+
+def test_a_run_with_no_two_rows_to_compare_says_nothing_was_tested():
+    from dataclasses import replace
+
+    from gesturebench.errors import GestureBenchWarning
+
+    lone = replace(_table(), rows=_table().rows[:1])
+    with pytest.warns(GestureBenchWarning, match="no table has two rows of this run to "
+                                                 "compare; nothing was tested"):
+        apply_significance([lone], None)

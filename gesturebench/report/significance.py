@@ -17,12 +17,13 @@ videos, so they are not independent replicates; they enter by averaging, as in t
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import replace
 
 import numpy as np
 
-from gesturebench.errors import GestureBenchError
+from gesturebench.errors import GestureBenchError, GestureBenchWarning
 from gesturebench.report.table import Cell, Row, Significance, Table
 
 ALPHA = 0.05
@@ -121,6 +122,9 @@ def apply_significance(tables: Sequence[Table], baseline: str | None) -> list[Ta
         raise GestureBenchError(f"--significance {baseline!r}: no table has a row with this "
                                 f"label{did_you_mean(baseline, labels)} (rows: "
                                 f"{', '.join(labels) or 'none'})")
+    if not any(sum(r.computed for r in t.rows) > 1 for t in out):
+        warnings.warn("--significance: no table has two rows of this run to compare; nothing "
+                      "was tested", GestureBenchWarning, stacklevel=2)
     return out
 
 
