@@ -8,7 +8,8 @@ plugin modules that import no torch, so validation stays cheap.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Collection
+import re
+from collections.abc import Callable, Collection, Mapping
 from typing import Any
 
 from pydantic import BaseModel, ConfigDict, ValidationError
@@ -46,7 +47,7 @@ def option_problems(model: type[BaseModel] | None, options: dict[str, Any],
         by_loc: dict[tuple[str | int, ...], list[str]] = {}
         for err in exc.errors():  # a union's branches are one option: their messages join
             loc = tuple(p for p in err["loc"] if not is_union_branch(p))
-            msg = err["msg"].removeprefix("Value error, ")
+            msg = error_text(err)
             by_loc.setdefault(loc, [])
             if msg not in by_loc[loc]:
                 by_loc[loc].append(msg)
@@ -54,6 +55,17 @@ def option_problems(model: type[BaseModel] | None, options: dict[str, Any],
             field = f"option {'.'.join(map(str, loc))}" if loc else "options"
             problems.append((loc, f"{what} {field}: {'; or '.join(messages)}{by}"))
     return problems
+
+
+def error_text(err: Mapping[str, Any]) -> str:
+    """One pydantic error as the user reads it: its message without pydantic's "Value error"
+    prefix, and for a value outside a literal's choices (``bf61``, ``al``) the closest one."""
+    msg = str(err["msg"]).removeprefix("Value error, ")
+    given = err.get("input")
+    if err.get("type") == "literal_error" and isinstance(given, str):
+        choices = re.findall(r"'([^']*)'", str((err.get("ctx") or {}).get("expected", "")))
+        msg += did_you_mean(given, choices)
+    return msg
 
 
 def is_union_branch(part: str | int) -> bool:

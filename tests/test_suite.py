@@ -187,6 +187,24 @@ def test_an_empty_root_says_so(tmp_path, monkeypatch, capsys):
         capsys.readouterr().err
 
 
+@pytest.mark.parametrize(("old", "new", "message"), [
+    ("folds: [B]", "folds: al", r":3: folds: Input should be 'all' \(did you mean 'all'\?\)"),
+    ("folds: [B]", "folds: [B]\ndevice: CPU", r":4: device: .* \(did you mean 'cpu'\?\)"),
+    ("folds: [B]", "folds: [B]\nextract: {precision: bf61}",
+     r":4: extract.precision: .* \(did you mean 'bf16'\?\)"),
+    ("label_text: [description, index]", "label_text: [descriptions, index]",
+     r"label_text: Input should be 'description' or 'index' \(did you mean 'description'\?\)"),
+    ("{name: synthetic, root: auto}", "{nmae: synthetic, root: auto}",
+     r":2: dataset.name: missing required key 'name' \('nmae' is given: a misspelling\?\)"),
+    ("encoders: [bridge-prompt-vit-b16]", "encoders: [{nme: bridge-prompt-vit-b16}]",
+     r":10: experiments\[1\].encoders\[0\]: an encoder needs a name .* \('nme' is given: a "
+     r"misspelling\?\)"),
+])
+def test_a_misspelt_value_or_name_key_gets_the_closest(tmp_path, old, new, message):
+    with pytest.raises(SuiteError, match=message):
+        load_suite(write(tmp_path, GOOD.replace(old, new, 1)))
+
+
 def test_parse_gestures():
     assert parse_gestures("none") is None and parse_gestures(None) is None
     assert parse_gestures("all") == "all"
@@ -290,7 +308,8 @@ def test_a_list_that_runs_nothing_or_a_bad_seed_is_an_error_at_its_line(tmp_path
     # an option of two forms says both, in one line
     ("    protocol: within-task", "    protocol: within-task\n    options: {tuning_tasks: al}",
      r":7: experiments\[0\].options.tuning_tasks: protocol 'within-task' option tuning_tasks: "
-     r"Input should be 'all' or 'target'; or Input should be a valid list"),
+     r"Input should be 'all' or 'target' \(did you mean 'all'\?\); or Input should be a "
+     r"valid list"),
     # the suite's own keys alike
     ("folds: [B]", "folds: B", r":3: folds: Input should be 'all'; or Input should be a valid "
                                r"list"),

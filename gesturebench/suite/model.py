@@ -30,7 +30,7 @@ from pydantic import (
 
 from gesturebench.capabilities import DEFAULT
 from gesturebench.errors import GestureBenchError
-from gesturebench.options import is_union_branch
+from gesturebench.options import error_text, is_union_branch
 from gesturebench.plugins import did_you_mean
 from gesturebench.suite.reading import (
     Path_,
@@ -134,7 +134,9 @@ class EncoderConfig(_Open):
     def _name_or_parts(self) -> EncoderConfig:
         if self.combine is None:
             if self.name is None:
-                raise ValueError("an encoder needs a name (or combine: [encoder, ...])")
+                close = difflib.get_close_matches("name", list(self.options), n=1, cutoff=0.6)
+                hint = f" ({close[0]!r} is given: a misspelling?)" if close else ""
+                raise ValueError(f"an encoder needs a name (or combine: [encoder, ...]){hint}")
             return self
         parts = [EncoderConfig(name=p) if isinstance(p, str) else p for p in self.combine]
         if len(parts) < 2 or any(p.combine is not None for p in parts):
@@ -471,8 +473,13 @@ def _validation_error(exc: ValidationError, path: Path, lines: dict[Path_, int])
             if loc in meant:
                 continue
             msg = f"missing required key {loc[-1]!r}"
+            given = err.get("input")
+            if isinstance(given, dict):  # a mapping that takes plugin options: no unknown key
+                close = difflib.get_close_matches(str(loc[-1]), [str(k) for k in given], n=1,
+                                                  cutoff=0.6)
+                msg += f" ({close[0]!r} is given: a misspelling?)" if close else ""
         else:
-            msg = err["msg"].removeprefix("Value error, ")
+            msg = error_text(err)
         if msg not in other.setdefault(loc, []):
             other[loc].append(msg)
     joined = [f"{path}:{_line(lines, loc)}: {format_path(loc)}: {'; or '.join(msgs)}"
