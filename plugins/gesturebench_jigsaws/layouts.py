@@ -220,9 +220,10 @@ def rarp45_strays(root: Path, found: list[Rarp45File]) -> list[str]:
     """Warnings for the files below the split folders that look like RARP-45 data but are no
     found video's: a segments file without its video, a video named otherwise than
     ``*_sync.avi`` (``.AVI``, ``.mp4``, no ``_sync``). Skipping them silently would shrink a
-    split without a word."""
-    videos = {f.video for f in found}
+    split without a word. A file beside a found video (an unsynchronised copy of it, say) is
+    that recording's, not a lost one."""
     segments = {f.segments for f in found}
+    read_folders = {f.video.parent for f in found}
     out = []
     for split_dir in rarp45_split_dirs(root).values():
         for path in find_below(split_dir, "*"):
@@ -233,7 +234,7 @@ def rarp45_strays(root: Path, found: list[Rarp45File]) -> list[str]:
                     continue
                 out.append(f"{path}: a segments file without its video "
                            f"({path.name[:-len(RARP45_SEGMENTS_SUFFIX)]}.avi); skipped")
-            elif (name.endswith(RARP45_VIDEO_SUFFIXES) and path not in videos
+            elif (name.endswith(RARP45_VIDEO_SUFFIXES) and path.parent not in read_folders
                   and path.is_file() and not fnmatch.fnmatchcase(path.name, RARP45_VIDEO_GLOB)):
                 out.append(f"{path}: not named as a RARP-45 video ({RARP45_VIDEO_GLOB}); "
                            "skipped")
