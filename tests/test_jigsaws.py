@@ -398,3 +398,11 @@ def test_a_task_folder_spelt_otherwise_is_named_not_ignored(tmp_path, folder):
     with pytest.raises(DataError, match=rf"{tmp_path / 'suturing'} is spelt otherwise than "
                                         "Suturing: rename it"):
         JigsawsDataset(tmp_path, cache_root=tmp_path / "c")
+
+
+def test_a_transcription_wholly_past_its_video_is_named(tmp_path):
+    write_jigsaws(tmp_path, [("Suturing", "B", "001", 20, "22 24 G1\n")])
+    text = tmp_path / "Suturing" / "transcriptions" / "Suturing_B001.txt"
+    with pytest.raises(DataError, match=rf"^{text}: no segment within the video's 20 decodable "
+                                        r"frames \(each starts after its last frame\)"):
+        JigsawsDataset(tmp_path, cache_root=tmp_path / "c").videos()

@@ -220,3 +220,17 @@ def test_a_linked_video_folder_is_followed(tmp_path):
     ds = Rarp45Dataset(tmp_path / "a", cache_root=tmp_path / "c")
     assert {v.id: ds.split_of(v) for v in ds.videos()} == {"Log_A": "train", "Log_B": "test",
                                                            "Log_C": "train"}
+
+
+@pytest.mark.parametrize(("text", "message"), [
+    ("", r":1: empty segments file"),
+    ("\n  \n", r":1: empty segments file"),
+    ("0 10 0\n10 20 0\n", r": every segment is unlabeled \(id 0\)"),
+    ("40 44 1\n", r": no segment within the video's 20 decodable frames"),
+])
+def test_a_segments_file_with_nothing_to_learn_is_named(tmp_path, text, message):
+    """Not the video: its label file is what holds no gesture."""
+    write_rarp(tmp_path, [("train", "Log_A", 20, text)])
+    seg = rarp_video_dir(tmp_path, "train", "Log_A") / "EndoscopeImageMemory_0_sync.segments.txt"
+    with pytest.raises(DataError, match=rf"^{seg}{message}"):
+        Rarp45Dataset(tmp_path, tolerance=30, cache_root=tmp_path / "c").videos()

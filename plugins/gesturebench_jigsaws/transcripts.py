@@ -174,7 +174,14 @@ def parse_rarp45_segments(path: Path, ids: Mapping[int, str | None], *,
                             "(end is exclusive)")
         label = ids[raw]
         segments.append(LabelledSegment(start, end, label if label is not None else "", path, no))
-    return [s for s in _resolve_overlaps(segments, warnings) if s.label]
+    if not segments:  # a video without one labelled frame can neither train nor be scored
+        raise DataError(f"{path}:1: empty segments file: no 'start end id' line")
+    labelled = [s for s in _resolve_overlaps(segments, warnings) if s.label]
+    if not labelled:
+        raise DataError(f"{path}: every segment is unlabeled (id "
+                        f"{', '.join(str(i) for i, g in ids.items() if g is None)}): no gesture "
+                        "to train on or score")
+    return labelled
 
 
 def fit_to_frames(segments: Sequence[LabelledSegment], n_frames: int, tolerance: int,
@@ -202,6 +209,10 @@ def fit_to_frames(segments: Sequence[LabelledSegment], n_frames: int, tolerance:
         warnings.append(f"{s.where}: segment {s.label} ends {over} frame(s) past the video's "
                         f"{n_frames} decodable frames; clamped")
         out.append(LabelledSegment(s.start, n_frames, s.label, s.path, s.line))
+    if segments and not out:  # the label file's fault, so it is the one named
+        raise DataError(f"{segments[0].path}: no segment within the video's {n_frames} "
+                        "decodable frames (each starts after its last frame): is this the "
+                        "video's label file?")
     return out
 
 
