@@ -398,7 +398,8 @@ class PluginHost:
         disabled = {n.strip() for n in os.environ.get(DISABLE_ENV, "").split(",") if n.strip()}
         self.disabled = frozenset(disabled)
         seen: set[str] = set()
-        for ep in sorted(metadata.entry_points(group=hookspecs.PROJECT), key=lambda e: e.name):
+        points = sorted(metadata.entry_points(group=hookspecs.PROJECT), key=lambda e: e.name)
+        for ep in points:
             if ep.name in seen or ep.name in disabled:
                 continue
             seen.add(ep.name)
@@ -414,7 +415,7 @@ class PluginHost:
                 continue
             self.plugins.append(PluginInfo(ep.name, version, module=ep.value,
                                            unknown_hooks=unknown_hooks(module)))
-        installed = sorted({ep.name for ep in metadata.entry_points(group=hookspecs.PROJECT)})
+        installed = sorted({ep.name for ep in points})
         for name in sorted(disabled - set(installed)):
             warnings.warn(f"{DISABLE_ENV} names {name!r}, which is no installed plugin"
                           f"{did_you_mean(name, installed)}; installed: "

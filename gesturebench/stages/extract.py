@@ -63,8 +63,8 @@ EXTRACTOR_VERSION = keys.EXTRACTOR_VERSION
 FEATURES_KIND = "features"
 
 __all__ = ["EXTRACTOR_VERSION", "BatchModel", "ExtractStats", "FeatureStore", "FramesPerSecondColumn",
-           "available_cores", "default_workers", "encoder_features", "encoder_key", "extract_video", "extract_videos",
-           "extraction_progress"]
+           "available_cores", "default_workers", "encoder_features", "encoder_key",
+           "extract_video", "extract_videos", "extraction_progress"]
 
 
 # --------------------------------------------------------------------------------------------

@@ -14,7 +14,7 @@ import difflib
 import itertools
 import re
 import typing
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -62,6 +62,13 @@ class _Open(BaseModel):
 
 #: A seed names result folders and seeds numpy, which refuses negative ones.
 Seed = Annotated[int, Field(ge=0, strict=True)]
+
+
+def misspelt_key_hint(wanted: str, given: Iterable[Any]) -> str:
+    """`` ('nmae' is given: a misspelling?)`` where a mapping that lacks ``wanted`` has a key
+    close to it; a mapping of plugin options takes any key, so none is "unknown"."""
+    close = difflib.get_close_matches(wanted, [str(k) for k in given], n=1, cutoff=0.6)
+    return f" ({close[0]!r} is given: a misspelling?)" if close else ""
 
 
 def _distinct(values: Any, what: str) -> Any:
@@ -134,9 +141,8 @@ class EncoderConfig(_Open):
     def _name_or_parts(self) -> EncoderConfig:
         if self.combine is None:
             if self.name is None:
-                close = difflib.get_close_matches("name", list(self.options), n=1, cutoff=0.6)
-                hint = f" ({close[0]!r} is given: a misspelling?)" if close else ""
-                raise ValueError(f"an encoder needs a name (or combine: [encoder, ...]){hint}")
+                raise ValueError("an encoder needs a name (or combine: [encoder, ...])"
+                                 f"{misspelt_key_hint('name', self.options)}")
             return self
         parts = [EncoderConfig(name=p) if isinstance(p, str) else p for p in self.combine]
         if len(parts) < 2 or any(p.combine is not None for p in parts):
@@ -475,9 +481,7 @@ def _validation_error(exc: ValidationError, path: Path, lines: dict[Path_, int])
             msg = f"missing required key {loc[-1]!r}"
             given = err.get("input")
             if isinstance(given, dict):  # a mapping that takes plugin options: no unknown key
-                close = difflib.get_close_matches(str(loc[-1]), [str(k) for k in given], n=1,
-                                                  cutoff=0.6)
-                msg += f" ({close[0]!r} is given: a misspelling?)" if close else ""
+                msg += misspelt_key_hint(str(loc[-1]), given)
         else:
             msg = error_text(err)
         if msg not in other.setdefault(loc, []):

@@ -26,7 +26,7 @@ import numpy as np
 
 from gesturebench.errors import GestureBenchError
 from gesturebench.interfaces import Encoder, EncoderSpec, Gesture, LabelText
-from gesturebench.weights import weights_dir, weights_kind
+from gesturebench.weights import weights_kind
 from gesturebench_clip import actionclip
 from gesturebench_clip.models import (
     FEATURES,
@@ -43,6 +43,7 @@ from gesturebench_clip.models import (
     image_features,
     is_vit,
     own_tag_file,
+    own_tag_target,
 )
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -137,7 +138,7 @@ def clip_weights_files(arch: Arch, options: Mapping[str, Any]) -> list[tuple[Pat
     if found is not None:
         return [(found, f"CLIP {arch} weights {weights!r}")]
     name = hub_files(hub)[0]
-    target = weights_dir(cache_dir) / "open_clip" / f"{arch}-{weights}{Path(name).suffix}"
+    target = own_tag_target(arch, weights, name, cache_dir)
     return [(target, f"CLIP {arch} weights {weights!r}, from "
                      f"https://huggingface.co/{hub_repo(hub)}/resolve/main/{name}")]
 

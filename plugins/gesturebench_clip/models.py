@@ -113,6 +113,12 @@ def own_tag_file(arch: str, tag: str, cache_dir: str | None = None) -> Path | No
     return None
 
 
+def own_tag_target(arch: str, tag: str, source: str, cache_dir: str | None = None) -> Path:
+    """Where the file of ``tag``, downloaded from ``source`` (its suffix kept), is saved, and
+    where the offline error asks for it: ``<weights_dir>/open_clip/<arch>-<tag><suffix>``."""
+    return weights_dir(cache_dir) / "open_clip" / f"{arch}-{tag}{Path(source).suffix or '.pt'}"
+
+
 def hub_repo(hub: str) -> str:
     """The repository of an open_clip ``hf_hub`` location (``repo/`` or ``repo/file``)."""
     return hub.rstrip("/") if hub.endswith("/") else hub.rsplit("/", 1)[0]
@@ -158,7 +164,6 @@ def resolve_clip_weights(arch: Arch, weights: str = "openai", *, cache_dir: str 
         tags = open_clip.list_pretrained_tags_by_model(arch)
         raise GestureBenchError(f"unknown weights {weights!r} for CLIP {arch}; use random, a file "
                                 f"path, or one of the tags: {', '.join(tags)}")
-    own = weights_dir(cache_dir) / "open_clip"
     found = own_tag_file(arch, weights, cache_dir)
     if found is not None:
         return ResolvedWeights("tag", weights, found, seed)
@@ -170,15 +175,16 @@ def resolve_clip_weights(arch: Arch, weights: str = "openai", *, cache_dir: str 
             return ResolvedWeights("tag", weights, hit, seed)
         for name in hub_files(hub):
             sources.append((f"https://huggingface.co/{hub_repo(hub)}/resolve/main/{name}",
-                            own / f"{arch}-{weights}{Path(name).suffix}"))
+                            own_tag_target(arch, weights, name, cache_dir)))
     url = cfg.get("url") or ""
     if url:
         legacy = Path(cache_dir or Path.home() / ".cache" / "clip").expanduser() / Path(url).name
         if legacy.is_file():
             return ResolvedWeights("tag", weights, legacy, seed)
-        sources.append((url, own / f"{arch}-{weights}{Path(url).suffix or '.pt'}"))
+        sources.append((url, own_tag_target(arch, weights, url, cache_dir)))
     if not sources:
-        raise missing_weights(f"CLIP {arch} weights {weights!r}", own / f"{arch}-{weights}.pt")
+        raise missing_weights(f"CLIP {arch} weights {weights!r}",
+                              own_tag_target(arch, weights, "weights.pt", cache_dir))
     what = f"CLIP {arch} weights {weights!r}"
     if is_offline():
         raise missing_weights(what, sources[0][1], sources[0][0], "offline")
